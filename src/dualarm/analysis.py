@@ -1,0 +1,63 @@
+"""Quantities along a trajectory: φ_i, V (4.8), inputs, branches, clearances, V̇ (4.9)."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+
+from dualarm.dynamics import unicycle
+from dualarm.fields.dipolar import DipolarSystem, all_navigation_functions, lyapunov
+from dualarm.laws.feedback import feedback
+
+
+def clearances(sys: DipolarSystem, P: jax.Array) -> jax.Array:
+    """Euclidean clearance of every agent to every agent and obstacle, (N, N + M).
+
+    ``‖q_i − q_j‖ − (r_i + r_j)``; the diagonal (an agent to itself) is +inf.
+    """
+    n = P.shape[0]
+    d_agents = jnp.linalg.norm(P[:, None, :2] - P[None, :, :2], axis=-1)
+    d_agents = d_agents - (sys.radius[:, None] + sys.radius[None, :])
+    d_agents = jnp.where(jnp.eye(n, dtype=bool), jnp.inf, d_agents)
+    d_obst = jnp.linalg.norm(P[:, None, :2] - sys.obstacle_center[None, :, :], axis=-1)
+    d_obst = d_obst - (sys.radius[:, None] + sys.obstacle_radius[None, :])
+    return jnp.concatenate([d_agents, d_obst], axis=1)
+
+
+def lyapunov_rate(sys: DipolarSystem, P: jax.Array, law: str, reading: str) -> jax.Array:
+    """V̇ along the closed loop by (4.9): Σ_i u_i (S_ii + Σ_j S_ji) + ω_i (T_ii + Σ_j T_ji).
+
+    The cross terms ∂φ_j/∂p_i come from the full Jacobian of (φ_1 … φ_N); equivalently
+    ``∇V · f(P)``.
+    """
+    out = feedback(sys, P, law, reading)
+    jac = jax.jacfwd(lambda Q: all_navigation_functions(sys, Q))(P)  # (N_j, N_i, 3)
+    dphi_sum = jnp.sum(jac, axis=0)  # Σ_j ∂φ_j/∂p_i, (N, 3)
+    cos_t, sin_t = jnp.cos(P[:, 2]), jnp.sin(P[:, 2])
+    S = dphi_sum[:, 0] * cos_t + dphi_sum[:, 1] * sin_t
+    T = dphi_sum[:, 2]
+    return jnp.sum(out.u * S + out.omega * T)
+
+
+@functools.partial(jax.jit, static_argnames=("law", "reading"))
+def diagnostics(sys: DipolarSystem, poses: jax.Array, law: str, reading: str) -> dict:
+    """Per recorded pose: φ_i, V, u, ω, branch, θ_nh, goal, clearances and V̇."""
+
+    def one(P):
+        out = feedback(sys, P, law, reading)
+        return {
+            "phi": out.field.phi,
+            "V": lyapunov(sys, P),
+            "u": out.u,
+            "omega": out.omega,
+            "branch": out.branch,
+            "theta_nh": out.theta_nh,
+            "goal": out.field.goal,
+            "clearance": clearances(sys, P),
+            "V_dot": lyapunov_rate(sys, P, law, reading),
+            "velocity": unicycle(P, out.u, out.omega),
+        }
+
+    return jax.lax.map(one, poses, batch_size=256)

@@ -1,0 +1,68 @@
+"""From a validated :class:`~dualarm.scenario.Scenario` to the arrays the compiled code uses."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from dualarm.fields.dipolar import DipolarSystem
+from dualarm.formation import AffinePoseMap, mirror_map, offset_map, rotation_map
+from dualarm.scenario import FormationEdge, Scenario
+from dualarm.solvers import StepControl
+
+
+def edge_map(edge: FormationEdge) -> AffinePoseMap:
+    if edge.kind == "mirror":
+        return mirror_map(edge.axis_x)
+    if edge.kind == "rotation":
+        return rotation_map(edge.angle, edge.center)
+    return offset_map(edge.offset)
+
+
+def assemble_system(scenario: Scenario) -> DipolarSystem:
+    n = len(scenario.agents)
+    per_agent = lambda v: jnp.full(n, float(v))  # noqa: E731
+    f, g = scenario.field, scenario.gains
+    maps = [edge_map(e) for e in scenario.formation]
+    index = {a.name: i for i, a in enumerate(scenario.agents)}
+    obstacles = scenario.obstacles
+    return DipolarSystem(
+        has_goal=jnp.array([a.goal is not None for a in scenario.agents]),
+        goal=jnp.array([a.goal if a.goal is not None else (0.0, 0.0, 0.0) for a in scenario.agents]),
+        k=per_agent(f.k),
+        lam=per_agent(f.lam),
+        eps_nh=per_agent(f.eps_nh),
+        h=per_agent(f.h),
+        Ku=per_agent(g.Ku),
+        Kw=per_agent(g.Kw),
+        Kz=per_agent(g.Kz),
+        radius=jnp.array([a.radius for a in scenario.agents]),
+        obstacle_center=jnp.array([o.center for o in obstacles]).reshape(-1, 2),
+        obstacle_radius=jnp.array([o.radius for o in obstacles]).reshape(-1),
+        edge_source=jnp.array([index[e.source] for e in scenario.formation], dtype=jnp.int32),
+        edge_target=jnp.array([index[e.target] for e in scenario.formation], dtype=jnp.int32),
+        edge_A=jnp.array(np.array([m.A for m in maps]).reshape(-1, 2, 2)),
+        edge_b=jnp.array(np.array([m.b for m in maps]).reshape(-1, 2)),
+        edge_sigma=jnp.array([m.sigma for m in maps]).reshape(-1),
+        edge_c=jnp.array([m.c for m in maps]).reshape(-1),
+        edge_kc=jnp.array([f.Kc if e.Kc is None else e.Kc for e in scenario.formation]).reshape(-1),
+        edge_kf=jnp.array([e.weight for e in scenario.formation]).reshape(-1),
+    )
+
+
+def initial_poses(scenario: Scenario) -> jnp.ndarray:
+    return jnp.array([a.start for a in scenario.agents], dtype=jnp.float64)
+
+
+def step_control(scenario: Scenario) -> StepControl:
+    s = scenario.solver
+    return StepControl(
+        dt=jnp.array(s.dt),
+        t_max=jnp.array(s.t_max),
+        record_dt=jnp.array(s.record_dt),
+        rtol=jnp.array(s.rtol),
+        atol=jnp.array(s.atol),
+        dt_min=jnp.array(s.dt_min),
+        dt_max=jnp.array(s.dt_max),
+        max_steps=jnp.array(s.max_steps),
+    )

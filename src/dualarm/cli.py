@@ -1,0 +1,124 @@
+"""The ``dualarm`` command line (typer + rich).
+
+Contract: ``dualarm list``; ``dualarm run NAME|FILE.toml [--law 1|2|first-z] [--set k=v ...]
+[--solver rk4|dopri5] [--out DIR] [--plot FILE.png] [--json] [--csv]``. Bad input exits with
+status 2 and one line naming the field; a numerical fault is reported in the summary.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from dualarm.errors import ScenarioError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Dual-arm navigation-function control (Vizins, KTH 2011) in JAX.")
+err_console = Console(stderr=True)
+LAW_ALIASES = {"1": "first", "2": "second", "first": "first", "second": "second",
+               "first-z": "first-z", "1z": "first-z"}
+
+
+def _fail(message: str) -> None:
+    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code=2)
+
+
+@app.command("list")
+def list_scenarios() -> None:
+    """The built-in scenarios, one line each."""
+    from dualarm.scenario import builtin_names, load_raw
+
+    table = Table(show_header=True, header_style="bold", box=None)
+    table.add_column("name")
+    table.add_column("description")
+    for name in builtin_names():
+        table.add_row(name, load_raw(name).get("description", ""))
+    Console().print(table)
+
+
+@app.command()
+def run(
+    scenario: Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")],
+    law: Annotated[str | None, typer.Option(help="1 (4.1), 2 (4.4) or first-z")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="Override a field: key=value")] = None,
+    solver: Annotated[str | None, typer.Option(help="rk4 (fixed step) or dopri5 (adaptive)")] = None,
+    theta_nh: Annotated[str | None, typer.Option(help="Reading of (4.7): dipole or thesis")] = None,
+    out: Annotated[Path | None, typer.Option(help="Write trajectory.nc and summary.json here")] = None,
+    plot: Annotated[Path | None, typer.Option(help="Write the figure to this PNG")] = None,
+    csv: Annotated[bool, typer.Option(help="With --out, also write trajectory.csv")] = False,
+    json_: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object")] = False,
+) -> None:
+    """Simulate a scenario and report whether it converged."""
+    from dualarm._jax import enable_compilation_cache
+
+    enable_compilation_cache()
+    from dualarm.scenario import load_scenario
+    from dualarm.simulate import simulate
+
+    try:
+        if law is not None and law not in LAW_ALIASES:
+            raise ScenarioError("--law", f"{law!r} is not one of 1, 2, first-z")
+        sc = load_scenario(scenario, set_ or [])
+        if json_:
+            traj = simulate(sc, law=LAW_ALIASES.get(law or ""), solver=solver, theta_nh=theta_nh)
+        else:
+            with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
+                          TextColumn("t = {task.completed:.3g} / {task.total:.3g} s"),
+                          TimeElapsedColumn(), console=err_console, transient=True) as bar:
+                task = bar.add_task(sc.name, total=sc.solver.t_max)
+                traj = simulate(sc, law=LAW_ALIASES.get(law or ""), solver=solver,
+                                theta_nh=theta_nh,
+                                progress=lambda t, _tmax: bar.update(task, completed=t))
+    except ScenarioError as exc:
+        _fail(str(exc))
+        return
+    summary = traj.summary()
+    if out is not None:
+        traj.write_outputs(out, csv=csv)
+    if plot is not None:
+        traj.plot(plot)
+    if json_:
+        sys.stdout.write(json.dumps(summary) + "\n")
+    else:
+        _print_summary(summary, out, plot)
+
+
+def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
+    console = Console()
+    colour = "green" if s["converged"] else "yellow"
+    console.print(f"[bold]{s['scenario']}[/] law={s['law']} solver={s['solver']}: "
+                  f"[{colour}]{s['reason']}[/] at t = {s['t_final']:.4g} s "
+                  f"({s['steps']} steps, {s['wall_s']:.2f} s wall)")
+    table = Table(box=None)
+    for col in ("agent", "final (x, y, θ)", "goal (x, y, θ)", "|Δq|", "|Δθ|"):
+        table.add_column(col)
+    for a in s["agents"]:
+        fmt = lambda v: "(" + ", ".join(f"{x:.4f}" for x in v) + ")"  # noqa: E731
+        table.add_row(a["name"], fmt(a["final"]), fmt(a["goal"]), f"{a['position_error']:.2e}",
+                      f"{a['heading_error']:.2e}")
+    console.print(table)
+    console.print(f"V: {s['V_initial']:.4g} → {s['V_final']:.4g}; "
+                  f"min clearance {s['min_clearance']:.4g}")
+    for label, path in (("outputs", out), ("figure", plot)):
+        if path is not None:
+            console.print(f"{label}: {path}")
+
+
+def main() -> None:
+    try:
+        app()
+    except ScenarioError as exc:  # raised outside a command (should not happen)
+        err_console.print(f"error: {exc}")
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,9 @@
+"""Errors that the command line turns into a one-line message and exit status 2."""
+
+
+class ScenarioError(ValueError):
+    """An invalid or infeasible scenario; the message names the field and what is allowed."""
+
+    def __init__(self, field: str, message: str):
+        self.field = field
+        super().__init__(f"{field}: {message}")

@@ -1,0 +1,33 @@
+"""Numbers in scenario files may be written with ``pi``: ``"-pi/2"``, ``"3*pi/4"``."""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+
+_BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul,
+           ast.Div: operator.truediv, ast.Pow: operator.pow}
+_UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
+
+
+def evaluate_number(text: str) -> float:
+    """Evaluate a tiny arithmetic expression over numbers and ``pi`` (no names, no calls)."""
+
+    def walk(node: ast.AST) -> float:
+        if isinstance(node, ast.Expression):
+            return walk(node.body)
+        if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+            return float(node.value)
+        if isinstance(node, ast.Name) and node.id == "pi":
+            return math.pi
+        if isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
+            return _BINARY[type(node.op)](walk(node.left), walk(node.right))
+        if isinstance(node, ast.UnaryOp) and type(node.op) in _UNARY:
+            return _UNARY[type(node.op)](walk(node.operand))
+        raise ValueError(f"not a number or an expression in pi: {text!r}")
+
+    try:
+        return walk(ast.parse(text.strip(), mode="eval"))
+    except SyntaxError as exc:
+        raise ValueError(f"not a number or an expression in pi: {text!r}") from exc

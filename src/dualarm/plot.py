@@ -1,0 +1,103 @@
+"""Figures in the thesis's style (Section 4.3).
+
+Leader red arrows, follower(s) green (further agents other colours), start and final poses
+blue arrows, obstacles blue circles, equal axes, legend; beside it V(t) and the distances to
+the goals.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+if TYPE_CHECKING:
+    from dualarm.trajectory import Trajectory
+
+AGENT_COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta", "olive", "teal"]
+
+
+def _arrow_indices(times: np.ndarray, path: np.ndarray, count: int) -> np.ndarray:
+    """Indices spread evenly along the path's arc length (the thesis's arrows)."""
+    seg = np.hypot(np.diff(path[:, 0]), np.diff(path[:, 1]))
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    if arc[-1] <= 0:
+        return np.array([0])
+    return np.unique(np.searchsorted(arc, np.linspace(0, arc[-1], count)[1:-1]))
+
+
+def plot_paths(traj: Trajectory, ax, arrows: int = 14):
+    d = traj.data
+    span = max(float(np.ptp(d.x.values)), float(np.ptp(d.y.values)), 1e-3)
+    length = 0.06 * span
+    scenario_obstacles = _obstacles(traj)
+    for (cx, cy, r, name) in scenario_obstacles:
+        ax.add_patch(plt.Circle((cx, cy), r, fill=False, color="blue", lw=1.5))
+    for i, name in enumerate(traj.agents):
+        colour = AGENT_COLOURS[i % len(AGENT_COLOURS)]
+        a = d.sel(agent=name)
+        x, y, th = a.x.values, a.y.values, a.theta.values
+        role = "leader" if i == 0 and _is_leader(traj, name) else "follower"
+        ax.plot(x, y, "-", color=colour, lw=1, alpha=0.6)
+        idx = _arrow_indices(d.time.values, np.stack([x, y], 1), arrows)
+        ax.quiver(x[idx], y[idx], length * np.cos(th[idx]), length * np.sin(th[idx]),
+                  color=colour, angles="xy", scale_units="xy", scale=1, width=0.004,
+                  label=f"Agent {i + 1} − {name}" + ("" if name == role else f" ({role})"))
+        for j in (0, -1):
+            ax.quiver(x[j], y[j], length * np.cos(th[j]), length * np.sin(th[j]), color="blue",
+                      angles="xy", scale_units="xy", scale=1, width=0.006)
+        ax.plot(a.goal_x.values[-1], a.goal_y.values[-1], "x", color="blue", ms=6)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.legend(loc="upper center", fontsize=8)
+    ax.grid(alpha=0.2)
+
+
+def _is_leader(traj: Trajectory, name: str) -> bool:
+    return "leader" in name or name == traj.agents[0]
+
+
+def _obstacles(traj: Trajectory):
+    import tomllib
+
+    raw = tomllib.loads(traj.data.attrs["scenario_toml"])
+    return [(o["center"][0], o["center"][1], o["radius"], o["name"]) for o in raw.get("obstacles", [])]
+
+
+def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str | None = None):
+    """Paths (thesis style) on the left; V(t) and distance to goal on the right."""
+    d = traj.data
+    fig = plt.figure(figsize=(12, 5.2))
+    grid = fig.add_gridspec(2, 2, width_ratios=[1.6, 1])
+    ax = fig.add_subplot(grid[:, 0])
+    plot_paths(traj, ax)
+    s = traj.summary()
+    ax.set_title(title or f"{s['scenario']}: law {s['law']}, {s['reason']} at t = {s['t_final']:.3g} s",
+                 fontsize=10)
+    t = d.time.values
+    axv = fig.add_subplot(grid[0, 1])
+    axv.semilogy(t, np.maximum(d.V.values, 1e-300), color="black")
+    axv.set_ylabel("V = Σ φ_i")
+    axv.grid(alpha=0.3)
+    axe = fig.add_subplot(grid[1, 1], sharex=axv)
+    err = traj.position_error()
+    for i, name in enumerate(traj.agents):
+        axe.semilogy(t, np.maximum(err.sel(agent=name).values, 1e-6),
+                     color=AGENT_COLOURS[i % len(AGENT_COLOURS)], label=f"{name}")
+    axe.axhline(float(d.attrs["position_tol"]), color="grey", ls="--", lw=0.8, label="tolerance")
+    axe.set_ylabel("‖q_i − q_di‖")
+    axe.set_xlabel("t [s]")
+    axe.legend(fontsize=8)
+    axe.grid(alpha=0.3)
+    fig.tight_layout()
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig

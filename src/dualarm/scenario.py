@@ -1,0 +1,360 @@
+"""The typed scenario model: loading (TOML, built-in names), overrides, validation, feasibility.
+
+A scenario is data: agents with starts (and, for leaders, goals), formation edges, circular
+obstacles, field parameters, gains, solver and stopping rule. Every value is checked here, and
+every error names the offending field, so the command line can exit with status 2 and a
+one-line message instead of a traceback.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from dualarm.errors import ScenarioError
+from dualarm.expressions import evaluate_number
+
+
+def _number(value: Any) -> Any:
+    if isinstance(value, str):
+        return evaluate_number(value)
+    return value
+
+
+Number = Annotated[float, BeforeValidator(_number), Field(allow_inf_nan=False)]
+Positive = Annotated[float, BeforeValidator(_number), Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0, allow_inf_nan=False)]
+Pose = tuple[Number, Number, Number]
+Point = tuple[Number, Number]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class FieldParams(_Strict):
+    """Parameters of the dipolar navigation function (3.2)–(3.6)."""
+
+    k: Annotated[float, BeforeValidator(_number), Field(gt=1, allow_inf_nan=False)] = 80.0
+    lam: Positive = 0.01
+    eps_nh: Positive = 0.1
+    h: Positive = 1.0
+    Kc: NonNegative = 0.001
+
+
+class Gains(_Strict):
+    """Gains of the feedback laws (4.1), (4.4)."""
+
+    Ku: Positive = 10.0
+    Kw: Positive = 100.0
+    Kz: NonNegative = 50.0
+
+
+class Agent(_Strict):
+    name: str = Field(min_length=1)
+    start: Pose
+    goal: Pose | None = None
+    radius: NonNegative = 0.0
+
+
+class Obstacle(_Strict):
+    name: str = Field(min_length=1)
+    center: Point
+    radius: Positive
+
+
+class FormationEdge(_Strict):
+    """``target`` should sit at ``T(p_source)``; see :mod:`dualarm.formation`."""
+
+    source: str
+    target: str
+    kind: Literal["mirror", "rotation", "offset"]
+    axis_x: Number = 0.0
+    angle: Number = 0.0
+    center: Point = (0.0, 0.0)
+    offset: Pose = (0.0, 0.0, 0.0)
+    weight: Positive = 1.0
+    Kc: NonNegative | None = None
+
+
+class SolverSettings(_Strict):
+    method: Literal["rk4", "dopri5"] = "rk4"
+    dt: Positive = 1e-4
+    t_max: Positive = 60.0
+    record_dt: Positive = 0.01
+    rtol: Positive = 1e-6
+    atol: Positive = 1e-9
+    dt_min: Positive = 1e-6
+    dt_max: Positive = 1e-2
+    max_steps: Annotated[int, Field(gt=0)] = 20_000_000
+    segments: Annotated[int, Field(gt=0, le=10_000)] = 20
+
+    @model_validator(mode="after")
+    def _steps_are_ordered(self) -> SolverSettings:
+        if self.dt_min > self.dt_max:
+            raise ValueError("dt_min must not exceed dt_max")
+        if self.dt > self.t_max:
+            raise ValueError("dt must not exceed t_max")
+        return self
+
+
+class StopRule(_Strict):
+    """Converged when every agent is within these tolerances of its (possibly moving) goal."""
+
+    position_tol: Positive = 1e-3
+    heading_tol: Positive = 1e-2
+
+
+class Scenario(_Strict):
+    name: str = "scenario"
+    description: str = ""
+    law: Literal["first", "first-z", "second"] = "second"
+    theta_nh: Literal["dipole", "thesis"] = "dipole"
+    field: FieldParams = FieldParams()
+    gains: Gains = Gains()
+    agents: list[Agent] = Field(min_length=1)
+    obstacles: list[Obstacle] = []
+    formation: list[FormationEdge] = []
+    solver: SolverSettings = SolverSettings()
+    stop: StopRule = StopRule()
+    notes: str = ""
+
+    @field_validator("agents")
+    @classmethod
+    def _unique_names(cls, agents: list[Agent]) -> list[Agent]:
+        names = [a.name for a in agents]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"agent names must be unique, repeated: {sorted(dup)}")
+        return agents
+
+    @model_validator(mode="after")
+    def _graph_is_consistent(self) -> Scenario:
+        names = {a.name for a in self.agents}
+        for idx, edge in enumerate(self.formation):
+            for end in ("source", "target"):
+                if getattr(edge, end) not in names:
+                    raise ValueError(
+                        f"formation.{idx}.{end} = {getattr(edge, end)!r} is not an agent "
+                        f"(agents: {sorted(names)})"
+                    )
+            if edge.source == edge.target:
+                raise ValueError(f"formation.{idx}: source and target must differ")
+        targets = {e.target for e in self.formation}
+        for i, agent in enumerate(self.agents):
+            if agent.goal is None and agent.name not in targets:
+                raise ValueError(
+                    f"agents.{i} ({agent.name!r}) has neither a goal nor an incoming formation "
+                    "edge: give it `goal = [x, y, theta]` or make it a formation target"
+                )
+        return self
+
+    def agent_index(self, name: str) -> int:
+        return [a.name for a in self.agents].index(name)
+
+
+# --------------------------------------------------------------------------------------------
+# Loading
+
+
+def builtin_names() -> list[str]:
+    files = resources.files("dualarm.scenarios")
+    return sorted(p.name[: -len(".toml")] for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_path(name: str) -> Path:
+    return Path(str(resources.files("dualarm.scenarios").joinpath(f"{name}.toml")))
+
+
+def load_raw(source: str | Path) -> dict[str, Any]:
+    """The scenario's TOML table, from a built-in name or a file path."""
+    text_source = str(source)
+    path = Path(text_source)
+    if text_source in builtin_names():
+        path = builtin_path(text_source)
+    elif not path.is_file():
+        raise ScenarioError(
+            "scenario",
+            f"{text_source!r} is neither a built-in scenario ({', '.join(builtin_names())}) "
+            "nor a TOML file",
+        )
+    try:
+        with path.open("rb") as fh:
+            raw = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError("scenario", f"{path} is not valid TOML: {exc}") from exc
+    raw.setdefault("name", path.stem)
+    return raw
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # a bare string such as dopri5 or -pi/2
+
+
+def apply_overrides(raw: dict[str, Any], overrides: list[str] | dict[str, Any]) -> dict[str, Any]:
+    """Set fields by dotted path: ``field.k=4``, ``agents.leader.start=[0.5, 0.8, -pi/2]``.
+
+    List items are addressed by index or, for agents and obstacles, by name.
+    """
+    raw = copy.deepcopy(raw)
+    items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
+    for key, value in items:
+        if isinstance(value, str) and not isinstance(overrides, dict):
+            value = _parse_value(value)
+        parts = key.split(".")
+        node: Any = raw
+        for depth, part in enumerate(parts[:-1]):
+            node = _descend(node, part, ".".join(parts[: depth + 1]), create=True)
+        last = parts[-1]
+        if isinstance(node, list):
+            node[_list_index(node, last, key)] = value
+        else:
+            node[last] = value
+    return raw
+
+
+def _split(item: str) -> tuple[str, str]:
+    if "=" not in item:
+        raise ScenarioError("--set", f"expected key=value, got {item!r}")
+    key, value = item.split("=", 1)
+    if not key.strip():
+        raise ScenarioError("--set", f"empty key in {item!r}")
+    return key.strip(), value.strip()
+
+
+def _list_index(node: list, part: str, path: str) -> int:
+    if part.lstrip("-").isdigit():
+        idx = int(part)
+        if not -len(node) <= idx < len(node):
+            raise ScenarioError(path, f"index {idx} out of range (0..{len(node) - 1})")
+        return idx
+    names = [item.get("name") for item in node if isinstance(item, dict)]
+    if part in names:
+        return names.index(part)
+    raise ScenarioError(path, f"no item named {part!r} (have {names})")
+
+
+def _descend(node: Any, part: str, path: str, create: bool) -> Any:
+    if isinstance(node, list):
+        return node[_list_index(node, part, path)]
+    if isinstance(node, dict):
+        if part not in node:
+            if not create:
+                raise ScenarioError(path, "no such field")
+            node[part] = {}
+        return node[part]
+    raise ScenarioError(path, "is a value, not a table")
+
+
+def _format_validation_error(exc: ValidationError) -> ScenarioError:
+    err = exc.errors()[0]
+    loc = ".".join(str(p) for p in err["loc"]) or "scenario"
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown field (check the spelling; see docs/scenarios.md for the allowed keys)"
+    elif err["type"] == "missing":
+        msg = "required field is missing"
+    return ScenarioError(loc, msg.removeprefix("Value error, "))
+
+
+def build_scenario(raw: dict[str, Any]) -> Scenario:
+    try:
+        scenario = Scenario.model_validate(raw)
+    except ValidationError as exc:
+        raise _format_validation_error(exc) from None
+    check_feasible_start(scenario)
+    return scenario
+
+
+def load_scenario(
+    source: str | Path | dict[str, Any], overrides: list[str] | dict[str, Any] | None = None
+) -> Scenario:
+    """Load, override and validate a scenario (a built-in name, a TOML path or a dict)."""
+    raw = copy.deepcopy(source) if isinstance(source, dict) else load_raw(source)
+    if overrides:
+        raw = apply_overrides(raw, overrides)
+    return build_scenario(raw)
+
+
+def check_feasible_start(scenario: Scenario) -> None:
+    """Reject starts where φ is undefined: inside/on an obstacle, or on another agent (3.4)."""
+    agents = scenario.agents
+    for i, a in enumerate(agents):
+        qi = np.array(a.start[:2])
+        for obs in scenario.obstacles:
+            gap = float(np.linalg.norm(qi - np.array(obs.center))) - (a.radius + obs.radius)
+            if gap <= 0:
+                raise ScenarioError(
+                    f"agents.{i}.start",
+                    f"agent {a.name!r} starts inside or on obstacle {obs.name!r} "
+                    f"(clearance {gap:.3g}); move it outside radius {obs.radius + a.radius:g} "
+                    f"of {tuple(obs.center)}",
+                )
+        for j in range(i + 1, len(agents)):
+            b = agents[j]
+            gap = float(np.linalg.norm(qi - np.array(b.start[:2]))) - (a.radius + b.radius)
+            if gap <= 0:
+                raise ScenarioError(
+                    f"agents.{j}.start",
+                    f"agent {b.name!r} starts on agent {a.name!r} (clearance {gap:.3g}); "
+                    "agents must start apart",
+                )
+        for name, pose in (("start", a.start), ("goal", a.goal)):
+            if pose is not None and not all(math.isfinite(v) for v in pose):
+                raise ScenarioError(f"agents.{i}.{name}", "must be finite numbers")
+
+
+def scenario_to_toml(scenario: Scenario) -> str:
+    """A TOML text that loads back to the same scenario (stored with every trajectory)."""
+    return _dump_toml(scenario.model_dump(exclude_none=True))
+
+
+def _dump_toml(data: dict[str, Any], prefix: str = "") -> str:
+    lines: list[str] = []
+    tables: list[tuple[str, Any]] = []
+    for key, value in data.items():
+        if isinstance(value, dict):
+            tables.append((key, value))
+        elif isinstance(value, list) and value and isinstance(value[0], dict):
+            tables.append((key, value))
+        else:
+            lines.append(f"{key} = {_toml_value(value)}")
+    out = "\n".join(lines)
+    for key, value in tables:
+        full = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out += f"\n\n[{full}]\n" + _dump_toml(value, prefix=f"{full}.")
+        else:
+            for item in value:
+                out += f"\n\n[[{full}]]\n" + _dump_toml(item, prefix=f"{full}.")
+    return out.strip() + "\n"
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(float(value)) if isinstance(value, float) else str(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} to TOML")

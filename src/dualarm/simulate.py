@@ -1,0 +1,169 @@
+"""One entry point: ``simulate(scenario) -> Trajectory``.
+
+The closed loop (field → law → unicycle) is compiled once per (law, reading, solver, shape);
+all numbers travel as arrays, so changing a gain, a start or a tolerance reuses the compiled
+code. A run is driven in segments so that a progress callback can report, and so that a fault
+keeps everything computed up to it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dualarm import _jax  # noqa: F401  (float64)
+from dualarm.analysis import diagnostics
+from dualarm.angles import wrap_angle
+from dualarm.assemble import assemble_system, initial_poses, step_control
+from dualarm.dynamics import unicycle
+from dualarm.fields.dipolar import DipolarSystem, agent_goals, clearance_factors
+from dualarm.laws.feedback import LAWS, feedback
+from dualarm.laws.heading import THETA_NH_READINGS
+from dualarm.scenario import Scenario, load_scenario
+from dualarm.solvers import REASONS, RUNNING, SOLVERS, TIME_LIMIT, integrate
+from dualarm.trajectory import Trajectory
+
+ProgressCallback = Callable[[float, float], None]
+
+
+def closed_loop(sys: DipolarSystem, law: str, reading: str) -> Callable[[jax.Array], jax.Array]:
+    """``P ↦ P'``: the unicycles (3.1) under the chosen law."""
+
+    def rhs(P):
+        out = feedback(sys, P, law, reading)
+        return unicycle(P, out.u, out.omega)
+
+    return rhs
+
+
+def goal_reached(sys: DipolarSystem, P: jax.Array, position_tol, heading_tol) -> jax.Array:
+    """Every agent within ``position_tol`` (m) and ``heading_tol`` (rad) of its goal."""
+    goal = agent_goals(sys, P)
+    pos_err = jnp.hypot(P[:, 0] - goal[:, 0], P[:, 1] - goal[:, 1])
+    head_err = jnp.abs(wrap_angle(P[:, 2] - goal[:, 2]))
+    return jnp.all((pos_err <= position_tol) & (head_err <= heading_tol))
+
+
+def feasible(sys: DipolarSystem, P: jax.Array) -> jax.Array:
+    """Every factor of every G_i (3.4) positive: no agent in an obstacle or on another agent."""
+
+    def one(i):
+        agents, obstacles = clearance_factors(sys, P, i)
+        return jnp.all(agents > 0) & jnp.all(obstacles > 0)
+
+    return jnp.all(jax.vmap(one)(jnp.arange(P.shape[0])))
+
+
+@functools.lru_cache(maxsize=64)
+def _segment_runner(law: str, reading: str, method: str, max_records: int):
+    def run(sys, P0, control, t0, t_end, dt0, position_tol, heading_tol):
+        return integrate(
+            closed_loop(sys, law, reading),
+            P0,
+            control,
+            t0=t0,
+            t_end=t_end,
+            dt0=dt0,
+            method=method,
+            max_records=max_records,
+            stop=lambda P: goal_reached(sys, P, position_tol, heading_tol),
+            feasible=lambda P: feasible(sys, P),
+        )
+
+    return jax.jit(run)
+
+
+def simulate(
+    scenario: Scenario | str | Path | dict[str, Any],
+    *,
+    law: str | None = None,
+    solver: str | None = None,
+    theta_nh: str | None = None,
+    progress: ProgressCallback | None = None,
+) -> Trajectory:
+    """Simulate a scenario until convergence, the time limit or a fault.
+
+    Parameters
+    ----------
+    scenario
+        A :class:`Scenario`, a built-in name (``"fig4"``), a TOML path or a raw dict.
+    law
+        ``"second"`` (4.4), ``"first"`` (4.1) or ``"first-z"``; default: the scenario's.
+    solver
+        ``"rk4"`` (fixed step) or ``"dopri5"`` (adaptive); default: the scenario's.
+    theta_nh
+        Reading of (4.7): ``"dipole"`` or ``"thesis"``; default: the scenario's.
+    progress
+        Called as ``progress(t, t_max)`` after every segment.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    law = law or scenario.law
+    method = solver or scenario.solver.method
+    reading = theta_nh or scenario.theta_nh
+    _check_choice("law", law, LAWS)
+    _check_choice("solver", method, SOLVERS)
+    _check_choice("theta_nh", reading, THETA_NH_READINGS)
+
+    sys = assemble_system(scenario)
+    control = step_control(scenario)
+    s = scenario.solver
+    seg_len = s.t_max / s.segments
+    max_records = int(math.ceil(seg_len / s.record_dt)) + 2
+    runner = _segment_runner(law, reading, method, max_records)
+
+    wall0 = time.perf_counter()
+    P, t, dt = initial_poses(scenario), 0.0, jnp.array(s.dt)
+    times, states = [], []
+    steps = rejected = 0
+    status = RUNNING
+    tol = (jnp.array(scenario.stop.position_tol), jnp.array(scenario.stop.heading_tol))
+    for seg in range(s.segments):
+        t_end = s.t_max if seg == s.segments - 1 else (seg + 1) * seg_len
+        budget = control._replace(max_steps=jnp.array(max(s.max_steps - steps, 1)))
+        out = runner(sys, P, budget, jnp.array(t), jnp.array(t_end), dt, *tol)
+        n = int(out.n_records)
+        first = 0 if seg == 0 else 1  # row 0 repeats the previous segment's last state
+        times.append(np.asarray(out.times[first:n]))
+        states.append(np.asarray(out.states[first:n]))
+        steps += int(out.steps)
+        rejected += int(out.rejected)
+        P, t, dt = out.y_final, float(out.t_final), out.dt_next
+        status = int(out.status)
+        if progress is not None:
+            progress(t, s.t_max)
+        if status != TIME_LIMIT or t >= s.t_max:
+            break
+    wall = time.perf_counter() - wall0
+
+    time_axis = np.concatenate(times)
+    poses = np.concatenate(states)
+    diag = diagnostics(sys, jnp.asarray(poses), law, reading)
+    return Trajectory.from_run(
+        scenario=scenario,
+        law=law,
+        solver=method,
+        theta_nh=reading,
+        times=time_axis,
+        poses=poses,
+        diag={k: np.asarray(v) for k, v in diag.items()},
+        reason=REASONS[status],
+        steps=steps,
+        rejected=rejected,
+        wall_s=wall,
+    )
+
+
+def _check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        from dualarm.errors import ScenarioError
+
+        raise ScenarioError(name, f"{value!r} is not one of {', '.join(allowed)}")

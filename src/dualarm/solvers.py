@@ -1,0 +1,174 @@
+"""Time integration with a stopping rule: fixed-step RK4 and adaptive Dormand–Prince 5(4).
+
+Both run entirely inside one ``jax.lax.while_loop`` (compiled once per shape) and record the
+state on a uniform time grid into a preallocated buffer. The loop stops at the first of:
+the stopping predicate (convergence), the time limit, the step budget, or a numerical fault
+(a non-finite state, or a state outside the feasible set, which is *not* accepted: the last
+good state is kept).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Literal, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+SolverName = Literal["rk4", "dopri5"]
+SOLVERS: tuple[str, ...] = ("rk4", "dopri5")
+
+RUNNING, CONVERGED, TIME_LIMIT, NON_FINITE, INFEASIBLE, STEP_LIMIT = range(6)
+REASONS = {
+    RUNNING: "running",
+    CONVERGED: "converged",
+    TIME_LIMIT: "time_limit",
+    NON_FINITE: "numerical_fault",
+    INFEASIBLE: "left_feasible_set",
+    STEP_LIMIT: "step_limit",
+}
+
+
+class StepControl(NamedTuple):
+    """Numbers of the integrator, as arrays (changing them does not recompile)."""
+
+    dt: jax.Array  # fixed step (rk4) or initial step (dopri5)
+    t_max: jax.Array
+    record_dt: jax.Array
+    rtol: jax.Array
+    atol: jax.Array
+    dt_min: jax.Array
+    dt_max: jax.Array
+    max_steps: jax.Array
+
+
+class Integration(NamedTuple):
+    times: jax.Array  # (R,)
+    states: jax.Array  # (R, ...) — rows past n_records are padding
+    n_records: jax.Array
+    t_final: jax.Array
+    y_final: jax.Array
+    dt_next: jax.Array  # the step the next segment starts with
+    steps: jax.Array  # accepted steps
+    rejected: jax.Array
+    status: jax.Array
+
+
+def rk4_step(f, y, dt):
+    k1 = f(y)
+    k2 = f(y + 0.5 * dt * k1)
+    k3 = f(y + 0.5 * dt * k2)
+    k4 = f(y + dt * k3)
+    return y + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+# Dormand–Prince 5(4) tableau.
+_DP_C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
+_DP_A = (
+    (),
+    (1 / 5,),
+    (3 / 40, 9 / 40),
+    (44 / 45, -56 / 15, 32 / 9),
+    (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+    (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
+    (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
+)
+_DP_B5 = (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0)
+_DP_B4 = (5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40)
+
+
+def dopri5_step(f, y, dt):
+    """One Dormand–Prince step: returns (5th-order solution, error estimate)."""
+    ks = []
+    for a_row in _DP_A:
+        yi = y
+        for a, kj in zip(a_row, ks, strict=False):
+            if a != 0.0:
+                yi = yi + dt * a * kj
+        ks.append(f(yi))
+    y5 = y + dt * sum(b * k for b, k in zip(_DP_B5, ks, strict=True) if b != 0.0)
+    y4 = y + dt * sum(b * k for b, k in zip(_DP_B4, ks, strict=True) if b != 0.0)
+    return y5, y5 - y4
+
+
+def integrate(
+    f: Callable[[jax.Array], jax.Array],
+    y0: jax.Array,
+    control: StepControl,
+    *,
+    t0: jax.Array | float = 0.0,
+    t_end: jax.Array | None = None,
+    dt0: jax.Array | None = None,
+    method: SolverName,
+    max_records: int,
+    stop: Callable[[jax.Array], jax.Array],
+    feasible: Callable[[jax.Array], jax.Array],
+) -> Integration:
+    """Integrate ``y' = f(y)`` from ``y0`` at ``t0`` to at most ``t_end`` (default t_max).
+
+    ``stop(y)`` is the convergence predicate; ``feasible(y)`` says whether a state may be
+    accepted. Records fall on the grid ``t0 + n · record_dt``; the first row is ``y0``.
+    Must be called inside ``jit`` (``method`` and ``max_records`` are static). Reaching
+    ``t_end`` ends with TIME_LIMIT, so a long run can be driven segment by segment.
+    """
+    t_end = control.t_max if t_end is None else t_end
+    dt0 = control.dt if dt0 is None else dt0
+    t0 = jnp.asarray(t0, dtype=jnp.float64)
+    if method not in SOLVERS:
+        raise ValueError(f"solver must be one of {SOLVERS}, got {method!r}")
+    times = jnp.zeros(max_records).at[0].set(t0)
+    states = jnp.zeros((max_records,) + y0.shape).at[0].set(y0)
+    status0 = jnp.where(stop(y0), CONVERGED, RUNNING)
+
+    def record(carry_t, carry_y, n, times, states, force):
+        due = force | (carry_t - t0 >= n * control.record_dt)
+        idx = jnp.minimum(n, max_records - 1)
+        times = jnp.where(due, times.at[idx].set(carry_t), times)
+        states = jnp.where(due, states.at[idx].set(carry_y), states)
+        return times, states, jnp.where(due, jnp.minimum(n + 1, max_records), n)
+
+    def cond(c):
+        return c[6] == RUNNING
+
+    def body(c):
+        t, y, dt, steps, rejected, n, status, times, states = c
+        h = jnp.minimum(dt, t_end - t)
+        if method == "rk4":
+            y_new = rk4_step(f, y, h)
+            accept = jnp.array(True)
+            dt_next = dt
+        else:
+            y_new, err = dopri5_step(f, y, h)
+            scale = control.atol + control.rtol * jnp.maximum(jnp.abs(y), jnp.abs(y_new))
+            err_norm = jnp.sqrt(jnp.mean((err / scale) ** 2))
+            err_norm = jnp.where(jnp.isfinite(err_norm), err_norm, jnp.inf)
+            at_floor = h <= control.dt_min * (1 + 1e-12)
+            accept = (err_norm <= 1.0) | at_floor
+            factor = jnp.clip(0.9 * err_norm ** (-1 / 5), 0.2, 5.0)
+            factor = jnp.where(err_norm == 0, 5.0, factor)
+            dt_next = jnp.clip(h * factor, control.dt_min, control.dt_max)
+        finite = jnp.all(jnp.isfinite(y_new))
+        ok = finite & feasible(y_new)
+        take = accept & ok
+        t_new = jnp.where(take, t + h, t)
+        y_next = jnp.where(take, y_new, y)
+        steps_new = steps + take.astype(steps.dtype)
+        new_status = jnp.select(
+            [
+                accept & ~finite,
+                accept & finite & ~ok,
+                take & stop(y_next),
+                take & (t_new >= t_end - 1e-12 * jnp.maximum(1.0, jnp.abs(t_end))),
+                steps_new >= control.max_steps,
+            ],
+            [NON_FINITE, INFEASIBLE, CONVERGED, TIME_LIMIT, STEP_LIMIT],
+            default=RUNNING,
+        )
+        times, states, n = record(t_new, y_next, n, times, states, new_status != RUNNING)
+        rejected = rejected + (~accept).astype(rejected.dtype)
+        return (t_new, y_next, dt_next, steps_new, rejected, n, new_status, times, states)
+
+    zero = jnp.array(0, dtype=jnp.int64)
+    carry = (t0, y0, dt0, zero, zero, jnp.array(1), status0, times, states)
+    t, y, dt, steps, rejected, n, status, times, states = jax.lax.while_loop(cond, body, carry)
+    return Integration(times, states, n, t, y, dt, steps, rejected, status)
