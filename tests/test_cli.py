@@ -1,0 +1,99 @@
+"""The command-line contract: names, JSON summary keys, outputs, and exit status 2 on bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import xarray as xr
+from typer.testing import CliRunner
+
+from dualarm.cli import app
+
+SHORT = ["--set", "solver.t_max=0.05", "--set", "solver.segments=1"]
+
+
+def dualarm(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "dualarm.cli", *args], capture_output=True, text=True, cwd=cwd,
+        timeout=300,
+    )
+
+
+def test_list_names_every_builtin_with_a_description():
+    res = dualarm("list")
+    assert res.returncode == 0
+    for name in ("fig4", "fig5", "fig6", "fig7"):
+        line = next(line for line in res.stdout.splitlines() if line.strip().startswith(name))
+        assert len(line.split()) > 2, line
+
+
+def test_run_json_summary_has_the_contract_keys(tmp_path):
+    res = dualarm("run", "fig4", *SHORT, "--json", "--out", str(tmp_path / "o"))
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout)
+    for key in ("scenario", "law", "converged", "reason", "t_final", "steps", "wall_s",
+                "V_initial", "V_final", "min_clearance", "agents"):
+        assert key in summary
+    assert summary["reason"] == "time_limit" and summary["converged"] is False
+    for agent in summary["agents"]:
+        assert set(agent) >= {"name", "final", "goal", "position_error", "heading_error"}
+    ds = xr.open_dataset(tmp_path / "o" / "trajectory.nc", engine="h5netcdf")
+    assert ds.sizes["agent"] == 2 and ds.sizes["time"] >= 2
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["steps"] == summary["steps"]
+
+
+def test_run_law_one_and_plot(tmp_path):
+    png = tmp_path / "f.png"
+    res = dualarm("run", "fig4", "--law", "1", *SHORT, "--plot", str(png))
+    assert res.returncode == 0, res.stderr
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_run_from_a_toml_file_with_csv(tmp_path):
+    from dualarm.scenario import builtin_path
+
+    scenario = tmp_path / "mine.toml"
+    scenario.write_text(builtin_path("fig4").read_text())
+    res = dualarm("run", str(scenario), *SHORT, "--out", str(tmp_path / "o"), "--csv", "--json")
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["scenario"] == "mine"
+    header = (tmp_path / "o" / "trajectory.csv").read_text().splitlines()[0]
+    assert "x" in header.split(",") and "agent" in header.split(",")
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        (["nosuchscenario"], "scenario"),
+        (["fig4", "--set", "field.kk=3"], "field.kk"),
+        (["fig4", "--set", "field.k=1"], "field.k"),
+        (["fig4", "--set", "field.k=0.5"], "field.k"),
+        (["fig4", "--set", "gains.Ku=-1"], "gains.Ku"),
+        (["fig4", "--set", "gains.Kz=nan"], "gains.Kz"),
+        (["fig4", "--set", "agents.leader.start=[0.0, 0.05, 0.0]"], "agents.0.start"),
+        (["fig4", "--set", "agents.follower.start=[0.8, 0.8, 0.0]"], "agents.1.start"),
+        (["fig4", "--set", "agents.nobody.start=[1, 1, 0]"], "agents.nobody"),
+        (["fig4", "--set", "novalue"], "--set"),
+        (["fig4", "--law", "3"], "--law"),
+        (["fig4", "--solver", "euler"], "solver"),
+        (["fig4", "--set", "solver.dt=0"], "solver.dt"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line_naming_the_field(args, field):
+    res = CliRunner().invoke(app, ["run", *args])
+    assert res.exit_code == 2, (res.stdout, res.stderr)
+    message = res.stderr.strip()
+    assert "Traceback" not in res.stderr
+    assert field in message, message
+    assert len(message.splitlines()) == 1, message
+
+
+def test_malformed_toml_file_exits_2(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[field\nk = 3")
+    res = dualarm("run", str(bad))  # through a real process: the exit status the shell sees
+    assert res.returncode == 2 and "not valid TOML" in res.stderr

@@ -1,0 +1,125 @@
+"""Whole runs: the thesis's scenarios converge, V̇ (4.9) matches V along a run, faults are kept."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import dualarm as da
+from dualarm.trajectory import Trajectory
+
+
+def assert_reached(traj: Trajectory, pos_tol=1e-3, head_tol=1e-2):
+    s = traj.summary()
+    assert s["converged"], s["reason"]
+    for agent in s["agents"]:
+        assert agent["position_error"] <= pos_tol, agent
+        assert agent["heading_error"] <= head_tol, agent
+    # never touching the object, the extra obstacles or each other, at any recorded instant
+    assert float(traj.data.min_clearance.min()) > 0
+    return s
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "fig4",
+        "fig5",
+        "fig6",
+        pytest.param(
+            "fig7",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="open: the crossing case stalls at a sliding equilibrium of the Δ switch "
+                "(docs/reproduction.md); flips to a pass when it is fixed",
+            ),
+        ),
+    ],
+)
+def test_thesis_scenario_converges_with_the_second_law(name):
+    traj = da.simulate(name, law="second")
+    assert_reached(traj)
+
+
+def test_v_dot_identity_integrates_to_the_change_of_v():
+    """∫ V̇ dt by (4.9) equals V(t1) − V(t0) along a simulated trajectory."""
+    sc = da.load_scenario(
+        "fig4", {"solver.t_max": 0.4, "solver.record_dt": 1e-4, "solver.segments": 1,
+                 "field.k": 4.0}
+    )
+    traj = da.simulate(sc)
+    t = traj.data.time.values
+    V = traj.data.V.values
+    Vdot = traj.data.V_dot.values
+    integral = np.concatenate([[0.0], np.cumsum(0.5 * (Vdot[1:] + Vdot[:-1]) * np.diff(t))])
+    scale = abs(V[0] - V[-1])
+    assert scale > 1e-3
+    np.testing.assert_allclose(V - V[0], integral, atol=2e-3 * scale)
+    assert np.all(Vdot <= 1e-9), "second law: each agent's own contribution keeps V̇ ≤ 0 here"
+
+
+def test_trajectory_round_trips_through_netcdf(tmp_path):
+    traj = da.simulate("fig4", law="second", theta_nh="thesis")
+    path = traj.save(tmp_path / "t.nc")
+    back = Trajectory.load(path)
+    assert back.summary() == traj.summary()
+    assert back.data.attrs["theta_nh"] == "thesis"
+    again = da.load_scenario(_scenario_file(tmp_path, back))
+    assert again.field == traj_scenario_field(traj)
+
+
+def _scenario_file(tmp_path, traj):
+    p = tmp_path / "back.toml"
+    p.write_text(traj.data.attrs["scenario_toml"])
+    return p
+
+
+def traj_scenario_field(traj):
+    import tomllib
+
+    return da.Scenario.model_validate(tomllib.loads(traj.data.attrs["scenario_toml"])).field
+
+
+def test_numerical_fault_is_reported_and_the_trajectory_kept():
+    # an absurd step makes the first stages jump into the object: the run must say so
+    sc = da.load_scenario("fig4", {"solver.dt": 0.05, "solver.t_max": 5.0})
+    traj = da.simulate(sc)
+    s = traj.summary()
+    assert s["reason"] in ("numerical_fault", "left_feasible_set")
+    assert not s["converged"]
+    assert traj.data.sizes["time"] >= 2
+    assert np.all(np.isfinite(traj.data.x.values))
+
+
+def test_underestimated_object_radius_stops_agents_at_the_boundary():
+    """Section 4.3: with the goal inside the object, the agents stop at its boundary."""
+    traj = da.simulate("robust")
+    d = traj.data
+    clearance_to_object = d.clearance.sel(other="object")
+    assert float(clearance_to_object.min()) > 0  # never enters
+    final = clearance_to_object.isel(time=-1).values
+    assert np.all(final < 0.01), final  # ends at the boundary (object radius 0.1)
+
+
+def test_first_law_as_printed_does_not_move_where_phi_is_flat():
+    """Evidence for docs/reproduction.md: with k = 80, γ > 1 at the start of fig4, so
+    |∇φ|² ≈ 0 and u = −K_u sgn(S) |∇φ|² leaves the leader where it is."""
+    traj = da.simulate(da.load_scenario("fig4", {"solver.t_max": 2.0}), law="first")
+    d = traj.data.sel(agent="leader")
+    moved = np.hypot(d.x - d.x[0], d.y - d.y[0]).max()
+    assert float(moved) < 1e-3
+    assert traj.summary()["V_final"] > 0.99
+
+
+def test_first_z_variant_moves_the_agents_to_the_object():
+    traj = da.simulate(da.load_scenario("fig4", {"solver.t_max": 10.0}), law="first-z")
+    s = traj.summary()
+    assert all(a["position_error"] < 0.02 for a in s["agents"]), s["agents"]
+    assert s["min_clearance"] > 0
+
+
+def test_three_agents_keep_clear_and_decrease_v():
+    traj = da.simulate(da.load_scenario("ring3", {"solver.t_max": 5.0}))
+    s = traj.summary()
+    assert s["min_clearance"] > 0
+    assert s["V_final"] < 0.01 * s["V_initial"]
