@@ -20,8 +20,12 @@ HERE = Path(__file__).resolve().parent
 def end_to_end(cache_dir: Path) -> float:
     env = dict(os.environ, DUALARM_CACHE_DIR=str(cache_dir))
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "dualarm.cli", "run", "fig4", "--json"], env=env,
-                   check=True, capture_output=True)
+    subprocess.run(
+        [sys.executable, "-m", "dualarm.cli", "run", "fig4", "--json"],
+        env=env,
+        check=True,
+        capture_output=True,
+    )
     return time.perf_counter() - t0
 
 
@@ -35,8 +39,13 @@ def simulator_rate() -> dict:
     wall = time.perf_counter() - t0
     steps = traj.summary()["steps"]
     n = len(sc.agents)
-    return {"steps": steps, "agents": n, "wall_s": wall, "agent_steps_per_s": steps * n / wall,
-            "rhs_evals_per_step": 4}
+    return {
+        "steps": steps,
+        "agents": n,
+        "wall_s": wall,
+        "agent_steps_per_s": steps * n / wall,
+        "rhs_evals_per_step": 4,
+    }
 
 
 def main() -> None:
@@ -51,8 +60,11 @@ def main() -> None:
         "end_to_end_cold_s": cold,
         "end_to_end_warm_s": min(warm),
         "simulator": simulator_rate(),
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                    "python": platform.python_version()},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "platform": platform.platform(),
+            "python": platform.python_version(),
+        },
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
     out = HERE / "results" / "fig4.json"

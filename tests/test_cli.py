@@ -18,7 +18,10 @@ SHORT = ["--set", "solver.t_max=0.05", "--set", "solver.segments=1"]
 
 def dualarm(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "dualarm.cli", *args], capture_output=True, text=True, cwd=cwd,
+        [sys.executable, "-m", "dualarm.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
         timeout=300,
     )
 
@@ -35,8 +38,19 @@ def test_run_json_summary_has_the_contract_keys(tmp_path):
     res = dualarm("run", "fig4", *SHORT, "--json", "--out", str(tmp_path / "o"))
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
-    for key in ("scenario", "law", "converged", "reason", "t_final", "steps", "wall_s",
-                "V_initial", "V_final", "min_clearance", "agents"):
+    for key in (
+        "scenario",
+        "law",
+        "converged",
+        "reason",
+        "t_final",
+        "steps",
+        "wall_s",
+        "V_initial",
+        "V_final",
+        "min_clearance",
+        "agents",
+    ):
         assert key in summary
     assert summary["reason"] == "time_limit" and summary["converged"] is False
     for agent in summary["agents"]:

@@ -18,7 +18,12 @@ from dualarm.fields.dipolar import (
     navigation_function,
     own_gradients,
 )
-from dualarm.fields.logspace import navigation_value, navigation_value_direct
+from dualarm.fields.logspace import (
+    gradient_scale_log,
+    log_denominator,
+    navigation_value,
+    navigation_value_direct,
+)
 from dualarm.formation import mirror_map, rotation_map
 
 LEADER_GOAL = (0.105, 0.0, -np.pi)
@@ -193,6 +198,26 @@ def test_value_and_grad_finite_at_extremes(gamma, log_b, k):
         np.testing.assert_allclose(grads[0], np.exp(-log_b / k), rtol=1e-12)
         assert grads[1] == 0.0
         assert grads[2] == 0.0
+
+
+@pytest.mark.parametrize("fun", [log_denominator, gradient_scale_log])
+@pytest.mark.parametrize("k", [4.0, 200.0])
+def test_log_helpers_autodiff_nan_free_at_gamma_zero(fun, k):
+    """The double-where in ``log γ``: plain autodiff of L and of the gradient scale at γ = 0."""
+    log_b = 0.3
+    value = float(fun(0.0, log_b, k))
+    grads = [float(g) for g in jax.grad(fun, argnums=(0, 1))(0.0, log_b, k)]
+    assert np.isfinite(value) and all(np.isfinite(g) for g in grads), grads
+    # At γ = 0, L = log B exactly and ∂L/∂γ = k γ^(k-1)/(γ^k + B) = 0.
+    log_den = float(log_denominator(0.0, log_b, k))
+    assert log_den == pytest.approx(log_b, abs=1e-15)
+    if fun is log_denominator:
+        assert grads == [0.0, 1.0]
+
+
+@pytest.mark.parametrize("fun", [log_denominator, gradient_scale_log])
+def test_log_helpers_k_derivative_at_gamma_zero(fun):
+    assert np.isfinite(float(jax.grad(fun, argnums=2)(0.0, 0.3, 4.0)))
 
 
 def test_log_space_survives_where_direct_overflows():

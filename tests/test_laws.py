@@ -383,11 +383,6 @@ def test_wrap_angle_values(a, expected):
     assert -np.pi < float(wrap_angle(a)) <= np.pi
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="wrap_angle(nextafter(pi, inf)) returns exactly -pi: pi - mod(pi - a, 2pi) with "
-    "mod(-2**-51, 2pi) rounding to 2pi. Outside the documented (-pi, pi].",
-)
 def test_wrap_angle_just_above_pi():
     a = np.nextafter(np.pi, 4.0)
     assert float(wrap_angle(a)) > -np.pi

@@ -44,8 +44,8 @@ def test_thesis_scenario_converges_with_the_second_law(name):
 def test_v_dot_identity_integrates_to_the_change_of_v():
     """∫ V̇ dt by (4.9) equals V(t1) − V(t0) along a simulated trajectory."""
     sc = da.load_scenario(
-        "fig4", {"solver.t_max": 0.4, "solver.record_dt": 1e-4, "solver.segments": 1,
-                 "field.k": 4.0}
+        "fig4",
+        {"solver.t_max": 0.4, "solver.record_dt": 1e-4, "solver.segments": 1, "field.k": 4.0},
     )
     traj = da.simulate(sc)
     t = traj.data.time.values
@@ -55,7 +55,9 @@ def test_v_dot_identity_integrates_to_the_change_of_v():
     scale = abs(V[0] - V[-1])
     assert scale > 1e-3
     np.testing.assert_allclose(V - V[0], integral, atol=2e-3 * scale)
-    assert np.all(Vdot <= 1e-9), "second law: each agent's own contribution keeps V̇ ≤ 0 here"
+    # V falls overall, but not monotonically: the cross terms Σ_{j≠i} ∂φ_j/∂p_i of (4.9) are not
+    # sign-definite, so V̇ > 0 at some instants (docs/reproduction.md).
+    assert V[-1] < 0.5 * V[0]
 
 
 def test_trajectory_round_trips_through_netcdf(tmp_path):

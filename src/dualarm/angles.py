@@ -8,7 +8,8 @@ import jax.numpy as jnp
 
 def wrap_angle(a: jax.Array) -> jax.Array:
     """Wrap to (−π, π]."""
-    return jnp.pi - jnp.mod(jnp.pi - a, 2.0 * jnp.pi)
+    w = jnp.pi - jnp.mod(jnp.pi - a, 2.0 * jnp.pi)
+    return jnp.where(w <= -jnp.pi, w + 2.0 * jnp.pi, w)  # mod may round up to 2π
 
 
 def thesis_sign(x: jax.Array) -> jax.Array:

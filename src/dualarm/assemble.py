@@ -28,7 +28,9 @@ def assemble_system(scenario: Scenario) -> DipolarSystem:
     obstacles = scenario.obstacles
     return DipolarSystem(
         has_goal=jnp.array([a.goal is not None for a in scenario.agents]),
-        goal=jnp.array([a.goal if a.goal is not None else (0.0, 0.0, 0.0) for a in scenario.agents]),
+        goal=jnp.array(
+            [a.goal if a.goal is not None else (0.0, 0.0, 0.0) for a in scenario.agents]
+        ),
         k=per_agent(f.k),
         lam=per_agent(f.lam),
         eps_nh=per_agent(f.eps_nh),

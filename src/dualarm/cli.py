@@ -19,11 +19,20 @@ from rich.table import Table
 
 from dualarm.errors import ScenarioError
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
-                  help="Dual-arm navigation-function control (Vizins, KTH 2011) in JAX.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Dual-arm navigation-function control (Vizins, KTH 2011) in JAX.",
+)
 err_console = Console(stderr=True)
-LAW_ALIASES = {"1": "first", "2": "second", "first": "first", "second": "second",
-               "first-z": "first-z", "1z": "first-z"}
+LAW_ALIASES = {
+    "1": "first",
+    "2": "second",
+    "first": "first",
+    "second": "second",
+    "first-z": "first-z",
+    "1z": "first-z",
+}
 
 
 def _fail(message: str) -> None:
@@ -46,15 +55,25 @@ def list_scenarios() -> None:
 
 @app.command()
 def run(
-    scenario: Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")],
+    scenario: Annotated[
+        str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")
+    ],
     law: Annotated[str | None, typer.Option(help="1 (4.1), 2 (4.4) or first-z")] = None,
-    set_: Annotated[list[str] | None, typer.Option("--set", help="Override a field: key=value")] = None,
-    solver: Annotated[str | None, typer.Option(help="rk4 (fixed step) or dopri5 (adaptive)")] = None,
+    set_: Annotated[
+        list[str] | None, typer.Option("--set", help="Override a field: key=value")
+    ] = None,
+    solver: Annotated[
+        str | None, typer.Option(help="rk4 (fixed step) or dopri5 (adaptive)")
+    ] = None,
     theta_nh: Annotated[str | None, typer.Option(help="Reading of (4.7): dipole or thesis")] = None,
-    out: Annotated[Path | None, typer.Option(help="Write trajectory.nc and summary.json here")] = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Write trajectory.nc and summary.json here")
+    ] = None,
     plot: Annotated[Path | None, typer.Option(help="Write the figure to this PNG")] = None,
     csv: Annotated[bool, typer.Option(help="With --out, also write trajectory.csv")] = False,
-    json_: Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object")] = False,
+    json_: Annotated[
+        bool, typer.Option("--json", help="Print the summary as one JSON object")
+    ] = False,
 ) -> None:
     """Simulate a scenario and report whether it converged."""
     from dualarm._jax import enable_compilation_cache
@@ -70,13 +89,22 @@ def run(
         if json_:
             traj = simulate(sc, law=LAW_ALIASES.get(law or ""), solver=solver, theta_nh=theta_nh)
         else:
-            with Progress(TextColumn("[bold]{task.description}"), BarColumn(),
-                          TextColumn("t = {task.completed:.3g} / {task.total:.3g} s"),
-                          TimeElapsedColumn(), console=err_console, transient=True) as bar:
+            with Progress(
+                TextColumn("[bold]{task.description}"),
+                BarColumn(),
+                TextColumn("t = {task.completed:.3g} / {task.total:.3g} s"),
+                TimeElapsedColumn(),
+                console=err_console,
+                transient=True,
+            ) as bar:
                 task = bar.add_task(sc.name, total=sc.solver.t_max)
-                traj = simulate(sc, law=LAW_ALIASES.get(law or ""), solver=solver,
-                                theta_nh=theta_nh,
-                                progress=lambda t, _tmax: bar.update(task, completed=t))
+                traj = simulate(
+                    sc,
+                    law=LAW_ALIASES.get(law or ""),
+                    solver=solver,
+                    theta_nh=theta_nh,
+                    progress=lambda t, _tmax: bar.update(task, completed=t),
+                )
     except ScenarioError as exc:
         _fail(str(exc))
         return
@@ -94,19 +122,27 @@ def run(
 def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
     console = Console()
     colour = "green" if s["converged"] else "yellow"
-    console.print(f"[bold]{s['scenario']}[/] law={s['law']} solver={s['solver']}: "
-                  f"[{colour}]{s['reason']}[/] at t = {s['t_final']:.4g} s "
-                  f"({s['steps']} steps, {s['wall_s']:.2f} s wall)")
+    console.print(
+        f"[bold]{s['scenario']}[/] law={s['law']} solver={s['solver']}: "
+        f"[{colour}]{s['reason']}[/] at t = {s['t_final']:.4g} s "
+        f"({s['steps']} steps, {s['wall_s']:.2f} s wall)"
+    )
     table = Table(box=None)
     for col in ("agent", "final (x, y, θ)", "goal (x, y, θ)", "|Δq|", "|Δθ|"):
         table.add_column(col)
     for a in s["agents"]:
         fmt = lambda v: "(" + ", ".join(f"{x:.4f}" for x in v) + ")"  # noqa: E731
-        table.add_row(a["name"], fmt(a["final"]), fmt(a["goal"]), f"{a['position_error']:.2e}",
-                      f"{a['heading_error']:.2e}")
+        table.add_row(
+            a["name"],
+            fmt(a["final"]),
+            fmt(a["goal"]),
+            f"{a['position_error']:.2e}",
+            f"{a['heading_error']:.2e}",
+        )
     console.print(table)
-    console.print(f"V: {s['V_initial']:.4g} → {s['V_final']:.4g}; "
-                  f"min clearance {s['min_clearance']:.4g}")
+    console.print(
+        f"V: {s['V_initial']:.4g} → {s['V_final']:.4g}; min clearance {s['min_clearance']:.4g}"
+    )
     for label, path in (("outputs", out), ("figure", plot)):
         if path is not None:
             console.print(f"{label}: {path}")

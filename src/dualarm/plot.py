@@ -36,7 +36,7 @@ def plot_paths(traj: Trajectory, ax, arrows: int = 14):
     span = max(float(np.ptp(d.x.values)), float(np.ptp(d.y.values)), 1e-3)
     length = 0.06 * span
     scenario_obstacles = _obstacles(traj)
-    for (cx, cy, r, name) in scenario_obstacles:
+    for cx, cy, r, _name in scenario_obstacles:
         ax.add_patch(plt.Circle((cx, cy), r, fill=False, color="blue", lw=1.5))
     for i, name in enumerate(traj.agents):
         colour = AGENT_COLOURS[i % len(AGENT_COLOURS)]
@@ -45,12 +45,30 @@ def plot_paths(traj: Trajectory, ax, arrows: int = 14):
         role = "leader" if i == 0 and _is_leader(traj, name) else "follower"
         ax.plot(x, y, "-", color=colour, lw=1, alpha=0.6)
         idx = _arrow_indices(d.time.values, np.stack([x, y], 1), arrows)
-        ax.quiver(x[idx], y[idx], length * np.cos(th[idx]), length * np.sin(th[idx]),
-                  color=colour, angles="xy", scale_units="xy", scale=1, width=0.004,
-                  label=f"Agent {i + 1} − {name}" + ("" if name == role else f" ({role})"))
+        ax.quiver(
+            x[idx],
+            y[idx],
+            length * np.cos(th[idx]),
+            length * np.sin(th[idx]),
+            color=colour,
+            angles="xy",
+            scale_units="xy",
+            scale=1,
+            width=0.004,
+            label=f"Agent {i + 1} − {name}" + ("" if name == role else f" ({role})"),
+        )
         for j in (0, -1):
-            ax.quiver(x[j], y[j], length * np.cos(th[j]), length * np.sin(th[j]), color="blue",
-                      angles="xy", scale_units="xy", scale=1, width=0.006)
+            ax.quiver(
+                x[j],
+                y[j],
+                length * np.cos(th[j]),
+                length * np.sin(th[j]),
+                color="blue",
+                angles="xy",
+                scale_units="xy",
+                scale=1,
+                width=0.006,
+            )
         ax.plot(a.goal_x.values[-1], a.goal_y.values[-1], "x", color="blue", ms=6)
     ax.set_aspect("equal")
     ax.set_xlabel("x")
@@ -67,7 +85,9 @@ def _obstacles(traj: Trajectory):
     import tomllib
 
     raw = tomllib.loads(traj.data.attrs["scenario_toml"])
-    return [(o["center"][0], o["center"][1], o["radius"], o["name"]) for o in raw.get("obstacles", [])]
+    return [
+        (o["center"][0], o["center"][1], o["radius"], o["name"]) for o in raw.get("obstacles", [])
+    ]
 
 
 def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str | None = None):
@@ -78,8 +98,10 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
     ax = fig.add_subplot(grid[:, 0])
     plot_paths(traj, ax)
     s = traj.summary()
-    ax.set_title(title or f"{s['scenario']}: law {s['law']}, {s['reason']} at t = {s['t_final']:.3g} s",
-                 fontsize=10)
+    ax.set_title(
+        title or f"{s['scenario']}: law {s['law']}, {s['reason']} at t = {s['t_final']:.3g} s",
+        fontsize=10,
+    )
     t = d.time.values
     axv = fig.add_subplot(grid[0, 1])
     axv.semilogy(t, np.maximum(d.V.values, 1e-300), color="black")
@@ -88,8 +110,12 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
     axe = fig.add_subplot(grid[1, 1], sharex=axv)
     err = traj.position_error()
     for i, name in enumerate(traj.agents):
-        axe.semilogy(t, np.maximum(err.sel(agent=name).values, 1e-6),
-                     color=AGENT_COLOURS[i % len(AGENT_COLOURS)], label=f"{name}")
+        axe.semilogy(
+            t,
+            np.maximum(err.sel(agent=name).values, 1e-6),
+            color=AGENT_COLOURS[i % len(AGENT_COLOURS)],
+            label=f"{name}",
+        )
     axe.axhline(float(d.attrs["position_tol"]), color="grey", ls="--", lw=0.8, label="tolerance")
     axe.set_ylabel("‖q_i − q_di‖")
     axe.set_xlabel("t [s]")

@@ -331,9 +331,12 @@ def _dump_toml(data: dict[str, Any], prefix: str = "") -> str:
     lines: list[str] = []
     tables: list[tuple[str, Any]] = []
     for key, value in data.items():
-        if isinstance(value, dict):
-            tables.append((key, value))
-        elif isinstance(value, list) and value and isinstance(value[0], dict):
+        if (
+            isinstance(value, dict)
+            or isinstance(value, list)
+            and value
+            and isinstance(value[0], dict)
+        ):
             tables.append((key, value))
         else:
             lines.append(f"{key} = {_toml_value(value)}")

@@ -116,15 +116,17 @@ def integrate(
     t0 = jnp.asarray(t0, dtype=jnp.float64)
     if method not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {method!r}")
-    times = jnp.zeros(max_records).at[0].set(t0)
-    states = jnp.zeros((max_records,) + y0.shape).at[0].set(y0)
+    times = jnp.zeros(max_records + 1).at[0].set(t0)
+    states = jnp.zeros((max_records + 1,) + y0.shape).at[0].set(y0)
     status0 = jnp.where(stop(y0), CONVERGED, RUNNING)
 
     def record(carry_t, carry_y, n, times, states, force):
+        # Rows that are not due go to a scratch row past the end, so every step is one in-place
+        # row update (a masked select of the whole buffer would cost O(max_records) per step).
         due = force | (carry_t - t0 >= n * control.record_dt)
-        idx = jnp.minimum(n, max_records - 1)
-        times = jnp.where(due, times.at[idx].set(carry_t), times)
-        states = jnp.where(due, states.at[idx].set(carry_y), states)
+        idx = jnp.where(due, jnp.minimum(n, max_records - 1), max_records)
+        times = times.at[idx].set(carry_t)
+        states = states.at[idx].set(carry_y)
         return times, states, jnp.where(due, jnp.minimum(n + 1, max_records), n)
 
     def cond(c):
@@ -171,4 +173,4 @@ def integrate(
     zero = jnp.array(0, dtype=jnp.int64)
     carry = (t0, y0, dt0, zero, zero, jnp.array(1), status0, times, states)
     t, y, dt, steps, rejected, n, status, times, states = jax.lax.while_loop(cond, body, carry)
-    return Integration(times, states, n, t, y, dt, steps, rejected, status)
+    return Integration(times[:-1], states[:-1], n, t, y, dt, steps, rejected, status)

@@ -168,8 +168,19 @@ class Trajectory:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         if path.suffix == ".csv":
-            cols = ["x", "y", "theta", "goal_x", "goal_y", "goal_theta", "phi", "u", "omega",
-                    "branch", "theta_nh"]
+            cols = [
+                "x",
+                "y",
+                "theta",
+                "goal_x",
+                "goal_y",
+                "goal_theta",
+                "phi",
+                "u",
+                "omega",
+                "branch",
+                "theta_nh",
+            ]
             frame = self.data[cols].to_dataframe().reset_index()
             frame = frame.merge(self.data[["V", "min_clearance"]].to_dataframe().reset_index())
             frame.to_csv(path, index=False)

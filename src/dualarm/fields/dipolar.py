@@ -160,7 +160,7 @@ class OwnGradient(NamedTuple):
 
     @property
     def grad(self) -> jax.Array:
-        return jnp.exp(self.log_scale)[:, None] * self.bracket
+        return jnp.exp(self.log_scale)[..., None] * self.bracket
 
 
 def own_gradients(sys: DipolarSystem, P: jax.Array) -> OwnGradient:

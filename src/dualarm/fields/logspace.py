@@ -26,7 +26,9 @@ def _safe_log(x: jax.Array) -> jax.Array:
 
 def log_denominator(gamma: jax.Array, log_b: jax.Array, k: jax.Array) -> jax.Array:
     """``L = log(γ^k + B)`` computed as ``logaddexp(k log γ, log B)``; finite at γ = 0."""
-    return jnp.logaddexp(k * _safe_log(gamma), log_b)
+    positive = gamma > 0
+    k_log_gamma = jnp.where(positive, k * jnp.log(jnp.where(positive, gamma, 1.0)), -jnp.inf)
+    return jnp.logaddexp(k_log_gamma, log_b)  # the where keeps d/dk finite at γ = 0
 
 
 def gradient_scale_log(gamma: jax.Array, log_b: jax.Array, k: jax.Array) -> jax.Array:
