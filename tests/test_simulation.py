@@ -20,22 +20,7 @@ def assert_reached(traj: Trajectory, pos_tol=1e-3, head_tol=1e-2):
     return s
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        "fig4",
-        "fig5",
-        "fig6",
-        pytest.param(
-            "fig7",
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="open: the crossing case stalls at a sliding equilibrium of the Δ switch "
-                "(docs/reproduction.md); flips to a pass when it is fixed",
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("name", ["fig4", "fig5", "fig6", "fig7", "ring3"])
 def test_thesis_scenario_converges_with_the_second_law(name):
     traj = da.simulate(name, law="second")
     assert_reached(traj)
@@ -83,8 +68,11 @@ def traj_scenario_field(traj):
 
 
 def test_numerical_fault_is_reported_and_the_trajectory_kept():
-    # an absurd step makes the first stages jump into the object: the run must say so
-    sc = da.load_scenario("fig4", {"solver.dt": 0.05, "solver.t_max": 5.0})
+    # an absurd step, with subdivision disabled (dt_min = dt), jumps into the object
+    sc = da.load_scenario(
+        "fig4",
+        {"solver.dt": 0.05, "solver.dt_min": 0.05, "solver.dt_max": 0.05, "solver.t_max": 5.0},
+    )
     traj = da.simulate(sc)
     s = traj.summary()
     assert s["reason"] in ("numerical_fault", "left_feasible_set")
@@ -113,6 +101,21 @@ def test_first_law_as_printed_does_not_move_where_phi_is_flat():
     assert traj.summary()["V_final"] > 0.99
 
 
+def test_first_law_converges_on_fig4_with_the_dipole_active():
+    """The thesis could not make (4.1) work; with k = 6, ε_nh = 0.01 it converges."""
+    traj = da.simulate("fig4_first")
+    assert traj.data.attrs["law"] == "first"
+    assert_reached(traj)
+
+
+def test_reported_k_stalls_in_the_crossing_case():
+    """Evidence for docs/reproduction.md: fig7 with the thesis's k = 72 stops short."""
+    sc = da.load_scenario("fig7", {"field.k": 72.0, "field.eps_nh": 0.1, "solver.t_max": 10.0})
+    s = da.simulate(sc).summary()
+    assert not s["converged"]
+    assert max(a["position_error"] for a in s["agents"]) > 0.05
+
+
 def test_first_z_variant_moves_the_agents_to_the_object():
     traj = da.simulate(da.load_scenario("fig4", {"solver.t_max": 10.0}), law="first-z")
     s = traj.summary()
@@ -120,8 +123,24 @@ def test_first_z_variant_moves_the_agents_to_the_object():
     assert s["min_clearance"] > 0
 
 
-def test_three_agents_keep_clear_and_decrease_v():
-    traj = da.simulate(da.load_scenario("ring3", {"solver.t_max": 5.0}))
-    s = traj.summary()
-    assert s["min_clearance"] > 0
-    assert s["V_final"] < 0.01 * s["V_initial"]
+def test_obstacles_on_the_way_are_avoided_with_clearance():
+    """fig5/fig6 put an obstacle on the unobstructed path; the agent must go round it."""
+    for name, agent in (("fig5", "leader"), ("fig6", "follower")):
+        traj = da.simulate(name)
+        c = traj.data.clearance.sel(agent=agent, other="obstacle")
+        assert float(c.min()) > 0
+        free = da.simulate(
+            da.load_scenario(
+                name, {"obstacles": [o for o in _raw(name)["obstacles"] if o["name"] == "object"]}
+            )
+        )
+        d = free.data.sel(agent=agent)
+        cx, cy = _raw(name)["obstacles"][1]["center"]
+        # without the obstacle the same agent would have driven through it
+        assert float(np.hypot(d.x - cx, d.y - cy).min()) < _raw(name)["obstacles"][1]["radius"]
+
+
+def _raw(name):
+    from dualarm.scenario import load_raw
+
+    return load_raw(name)

@@ -108,6 +108,8 @@ class SolverSettings(_Strict):
     def _steps_are_ordered(self) -> SolverSettings:
         if self.dt_min > self.dt_max:
             raise ValueError("dt_min must not exceed dt_max")
+        if self.dt_min > self.dt:
+            raise ValueError("dt_min must not exceed dt")
         if self.dt > self.t_max:
             raise ValueError("dt must not exceed t_max")
         return self

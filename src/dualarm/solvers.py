@@ -3,8 +3,9 @@
 Both run entirely inside one ``jax.lax.while_loop`` (compiled once per shape) and record the
 state on a uniform time grid into a preallocated buffer. The loop stops at the first of:
 the stopping predicate (convergence), the time limit, the step budget, or a numerical fault
-(a non-finite state, or a state outside the feasible set, which is *not* accepted: the last
-good state is kept).
+(a non-finite or diverging state, or a state outside the feasible set, which is *not*
+accepted: the step is retried with a quarter of its length down to ``dt_min``, and only then
+reported, keeping the last good state).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ SolverName = Literal["rk4", "dopri5"]
 SOLVERS: tuple[str, ...] = ("rk4", "dopri5")
 
 RUNNING, CONVERGED, TIME_LIMIT, NON_FINITE, INFEASIBLE, STEP_LIMIT = range(6)
+DIVERGED = 1e8  # |state| above this is reported as a numerical fault
 REASONS = {
     RUNNING: "running",
     CONVERGED: "converged",
@@ -138,7 +140,7 @@ def integrate(
         if method == "rk4":
             y_new = rk4_step(f, y, h)
             accept = jnp.array(True)
-            dt_next = dt
+            dt_next = jnp.minimum(2.0 * dt, control.dt)  # regrow after a subdivided step
         else:
             y_new, err = dopri5_step(f, y, h)
             scale = control.atol + control.rtol * jnp.maximum(jnp.abs(y), jnp.abs(y_new))
@@ -149,16 +151,22 @@ def integrate(
             factor = jnp.clip(0.9 * err_norm ** (-1 / 5), 0.2, 5.0)
             factor = jnp.where(err_norm == 0, 5.0, factor)
             dt_next = jnp.clip(h * factor, control.dt_min, control.dt_max)
-        finite = jnp.all(jnp.isfinite(y_new))
+        # a state this large has diverged (an unstable step) even while still finite
+        finite = jnp.all(jnp.isfinite(y_new) & (jnp.abs(y_new) < DIVERGED))
         ok = finite & feasible(y_new)
+        # A step that lands outside the feasible set (or a stage that did, giving NaN) is
+        # retried with a quarter of the step; only below dt_min is it reported as a fault.
+        can_shrink = h > control.dt_min * (1 + 1e-12)
+        retry = accept & ~ok & can_shrink
+        dt_next = jnp.where(retry, jnp.maximum(0.25 * h, control.dt_min), dt_next)
         take = accept & ok
         t_new = jnp.where(take, t + h, t)
         y_next = jnp.where(take, y_new, y)
         steps_new = steps + take.astype(steps.dtype)
         new_status = jnp.select(
             [
-                accept & ~finite,
-                accept & finite & ~ok,
+                accept & ~finite & ~can_shrink,
+                accept & finite & ~ok & ~can_shrink,
                 take & stop(y_next),
                 take & (t_new >= t_end - 1e-12 * jnp.maximum(1.0, jnp.abs(t_end))),
                 steps_new >= control.max_steps,
@@ -167,7 +175,7 @@ def integrate(
             default=RUNNING,
         )
         times, states, n = record(t_new, y_next, n, times, states, new_status != RUNNING)
-        rejected = rejected + (~accept).astype(rejected.dtype)
+        rejected = rejected + (~take).astype(rejected.dtype)
         return (t_new, y_next, dt_next, steps_new, rejected, n, new_status, times, states)
 
     zero = jnp.array(0, dtype=jnp.int64)

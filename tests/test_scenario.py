@@ -1,0 +1,76 @@
+"""Scenario loading, overrides and validation (messages name the field)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import dualarm as da
+from dualarm.expressions import evaluate_number
+from dualarm.scenario import apply_overrides, load_raw, scenario_to_toml
+
+
+def test_every_builtin_loads_and_round_trips_through_toml(tmp_path):
+    for name in da.builtin_names():
+        sc = da.load_scenario(name)
+        path = tmp_path / f"{name}.toml"
+        path.write_text(scenario_to_toml(sc))
+        again = da.load_scenario(path)
+        assert again.model_dump(exclude={"name"}) == sc.model_dump(exclude={"name"})
+
+
+def test_pi_expressions_in_files_and_overrides():
+    sc = da.load_scenario("fig4", ['agents.leader.start=[0.5, 0.9, "-3*pi/4"]'])
+    assert sc.agents[0].start[2] == pytest.approx(-3 * math.pi / 4)
+    assert sc.agents[0].goal[2] == pytest.approx(-math.pi)
+    assert evaluate_number("2*pi/3") == pytest.approx(2 * math.pi / 3)
+    with pytest.raises(ValueError):
+        evaluate_number("__import__('os')")
+
+
+def test_overrides_by_index_and_by_name_agree():
+    raw = load_raw("fig4")
+    a = apply_overrides(raw, ["agents.0.start=[0.7, 0.7, 0.0]"])
+    b = apply_overrides(raw, ["agents.leader.start=[0.7, 0.7, 0.0]"])
+    assert a == b and a["agents"][0]["start"] == [0.7, 0.7, 0.0]
+    assert raw["agents"][0]["start"] != [0.7, 0.7, 0.0]  # the original is not modified
+
+
+@pytest.mark.parametrize(
+    ("overrides", "field"),
+    [
+        ({"formation": [{"source": "leader", "target": "ghost", "kind": "mirror"}]}, "ghost"),
+        ({"formation": []}, "agents.1"),
+        ({"agents.follower.name": "leader"}, "unique"),
+        ({"solver.dt_min": 1.0}, "dt_min"),
+        ({"field.lam": 0.0}, "field.lam"),
+        ({"obstacles.object.radius": -0.1}, "obstacles.0.radius"),
+        ({"law": "third"}, "law"),
+        ({"agents.leader.start": [0.1, 0.0, 0.0]}, "agents.0.start"),
+    ],
+)
+def test_invalid_scenarios_are_rejected_with_the_field_named(overrides, field):
+    with pytest.raises(da.ScenarioError) as info:
+        da.load_scenario("fig4", overrides)
+    assert field in str(info.value)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    x=st.floats(-1.0, 1.0),
+    y=st.floats(-1.0, 1.0),
+)
+def test_start_feasibility_matches_geometry(x, y):
+    """A start is accepted iff it is outside the object and not on the other agent."""
+    inside = math.hypot(x, y) <= 0.1
+    on_follower = math.hypot(x + 0.8, y - 0.8) <= 0.0
+    try:
+        da.load_scenario("fig4", {"agents.leader.start": [x, y, 0.0]})
+        accepted = True
+    except da.ScenarioError as exc:
+        accepted = False
+        assert "agents.0.start" in str(exc)
+    assert accepted == (not inside and not on_follower)
