@@ -46,7 +46,7 @@ def test_v_dot_identity_integrates_to_the_change_of_v():
 
 
 def test_trajectory_round_trips_through_netcdf(tmp_path):
-    traj = da.simulate("fig4", law="second", theta_nh="thesis")
+    traj = da.simulate(da.load_scenario("fig4", {"solver.t_max": 2.0}), theta_nh="thesis")
     path = traj.save(tmp_path / "t.nc")
     back = Trajectory.load(path)
     assert back.summary() == traj.summary()
@@ -144,3 +144,13 @@ def _raw(name):
     from dualarm.scenario import load_raw
 
     return load_raw(name)
+
+
+def test_thesis_reading_of_theta_nh_leaves_the_follower_short():
+    """Evidence for the default reading of (4.7): with (4.2) + θ_d the follower, whose goal
+    heading turns with the leader, stalls in fig7 where the dipole reading converges."""
+    sc = da.load_scenario("fig7", {"solver.t_max": 10.0})
+    s = da.simulate(sc, theta_nh="thesis").summary()
+    assert not s["converged"]
+    follower = next(a for a in s["agents"] if a["name"] == "follower")
+    assert follower["position_error"] > 5e-3

@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Regenerate every figure in docs/figures (and the summaries beside them).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+mkdir -p docs/figures
+for name in fig4 fig5 fig6 fig7 fig4_first robust ring3; do
+  dualarm run "$name" --plot "docs/figures/$name.png" --json > "docs/figures/$name.json"
+done
+dualarm run fig4 --law 1 --set solver.t_max=5 --plot docs/figures/fig4_first_law_k80.png --json \
+  > docs/figures/fig4_first_law_k80.json
+dualarm run fig7 --set field.k=72 --set field.eps_nh=0.1 --set solver.t_max=20 \
+  --plot docs/figures/fig7_k72.png --json > docs/figures/fig7_k72.json
