@@ -58,7 +58,7 @@ def fig4():
             "field.eps_nh": [1e-3, 0.1, 1.0],
             "field.Kc": [0.001, 0.1, 1.0],
         },
-        {"solver.t_max": 40.0},
+        {"solver.t_max": 40.0, "solver.dt": 1e-4},
     )
 
 
@@ -78,7 +78,7 @@ def first_law():
             "field.eps_nh": [1e-3, 1e-2, 0.1],
             "field.Kc": [0.001, 0.1],
         },
-        {"solver.t_max": 30.0},
+        {"solver.t_max": 30.0, "solver.dt": 1e-4},
         law="first",
     )
 
@@ -87,7 +87,7 @@ def fig5_onpath():
     """An obstacle of radius 0.03 centred on the leader's unobstructed fig4 path."""
     rows = []
     for k, eps, kc in [(80.0, 0.1, 0.001), (6.0, 0.01, 0.1)]:
-        base = {"field.k": k, "field.eps_nh": eps, "field.Kc": kc}
+        base = {"field.k": k, "field.eps_nh": eps, "field.Kc": kc, "solver.dt": 1e-4}
         for fraction in (0.3, 0.5, 0.7):
             centre = path_point(base, "leader", fraction)
             [row] = grid_rows(

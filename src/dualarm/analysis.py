@@ -27,12 +27,12 @@ def clearances(sys: DipolarSystem, P: jax.Array) -> jax.Array:
 
 
 def lyapunov_rate(sys: DipolarSystem, P: jax.Array, law: str, reading: str) -> jax.Array:
-    """V̇ along the closed loop by (4.9): Σ_i u_i (S_ii + Σ_j S_ji) + ω_i (T_ii + Σ_j T_ji).
+    """V̇ along the closed loop by (4.9): Σ_i u_i (S_ii + Σ_j S_ji) + ω_i (T_ii + Σ_j T_ji)."""
+    return _rate_from_inputs(sys, P, feedback(sys, P, law, reading))
 
-    The cross terms ∂φ_j/∂p_i come from the full Jacobian of (φ_1 … φ_N); equivalently
-    ``∇V · f(P)``.
-    """
-    out = feedback(sys, P, law, reading)
+
+def _rate_from_inputs(sys: DipolarSystem, P: jax.Array, out) -> jax.Array:
+    # The cross terms ∂φ_j/∂p_i come from the full Jacobian of (φ_1 … φ_N): V̇ = ∇V · f(P).
     jac = jax.jacfwd(lambda Q: all_navigation_functions(sys, Q))(P)  # (N_j, N_i, 3)
     dphi_sum = jnp.sum(jac, axis=0)  # Σ_j ∂φ_j/∂p_i, (N, 3)
     cos_t, sin_t = jnp.cos(P[:, 2]), jnp.sin(P[:, 2])
@@ -56,7 +56,7 @@ def diagnostics(sys: DipolarSystem, poses: jax.Array, law: str, reading: str) ->
             "theta_nh": out.theta_nh,
             "goal": out.field.goal,
             "clearance": clearances(sys, P),
-            "V_dot": lyapunov_rate(sys, P, law, reading),
+            "V_dot": _rate_from_inputs(sys, P, out),
             "velocity": unicycle(P, out.u, out.omega),
         }
 

@@ -1,8 +1,11 @@
-"""From a validated :class:`~dualarm.scenario.Scenario` to the arrays the compiled code uses."""
+"""From a validated :class:`~dualarm.scenario.Scenario` to the arrays the compiled code uses.
+
+Plain NumPy arrays: building them eagerly with ``jax.numpy`` would dispatch (and compile) one
+tiny XLA computation per operation; ``jit`` converts them on the way in.
+"""
 
 from __future__ import annotations
 
-import jax.numpy as jnp
 import numpy as np
 
 from dualarm.fields.dipolar import DipolarSystem
@@ -21,16 +24,14 @@ def edge_map(edge: FormationEdge) -> AffinePoseMap:
 
 def assemble_system(scenario: Scenario) -> DipolarSystem:
     n = len(scenario.agents)
-    per_agent = lambda v: jnp.full(n, float(v))  # noqa: E731
+    per_agent = lambda v: np.full(n, float(v))  # noqa: E731
     f, g = scenario.field, scenario.gains
     maps = [edge_map(e) for e in scenario.formation]
     index = {a.name: i for i, a in enumerate(scenario.agents)}
     obstacles = scenario.obstacles
     return DipolarSystem(
-        has_goal=jnp.array([a.goal is not None for a in scenario.agents]),
-        goal=jnp.array(
-            [a.goal if a.goal is not None else (0.0, 0.0, 0.0) for a in scenario.agents]
-        ),
+        has_goal=np.array([a.goal is not None for a in scenario.agents]),
+        goal=np.array([a.goal if a.goal is not None else (0.0, 0.0, 0.0) for a in scenario.agents]),
         k=per_agent(f.k),
         lam=per_agent(f.lam),
         eps_nh=per_agent(f.eps_nh),
@@ -38,33 +39,33 @@ def assemble_system(scenario: Scenario) -> DipolarSystem:
         Ku=per_agent(g.Ku),
         Kw=per_agent(g.Kw),
         Kz=per_agent(g.Kz),
-        radius=jnp.array([a.radius for a in scenario.agents]),
-        obstacle_center=jnp.array([o.center for o in obstacles]).reshape(-1, 2),
-        obstacle_radius=jnp.array([o.radius for o in obstacles]).reshape(-1),
-        edge_source=jnp.array([index[e.source] for e in scenario.formation], dtype=jnp.int32),
-        edge_target=jnp.array([index[e.target] for e in scenario.formation], dtype=jnp.int32),
-        edge_A=jnp.array(np.array([m.A for m in maps]).reshape(-1, 2, 2)),
-        edge_b=jnp.array(np.array([m.b for m in maps]).reshape(-1, 2)),
-        edge_sigma=jnp.array([m.sigma for m in maps]).reshape(-1),
-        edge_c=jnp.array([m.c for m in maps]).reshape(-1),
-        edge_kc=jnp.array([f.Kc if e.Kc is None else e.Kc for e in scenario.formation]).reshape(-1),
-        edge_kf=jnp.array([e.weight for e in scenario.formation]).reshape(-1),
+        radius=np.array([a.radius for a in scenario.agents]),
+        obstacle_center=np.array([o.center for o in obstacles]).reshape(-1, 2),
+        obstacle_radius=np.array([o.radius for o in obstacles]).reshape(-1),
+        edge_source=np.array([index[e.source] for e in scenario.formation], dtype=np.int32),
+        edge_target=np.array([index[e.target] for e in scenario.formation], dtype=np.int32),
+        edge_A=np.array(np.array([m.A for m in maps]).reshape(-1, 2, 2)),
+        edge_b=np.array(np.array([m.b for m in maps]).reshape(-1, 2)),
+        edge_sigma=np.array([m.sigma for m in maps]).reshape(-1),
+        edge_c=np.array([m.c for m in maps]).reshape(-1),
+        edge_kc=np.array([f.Kc if e.Kc is None else e.Kc for e in scenario.formation]).reshape(-1),
+        edge_kf=np.array([e.weight for e in scenario.formation]).reshape(-1),
     )
 
 
-def initial_poses(scenario: Scenario) -> jnp.ndarray:
-    return jnp.array([a.start for a in scenario.agents], dtype=jnp.float64)
+def initial_poses(scenario: Scenario) -> np.ndarray:
+    return np.array([a.start for a in scenario.agents], dtype=np.float64)
 
 
 def step_control(scenario: Scenario) -> StepControl:
     s = scenario.solver
     return StepControl(
-        dt=jnp.array(s.dt),
-        t_max=jnp.array(s.t_max),
-        record_dt=jnp.array(s.record_dt),
-        rtol=jnp.array(s.rtol),
-        atol=jnp.array(s.atol),
-        dt_min=jnp.array(s.dt_min),
-        dt_max=jnp.array(s.dt_max),
-        max_steps=jnp.array(s.max_steps),
+        dt=np.array(s.dt),
+        t_max=np.array(s.t_max),
+        record_dt=np.array(s.record_dt),
+        rtol=np.array(s.rtol),
+        atol=np.array(s.atol),
+        dt_min=np.array(s.dt_min),
+        dt_max=np.array(s.dt_max),
+        max_steps=np.array(s.max_steps),
     )

@@ -34,14 +34,20 @@ from dualarm.trajectory import Trajectory
 ProgressCallback = Callable[[float, float], None]
 
 
+@functools.partial(jax.jit, static_argnames=("law", "reading"))
+def closed_loop_rate(sys: DipolarSystem, P: jax.Array, law: str, reading: str) -> jax.Array:
+    """``P'`` of the unicycles (3.1) under the chosen law.
+
+    Jitted on its own so that the solver's stages (4 for RK4, 7 for DOPRI5) share one trace:
+    tracing, not XLA compilation, dominates a short run once the persistent cache is warm.
+    """
+    out = feedback(sys, P, law, reading)
+    return unicycle(P, out.u, out.omega)
+
+
 def closed_loop(sys: DipolarSystem, law: str, reading: str) -> Callable[[jax.Array], jax.Array]:
-    """``P ↦ P'``: the unicycles (3.1) under the chosen law."""
-
-    def rhs(P):
-        out = feedback(sys, P, law, reading)
-        return unicycle(P, out.u, out.omega)
-
-    return rhs
+    """``P ↦ P'`` for one system."""
+    return lambda P: closed_loop_rate(sys, P, law, reading)
 
 
 def goal_reached(sys: DipolarSystem, P: jax.Array, position_tol, heading_tol) -> jax.Array:
