@@ -83,6 +83,73 @@ def first_law():
     )
 
 
+def first_law_thesis_reading():
+    """(4.1) with θ_nh of (4.2) taken literally (the ``thesis`` reading)."""
+    return grid_rows(
+        "fig4_first",
+        {
+            "field.k": [4.0, 5.0, 6.0, 8.0],
+            "field.eps_nh": [1e-3, 1e-2, 0.1],
+            "field.Kc": [0.001, 0.01, 0.1],
+        },
+        {"solver.t_max": 30.0, "theta_nh": "thesis"},
+    )
+
+
+def misc():
+    """The single numbers quoted in docs/reproduction.md outside the tables."""
+    rows = []
+    for dt in (1e-4, 2e-4, 4e-4):
+        s = da.simulate(da.load_scenario("fig4", {"solver.dt": dt})).summary()
+        rows.append({"what": f"fig4 dt={dt:g}", "reason": s["reason"], "value": s["t_final"]})
+    traj = da.simulate("fig4")
+    v_dot = traj.data.V_dot.values
+    rows.append(
+        {
+            "what": "fig4 share of samples with V_dot > 0",
+            "reason": "",
+            "value": float(np.mean(v_dot > 0)),
+        }
+    )
+    rows.append({"what": "fig4 largest V_dot", "reason": "", "value": float(v_dot.max())})
+    s = da.simulate(da.load_scenario("fig4", {"solver.t_max": 120.0}), law="first-z").summary()
+    rows.append(
+        {
+            "what": "fig4 first-z largest error after 120 s",
+            "reason": s["reason"],
+            "value": max(a["position_error"] for a in s["agents"]),
+        }
+    )
+    for name in ("fig4", "fig5", "fig7", "ring3"):
+        s = da.simulate(name, theta_nh="thesis").summary()
+        for a in s["agents"]:
+            rows.append(
+                {
+                    "what": f"{name} theta_nh=thesis {a['name']} error",
+                    "reason": s["reason"],
+                    "value": a["position_error"],
+                }
+            )
+    sc = da.load_scenario(
+        "fig4",
+        {
+            "field.k": 4.0,
+            "solver.method": "dopri5",
+            "solver.t_max": 2.0,
+            "solver.max_steps": 2_000_000,
+        },
+    )
+    s = da.simulate(sc).summary()
+    rows.append(
+        {
+            "what": "fig4 k=4 dopri5 steps for 2 s (rejected in reason)",
+            "reason": f"{s['reason']}, t={s['t_final']:.3g}, rejected={s['rejected_steps']}",
+            "value": s["steps"],
+        }
+    )
+    return rows
+
+
 def fig5_onpath():
     """An obstacle of radius 0.03 centred on the leader's unobstructed fig4 path."""
     rows = []
@@ -107,7 +174,14 @@ def fig5_onpath():
     return rows
 
 
-TABLES = {"fig4": fig4, "fig7": fig7, "first_law": first_law, "fig5_onpath": fig5_onpath}
+TABLES = {
+    "fig4": fig4,
+    "fig7": fig7,
+    "first_law": first_law,
+    "first_law_thesis_reading": first_law_thesis_reading,
+    "fig5_onpath": fig5_onpath,
+    "misc": misc,
+}
 
 
 def main(names):

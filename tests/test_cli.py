@@ -95,6 +95,20 @@ def test_run_from_a_toml_file_with_csv(tmp_path):
         (["fig4", "--law", "3"], "--law"),
         (["fig4", "--solver", "euler"], "solver"),
         (["fig4", "--set", "solver.dt=0"], "solver.dt"),
+        (["fig4", "--set", "field.k=1/0"], "field.k"),
+        (["fig4", "--set", "field.k=10**10**10"], "field.k"),
+        (["fig4", "--set", "solver.t_max.x=1"], "solver.t_max"),
+        (["fig4", "--set", "gains.Ku=true"], "gains.Ku"),
+        (["fig4", "--set", "solver.record_dt=1e-300"], "solver"),
+        (["fig4", "--set", "obstacles.object.name=leader"], "obstacles"),
+        (["fig4", "--set", "agents.leader.goal=[1e200, 0, 0]"], "agents.0.goal"),
+        (
+            ["fig4", "--set", 'formation.0.source="follower"', "--set", "agents.leader.goal=[]"],
+            "agents.0.goal",
+        ),
+        (["fig4", "--plot", "figure.txt"], "--plot"),
+        (["fig4", "--csv"], "--csv"),
+        (["fig4", "--out", "pyproject.toml"], "--out"),
     ],
 )
 def test_bad_input_exits_2_with_one_line_naming_the_field(args, field):
@@ -111,3 +125,32 @@ def test_malformed_toml_file_exits_2(tmp_path):
     bad.write_text("[field\nk = 3")
     res = dualarm("run", str(bad))  # through a real process: the exit status the shell sees
     assert res.returncode == 2 and "not valid TOML" in res.stderr
+
+
+def test_followers_must_hang_from_a_leader(tmp_path):
+    """Mutual mirror edges without any goal define nothing: rejected, not 'converged'."""
+    from dualarm.scenario import builtin_path
+
+    text = builtin_path("fig4").read_text().replace('goal = [0.105, 0.0, "-pi"]\n', "")
+    text += '\n[[formation]]\nsource = "follower"\ntarget = "leader"\nkind = "mirror"\n'
+    path = tmp_path / "noleader.toml"
+    path.write_text(text)
+    res = CliRunner().invoke(app, ["run", str(path)])
+    assert res.exit_code == 2 and "agents" in res.stderr and "goal" in res.stderr
+
+
+def test_list_prints_one_line_per_scenario():
+    from dualarm.scenario import builtin_names
+
+    res = CliRunner().invoke(app, ["list"])
+    assert res.exit_code == 0
+    assert len(res.stdout.strip().splitlines()) == len(builtin_names())
+
+
+def test_set_accepts_an_unquoted_pi_list():
+    import math
+
+    from dualarm.scenario import load_scenario
+
+    sc = load_scenario("fig4", ["agents.leader.start=[0.6, 0.9, -pi/2]"])
+    assert sc.agents[0].start == (0.6, 0.9, -math.pi / 2)

@@ -7,7 +7,6 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from dualarm.dynamics import unicycle
 from dualarm.fields.dipolar import DipolarSystem, all_navigation_functions, lyapunov
 from dualarm.laws.feedback import feedback
 
@@ -57,7 +56,6 @@ def diagnostics(sys: DipolarSystem, poses: jax.Array, law: str, reading: str) ->
             "goal": out.field.goal,
             "clearance": clearances(sys, P),
             "V_dot": _rate_from_inputs(sys, P, out),
-            "velocity": unicycle(P, out.u, out.omega),
         }
 
     return jax.lax.map(one, poses, batch_size=256)

@@ -45,12 +45,10 @@ def list_scenarios() -> None:
     """The built-in scenarios, one line each."""
     from dualarm.scenario import builtin_names, load_raw
 
-    table = Table(show_header=True, header_style="bold", box=None)
-    table.add_column("name")
-    table.add_column("description")
-    for name in builtin_names():
-        table.add_row(name, load_raw(name).get("description", ""))
-    Console().print(table)
+    names = builtin_names()
+    width = max(len(n) for n in names)
+    for name in names:  # one plain line each, whatever the terminal width (tools parse this)
+        print(f"{name:<{width}}  {load_raw(name).get('description', '')}")
 
 
 @app.command()
@@ -77,15 +75,20 @@ def run(
 ) -> None:
     """Simulate a scenario and report whether it converged."""
     from dualarm._jax import enable_compilation_cache
-
-    enable_compilation_cache()
     from dualarm.scenario import load_scenario
     from dualarm.simulate import simulate
 
     try:
         if law is not None and law not in LAW_ALIASES:
-            raise ScenarioError("--law", f"{law!r} is not one of 1, 2, first-z")
+            raise ScenarioError("--law", f"{law!r} is not one of {', '.join(LAW_ALIASES)}")
+        _check_outputs(out, plot, csv)
         sc = load_scenario(scenario, set_ or [])
+        try:
+            enable_compilation_cache()
+        except OSError as exc:
+            raise ScenarioError(
+                "DUALARM_CACHE_DIR", f"cannot use it as a directory: {exc}"
+            ) from exc
         if json_:
             traj = simulate(sc, law=LAW_ALIASES.get(law or ""), solver=solver, theta_nh=theta_nh)
         else:
@@ -119,6 +122,30 @@ def run(
         _print_summary(summary, out, plot)
 
 
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def _check_outputs(out: Path | None, plot: Path | None, csv: bool) -> None:
+    """Reject unusable output paths before any simulation time is spent."""
+    if csv and out is None:
+        raise ScenarioError("--csv", "needs --out DIR to write trajectory.csv into")
+    if out is not None and out.exists() and not out.is_dir():
+        raise ScenarioError("--out", f"{out} exists and is not a directory")
+    if out is not None:
+        parent = next((p for p in (out, *out.parents) if p.exists()), Path("."))
+        if not parent.is_dir():
+            raise ScenarioError("--out", f"{parent} is not a directory")
+    if plot is not None:
+        if plot.suffix.lower() not in FIGURE_SUFFIXES:
+            raise ScenarioError("--plot", f"file name must end in {', '.join(FIGURE_SUFFIXES)}")
+        if plot.is_dir():
+            raise ScenarioError("--plot", f"{plot} is a directory")
+
+
+def _g(value: float | None, spec: str = ".4g") -> str:
+    return "n/a" if value is None else format(value, spec)
+
+
 def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
     console = Console()
     colour = "green" if s["converged"] else "yellow"
@@ -129,19 +156,19 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
     )
     table = Table(box=None)
     for col in ("agent", "final (x, y, θ)", "goal (x, y, θ)", "|Δq|", "|Δθ|"):
-        table.add_column(col)
+        table.add_column(col, no_wrap=True)
     for a in s["agents"]:
-        fmt = lambda v: "(" + ", ".join(f"{x:.4f}" for x in v) + ")"  # noqa: E731
+        fmt = lambda v: "(" + ", ".join(_g(x, ".3f") for x in v) + ")"  # noqa: E731
         table.add_row(
             a["name"],
             fmt(a["final"]),
             fmt(a["goal"]),
-            f"{a['position_error']:.2e}",
-            f"{a['heading_error']:.2e}",
+            _g(a["position_error"], ".2e"),
+            _g(a["heading_error"], ".2e"),
         )
     console.print(table)
     console.print(
-        f"V: {s['V_initial']:.4g} → {s['V_final']:.4g}; min clearance {s['min_clearance']:.4g}"
+        f"V: {_g(s['V_initial'])} → {_g(s['V_final'])}; min clearance {_g(s['min_clearance'])}"
     )
     for label, path in (("outputs", out), ("figure", plot)):
         if path is not None:

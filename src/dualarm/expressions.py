@@ -32,7 +32,14 @@ def evaluate_number(text: str) -> float:
             return _UNARY[type(node.op)](walk(node.operand))
         raise ValueError(f"not a number or an expression in pi: {text!r}")
 
+    if len(text) > 200:
+        raise ValueError("expression longer than 200 characters")
     try:
-        return walk(ast.parse(text.strip(), mode="eval"))
-    except SyntaxError as exc:
+        value = walk(ast.parse(text.strip(), mode="eval"))
+    except (SyntaxError, RecursionError, MemoryError) as exc:
         raise ValueError(f"not a number or an expression in pi: {text!r}") from exc
+    except (ArithmeticError, TypeError) as exc:  # 1/0, 10**10**10, (-1)**0.5 (complex)
+        raise ValueError(f"cannot evaluate {text!r}: {exc}") from exc
+    if not isinstance(value, float):
+        raise ValueError(f"{text!r} is not a real number")
+    return value

@@ -22,7 +22,7 @@ if TYPE_CHECKING:
 AGENT_COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta", "olive", "teal"]
 
 
-def _arrow_indices(times: np.ndarray, path: np.ndarray, count: int) -> np.ndarray:
+def _arrow_indices(path: np.ndarray, count: int) -> np.ndarray:
     """Indices spread evenly along the path's arc length (the thesis's arrows)."""
     seg = np.hypot(np.diff(path[:, 0]), np.diff(path[:, 1]))
     arc = np.concatenate([[0.0], np.cumsum(seg)])
@@ -35,16 +35,20 @@ def plot_paths(traj: Trajectory, ax, arrows: int = 14):
     d = traj.data
     span = max(float(np.ptp(d.x.values)), float(np.ptp(d.y.values)), 1e-3)
     length = 0.06 * span
-    scenario_obstacles = _obstacles(traj)
+    raw = _scenario_table(traj)
+    scenario_obstacles = [
+        (o["center"][0], o["center"][1], o["radius"], o["name"]) for o in raw.get("obstacles", [])
+    ]
+    leaders = {a["name"] for a in raw["agents"] if "goal" in a}
     for cx, cy, r, _name in scenario_obstacles:
         ax.add_patch(plt.Circle((cx, cy), r, fill=False, color="blue", lw=1.5))
     for i, name in enumerate(traj.agents):
         colour = AGENT_COLOURS[i % len(AGENT_COLOURS)]
         a = d.sel(agent=name)
         x, y, th = a.x.values, a.y.values, a.theta.values
-        role = "leader" if i == 0 and _is_leader(traj, name) else "follower"
+        role = "leader" if name in leaders else "follower"
         ax.plot(x, y, "-", color=colour, lw=1, alpha=0.6)
-        idx = _arrow_indices(d.time.values, np.stack([x, y], 1), arrows)
+        idx = _arrow_indices(np.stack([x, y], 1), arrows)
         ax.quiver(
             x[idx],
             y[idx],
@@ -77,17 +81,10 @@ def plot_paths(traj: Trajectory, ax, arrows: int = 14):
     ax.grid(alpha=0.2)
 
 
-def _is_leader(traj: Trajectory, name: str) -> bool:
-    return "leader" in name or name == traj.agents[0]
-
-
-def _obstacles(traj: Trajectory):
+def _scenario_table(traj: Trajectory) -> dict:
     import tomllib
 
-    raw = tomllib.loads(traj.data.attrs["scenario_toml"])
-    return [
-        (o["center"][0], o["center"][1], o["radius"], o["name"]) for o in raw.get("obstacles", [])
-    ]
+    return tomllib.loads(traj.data.attrs["scenario_toml"])
 
 
 def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str | None = None):

@@ -9,7 +9,6 @@ one-line message instead of a traceback.
 from __future__ import annotations
 
 import copy
-import math
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -31,16 +30,29 @@ from dualarm.expressions import evaluate_number
 
 
 def _number(value: Any) -> Any:
+    if isinstance(value, bool):
+        raise ValueError("expected a number, got a boolean")
     if isinstance(value, str):
         return evaluate_number(value)
+    return value
+
+
+COORDINATE_LIMIT = 1e6  # poses beyond this are typos, and the solver's divergence guard is 1e8
+
+
+def _coordinate(value: Any) -> Any:
+    value = _number(value)
+    if isinstance(value, int | float) and abs(value) > COORDINATE_LIMIT:
+        raise ValueError(f"coordinates must lie within ±{COORDINATE_LIMIT:g}")
     return value
 
 
 Number = Annotated[float, BeforeValidator(_number), Field(allow_inf_nan=False)]
 Positive = Annotated[float, BeforeValidator(_number), Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0, allow_inf_nan=False)]
-Pose = tuple[Number, Number, Number]
-Point = tuple[Number, Number]
+Coordinate = Annotated[float, BeforeValidator(_coordinate), Field(allow_inf_nan=False)]
+Pose = tuple[Coordinate, Coordinate, Coordinate]
+Point = tuple[Coordinate, Coordinate]
 
 
 class _Strict(BaseModel):
@@ -92,6 +104,9 @@ class FormationEdge(_Strict):
     Kc: NonNegative | None = None
 
 
+MAX_RECORDS_PER_SEGMENT = 1e6
+
+
 class SolverSettings(_Strict):
     method: Literal["rk4", "dopri5"] = "rk4"
     dt: Positive = 1e-4
@@ -101,7 +116,7 @@ class SolverSettings(_Strict):
     atol: Positive = 1e-9
     dt_min: Positive = 1e-6
     dt_max: Positive = 1e-2
-    max_steps: Annotated[int, Field(gt=0)] = 20_000_000
+    max_steps: Annotated[int, Field(gt=0, le=10**12)] = 20_000_000
     segments: Annotated[int, Field(gt=0, le=10_000)] = 20
 
     @model_validator(mode="after")
@@ -110,8 +125,13 @@ class SolverSettings(_Strict):
             raise ValueError("dt_min must not exceed dt_max")
         if self.dt_min > self.dt:
             raise ValueError("dt_min must not exceed dt")
-        if self.dt > self.t_max:
-            raise ValueError("dt must not exceed t_max")
+        if self.dt > self.t_max / self.segments:
+            raise ValueError("dt must not exceed t_max / segments")
+        if self.t_max / (self.segments * self.record_dt) > MAX_RECORDS_PER_SEGMENT:
+            raise ValueError(
+                f"t_max / (segments · record_dt) must be at most {MAX_RECORDS_PER_SEGMENT:g} "
+                "samples per segment: raise record_dt or segments"
+            )
         return self
 
 
@@ -164,10 +184,31 @@ class Scenario(_Strict):
                     f"agents.{i} ({agent.name!r}) has neither a goal nor an incoming formation "
                     "edge: give it `goal = [x, y, theta]` or make it a formation target"
                 )
+        # every follower must hang, through formation edges, from an agent that knows its goal
+        anchored = {a.name for a in self.agents if a.goal is not None}
+        if not anchored:
+            raise ValueError("agents: at least one agent (a leader) needs a `goal`")
+        grew = True
+        while grew:
+            new = {e.target for e in self.formation if e.source in anchored} - anchored
+            anchored |= new
+            grew = bool(new)
+        for i, agent in enumerate(self.agents):
+            if agent.name not in anchored:
+                raise ValueError(
+                    f"agents.{i} ({agent.name!r}) is not connected by formation edges to any "
+                    "agent with a goal, so its goal is undefined"
+                )
+        obstacle_names = [o.name for o in self.obstacles]
+        clash = sorted(
+            {n for n in obstacle_names if obstacle_names.count(n) > 1}
+            | (names & set(obstacle_names))
+        )
+        if clash:
+            raise ValueError(
+                f"obstacles: names must be unique and differ from agent names: {clash}"
+            )
         return self
-
-    def agent_index(self, name: str) -> int:
-        return [a.name for a in self.agents].index(name)
 
 
 # --------------------------------------------------------------------------------------------
@@ -189,7 +230,7 @@ def load_raw(source: str | Path) -> dict[str, Any]:
     path = Path(text_source)
     if text_source in builtin_names():
         path = builtin_path(text_source)
-    elif not path.is_file():
+    elif not path.is_file():  # also rejects directories
         raise ScenarioError(
             "scenario",
             f"{text_source!r} is neither a built-in scenario ({', '.join(builtin_names())}) "
@@ -198,17 +239,27 @@ def load_raw(source: str | Path) -> dict[str, Any]:
     try:
         with path.open("rb") as fh:
             raw = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError("scenario", f"{path} is not valid TOML: {exc}") from exc
+    except OSError as exc:
+        raise ScenarioError("scenario", f"cannot read {path}: {exc.strerror}") from exc
     raw.setdefault("name", path.stem)
     return raw
 
 
 def _parse_value(text: str) -> Any:
+    """A TOML value; failing that, a list of numbers in ``pi`` (``[0.6, 0.9, -pi/2]``); failing
+    that, the bare string (``dopri5``, ``-pi/2``)."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
-        return text  # a bare string such as dopri5 or -pi/2
+        pass
+    inner = text.strip()
+    if inner.startswith("[") and inner.endswith("]"):
+        items = [item.strip().strip('"').strip("'") for item in inner[1:-1].split(",")]
+        if all(items):
+            return items  # validated (and evaluated) by the model
+    return text
 
 
 def apply_overrides(raw: dict[str, Any], overrides: list[str] | dict[str, Any]) -> dict[str, Any]:
@@ -224,12 +275,14 @@ def apply_overrides(raw: dict[str, Any], overrides: list[str] | dict[str, Any]) 
         parts = key.split(".")
         node: Any = raw
         for depth, part in enumerate(parts[:-1]):
-            node = _descend(node, part, ".".join(parts[: depth + 1]), create=True)
+            node = _descend(node, part, ".".join(parts[: depth + 1]))
         last = parts[-1]
         if isinstance(node, list):
             node[_list_index(node, last, key)] = value
-        else:
+        elif isinstance(node, dict):
             node[last] = value
+        else:
+            raise ScenarioError(".".join(parts[:-1]), "is a value, not a table")
     return raw
 
 
@@ -254,27 +307,27 @@ def _list_index(node: list, part: str, path: str) -> int:
     raise ScenarioError(path, f"no item named {part!r} (have {names})")
 
 
-def _descend(node: Any, part: str, path: str, create: bool) -> Any:
+def _descend(node: Any, part: str, path: str) -> Any:
     if isinstance(node, list):
         return node[_list_index(node, part, path)]
     if isinstance(node, dict):
-        if part not in node:
-            if not create:
-                raise ScenarioError(path, "no such field")
-            node[part] = {}
-        return node[part]
-    raise ScenarioError(path, "is a value, not a table")
+        return node.setdefault(part, {})  # an unknown table is reported by validation
+    raise ScenarioError(path.rsplit(".", 1)[0], "is a value, not a table")
 
 
 def _format_validation_error(exc: ValidationError) -> ScenarioError:
     err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"]) or "scenario"
-    msg = err["msg"]
+    loc = ".".join(str(p) for p in err["loc"])
+    msg = err["msg"].removeprefix("Value error, ")
+    head, sep, rest = msg.partition(": ")
+    if sep and " " not in head and not loc:  # a model-level check that names its own field
+        loc, msg = head, rest
+    loc = loc or "scenario"
     if err["type"] == "extra_forbidden":
         msg = "unknown field (check the spelling; see docs/scenarios.md for the allowed keys)"
     elif err["type"] == "missing":
         msg = "required field is missing"
-    return ScenarioError(loc, msg.removeprefix("Value error, "))
+    return ScenarioError(loc, msg)
 
 
 def build_scenario(raw: dict[str, Any]) -> Scenario:
@@ -319,9 +372,6 @@ def check_feasible_start(scenario: Scenario) -> None:
                     f"agent {b.name!r} starts on agent {a.name!r} (clearance {gap:.3g}); "
                     "agents must start apart",
                 )
-        for name, pose in (("start", a.start), ("goal", a.goal)):
-            if pose is not None and not all(math.isfinite(v) for v in pose):
-                raise ScenarioError(f"agents.{i}.{name}", "must be finite numbers")
 
 
 def scenario_to_toml(scenario: Scenario) -> str:

@@ -122,8 +122,12 @@ def simulate(
     sys = assemble_system(scenario)
     control = step_control(scenario)
     s = scenario.solver
-    seg_len = s.t_max / s.segments
-    max_records = int(math.ceil(seg_len / s.record_dt)) + 2
+    # Segment ends fall on the RK4 grid, so the number of segments never changes the steps.
+    steps_total = s.t_max / s.dt
+    seg_ends = [s.dt * round(steps_total * (j + 1) / s.segments) for j in range(s.segments)]
+    seg_ends[-1] = s.t_max
+    seg_len = max(b - a for a, b in zip([0.0, *seg_ends[:-1]], seg_ends, strict=True))
+    max_records = min(int(math.ceil(seg_len / s.record_dt)), s.max_steps) + 2
     runner = _segment_runner(law, reading, method, max_records)
 
     wall0 = time.perf_counter()
@@ -133,7 +137,7 @@ def simulate(
     status = RUNNING
     tol = (jnp.array(scenario.stop.position_tol), jnp.array(scenario.stop.heading_tol))
     for seg in range(s.segments):
-        t_end = s.t_max if seg == s.segments - 1 else (seg + 1) * seg_len
+        t_end = seg_ends[seg]
         budget = control._replace(max_steps=jnp.array(max(s.max_steps - steps, 1)))
         out = runner(sys, P, budget, jnp.array(t), jnp.array(t_end), dt, *tol)
         n = int(out.n_records)

@@ -122,10 +122,10 @@ def integrate(
     states = jnp.zeros((max_records + 1,) + y0.shape).at[0].set(y0)
     status0 = jnp.where(stop(y0), CONVERGED, RUNNING)
 
-    def record(carry_t, carry_y, n, times, states, force):
+    def record(carry_t, carry_y, n, times, states, took, force):
         # Rows that are not due go to a scratch row past the end, so every step is one in-place
         # row update (a masked select of the whole buffer would cost O(max_records) per step).
-        due = force | (carry_t - t0 >= n * control.record_dt)
+        due = force | (took & (carry_t - t0 >= n * control.record_dt))
         idx = jnp.where(due, jnp.minimum(n, max_records - 1), max_records)
         times = times.at[idx].set(carry_t)
         states = states.at[idx].set(carry_y)
@@ -174,7 +174,7 @@ def integrate(
             [NON_FINITE, INFEASIBLE, CONVERGED, TIME_LIMIT, STEP_LIMIT],
             default=RUNNING,
         )
-        times, states, n = record(t_new, y_next, n, times, states, new_status != RUNNING)
+        times, states, n = record(t_new, y_next, n, times, states, take, new_status != RUNNING)
         rejected = rejected + (~take).astype(rejected.dtype)
         return (t_new, y_next, dt_next, steps_new, rejected, n, new_status, times, states)
 
