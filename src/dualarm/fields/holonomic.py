@@ -1,0 +1,130 @@
+"""Connectivity-constrained navigation fields for the fingertips (Chapter 5), in 2D and 3D.
+
+Each finger i is a single integrator (3.7) with its hand as the only neighbour (``N_i = {0}``).
+With ``r = q_i − q_0`` the finger's offset from the hand, in world coordinates, and
+``r_h = R_0ᵀ r`` the same offset in the hand frame:
+
+* goal (3.9) with the hand-relative formation vector of (5.3): ``γ_i = ‖r_h − c_i0‖²``;
+* constraint (5.1): ``G_i = β_1 β_2 β_3`` with
+  ``β_1 = d_max² − ‖r‖²`` (stay connected), ``β_2 = ‖r‖² − d_min²`` (no collision) and the
+  angle factor ``β_3 = dθ² − ψ²`` (two-sided span, thesis Figure 2) or, one-sided
+  (Figure 3, reconstructed [R] in SPEC §2), ``β_3 = ψ (dθ − ψ)``;
+* the angle ψ (3.11): in 2D ``ψ = wrap(atan2(r_h,y, r_h,x) − θ_n)``; in 3D the angle between
+  ``r_h`` and the sector's unit axis, ``ψ = atan2(‖a × r_h‖, a · r_h)`` ([R] SPEC §2);
+* φ_i (3.8) through the shared log-space core, and the law (5.2)/(5.3) ``u = −K ∂φ_i/∂q_i``.
+
+The distance-only constraint (3.10) of Dimarogonas & Johansson for general neighbour sets is
+:func:`distance_constraint_log`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from dualarm.angles import wrap_angle
+from dualarm.fields.logspace import navigation_value
+
+
+class FingerSystem(NamedTuple):
+    """Parameters of F fingers of one hand, as arrays (a JAX pytree). ``goal`` fixes d = 2 or 3."""
+
+    goal: jax.Array  # (F, d) c_i0 in the hand frame
+    d_min: jax.Array  # (F,)
+    d_max: jax.Array  # (F,)
+    span: jax.Array  # (F,) dθ: half-aperture (two-sided) or sector width (one-sided)
+    center: jax.Array  # (F,) θ_n, 2D sector centre (one-sided: the sector's first edge)
+    axis: jax.Array  # (F, 3) 3D sector axis in the hand frame (unit); ignored in 2D
+    one_sided: jax.Array  # (F,) bool
+    k: jax.Array  # (F,)
+    K: jax.Array  # (F,) gain of (5.2)
+
+
+@jax.custom_jvp
+def angle_squared(u: jax.Array, v: jax.Array) -> jax.Array:
+    """ψ² with ψ the angle between 3-vectors u and v, smooth where they are parallel.
+
+    The JVP uses ``∇_u ψ² = (2/‖u‖²) [ψ cot ψ · u_⊥ − ψ ‖u‖ sin ψ · v̂]``, ``u_⊥ = u − (v̂·u) v̂``,
+    with ``ψ cot ψ → 1`` as ψ → 0 (SPEC §2); by symmetry the same with u and v exchanged.
+    """
+    return _angle(u, v) ** 2
+
+
+def _angle(u, v):
+    return jnp.arctan2(jnp.linalg.norm(jnp.cross(u, v)), jnp.dot(u, v))
+
+
+def _angle_sq_grad(u, v):
+    psi = _angle(u, v)
+    v_hat = v / jnp.linalg.norm(v)
+    rho = jnp.linalg.norm(u)
+    u_perp = u - jnp.dot(v_hat, u) * v_hat
+    small = psi < 1e-6
+    psi_cot = jnp.where(small, 1.0 - psi**2 / 3.0, psi / jnp.tan(jnp.where(small, 1.0, psi)))
+    return (2.0 / rho**2) * (psi_cot * u_perp - psi * rho * jnp.sin(psi) * v_hat)
+
+
+@angle_squared.defjvp
+def _angle_squared_jvp(primals, tangents):
+    u, v = primals
+    du, dv = tangents
+    value = _angle(u, v) ** 2
+    return value, jnp.dot(_angle_sq_grad(u, v), du) + jnp.dot(_angle_sq_grad(v, u), dv)
+
+
+def sector_angle_factor(fs: FingerSystem, r_h: jax.Array, i) -> jax.Array:
+    """β_3 of (5.1) for finger i at hand-frame offset ``r_h``."""
+    if r_h.shape[-1] == 2:
+        psi = wrap_angle(jnp.arctan2(r_h[1], r_h[0]) - fs.center[i])
+        two_sided = fs.span[i] ** 2 - psi**2
+        one_sided = psi * (fs.span[i] - psi)
+        return jnp.where(fs.one_sided[i], one_sided, two_sided)
+    # 3D: a cone of half-aperture dθ about the axis (one-sided has no meaning there)
+    return fs.span[i] ** 2 - angle_squared(r_h, fs.axis[i])
+
+
+def constraint_factors(fs: FingerSystem, r: jax.Array, R0: jax.Array, i) -> jax.Array:
+    """``[β_1, β_2, β_3]`` of (5.1) for finger i at world offset ``r`` from a hand rotated R0."""
+    rho_sq = jnp.sum(r**2)
+    r_h = R0.T @ r
+    return jnp.stack(
+        [fs.d_max[i] ** 2 - rho_sq, rho_sq - fs.d_min[i] ** 2, sector_angle_factor(fs, r_h, i)]
+    )
+
+
+def finger_parts(fs: FingerSystem, r: jax.Array, R0: jax.Array, i) -> jax.Array:
+    """``[γ_i, log G_i]`` for finger i; log G is NaN/−inf outside the allowed region."""
+    gamma = jnp.sum((R0.T @ r - fs.goal[i]) ** 2)
+    return jnp.stack([gamma, jnp.sum(jnp.log(constraint_factors(fs, r, R0, i)))])
+
+
+def finger_navigation_function(fs: FingerSystem, r: jax.Array, R0: jax.Array, i) -> jax.Array:
+    """φ_i of (3.8) with the constraint (5.1)."""
+    gamma, log_g = finger_parts(fs, r, R0, i)
+    return navigation_value(gamma, log_g, fs.k[i])
+
+
+def finger_velocities(fs: FingerSystem, offsets: jax.Array, R0: jax.Array) -> jax.Array:
+    """(5.3): ``ṙ_i = −K_i ∂φ_i/∂r_i`` for every finger, offsets (F, d) in world axes."""
+
+    def one(i, r):
+        return -fs.K[i] * jax.grad(finger_navigation_function, argnums=1)(fs, r, R0, i)
+
+    return jax.vmap(one)(jnp.arange(offsets.shape[0]), offsets)
+
+
+def distance_constraint_log(
+    q_i: jax.Array, q_neighbours: jax.Array, c: jax.Array, d_i: jax.Array
+) -> jax.Array:
+    """log G_i of (3.10): ``Σ_j log((d_i − ‖c_ij‖)² − ‖q_i − q_j − c_ij‖²)`` (Dimarogonas &
+    Johansson); with ``c = 0`` the consensus form."""
+    err = q_i - q_neighbours - c
+    bound = (d_i - jnp.linalg.norm(c, axis=-1)) ** 2
+    return jnp.sum(jnp.log(bound - jnp.sum(err**2, axis=-1)))
+
+
+def formation_goal(q_i: jax.Array, q_neighbours: jax.Array, c: jax.Array) -> jax.Array:
+    """γ_i of (3.9): ``Σ_j ‖q_i − q_j − c_ij‖²``."""
+    return jnp.sum((q_i - q_neighbours - c) ** 2)

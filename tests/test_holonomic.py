@@ -1,0 +1,218 @@
+"""Chapter 5 fields: (5.1) in 2D and 3D, gradients, the cone axis, invariance and convergence."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import dualarm._jax  # noqa: F401  (float64)
+from dualarm.fields.holonomic import (
+    FingerSystem,
+    angle_squared,
+    constraint_factors,
+    distance_constraint_log,
+    finger_navigation_function,
+    finger_velocities,
+)
+from dualarm.solvers import CONVERGED, TIME_LIMIT, StepControl, integrate
+
+CENTRES = np.array([-np.pi / 3, 0.0, np.pi / 3])
+D_MIN, D_MAX, SPAN = 0.01, 0.02, np.pi / 8
+
+
+def rot2(t):
+    return jnp.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+
+
+def rot3_z(t):
+    c, s = np.cos(t), np.sin(t)
+    return jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def fingers_2d(goal_radius=0.015, k=2.0, K=1e-4, one_sided=False):
+    f = lambda v: jnp.full(3, v)  # noqa: E731
+    goal = np.stack([goal_radius * np.cos(CENTRES), goal_radius * np.sin(CENTRES)], 1)
+    return FingerSystem(
+        goal=jnp.array(goal),
+        d_min=f(D_MIN),
+        d_max=f(D_MAX),
+        span=f(SPAN),
+        center=jnp.array(CENTRES),
+        axis=jnp.tile(jnp.array([1.0, 0, 0]), (3, 1)),
+        one_sided=jnp.full(3, one_sided),
+        k=f(k),
+        K=f(K),
+    )
+
+
+def finger_3d(goal, k=2.0, K=1e-4, span=np.pi / 6):
+    f = lambda v: jnp.full(1, v)  # noqa: E731
+    return FingerSystem(
+        goal=jnp.array([goal]),
+        d_min=f(D_MIN),
+        d_max=f(D_MAX),
+        span=f(span),
+        center=f(0.0),
+        axis=jnp.array([[0.0, 0.0, 1.0]]),
+        one_sided=jnp.zeros(1, bool),
+        k=f(k),
+        K=f(K),
+    )
+
+
+def fd_grad(fun, x, h=1e-8):
+    g = np.zeros_like(np.asarray(x))
+    for j in range(len(g)):
+        e = np.zeros_like(g)
+        e[j] = h
+        g[j] = (float(fun(x + e)) - float(fun(x - e))) / (2 * h)
+    return g
+
+
+radius = st.floats(D_MIN * 1.05, D_MAX * 0.95)
+offset_angle = st.floats(-SPAN * 0.9, SPAN * 0.9)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    rho=radius,
+    psi=offset_angle,
+    hand=st.floats(-np.pi, np.pi),
+    i=st.integers(0, 2),
+    k=st.sampled_from([2.0, 6.0]),
+)
+def test_2d_gradient_matches_finite_differences(rho, psi, hand, i, k):
+    fs = fingers_2d(k=k)
+    R0 = rot2(hand)
+    a = CENTRES[i] + psi
+    r = R0 @ jnp.array([rho * np.cos(a), rho * np.sin(a)])
+    exact = np.asarray(jax.grad(finger_navigation_function, argnums=1)(fs, r, R0, i))
+    approx = fd_grad(lambda x: finger_navigation_function(fs, jnp.asarray(x), R0, i), np.asarray(r))
+    np.testing.assert_allclose(exact, approx, rtol=1e-4, atol=1e-6 * np.abs(approx).max())
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    rho=radius,
+    psi=st.floats(0.0, np.pi / 6 * 0.9),
+    az=st.floats(-np.pi, np.pi),
+    hand=st.floats(-np.pi, np.pi),
+)
+def test_3d_gradient_matches_finite_differences(rho, psi, az, hand):
+    fs = finger_3d(goal=[0.0, 0.0, 0.015])
+    R0 = rot3_z(hand)
+    r_h = rho * np.array([np.sin(psi) * np.cos(az), np.sin(psi) * np.sin(az), np.cos(psi)])
+    r = R0 @ jnp.asarray(r_h)
+    exact = np.asarray(jax.grad(finger_navigation_function, argnums=1)(fs, r, R0, 0))
+    approx = fd_grad(lambda x: finger_navigation_function(fs, jnp.asarray(x), R0, 0), np.asarray(r))
+    np.testing.assert_allclose(exact, approx, rtol=1e-4, atol=1e-6 * np.abs(approx).max())
+
+
+def test_angle_squared_is_smooth_on_the_cone_axis():
+    axis = jnp.array([0.0, 0.0, 1.0])
+    on_axis = jnp.array([0.0, 0.0, 0.015])
+    g = jax.grad(angle_squared)(on_axis, axis)
+    assert np.all(np.isfinite(np.asarray(g)))
+    np.testing.assert_allclose(np.asarray(g), 0.0, atol=1e-12)  # ψ² has its minimum there
+    # near the axis ψ = atan(x / z) exactly
+    x = 1e-4
+    assert float(angle_squared(jnp.array([x, 0.0, 0.015]), axis)) == pytest.approx(
+        np.arctan(x / 0.015) ** 2, rel=1e-12
+    )
+    fs = finger_3d(goal=[0.0, 0.0, 0.015])
+    gphi = jax.grad(finger_navigation_function, argnums=1)(fs, on_axis * 1.1, jnp.eye(3), 0)
+    assert np.all(np.isfinite(np.asarray(gphi)))
+
+
+def test_one_sided_sector_factor_is_positive_only_inside():
+    fs = fingers_2d(one_sided=True)
+    R0 = jnp.eye(2)
+    for psi, inside in ((0.5 * SPAN, True), (-0.1 * SPAN, False), (1.1 * SPAN, False)):
+        a = CENTRES[1] + psi
+        r = jnp.array([0.015 * np.cos(a), 0.015 * np.sin(a)])
+        beta3 = float(constraint_factors(fs, r, R0, 1)[2])
+        assert (beta3 > 0) == inside
+
+
+def run_fingers(fs, r0, R0, t_max=20.0):
+    ctrl = StepControl(
+        dt=jnp.array(1e-2),
+        t_max=jnp.array(t_max),
+        record_dt=jnp.array(0.05),
+        rtol=jnp.array(1e-6),
+        atol=jnp.array(1e-9),
+        dt_min=jnp.array(1e-6),
+        dt_max=jnp.array(1e-2),
+        max_steps=jnp.array(10**6),
+    )
+    n = r0.shape[0]
+
+    def factors(r):
+        return jax.vmap(lambda i, ri: constraint_factors(fs, ri, R0, i))(jnp.arange(n), r)
+
+    def stop(r):
+        return jnp.all(jnp.linalg.norm(r @ R0 - fs.goal, axis=1) < 1e-5)
+
+    out = jax.jit(
+        lambda r: integrate(
+            lambda x: finger_velocities(fs, x, R0),
+            r,
+            ctrl,
+            method="rk4",
+            max_records=int(t_max / 0.05) + 3,
+            stop=stop,
+            feasible=lambda x: jnp.all(factors(x) > 0),
+        )
+    )(r0)
+    recorded = np.asarray(out.states[: int(out.n_records)])
+    margins = np.asarray(jax.vmap(factors)(jnp.asarray(recorded)))
+    return out, margins
+
+
+@settings(max_examples=8, deadline=None)
+@given(
+    rho=st.lists(radius, min_size=3, max_size=3),
+    psi=st.lists(offset_angle, min_size=3, max_size=3),
+    hand=st.floats(-np.pi, np.pi),
+)
+def test_fingers_stay_in_their_sectors_and_reach_goals_inside(rho, psi, hand):
+    """Invariance of {G_i > 0} and convergence (Section 5.2), from random feasible starts."""
+    fs = fingers_2d()
+    R0 = rot2(hand)
+    a = CENTRES + np.array(psi)
+    r_h = np.stack([np.array(rho) * np.cos(a), np.array(rho) * np.sin(a)], 1)
+    out, margins = run_fingers(fs, jnp.asarray(r_h) @ R0.T, R0)
+    assert int(out.status) == CONVERGED
+    assert margins.min() > 0
+
+
+def test_goal_beyond_d_max_ends_on_the_connectivity_boundary():
+    fs = fingers_2d(goal_radius=0.03)  # outside d_max = 0.02
+    R0 = rot2(0.4)
+    r_h = np.stack([0.015 * np.cos(CENTRES), 0.015 * np.sin(CENTRES)], 1)
+    out, margins = run_fingers(fs, jnp.asarray(r_h) @ R0.T, R0, t_max=30.0)
+    assert int(out.status) == TIME_LIMIT
+    assert margins.min() > 0  # never leaves
+    final_radius = np.linalg.norm(np.asarray(out.y_final), axis=1)
+    # it moves out towards the goal and stops against the active constraint β_1 (with k = 2 the
+    # barrier acts over the last ~10 % of the band, so "on the boundary" means within it)
+    assert np.all(final_radius > 0.9 * D_MAX) and np.all(final_radius < D_MAX)
+    beta = margins[-1]
+    assert np.all(beta[:, 0] < beta[:, 1])  # β_1 (connectivity) is the active factor
+
+
+def test_distance_constraint_of_dimarogonas_johansson():
+    q_i = jnp.array([0.1, 0.0])
+    neighbours = jnp.array([[0.0, 0.0], [0.2, 0.1]])
+    c = jnp.array([[0.1, 0.0], [-0.1, -0.1]])
+    # at the formation the error is zero: log G = Σ log (d − ‖c‖)²
+    expected = np.sum(np.log((0.5 - np.linalg.norm(np.asarray(c), axis=1)) ** 2))
+    assert float(distance_constraint_log(q_i, neighbours, c, jnp.array(0.5))) == pytest.approx(
+        expected
+    )
+    far = jnp.array([1.0, 1.0])
+    assert not np.isfinite(float(distance_constraint_log(far, neighbours, c, jnp.array(0.5))))
