@@ -50,6 +50,7 @@ def test_overrides_by_index_and_by_name_agree():
         ({"obstacles.object.radius": -0.1}, "obstacles.0.radius"),
         ({"law": "third"}, "law"),
         ({"agents.leader.start": [0.1, 0.0, 0.0]}, "agents.0.start"),
+        ({"formation.0.angle": 1.0}, "formation.0"),
     ],
 )
 def test_invalid_scenarios_are_rejected_with_the_field_named(overrides, field):

@@ -16,7 +16,7 @@ import numpy as np
 from dualarm.assemble import assemble_system, initial_poses, step_control
 from dualarm.fields.dipolar import agent_goals
 from dualarm.scenario import Scenario
-from dualarm.simulate import _segment_runner
+from dualarm.simulate import segment_runner
 from dualarm.solvers import REASONS
 
 
@@ -28,7 +28,10 @@ def run_batch(scenarios: list[Scenario], *, law: str | None = None) -> list[dict
     """Final outcome of each scenario: reason, t_final, steps, per-agent final errors."""
     first = scenarios[0]
     law = law or first.law
-    runner = _segment_runner(law, first.theta_nh, first.solver.method, 2)
+    for s in scenarios[1:]:  # these choose the compiled code, so they must agree
+        if (s.theta_nh, s.solver.method) != (first.theta_nh, first.solver.method):
+            raise ValueError("all scenarios of a batch need the same theta_nh and solver.method")
+    runner = segment_runner(law, first.theta_nh, first.solver.method, 2)
     systems = [assemble_system(s) for s in scenarios]
     controls = [step_control(s) for s in scenarios]
     t0 = time.perf_counter()

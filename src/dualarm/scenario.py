@@ -90,6 +90,10 @@ class Obstacle(_Strict):
     radius: Positive
 
 
+EDGE_KEYS_BY_KIND = {"mirror": ("axis_x",), "rotation": ("angle", "center"), "offset": ("offset",)}
+EDGE_KEYS = ("axis_x", "angle", "center", "offset")
+
+
 class FormationEdge(_Strict):
     """``target`` should sit at ``T(p_source)``; see :mod:`dualarm.formation`."""
 
@@ -102,6 +106,14 @@ class FormationEdge(_Strict):
     offset: Pose = (0.0, 0.0, 0.0)
     weight: Positive = 1.0
     Kc: NonNegative | None = None
+
+    @model_validator(mode="after")
+    def _keys_fit_the_kind(self) -> FormationEdge:
+        used = set(EDGE_KEYS_BY_KIND[self.kind])
+        foreign = (self.model_fields_set & set(EDGE_KEYS)) - used
+        if foreign:
+            raise ValueError(f"a {self.kind} edge takes {sorted(used)}, not {sorted(foreign)}")
+        return self
 
 
 MAX_RECORDS_PER_SEGMENT = 1e6
@@ -376,7 +388,11 @@ def check_feasible_start(scenario: Scenario) -> None:
 
 def scenario_to_toml(scenario: Scenario) -> str:
     """A TOML text that loads back to the same scenario (stored with every trajectory)."""
-    return _dump_toml(scenario.model_dump(exclude_none=True))
+    data = scenario.model_dump(exclude_none=True)
+    for edge in data.get("formation", []):  # keep only the keys of the edge's own kind
+        for key in set(EDGE_KEYS) - set(EDGE_KEYS_BY_KIND[edge["kind"]]):
+            edge.pop(key, None)
+    return _dump_toml(data)
 
 
 def _dump_toml(data: dict[str, Any], prefix: str = "") -> str:

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dualarm import _jax  # noqa: F401  (float64)
-from dualarm.analysis import diagnostics
+from dualarm.analysis import clearances, diagnostics
 from dualarm.angles import wrap_angle
 from dualarm.assemble import assemble_system, initial_poses, step_control
 from dualarm.dynamics import unicycle
@@ -69,7 +69,7 @@ def feasible(sys: DipolarSystem, P: jax.Array) -> jax.Array:
 
 
 @functools.lru_cache(maxsize=64)
-def _segment_runner(law: str, reading: str, method: str, max_records: int):
+def segment_runner(law: str, reading: str, method: str, max_records: int):
     def run(sys, P0, control, t0, t_end, dt0, position_tol, heading_tol):
         return integrate(
             closed_loop(sys, law, reading),
@@ -82,6 +82,7 @@ def _segment_runner(law: str, reading: str, method: str, max_records: int):
             max_records=max_records,
             stop=lambda P: goal_reached(sys, P, position_tol, heading_tol),
             feasible=lambda P: feasible(sys, P),
+            monitor=lambda P: jnp.min(clearances(sys, P)),
         )
 
     return jax.jit(run)
@@ -128,12 +129,13 @@ def simulate(
     seg_ends[-1] = s.t_max
     seg_len = max(b - a for a, b in zip([0.0, *seg_ends[:-1]], seg_ends, strict=True))
     max_records = min(int(math.ceil(seg_len / s.record_dt)), s.max_steps) + 2
-    runner = _segment_runner(law, reading, method, max_records)
+    runner = segment_runner(law, reading, method, max_records)
 
     wall0 = time.perf_counter()
     P, t, dt = initial_poses(scenario), 0.0, jnp.array(s.dt)
     times, states = [], []
     steps = rejected = 0
+    lowest = math.inf
     status = RUNNING
     tol = (jnp.array(scenario.stop.position_tol), jnp.array(scenario.stop.heading_tol))
     for seg in range(s.segments):
@@ -146,6 +148,7 @@ def simulate(
         states.append(np.asarray(out.states[first:n]))
         steps += int(out.steps)
         rejected += int(out.rejected)
+        lowest = min(lowest, float(out.monitor_min))
         P, t, dt = out.y_final, float(out.t_final), out.dt_next
         status = int(out.status)
         if progress is not None:
@@ -169,6 +172,7 @@ def simulate(
         steps=steps,
         rejected=rejected,
         wall_s=wall,
+        min_clearance_all_steps=lowest,
     )
 
 

@@ -54,6 +54,7 @@ class Integration(NamedTuple):
     steps: jax.Array  # accepted steps
     rejected: jax.Array
     status: jax.Array
+    monitor_min: jax.Array  # smallest monitor(y) over every accepted state (inf without one)
 
 
 def rk4_step(f, y, dt):
@@ -105,6 +106,7 @@ def integrate(
     max_records: int,
     stop: Callable[[jax.Array], jax.Array],
     feasible: Callable[[jax.Array], jax.Array],
+    monitor: Callable[[jax.Array], jax.Array] | None = None,
 ) -> Integration:
     """Integrate ``y' = f(y)`` from ``y0`` at ``t0`` to at most ``t_end`` (default t_max).
 
@@ -112,6 +114,8 @@ def integrate(
     accepted. Records fall on the grid ``t0 + n · record_dt``; the first row is ``y0``.
     Must be called inside ``jit`` (``method`` and ``max_records`` are static). Reaching
     ``t_end`` ends with TIME_LIMIT, so a long run can be driven segment by segment.
+    ``monitor(y)``, if given, is minimised over every accepted state (not only the recorded
+    ones): the run's true minimum clearance, say.
     """
     t_end = control.t_max if t_end is None else t_end
     dt0 = control.dt if dt0 is None else dt0
@@ -131,11 +135,13 @@ def integrate(
         states = states.at[idx].set(carry_y)
         return times, states, jnp.where(due, jnp.minimum(n + 1, max_records), n)
 
+    watch = monitor if monitor is not None else (lambda y: jnp.array(jnp.inf))
+
     def cond(c):
         return c[6] == RUNNING
 
     def body(c):
-        t, y, dt, steps, rejected, n, status, times, states = c
+        t, y, dt, steps, rejected, n, status, times, states, lowest = c
         h = jnp.minimum(dt, t_end - t)
         if method == "rk4":
             y_new = rk4_step(f, y, h)
@@ -176,9 +182,12 @@ def integrate(
         )
         times, states, n = record(t_new, y_next, n, times, states, take, new_status != RUNNING)
         rejected = rejected + (~take).astype(rejected.dtype)
-        return (t_new, y_next, dt_next, steps_new, rejected, n, new_status, times, states)
+        lowest = jnp.where(take, jnp.minimum(lowest, watch(y_next)), lowest)
+        return (t_new, y_next, dt_next, steps_new, rejected, n, new_status, times, states, lowest)
 
     zero = jnp.array(0, dtype=jnp.int64)
-    carry = (t0, y0, dt0, zero, zero, jnp.array(1), status0, times, states)
-    t, y, dt, steps, rejected, n, status, times, states = jax.lax.while_loop(cond, body, carry)
-    return Integration(times[:-1], states[:-1], n, t, y, dt, steps, rejected, status)
+    carry = (t0, y0, dt0, zero, zero, jnp.array(1), status0, times, states, watch(y0))
+    t, y, dt, steps, rejected, n, status, times, states, lowest = jax.lax.while_loop(
+        cond, body, carry
+    )
+    return Integration(times[:-1], states[:-1], n, t, y, dt, steps, rejected, status, lowest)

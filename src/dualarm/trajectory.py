@@ -42,6 +42,7 @@ class Trajectory:
         steps: int,
         rejected: int,
         wall_s: float,
+        min_clearance_all_steps: float = math.nan,
     ) -> Trajectory:
         agents = [a.name for a in scenario.agents]
         others = agents + [o.name for o in scenario.obstacles]
@@ -76,6 +77,7 @@ class Trajectory:
                 "steps": int(steps),
                 "rejected_steps": int(rejected),
                 "wall_s": float(wall_s),
+                "min_clearance_all_steps": float(min_clearance_all_steps),
                 "position_tol": scenario.stop.position_tol,
                 "heading_tol": scenario.stop.heading_tol,
                 "scenario_toml": scenario_to_toml(scenario),
@@ -154,7 +156,10 @@ class Trajectory:
             "V_initial": _num(d.V.isel(time=0)),
             "V_final": _num(d.V.isel(time=-1)),
             "V_max_increase": float(max(0.0, np.max(increases))) if increases.size else 0.0,
-            "min_clearance": _num(d.min_clearance.min()),
+            # over every accepted step when the solver tracked it, else over the records
+            "min_clearance": _num(
+                min(float(d.min_clearance.min()), d.attrs.get("min_clearance_all_steps", np.inf))
+            ),
             "tolerances": {
                 "position": float(d.attrs["position_tol"]),
                 "heading": float(d.attrs["heading_tol"]),

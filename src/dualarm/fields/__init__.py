@@ -1,15 +1,14 @@
-"""Navigation functions: the shared log-space core and the dipolar field of Chapter 3."""
+"""Navigation functions: the shared log-space core, the dipolar field of Chapter 3 (`dipolar`)
+and the connectivity-constrained finger fields of Chapter 5 (`holonomic`)."""
 
 from dualarm.fields.logspace import (
     gradient_scale_log,
     log_denominator,
     navigation_value,
-    navigation_value_direct,
 )
 
 __all__ = [
     "gradient_scale_log",
     "log_denominator",
     "navigation_value",
-    "navigation_value_direct",
 ]
