@@ -27,6 +27,9 @@ from pydantic import (
 
 from dualarm.errors import ScenarioError
 from dualarm.expressions import evaluate_number
+from dualarm.laws.feedback import LawName
+from dualarm.laws.heading import ThetaNhReading
+from dualarm.solvers import SolverName
 
 
 def _number(value: Any) -> Any:
@@ -120,7 +123,7 @@ MAX_RECORDS_PER_SEGMENT = 1e6
 
 
 class SolverSettings(_Strict):
-    method: Literal["rk4", "dopri5"] = "rk4"
+    method: SolverName = "rk4"
     dt: Positive = 1e-4
     t_max: Positive = 60.0
     record_dt: Positive = 0.01
@@ -157,8 +160,8 @@ class StopRule(_Strict):
 class Scenario(_Strict):
     name: str = "scenario"
     description: str = ""
-    law: Literal["first", "first-z", "second"] = "second"
-    theta_nh: Literal["dipole", "thesis"] = "dipole"
+    law: LawName = "second"
+    theta_nh: ThetaNhReading = "dipole"
     field: FieldParams = FieldParams()
     gains: Gains = Gains()
     agents: list[Agent] = Field(min_length=1)

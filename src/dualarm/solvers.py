@@ -11,13 +11,13 @@ reported, keeping the last good state).
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, get_args
 
 import jax
 import jax.numpy as jnp
 
 SolverName = Literal["rk4", "dopri5"]
-SOLVERS: tuple[str, ...] = ("rk4", "dopri5")
+SOLVERS: tuple[str, ...] = get_args(SolverName)
 
 RUNNING, CONVERGED, TIME_LIMIT, NON_FINITE, INFEASIBLE, STEP_LIMIT = range(6)
 DIVERGED = 1e8  # |state| above this is reported as a numerical fault

@@ -12,7 +12,7 @@ Branch codes (recorded in trajectories):
 
 from __future__ import annotations
 
-from typing import Literal, NamedTuple
+from typing import Literal, NamedTuple, get_args
 
 import jax
 import jax.numpy as jnp
@@ -22,7 +22,7 @@ from dualarm.fields.dipolar import DipolarSystem, OwnGradient, own_gradients
 from dualarm.laws.heading import ThetaNhReading, desired_heading
 
 LawName = Literal["first", "first-z", "second"]
-LAWS: tuple[str, ...] = ("first", "first-z", "second")
+LAWS: tuple[str, ...] = get_args(LawName)
 BRANCH_TURN_TO_HEADING, BRANCH_DESCEND_THETA, BRANCH_NONE = 0, 1, 2
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, get_args
 
 import jax
 import jax.numpy as jnp
@@ -10,7 +10,7 @@ import jax.numpy as jnp
 from dualarm.angles import safe_atan2, thesis_sign
 
 ThetaNhReading = Literal["dipole", "thesis"]
-THETA_NH_READINGS: tuple[str, ...] = ("dipole", "thesis")
+THETA_NH_READINGS: tuple[str, ...] = get_args(ThetaNhReading)
 
 
 def desired_heading(
