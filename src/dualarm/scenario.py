@@ -158,6 +158,7 @@ class StopRule(_Strict):
 
 
 class Scenario(_Strict):
+    kind: Literal["end_effectors"] = "end_effectors"
     name: str = "scenario"
     description: str = ""
     law: LawName = "second"
@@ -345,12 +346,20 @@ def _format_validation_error(exc: ValidationError) -> ScenarioError:
     return ScenarioError(loc, msg)
 
 
-def build_scenario(raw: dict[str, Any]) -> Scenario:
+def build_scenario(raw: dict[str, Any]):
+    """A :class:`Scenario` (end effectors) or, for ``kind = "fingers"``, a FingerScenario."""
+    if raw.get("kind") == "fingers":
+        from dualarm.fingers.model import FingerScenario
+
+        model = FingerScenario
+    else:
+        model = Scenario
     try:
-        scenario = Scenario.model_validate(raw)
+        scenario = model.model_validate(raw)
     except ValidationError as exc:
         raise _format_validation_error(exc) from None
-    check_feasible_start(scenario)
+    if model is Scenario:
+        check_feasible_start(scenario)
     return scenario
 
 

@@ -111,8 +111,15 @@ def simulate(
     progress
         Called as ``progress(t, t_max)`` after every segment.
     """
-    if not isinstance(scenario, Scenario):
+    if isinstance(scenario, str | Path | dict):
         scenario = load_scenario(scenario)
+    if not isinstance(scenario, Scenario):  # the fingers of a hand (Chapter 5)
+        from dualarm.fingers.run import simulate_fingers
+
+        for option, value in (("law", law), ("solver", solver), ("theta_nh", theta_nh)):
+            if value is not None:
+                _check_choice(option, value, ())
+        return simulate_fingers(scenario, progress=progress)
     law = law or scenario.law
     method = solver or scenario.solver.method
     reading = theta_nh or scenario.theta_nh
@@ -180,4 +187,6 @@ def _check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:
     if value not in allowed:
         from dualarm.errors import ScenarioError
 
+        if not allowed:
+            raise ScenarioError(name, "applies to end-effector scenarios, not to fingers")
         raise ScenarioError(name, f"{value!r} is not one of {', '.join(allowed)}")

@@ -1,0 +1,77 @@
+"""Chapter 5 scenarios fig8–fig13: constraints never violated, goals inside reached, goals
+outside end on the active boundary; bad finger input rejected with the field named."""
+
+from __future__ import annotations
+
+import pytest
+from typer.testing import CliRunner
+
+import dualarm as da
+from dualarm.cli import app
+
+REACH = {"fig8": "min_distance", "fig11": None}
+BOUNDARY = {"fig9": "max_distance", "fig10": "angle", "fig12": "max_distance", "fig13": "angle"}
+
+
+@pytest.mark.parametrize("name", sorted(REACH))
+def test_goals_inside_are_reached_without_violating_any_constraint(name):
+    s = da.simulate(name).summary()
+    assert s["converged"], s["reason"]
+    for finger in s["agents"]:
+        assert finger["position_error"] <= 1e-5
+        assert all(m > 0 for m in finger["min_margin"].values()), finger["min_margin"]
+
+
+@pytest.mark.parametrize("name", sorted(BOUNDARY))
+def test_goals_outside_end_on_the_active_boundary(name):
+    s = da.simulate(name).summary()
+    assert not s["converged"]
+    for finger in s["agents"]:
+        assert all(m > 0 for m in finger["min_margin"].values()), finger["min_margin"]
+        assert finger["active_constraint"] == BOUNDARY[name]
+        margin = finger["final_margin"][BOUNDARY[name]]
+        limit = 0.1 if BOUNDARY[name] == "angle" else 0.0015  # rad, m
+        assert 0 < margin < limit, finger["final_margin"]
+
+
+def test_fig8_fingers_slide_round_the_forbidden_disc():
+    """The straight line from start to goal crosses d_min: the path must keep out of it."""
+    traj = da.simulate("fig8")
+    low = traj.data.margin.sel(constraint="min_distance").min()
+    assert float(low) > 0
+    # and the fingers really travel round: the path is much longer than the chord
+    import numpy as np
+
+    p = traj.data.position.sel(finger="thumb").values
+    path = np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))
+    assert path > 1.3 * np.linalg.norm(p[-1] - p[0])
+
+
+def test_cli_summary_reports_margins(tmp_path):
+    res = CliRunner().invoke(app, ["run", "fig9", "--json", "--set", "solver.t_max=1"])
+    assert res.exit_code == 0, res.stderr
+    import json
+
+    s = json.loads(res.stdout)
+    assert set(s["min_margin"]) == {"max_distance", "min_distance", "angle"}
+    assert all("min_margin" in a for a in s["agents"])
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        (["fig8", "--set", "fingers.thumb.start=[0.005, 0.0]"], "fingers.0.start"),
+        (["fig8", "--set", "fingers.thumb.d_min=0.04"], "fingers.0"),
+        (["fig8", "--set", "fingers.thumb.span=3.5"], "fingers.0.span"),
+        (["fig8", "--set", "fingers.thumb.span=0"], "fingers.0.span"),
+        (["fig8", "--set", "fingers.thumb.goal=[0.0, 0.0, 0.02]"], "fingers.0.goal"),
+        (["fig8", "--set", "fingers.thumb.goal=[0.0, -0.02]"], "fingers.0.goal"),
+        (["fig11", "--set", "fingers.finger.one_sided=true"], "fingers.0.one_sided"),
+        (["fig8", "--law", "1"], "law"),
+        (["fig8", "--set", "field.k=1"], "field.k"),
+    ],
+)
+def test_bad_finger_input_exits_2(args, field):
+    res = CliRunner().invoke(app, ["run", *args])
+    assert res.exit_code == 2, res.stdout
+    assert field in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
