@@ -75,3 +75,33 @@ def test_bad_finger_input_exits_2(args, field):
     res = CliRunner().invoke(app, ["run", *args])
     assert res.exit_code == 2, res.stdout
     assert field in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
+
+
+def test_grasp_hands_enclose_and_fingers_close_without_touching():
+    traj = da.simulate("grasp")
+    s = traj.summary()
+    assert s["converged"] and s["grasp"]["held"], s["grasp"]
+    for finger in s["fingers"]:
+        assert 0 < finger["gap_to_object"] <= 0.015
+        assert all(m > 0 for m in finger["min_margin"].values())
+    assert float(traj.data.finger_gap.min()) > 0  # no fingertip ever inside the object
+    assert float(traj.data.min_clearance.min()) > 0  # nor a hand
+
+
+def test_grasp_through_the_cli(tmp_path):
+    png = tmp_path / "grasp.png"
+    res = CliRunner().invoke(
+        app, ["run", "grasp", "--json", "--plot", str(png), "--out", str(tmp_path / "o")]
+    )
+    assert res.exit_code == 0, res.stderr
+    import json
+
+    s = json.loads(res.stdout)
+    assert s["grasp"]["held"] is True
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "o" / "trajectory.nc").stat().st_size > 0
+
+
+def test_grasp_rejects_a_hand_on_an_unknown_agent():
+    res = CliRunner().invoke(app, ["run", "grasp", "--set", "hands.0.agent=nobody"])
+    assert res.exit_code == 2 and "hands.0.agent" in res.stderr

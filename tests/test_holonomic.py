@@ -92,7 +92,8 @@ def test_2d_gradient_matches_finite_differences(rho, psi, hand, i, k):
     r = R0 @ jnp.array([rho * np.cos(a), rho * np.sin(a)])
     exact = np.asarray(jax.grad(finger_navigation_function, argnums=1)(fs, r, R0, i))
     approx = fd_grad(lambda x: finger_navigation_function(fs, jnp.asarray(x), R0, i), np.asarray(r))
-    np.testing.assert_allclose(exact, approx, rtol=1e-4, atol=1e-6 * np.abs(approx).max())
+    # φ = O(1) over centimetres: gradients are O(1e1–1e2); 1e-7 is far below that and above FD noise
+    np.testing.assert_allclose(exact, approx, rtol=1e-4, atol=1e-7)
 
 
 @settings(max_examples=25, deadline=None)
@@ -109,7 +110,8 @@ def test_3d_gradient_matches_finite_differences(rho, psi, az, hand):
     r = R0 @ jnp.asarray(r_h)
     exact = np.asarray(jax.grad(finger_navigation_function, argnums=1)(fs, r, R0, 0))
     approx = fd_grad(lambda x: finger_navigation_function(fs, jnp.asarray(x), R0, 0), np.asarray(r))
-    np.testing.assert_allclose(exact, approx, rtol=1e-4, atol=1e-6 * np.abs(approx).max())
+    # φ = O(1) over centimetres: gradients are O(1e1–1e2); 1e-7 is far below that and above FD noise
+    np.testing.assert_allclose(exact, approx, rtol=1e-4, atol=1e-7)
 
 
 def test_angle_squared_is_smooth_on_the_cone_axis():

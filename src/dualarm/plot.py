@@ -48,7 +48,7 @@ def plot_paths(traj: Trajectory, ax, arrows: int = 14):
         x, y, th = a.x.values, a.y.values, a.theta.values
         role = "leader" if name in leaders else "follower"
         ax.plot(x, y, "-", color=colour, lw=1, alpha=0.6)
-        idx = _arrow_indices(np.stack([x, y], 1), arrows)
+        idx = _arrow_indices(np.stack([x, y], 1), arrows) if arrows else np.array([], int)
         ax.quiver(
             x[idx],
             y[idx],
@@ -124,3 +124,85 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
         fig.savefig(path, dpi=110)
         plt.close(fig)
     return fig
+
+
+def plot_grasp(traj, path: str | Path | None = None, title: str | None = None):
+    """End-effector paths (thesis style) with each hand's fingers: their allowed sectors at the
+    final pose (blue lines), fingertip paths and final positions (coloured circles)."""
+    import tomllib
+
+    d = traj.data
+    fig = plt.figure(figsize=(13, 5.6))
+    grid = fig.add_gridspec(2, 2, width_ratios=[1.5, 1])
+    ax = fig.add_subplot(grid[:, 0])
+    plot_paths(traj, ax)
+    grasp = tomllib.loads(d.attrs["grasp_toml"])
+    last = d.isel(time=-1)
+    for h, hand in enumerate(grasp["hands"]):
+        pose = last.sel(agent=hand["agent"])
+        x0, y0, th = float(pose.x), float(pose.y), float(pose.theta)
+        for j, f in enumerate(hand["fingers"]):
+            colour = AGENT_COLOURS[(2 * h + j + 2) % len(AGENT_COLOURS)]
+            span, centre = _num(f["span"]), _num(f.get("center", 0.0))
+            angles = th + np.linspace(centre - span, centre + span, 40)
+            for rad in (_num(f["d_min"]), _num(f["d_max"])):
+                ax.plot(x0 + rad * np.cos(angles), y0 + rad * np.sin(angles), "b-", lw=0.6)
+            name = f"{hand['agent']}.{f['name']}"
+            p = d.finger_position.sel(finger=name).values
+            ax.plot(p[:, 0], p[:, 1], "-", color=colour, lw=0.6, alpha=0.5)
+            ax.plot([x0, p[-1, 0]], [y0, p[-1, 1]], "-", color=colour, lw=1)
+            ax.plot(p[-1, 0], p[-1, 1], "o", color=colour, ms=5)
+    s = traj.summary()
+    held = "held" if s["grasp"]["held"] else "not held"
+    ax.set_title(
+        title or f"{s['scenario']}: hands {s['reason']} at t = {s['t_final']:.3g} s; object {held}",
+        fontsize=10,
+    )
+    inset = ax.inset_axes([0.36, 0.52, 0.28, 0.4])
+    plot_paths(traj, inset, arrows=0)
+    for name in d.finger.values:
+        p = d.finger_position.sel(finger=name).values
+        inset.plot(p[:, 0], p[:, 1], "-", lw=0.8)
+        inset.plot(p[-1, 0], p[-1, 1], "o", ms=4)
+    r = float(d.attrs["object_radius"])
+    inset.set_xlim(-1.6 * r, 1.6 * r)
+    inset.set_ylim(-0.8 * r, 0.8 * r)
+    inset.get_legend().remove()
+    inset.set_xlabel("")
+    inset.set_ylabel("")
+    inset.tick_params(labelsize=6)
+    t = d.time.values
+    axe = fig.add_subplot(grid[0, 1])
+    err = traj.position_error()
+    for i, name in enumerate(traj.agents):
+        axe.semilogy(
+            t,
+            np.maximum(err.sel(agent=name).values, 1e-6),
+            color=AGENT_COLOURS[i % len(AGENT_COLOURS)],
+            label=name,
+        )
+    axe.set_ylabel("‖q_i − q_di‖")
+    axe.legend(fontsize=7)
+    axe.grid(alpha=0.3)
+    axm = fig.add_subplot(grid[1, 1], sharex=axe)
+    for name in d.finger.values:
+        axm.plot(
+            t, d.finger_margin.sel(finger=name).min("constraint").values, lw=0.8, label=str(name)
+        )
+    axm.axhline(0, color="grey", lw=0.8)
+    axm.set_ylabel("smallest finger margin")
+    axm.set_xlabel("t [s]")
+    axm.legend(fontsize=6, ncol=2)
+    axm.grid(alpha=0.3)
+    fig.tight_layout()
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
+
+
+def _num(value) -> float:
+    from dualarm.expressions import evaluate_number
+
+    return evaluate_number(value) if isinstance(value, str) else float(value)

@@ -352,6 +352,10 @@ def build_scenario(raw: dict[str, Any]):
         from dualarm.fingers.model import FingerScenario
 
         model = FingerScenario
+    elif raw.get("kind") == "grasp":
+        from dualarm.grasp import GraspScenario
+
+        model = GraspScenario
     else:
         model = Scenario
     try:
@@ -360,6 +364,8 @@ def build_scenario(raw: dict[str, Any]):
         raise _format_validation_error(exc) from None
     if model is Scenario:
         check_feasible_start(scenario)
+    elif raw.get("kind") == "grasp":
+        check_feasible_start(scenario.arms)
     return scenario
 
 
@@ -401,10 +407,18 @@ def check_feasible_start(scenario: Scenario) -> None:
 def scenario_to_toml(scenario: Scenario) -> str:
     """A TOML text that loads back to the same scenario (stored with every trajectory)."""
     data = scenario.model_dump(exclude_none=True)
-    for edge in data.get("formation", []):  # keep only the keys of the edge's own kind
+    _keep_own_edge_keys(data)
+    return _dump_toml(data)
+
+
+def _keep_own_edge_keys(data: dict[str, Any]) -> None:
+    """Drop, in every formation table (nested ones too), the keys of other edge kinds."""
+    for edge in data.get("formation", []):
         for key in set(EDGE_KEYS) - set(EDGE_KEYS_BY_KIND[edge["kind"]]):
             edge.pop(key, None)
-    return _dump_toml(data)
+    for value in data.values():
+        if isinstance(value, dict):
+            _keep_own_edge_keys(value)
 
 
 def _dump_toml(data: dict[str, Any], prefix: str = "") -> str:

@@ -113,6 +113,12 @@ def simulate(
     """
     if isinstance(scenario, str | Path | dict):
         scenario = load_scenario(scenario)
+    if getattr(scenario, "kind", None) == "grasp":  # end effectors carrying fingers
+        from dualarm.grasp import simulate_grasp
+
+        return simulate_grasp(
+            scenario, law=law, solver=solver, theta_nh=theta_nh, progress=progress
+        )
     if not isinstance(scenario, Scenario):  # the fingers of a hand (Chapter 5)
         from dualarm.fingers.run import simulate_fingers
 

@@ -1,0 +1,193 @@
+"""The whole hand (the system of the thesis's title): end effectors of Chapter 4 carrying the
+fingers of Chapter 5.
+
+A `kind = "grasp"` scenario holds an end-effector scenario (`[arms]`, the same keys as `fig4`)
+and, per end effector, fingers in its hand frame (x forward along the heading). The fingers obey
+the hand-relative law (5.3), so their motion in the hand frame does not depend on the hand's;
+their world positions are ``q_hand + R(θ_hand) r_h``, and the constraint set {G_i > 0} holds in
+the hand frame whatever the hand does. The run ends in a grasp when both hands reach their goals
+and every fingertip reaches its goal outside the object within `grip_distance` of its surface.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from dualarm.fingers.model import Finger, FingerField, FingerScenario
+from dualarm.fingers.run import simulate_fingers
+from dualarm.scenario import Positive, Scenario, SolverSettings, _Strict
+from dualarm.trajectory import Trajectory
+
+
+class HandFingers(_Strict):
+    agent: str
+    field: FingerField = FingerField()
+    fingers: list[Finger] = Field(min_length=1)
+
+
+class GraspScenario(_Strict):
+    kind: Literal["grasp"]
+    name: str = "grasp"
+    description: str = ""
+    notes: str = ""
+    arms: Scenario
+    hands: list[HandFingers] = Field(min_length=1)
+    object: str = "object"  # the obstacle the fingers close around
+    grip_distance: Positive = 0.015
+    finger_solver: SolverSettings = SolverSettings(dt=1e-2, t_max=20.0, record_dt=0.02)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> GraspScenario:
+        agents = {a.name for a in self.arms.agents}
+        for i, hand in enumerate(self.hands):
+            if hand.agent not in agents:
+                raise ValueError(f"hands.{i}.agent: {hand.agent!r} is not an agent of [arms]")
+        if self.object not in {o.name for o in self.arms.obstacles}:
+            raise ValueError(f"object: {self.object!r} is not an obstacle of [arms]")
+        for i in range(len(self.hands)):
+            try:
+                self.finger_scenario(i)
+            except ValueError as exc:
+                raise ValueError(f"hands.{i}.{exc}") from None
+        return self
+
+    def finger_scenario(self, i: int) -> FingerScenario:
+        hand = self.hands[i]
+        return FingerScenario(
+            kind="fingers",
+            name=f"{self.name}:{hand.agent}",
+            hand={"position": [0.0, 0.0]},
+            field=hand.field,
+            fingers=hand.fingers,
+            solver=self.finger_solver,
+        )
+
+
+class GraspTrajectory(Trajectory):
+    """End effectors (every variable of :class:`Trajectory`) plus ``finger_offset`` (hand frame)
+    and ``finger_position`` (world) over (time, finger, axis), ``finger_margin`` over
+    (time, finger, constraint) and ``finger_hand`` (finger) naming each finger's hand."""
+
+    def summary(self) -> dict[str, Any]:
+        s = super().summary()
+        d = self.data
+        ox, oy, radius = d.attrs["object_x"], d.attrs["object_y"], d.attrs["object_radius"]
+        last = d.isel(time=-1)
+        fingers = []
+        for name in d.finger.values:
+            p = last.finger_position.sel(finger=name).values
+            gap = float(np.hypot(p[0] - ox, p[1] - oy) - radius)
+            err = float(
+                np.linalg.norm(
+                    last.finger_offset.sel(finger=name).values
+                    - d.finger_goal.sel(finger=name).values
+                )
+            )
+            low = d.finger_margin.sel(finger=name).min("time")
+            fingers.append(
+                {
+                    "name": str(name),
+                    "hand": str(d.finger_hand.sel(finger=name).values),
+                    "position_error": err,
+                    "gap_to_object": gap,
+                    "min_margin": {
+                        str(c): float(low.sel(constraint=c)) for c in d.constraint.values
+                    },
+                }
+            )
+        grip = float(d.attrs["grip_distance"])
+        fingers_ok = all(
+            f["position_error"] <= 1e-4 and 0 < f["gap_to_object"] <= grip for f in fingers
+        )
+        never_inside = bool(float(d.finger_gap.min()) > 0)
+        s["kind"] = "grasp"
+        s["fingers"] = fingers
+        s["min_margin"] = {
+            str(c): float(d.finger_margin.sel(constraint=c).min()) for c in d.constraint.values
+        }
+        s["grasp"] = {
+            "held": bool(s["converged"] and fingers_ok and never_inside),
+            "hands_converged": s["converged"],
+            "fingers_closed": fingers_ok,
+            "fingers_never_inside_object": never_inside,
+            "grip_distance": grip,
+        }
+        return s
+
+    def plot(self, path: str | Path | None = None, **kwargs):
+        from dualarm.plot import plot_grasp
+
+        return plot_grasp(self, path, **kwargs)
+
+
+def simulate_grasp(
+    scenario: GraspScenario, *, law=None, solver=None, theta_nh=None, progress=None
+) -> GraspTrajectory:
+    from dualarm.simulate import simulate
+
+    arms = simulate(scenario.arms, law=law, solver=solver, theta_nh=theta_nh, progress=progress)
+    obstacle = next(o for o in scenario.arms.obstacles if o.name == scenario.object)
+    finger_runs = [
+        simulate_fingers(scenario.finger_scenario(i)) for i in range(len(scenario.hands))
+    ]
+    # if the fingers are still closing when the hands arrive, hold the hands at their last pose
+    arm_data = arms.data
+    t_arms = arm_data.time.values
+    t_fingers = max(float(ft.data.time.values[-1]) for ft in finger_runs)
+    if t_fingers > t_arms[-1]:
+        extra = np.arange(t_arms[-1], t_fingers, scenario.finger_solver.record_dt)[1:]
+        arm_data = arm_data.reindex(
+            time=np.concatenate([t_arms, extra, [t_fingers]]), method="ffill"
+        )
+    t = arm_data.time.values
+    offsets, worlds, margins, goals, hands, names = [], [], [], [], [], []
+    for hand, ft in zip(scenario.hands, finger_runs, strict=True):
+        tf = ft.data.time.values
+        pose = arm_data.sel(agent=hand.agent)
+        for f in hand.fingers:
+            off = ft.data.offset.sel(finger=f.name).values  # (Tf, 2)
+            off_t = np.stack([np.interp(t, tf, off[:, k]) for k in range(2)], axis=1)
+            mar = ft.data.margin.sel(finger=f.name).values
+            mar_t = np.stack([np.interp(t, tf, mar[:, k]) for k in range(3)], axis=1)
+            c, s_ = np.cos(pose.theta.values), np.sin(pose.theta.values)
+            world = np.stack(
+                [
+                    pose.x.values + c * off_t[:, 0] - s_ * off_t[:, 1],
+                    pose.y.values + s_ * off_t[:, 0] + c * off_t[:, 1],
+                ],
+                axis=1,
+            )
+            offsets.append(off_t)
+            worlds.append(world)
+            margins.append(mar_t)
+            goals.append(np.asarray(f.goal, float))
+            hands.append(hand.agent)
+            names.append(f"{hand.agent}.{f.name}")
+    world = np.stack(worlds, axis=1)
+    gap = np.hypot(world[..., 0] - obstacle.center[0], world[..., 1] - obstacle.center[1])
+    data = arm_data.assign(
+        finger_offset=(("time", "finger", "axis"), np.stack(offsets, axis=1)),
+        finger_position=(("time", "finger", "axis"), world),
+        finger_margin=(("time", "finger", "constraint"), np.stack(margins, axis=1)),
+        finger_gap=(("time", "finger"), gap - obstacle.radius),
+        finger_goal=(("finger", "axis"), np.stack(goals)),
+        finger_hand=(("finger",), np.array(hands)),
+    ).assign_coords(
+        finger=names, axis=["x", "y"], constraint=["max_distance", "min_distance", "angle"]
+    )
+    from dualarm.scenario import scenario_to_toml
+
+    data.attrs.update(
+        scenario=scenario.name,
+        description=scenario.description,
+        grasp_toml=scenario_to_toml(scenario),
+        object_x=float(obstacle.center[0]),
+        object_y=float(obstacle.center[1]),
+        object_radius=float(obstacle.radius),
+        grip_distance=float(scenario.grip_distance),
+    )
+    return GraspTrajectory(data)
