@@ -31,6 +31,16 @@ def _arrow_indices(path: np.ndarray, count: int) -> np.ndarray:
     return np.unique(np.searchsorted(arc, np.linspace(0, arc[-1], count)[1:-1]))
 
 
+def finish_figure(fig, path: str | Path | None):
+    """Lay out ``fig``; if ``path`` is given, write it there (creating folders) and close it."""
+    fig.tight_layout()
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig
+
+
 def plot_paths(traj: Trajectory, ax, arrows: int = 14):
     d = traj.data
     span = max(float(np.ptp(d.x.values)), float(np.ptp(d.y.values)), 1e-3)
@@ -118,12 +128,7 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
     axe.set_xlabel("t [s]")
     axe.legend(fontsize=8)
     axe.grid(alpha=0.3)
-    fig.tight_layout()
-    if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-    return fig
+    return finish_figure(fig, path)
 
 
 def plot_grasp(traj, path: str | Path | None = None, title: str | None = None):
@@ -194,12 +199,7 @@ def plot_grasp(traj, path: str | Path | None = None, title: str | None = None):
     axm.set_xlabel("t [s]")
     axm.legend(fontsize=6, ncol=2)
     axm.grid(alpha=0.3)
-    fig.tight_layout()
-    if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-    return fig
+    return finish_figure(fig, path)
 
 
 def _num(value) -> float:

@@ -18,6 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dualarm.fingers.model import FingerScenario  # noqa: E402
+from dualarm.plot import finish_figure  # noqa: E402
 
 COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta"]
 
@@ -130,9 +131,4 @@ def plot_fingers(traj, path: str | Path | None = None, title: str | None = None)
         axm.set_ylabel(labels[c], fontsize=8)
         axm.grid(alpha=0.3)
     axm.set_xlabel("t [s]")
-    fig.tight_layout()
-    if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-    return fig
+    return finish_figure(fig, path)
