@@ -218,3 +218,21 @@ def test_distance_constraint_of_dimarogonas_johansson():
     )
     far = jnp.array([1.0, 1.0])
     assert not np.isfinite(float(distance_constraint_log(far, neighbours, c, jnp.array(0.5))))
+
+
+def _cone_point(rho, psi, az):
+    return rho * np.array([np.sin(psi) * np.cos(az), np.sin(psi) * np.sin(az), np.cos(psi)])
+
+
+@settings(max_examples=6, deadline=None)
+@given(
+    start=st.tuples(radius, st.floats(0.0, np.pi / 6 * 0.85), st.floats(-np.pi, np.pi)),
+    goal=st.tuples(
+        st.floats(0.012, 0.018), st.floats(0.0, np.pi / 6 * 0.8), st.floats(-np.pi, np.pi)
+    ),
+)
+def test_3d_finger_reaches_random_goals_inside_the_cone_and_never_leaves(start, goal):
+    fs = finger_3d(goal=list(_cone_point(*goal)), K=1e-3)
+    out, margins = run_fingers(fs, jnp.asarray([_cone_point(*start)]), jnp.eye(3), t_max=30.0)
+    assert int(out.status) == CONVERGED
+    assert margins.min() > 0
