@@ -24,7 +24,7 @@ from dualarm.analysis import clearances, diagnostics
 from dualarm.angles import wrap_angle
 from dualarm.assemble import assemble_system, initial_poses, step_control
 from dualarm.dynamics import unicycle
-from dualarm.fields.dipolar import DipolarSystem, agent_goals, clearance_factors
+from dualarm.fields.dipolar import DipolarSystem, agent_goals
 from dualarm.laws.feedback import LAWS, feedback
 from dualarm.laws.heading import THETA_NH_READINGS
 from dualarm.scenario import Scenario, load_scenario
@@ -58,16 +58,6 @@ def goal_reached(sys: DipolarSystem, P: jax.Array, position_tol, heading_tol) ->
     return jnp.all((pos_err <= position_tol) & (head_err <= heading_tol))
 
 
-def feasible(sys: DipolarSystem, P: jax.Array) -> jax.Array:
-    """Every factor of every G_i (3.4) positive: no agent in an obstacle or on another agent."""
-
-    def one(i):
-        agents, obstacles = clearance_factors(sys, P, i)
-        return jnp.all(agents > 0) & jnp.all(obstacles > 0)
-
-    return jnp.all(jax.vmap(one)(jnp.arange(P.shape[0])))
-
-
 @functools.lru_cache(maxsize=64)
 def segment_runner(law: str, reading: str, method: str, max_records: int):
     def run(sys, P0, control, t0, t_end, dt0, position_tol, heading_tol):
@@ -81,7 +71,8 @@ def segment_runner(law: str, reading: str, method: str, max_records: int):
             method=method,
             max_records=max_records,
             stop=lambda P: goal_reached(sys, P, position_tol, heading_tol),
-            feasible=lambda P: feasible(sys, P),
+            # one clearance computation serves both: feasible ⇔ every clearance > 0 (3.4)
+            feasible=lambda P: jnp.min(clearances(sys, P)) > 0,
             monitor=lambda P: jnp.min(clearances(sys, P)),
         )
 

@@ -182,7 +182,7 @@ def integrate(
         )
         times, states, n = record(t_new, y_next, n, times, states, take, new_status != RUNNING)
         rejected = rejected + (~take).astype(rejected.dtype)
-        lowest = jnp.where(take, jnp.minimum(lowest, watch(y_next)), lowest)
+        lowest = jnp.where(take, jnp.minimum(lowest, watch(y_new)), lowest)
         return (t_new, y_next, dt_next, steps_new, rejected, n, new_status, times, states, lowest)
 
     zero = jnp.array(0, dtype=jnp.int64)
