@@ -72,6 +72,9 @@ def run(
     json_: Annotated[
         bool, typer.Option("--json", help="Print the summary as one JSON object")
     ] = False,
+    robot: Annotated[
+        str | None, typer.Option(help="Drive two arms with the agents: planar, spatial or mujoco")
+    ] = None,
 ) -> None:
     """Simulate a scenario and report whether it converged."""
     from dualarm._jax import enable_compilation_cache
@@ -83,6 +86,10 @@ def run(
             raise ScenarioError("--law", f"{law!r} is not one of {', '.join(LAW_ALIASES)}")
         _check_outputs(out, plot, csv)
         sc = load_scenario(scenario, set_ or [])
+        if robot is not None:  # reachability is checked here, before any simulation
+            from dualarm.robot.run import plan_robot
+
+            robot_plan = plan_robot(sc, robot)
         try:
             enable_compilation_cache()
         except OSError as exc:
@@ -108,6 +115,8 @@ def run(
                     theta_nh=theta_nh,
                     progress=lambda t, _tmax: bar.update(task, completed=t),
                 )
+        if robot is not None:
+            traj = robot_plan.drive(traj)
     except ScenarioError as exc:
         _fail(str(exc))
         return

@@ -1,0 +1,12 @@
+"""The robot: end-effector agents driving two simulated arms (kinematics and MuJoCo).
+
+* :mod:`.chains` – serial chains from modified-DH rows, forward kinematics in JAX, Jacobians by
+  autodiff of that one forward-kinematics function;
+* :mod:`.models` – the arm pairs (planar 4R on a common base, two Franka Panda on a torso);
+* :mod:`.resolved_rate` – damped least-squares resolved-rate control of an agent path;
+* :mod:`.reach` – reachability of starts and goals (input validation);
+* :mod:`.mujoco_model` – the MJCF model and the physics run of ``grasp``;
+* :mod:`.run` – what ``dualarm run … --robot`` calls; :mod:`.plot` – its figures.
+"""
+
+__all__: list[str] = []

@@ -1,0 +1,139 @@
+"""The two arm pairs: planar 4R arms on a common base, and two Franka Panda arms on a torso.
+
+Both are :class:`~dualarm.robot.chains.Chain` s (modified DH). The world frame is the scenario's:
+the object at the origin, the agents' plane z = ``task.height``, x to the right, z up.
+
+* ``planar``: two 4R arms whose joint axes are vertical, shoulders on one base bar at
+  (±0.35, 0.45); links 0.30 / 0.25 / 0.20 / 0.10 m (the last link is the hand: joint 4 is a
+  wrist that sets the heading). 4 joints for the 3 task coordinates (x, y, θ) leave one
+  redundant joint for joint-limit avoidance in the null space.
+* ``spatial``: two Franka Emika Panda arms (7 R), kinematics from Franka's published modified
+  DH table and joint position/velocity limits (docs/robot.md cites the source), upright on a
+  torso with their bases at (±0.45, 0.45, 0); the agents' plane is 0.30 m above the bases (near
+  Panda's shoulder height, 0.333 m, where its horizontal reach is largest); the tool point is
+  Franka Hand's TCP, 0.1034 m beyond the flange. The hand's approach axis (tool z) points along
+  the agent's heading and its finger axis (tool y) lies horizontal: 6 task coordinates, one
+  redundant joint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dualarm.robot.chains import Chain, Joint, rot_z, transform
+from dualarm.robot.resolved_rate import RateParams, Task
+
+SIDES = ("right", "left")  # right arm: x > 0 (the thesis's leader starts at x = +0.8)
+
+
+@dataclass(frozen=True, eq=False)
+class ArmPair:
+    name: str
+    kind: str  # "planar" | "spatial"
+    arms: dict[str, Chain]
+    home: dict[str, np.ndarray]  # where the start-pose IK begins
+    task: Task
+    params: RateParams = RateParams()
+    v_max: float = 0.5  # m/s: the agent path is slowed to this (resolved_rate.retime)
+    w_max: float = 1.5  # rad/s
+    shoulders: dict[str, np.ndarray] = field(default_factory=dict)  # for reach messages
+    reach: float = 1.0  # m from the shoulder, in the task plane (a necessary condition)
+
+
+# --------------------------------------------------------------------------------------------
+# Planar
+
+PLANAR_LINKS = (0.30, 0.25, 0.20, 0.10)
+PLANAR_BASE_Y = 0.45
+PLANAR_BASE_X = 0.35
+PLANAR_HEIGHT = 0.15  # the links move in the plane z = 0.15, above the object (0.1 tall)
+PLANAR_LIMITS = np.deg2rad([170.0, 150.0, 150.0, 150.0])
+
+
+def planar_arm(side: str) -> Chain:
+    sign = 1.0 if side == "right" else -1.0
+    L = PLANAR_LINKS
+    a = (0.0, L[0], L[1], L[2])
+    joints = tuple(
+        Joint(a=a[i], alpha=0.0, d=0.0, lower=-lim, upper=lim, velocity=3.0)
+        for i, lim in enumerate(PLANAR_LIMITS)
+    )
+    # joint 1 at zero points the upper arm along +y (away from the object), mirrored per side
+    base = transform(rot_z(np.pi / 2), (sign * PLANAR_BASE_X, PLANAR_BASE_Y, PLANAR_HEIGHT))
+    return Chain(f"planar.{side}", joints, base, transform(p=(L[3], 0.0, 0.0)), 0.02)
+
+
+def planar_pair() -> ArmPair:
+    arms = {s: planar_arm(s) for s in SIDES}
+    home = {"right": np.array([-0.6, -1.2, -1.0, 0.0]), "left": np.array([0.6, 1.2, 1.0, 0.0])}
+    return ArmPair(
+        name="planar",
+        kind="planar",
+        arms=arms,
+        home=home,
+        task=Task(rows=(0, 1, 5), height=PLANAR_HEIGHT, R0=np.eye(3)),
+        params=RateParams(w0=0.01),
+        shoulders={s: arms[s].base[:3, 3] for s in SIDES},
+        reach=sum(PLANAR_LINKS),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Spatial: Franka Emika Panda, modified DH (a_{i-1}, d_i, alpha_{i-1}), limits in rad, rad/s
+
+PANDA_DH = (  # a, d, alpha
+    (0.0, 0.333, 0.0),
+    (0.0, 0.0, -np.pi / 2),
+    (0.0, 0.316, np.pi / 2),
+    (0.0825, 0.0, np.pi / 2),
+    (-0.0825, 0.384, -np.pi / 2),
+    (0.0, 0.0, np.pi / 2),
+    (0.088, 0.0, np.pi / 2),
+)
+PANDA_FLANGE = 0.107
+PANDA_TCP = 0.1034  # Franka Hand
+PANDA_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
+PANDA_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
+PANDA_VELOCITY = (2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.6100)
+PANDA_READY = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+SPATIAL_BASE_X = 0.45
+SPATIAL_BASE_Y = 0.45
+SPATIAL_HEIGHT = 0.30  # agents' plane above the bases
+# tool frame at heading 0: approach (tool z) along world x, fingers (tool y) along world y
+SPATIAL_R0 = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+
+
+def panda_arm(side: str) -> Chain:
+    sign = 1.0 if side == "right" else -1.0
+    joints = tuple(
+        Joint(a=a, alpha=al, d=d, lower=lo, upper=hi, velocity=v)
+        for (a, d, al), lo, hi, v in zip(
+            PANDA_DH, PANDA_LOWER, PANDA_UPPER, PANDA_VELOCITY, strict=True
+        )
+    )
+    # base x axis points away from the torso centre (outwards), as mounted on a torso
+    base = transform(
+        rot_z(0.0 if side == "right" else np.pi), (sign * SPATIAL_BASE_X, SPATIAL_BASE_Y, 0.0)
+    )
+    tool = transform(rot_z(-np.pi / 4), (0.0, 0.0, PANDA_FLANGE + PANDA_TCP))
+    return Chain(f"panda.{side}", joints, base, tool, 0.05)
+
+
+def panda_pair() -> ArmPair:
+    arms = {s: panda_arm(s) for s in SIDES}
+    return ArmPair(
+        name="spatial",
+        kind="spatial",
+        arms=arms,
+        home={s: PANDA_READY.copy() for s in SIDES},
+        task=Task(rows=(0, 1, 2, 3, 4, 5), height=SPATIAL_HEIGHT, R0=SPATIAL_R0),
+        params=RateParams(w0=0.02),
+        shoulders={s: arms[s].base[:3, 3] + np.array([0.0, 0.0, 0.333]) for s in SIDES},
+        reach=0.316 + 0.384 + 0.0825 + 0.088 + PANDA_FLANGE + PANDA_TCP,
+    )
+
+
+def arm_pair(name: str) -> ArmPair:
+    return planar_pair() if name == "planar" else panda_pair()

@@ -1,0 +1,198 @@
+"""Figures of a robot run: the arms as stick figures beside the agents' ideal paths (top view
+for planar arms, 3D axes for the Pandas), tracking error and manipulability over time, and the
+MuJoCo render when there is one."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dualarm.plot import AGENT_COLOURS, finish_figure  # noqa: E402
+
+if TYPE_CHECKING:
+    from dualarm.robot.run import RobotRun
+
+SNAPSHOTS = 5
+
+
+def _snapshot_indices(run: RobotRun, count: int = SNAPSHOTS) -> np.ndarray:
+    """Control steps spread evenly along the arc length the hands travel (start and end kept)."""
+    steps = sum(
+        np.hypot(*np.diff(tr.pose[:, :2], axis=0).T) + np.abs(np.diff(tr.pose[:, 2])) * 0.1
+        for tr in run.tracks.values()
+    )
+    arc = np.concatenate([[0.0], np.cumsum(steps)])
+    return np.unique(np.searchsorted(arc, np.linspace(0, arc[-1], count) * (1 - 1e-9)))
+
+
+def _objects(run: RobotRun):
+    return run.plan.arms_scenario.obstacles if run.plan.arms_scenario is not None else []
+
+
+def _fingers_world(run: RobotRun, side: str, k: int) -> np.ndarray | None:
+    """Fingertips (F, 3) of the ``side`` hand at control step k, on the arm's actual hand."""
+    d = run.traj.data
+    if "finger_offset" not in d:
+        return None
+    agent = next(a for a, s in run.plan.sides.items() if s == side)
+    names = [f for f, h in zip(d.finger.values, d.finger_hand.values, strict=True) if h == agent]
+    t = run.ref.t_agent[k]
+    tr = run.tracks[side]
+    T = tr.T[k]
+    R_hand = T[:3, :3] @ run.plan.pair.task.R0.T  # hand frame: x forward, y left, z up
+    tips = []
+    for f in names:
+        off = d.finger_offset.sel(finger=f).values
+        r = np.array([np.interp(t, d.time.values, off[:, i]) for i in range(2)] + [0.0])
+        tips.append(T[:3, 3] + R_hand @ r)
+    return np.array(tips)
+
+
+def _draw_arms_2d(ax, run: RobotRun, k: int, alpha: float) -> None:
+    for side, tr in run.tracks.items():
+        chain = run.plan.pair.arms[side]
+        P = np.asarray(chain.frames(tr.q[k]))[:, :2, 3]
+        ax.plot(P[:, 0], P[:, 1], "-o", color="0.25", lw=2.5, ms=3.5, alpha=alpha, zorder=3)
+        tips = _fingers_world(run, side, k)
+        if tips is not None:
+            for tip in tips:
+                ax.plot([P[-1, 0], tip[0]], [P[-1, 1], tip[1]], color="0.45", lw=1.2, alpha=alpha)
+
+
+def _draw_arms_3d(ax, run: RobotRun, k: int, alpha: float) -> None:
+    for side, tr in run.tracks.items():
+        chain = run.plan.pair.arms[side]
+        P = np.asarray(chain.frames(tr.q[k]))[:, :3, 3]
+        ax.plot(P[:, 0], P[:, 1], P[:, 2], "-o", color="0.25", lw=2.5, ms=3, alpha=alpha)
+        tips = _fingers_world(run, side, k)
+        if tips is not None:
+            for tip in tips:
+                ax.plot(*np.stack([P[-1], tip]).T, color="0.45", lw=1.2, alpha=alpha)
+
+
+def plot_robot(run: RobotRun, path: str | Path | None = None):
+    spatial = run.plan.pair.kind == "spatial"
+    has_frame = run.frame is not None
+    ncols = 3 if has_frame else 2
+    fig = plt.figure(figsize=(6.2 * ncols, 6.0))
+    ax = fig.add_subplot(1, ncols, 1, projection="3d" if spatial else None)
+    idx = _snapshot_indices(run)
+    z = run.plan.pair.task.height
+    agents = [str(a) for a in run.traj.data.agent.values]
+    for k_i, k in enumerate(idx):
+        alpha = 0.25 + 0.75 * k_i / max(len(idx) - 1, 1)
+        (_draw_arms_3d if spatial else _draw_arms_2d)(ax, run, k, alpha)
+    for side, tr in run.tracks.items():
+        a = run._agent_index(side)
+        colour = AGENT_COLOURS[a % len(AGENT_COLOURS)]
+        ideal = run.ref.pose[:, a]
+        if spatial:
+            ax.plot(
+                ideal[:, 0],
+                ideal[:, 1],
+                z,
+                "--",
+                color="k",
+                lw=1,
+                label="ideal agent path" if a == 0 else None,
+            )
+            ax.plot(
+                tr.pose[:, 0],
+                tr.pose[:, 1],
+                tr.T[:, 2, 3],
+                color=colour,
+                lw=1.8,
+                label=f"{agents[a]} ({side} arm)",
+            )
+        else:
+            ax.plot(
+                ideal[:, 0],
+                ideal[:, 1],
+                "--",
+                color="k",
+                lw=1,
+                label="ideal agent path" if a == 0 else None,
+            )
+            ax.plot(
+                tr.pose[:, 0],
+                tr.pose[:, 1],
+                color=colour,
+                lw=1.8,
+                label=f"{agents[a]} ({side} arm)",
+            )
+    for ob in _objects(run):
+        th = np.linspace(0, 2 * np.pi, 80)
+        cx, cy = ob.center[0] + ob.radius * np.cos(th), ob.center[1] + ob.radius * np.sin(th)
+        if spatial:
+            ax.plot(cx, cy, np.full_like(cx, z), color="tab:blue")
+        else:
+            ax.fill(cx, cy, color="tab:blue", alpha=0.25)
+            ax.plot(cx, cy, color="tab:blue")
+    if spatial:
+        for side in run.tracks:
+            b = run.plan.pair.arms[side].base[:3, 3]
+            ax.plot([b[0], b[0]], [b[1], b[1]], [b[2] - 0.3, b[2]], color="0.5", lw=6)
+        bx = [run.plan.pair.arms[s].base[0, 3] for s in run.tracks]
+        by = run.plan.pair.arms["right"].base[1, 3]
+        ax.plot(bx, [by, by], [-0.3, -0.3], color="0.5", lw=6, label="torso")
+        ax.set_zlabel("z (m)")
+        ax.set_box_aspect((1.6, 1.2, 0.8))
+        ax.view_init(elev=28, azim=-70)
+    else:
+        bases = np.array([run.plan.pair.arms[s].base[:2, 3] for s in run.tracks])
+        ax.plot(
+            bases[:, 0],
+            bases[:, 1],
+            color="0.5",
+            lw=6,
+            solid_capstyle="butt",
+            label="common base",
+            zorder=1,
+        )
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.legend(loc="upper center", fontsize=8)
+    ax.set_title(f"{run.plan.robot} arms: {SNAPSHOTS} snapshots, dark = late")
+    ax2 = fig.add_subplot(1, ncols, 2)
+    for side, tr in run.tracks.items():
+        colour = AGENT_COLOURS[run._agent_index(side) % len(AGENT_COLOURS)]
+        ax2.semilogy(
+            run.ref.t,
+            np.maximum(tr.position_error, 1e-9),
+            color=colour,
+            label=f"{side}: |p − p_agent| (m)",
+        )
+        ax2.semilogy(
+            run.ref.t,
+            np.maximum(tr.orientation_error, 1e-9),
+            ":",
+            color=colour,
+            label=f"{side}: orientation error (rad)",
+        )
+        ax2.semilogy(
+            run.ref.t,
+            tr.manipulability,
+            "-.",
+            color=colour,
+            alpha=0.6,
+            label=f"{side}: manipulability √det(JJᵀ)",
+        )
+    ax2.set_xlabel("arm time (s) (agent path slowed to the arm's speed limits)")
+    ax2.grid(alpha=0.3, which="both")
+    ax2.legend(fontsize=8)
+    ax2.set_title("tracking error and manipulability")
+    if has_frame:
+        ax3 = fig.add_subplot(1, ncols, 3)
+        ax3.imshow(run.frame)
+        ax3.set_axis_off()
+        ax3.set_title(run.physics.get("render", "MuJoCo") if run.physics else "MuJoCo")
+    fig.suptitle(f"{run.traj.data.attrs.get('scenario', '')}: agents driving {run.plan.robot} arms")
+    return finish_figure(fig, path)
