@@ -193,4 +193,9 @@ class RobotRun:
     def plot(self, path: str | Path | None = None):
         from dualarm.robot.plot import plot_robot
 
+        if self.physics is not None and self.frame is None and hasattr(self, "mujoco"):
+            from dualarm.robot.mujoco_model import attach_render
+
+            attach_render(self)
+
         return plot_robot(self, path)
