@@ -103,7 +103,7 @@ def _chain_xml(chain: Chain, side: str, fingers: list[str], colour: str) -> str:
     T_tool = _tr(z=d_prev) @ chain.tool
     hand = [
         f'<body name="{side}_hand" {_pos_quat(T_tool)} gravcomp="1">',
-        '<site name="{0}_tcp" size="0.006" rgba="1 1 0 1"/>'.format(side),
+        f'<site name="{side}_tcp" size="0.006" rgba="1 1 0 1"/>',
         f'<geom type="cylinder" fromto="0 0 0 0 0 -{FINGER_DROP - 0.02}" size="0.006" '
         'rgba="0.3 0.3 0.3 1" contype="0" conaffinity="0" mass="0.05"/>',
     ]

@@ -34,7 +34,7 @@ class RateParams:
     gain: float = 20.0  # K (1/s), position and orientation
     damping_max: float = 0.04  # λ_max
     w0: float = 0.02  # manipulability below which damping switches on
-    null_gain: float = 2.0  # k_0 (1/s)
+    null_gain: float = 10.0  # k_0 (1/s)
     dt: float = 0.002  # control period (s)
 
 
@@ -120,47 +120,90 @@ class Task:
         return np.stack([command[:, 0] * c, command[:, 0] * s, z, z, z, command[:, 1]], axis=1)
 
 
+CHUNK = 500  # the loop is compiled for chunks of this many steps (one compile per geometry)
+
+
+def _params_vector(chain: Chain, params: RateParams) -> tuple[np.ndarray, ...]:
+    gains = np.array([params.gain, params.damping_max, params.w0, params.null_gain, params.dt])
+    return gains, chain.lower, chain.upper, chain.velocity
+
+
 @cache
-def _stepper(chain: Chain, task_rows: tuple[int, ...], params: RateParams):
+def _step_fn(key: tuple, task_rows: tuple[int, ...]):
+    """The control step for one chain geometry; gains and limits are runtime arguments, so
+    changing them (or the reference length) never recompiles."""
+    chain = _GEOMETRY[key]
     rows = np.array(task_rows)
-    lo, hi, vmax = chain.lower, chain.upper, chain.velocity
-    mid, span = 0.5 * (lo + hi), hi - lo
     eye_t, eye_n = np.eye(len(rows)), np.eye(chain.n)
 
-    def step(q, ref):
+    def step(q, ref, pv):
+        (gain, lam_max, w0, k0, dt), lo, hi, vmax = pv
         p_d, R_d, v_ff = ref
         T = chain.fk(q)
         J6 = chain.jacobian(q)
         e6 = jnp.concatenate([p_d - T[:3, 3], orientation_error(T[:3, :3], R_d)])
         J, e = J6[rows], e6[rows]
-        v = v_ff[rows] + params.gain * e
+        v = v_ff[rows] + gain * e
         w = manipulability(J)
-        lam2 = jnp.where(w < params.w0, params.damping_max**2 * (1 - (w / params.w0) ** 2), 0.0)
+        lam2 = jnp.where(w < w0, lam_max**2 * (1 - (w / w0) ** 2), 0.0)
         Jd = J.T @ jnp.linalg.solve(J @ J.T + lam2 * eye_t, eye_t)
-        grad_H = -(q - mid) / span**2
-        qdot = Jd @ v + (eye_n - Jd @ J) @ (params.null_gain * grad_H)
+        grad_H = -(q - 0.5 * (lo + hi)) / (hi - lo) ** 2
+        qdot = Jd @ v + (eye_n - Jd @ J) @ (k0 * grad_H)
         qdot = qdot / jnp.maximum(1.0, jnp.max(jnp.abs(qdot) / vmax))
-        q_next = jnp.clip(q + params.dt * qdot, lo, hi)
+        q_next = jnp.clip(q + dt * qdot, lo, hi)
         return q_next, (q, T, w, lam2, qdot)
 
     return step
 
 
+_GEOMETRY: dict[tuple, Chain] = {}
+
+
+def _key(chain: Chain) -> tuple:
+    k = (
+        tuple((j.a, j.alpha, j.d, j.theta0) for j in chain.joints),
+        chain.base.tobytes(),
+        chain.tool.tobytes(),
+    )
+    _GEOMETRY.setdefault(k, chain)
+    return k
+
+
 @cache
-def _tracker(chain: Chain, task_rows: tuple[int, ...], params: RateParams):
-    step = _stepper(chain, task_rows, params)
+def _chunk_runner(key: tuple, task_rows: tuple[int, ...]):
+    step = _step_fn(key, task_rows)
 
     @jax.jit
-    def run(q0, p_d, R_d, v_ff):
-        _, out = jax.lax.scan(step, q0, (p_d, R_d, v_ff))
-        return out
+    def run(q0, p_d, R_d, v_ff, pv):
+        return jax.lax.scan(lambda q, ref: step(q, ref, pv), q0, (p_d, R_d, v_ff))
 
     return run
 
 
 def rate_step(chain: Chain, task: Task, params: RateParams):
     """One control step ``(q, (p_d, R_d, twist)) → (q_next, (q, T, w, λ², q̇))`` (jittable)."""
-    return _stepper(chain, task.rows, params)
+    step = _step_fn(_key(chain), task.rows)
+    pv = _params_vector(chain, params)
+    return lambda q, ref: step(q, ref, pv)
+
+
+def _run_loop(chain: Chain, task: Task, params: RateParams, q0, p_d, R_d, v_ff):
+    run = _chunk_runner(_key(chain), task.rows)
+    pv = _params_vector(chain, params)
+    n = len(p_d)
+    pad = (-n) % CHUNK
+    if pad:  # hold the last reference; the padded steps are dropped
+        p_d, R_d = (
+            np.concatenate([p_d, p_d[-1:].repeat(pad, 0)]),
+            np.concatenate([R_d, R_d[-1:].repeat(pad, 0)]),
+        )
+        v_ff = np.concatenate([v_ff, np.zeros((pad, 6))])
+    outs, q = [], np.asarray(q0, float)
+    for c in range(0, n + pad, CHUNK):
+        sl = slice(c, c + CHUNK)
+        q, out = run(q, p_d[sl], R_d[sl], v_ff[sl], pv)
+        outs.append(jax.device_get(out))
+    return tuple(np.concatenate([o[i] for o in outs])[:n] for i in range(5))
 
 
 @dataclass(frozen=True)
@@ -190,9 +233,7 @@ def track(
     ``command`` (N, 2) (a column of a :class:`Reference`)."""
     p_d, R_d = task.target(pose)
     v_ff = task.twist(pose, command)
-    q, T, w, lam2, qdot = (
-        np.asarray(x) for x in _tracker(chain, task.rows, params)(q0, p_d, R_d, v_ff)
-    )
+    q, T, w, lam2, qdot = _run_loop(chain, task, params, q0, p_d, R_d, v_ff)
     return measure(task, pose, q, T, w, lam2, qdot)
 
 
