@@ -18,7 +18,7 @@ from dualarm.errors import ScenarioError
 from dualarm.robot.chains import Chain, orientation_error
 from dualarm.robot.models import ArmPair, panda_pair, planar_pair
 from dualarm.robot.reach import check_pose
-from dualarm.robot.resolved_rate import RateParams, track
+from dualarm.robot.resolved_rate import track
 
 PLANAR, SPATIAL = planar_pair(), panda_pair()
 CHAINS = {"planar": PLANAR.arms["right"], "spatial": SPATIAL.arms["left"]}
@@ -132,7 +132,7 @@ def test_the_null_space_moves_joints_off_a_limit_without_moving_the_hand():
     moved = track(chain, pair.task, pair.params, q_start, hold, still)
     frozen = track(chain, pair.task, replace(pair.params, null_gain=0.0), q_start, hold, still)
 
-    def H(q):  # the criterion the null-space term climbs (resolved_rate module docstring)
+    def criterion(q):  # H of the resolved_rate docstring, which the null space climbs
         return -0.5 * np.sum(
             ((q - 0.5 * (chain.lower + chain.upper)) / (chain.upper - chain.lower)) ** 2, axis=-1
         )
@@ -140,7 +140,8 @@ def test_the_null_space_moves_joints_off_a_limit_without_moving_the_hand():
     def margin(tr):
         return np.minimum(tr.q - chain.lower, chain.upper - tr.q).min(axis=1)
 
-    assert np.all(np.diff(H(moved.q)) >= -1e-12) and H(moved.q[-1]) > H(q_start) + 1e-4
+    assert np.all(np.diff(criterion(moved.q)) >= -1e-12)
+    assert criterion(moved.q[-1]) > criterion(q_start) + 1e-4
     assert margin(moved)[-1] > margin(moved)[0] + 0.005  # off the limit, as far as it can go
     np.testing.assert_allclose(frozen.q[-1], q_start, atol=1e-9)  # no null-space term: stays
     assert moved.position_error.max() < 1e-6 and moved.orientation_error.max() < 1e-6

@@ -179,6 +179,11 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
     console.print(
         f"V: {_g(s['V_initial'])} → {_g(s['V_final'])}; min clearance {_g(s['min_clearance'])}"
     )
+    if "robot" in s:
+        from dualarm.robot.run import summary_lines
+
+        for line in summary_lines(s["robot"]):
+            console.print(line, highlight=False)
     for label, path in (("outputs", out), ("figure", plot)):
         if path is not None:
             console.print(f"{label}: {path}")

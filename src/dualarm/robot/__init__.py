@@ -6,7 +6,10 @@
 * :mod:`.resolved_rate` – damped least-squares resolved-rate control of an agent path;
 * :mod:`.reach` – reachability of starts and goals (input validation);
 * :mod:`.mujoco_model` – the MJCF model and the physics run of ``grasp``;
-* :mod:`.run` – what ``dualarm run … --robot`` calls; :mod:`.plot` – its figures.
+* :mod:`.run` – what ``dualarm run … --robot`` calls (``plan_robot(scenario, robot)`` before the
+  simulation, ``plan.drive(trajectory)`` after it); :mod:`.plot` – its figures.
 """
 
-__all__: list[str] = []
+from dualarm.robot.run import ROBOTS, RobotPlan, RobotRun, plan_robot
+
+__all__ = ["ROBOTS", "RobotPlan", "RobotRun", "plan_robot"]

@@ -1,11 +1,13 @@
 """The physics run: an MJCF model of the two planar arms, their hands and fingers, the object
 and the table, generated from the same chain definitions, driven by the resolved-rate loop.
 
-Model (``build_mjcf``): every chain joint a hinge with its limits, position-servo actuators on
-the joints (``kp``, damping ``kv``); gravity compensated on the robot (``gravcomp``); the
-robot's base on a vertical slide (``lift``) so that it can raise what it holds. Each hand hangs
-its fingertips (spheres on two slide joints in the hand frame, x forward, y left) down to the
-object's mid-height; the links move in a plane above the object, so only fingertips touch it.
+Model (``build_mjcf``): every chain joint a hinge with its limits and two servos taking the
+resolved-rate command: a position servo (``kp``) to the integrated target and a velocity servo
+(``kv``) to q̇ itself, so the servo does not lag by ``kv q̇ / kp``; gravity compensated on the
+robot (``gravcomp``); the robot's base on a vertical slide (``lift``) so that it can raise what
+it holds. Each hand hangs its fingertips (spheres on two slide joints in the hand frame, x
+forward, y left) down to the object's mid-height; the links move in a plane above the object,
+so only fingertips touch it.
 The object is a free cylinder on the table; contacts and friction are on.
 
 Run (``simulate_mujoco``): (1) follow the agents' time-scaled paths, the fingers following the
@@ -134,7 +136,8 @@ def build_mjcf(plan: RobotPlan, fingers: dict[str, list[str]]) -> str:
         for i, j in enumerate(chain.joints):
             acts.append(
                 f'<position name="{s}_a{i + 1}" joint="{s}_j{i + 1}" kp="{JOINT_KP}" '
-                f'kv="{JOINT_KV}" ctrlrange="{j.lower:.9g} {j.upper:.9g}" ctrllimited="true"/>'
+                f'ctrlrange="{j.lower:.9g} {j.upper:.9g}" ctrllimited="true"/>'
+                f'<velocity name="{s}_v{i + 1}" joint="{s}_j{i + 1}" kv="{JOINT_KV}"/>'
             )
         for f in fingers.get(s, []):
             for ax in "xy":
@@ -222,6 +225,7 @@ def simulate_mujoco(plan: RobotPlan, traj, ref: Reference) -> RobotRun:
     aid = lambda n: model.actuator(n).id  # noqa: E731
     qadr = {s: np.array([jid(f"{s}_j{i + 1}") for i in range(pair.arms[s].n)]) for s in sides}
     arm_act = {s: np.array([aid(f"{s}_a{i + 1}") for i in range(pair.arms[s].n)]) for s in sides}
+    vel_act = {s: np.array([aid(f"{s}_v{i + 1}") for i in range(pair.arms[s].n)]) for s in sides}
     # per side: finger targets (N, F, 2), their qpos and actuator indices (F, 2)
     tgt = {s: np.stack(list(targets[s].values()), axis=1) for s in sides}
     f_q = {s: np.array([[jid(f"{f}_x"), jid(f"{f}_y")] for f in names[s]]) for s in sides}
@@ -273,6 +277,7 @@ def simulate_mujoco(plan: RobotPlan, traj, ref: Reference) -> RobotRun:
             rec[s].append(out)
             q_cmd[s] = np.clip(q_cmd[s] + dt * out[4], lo[s], hi[s])
             data.ctrl[arm_act[s]] = q_cmd[s]
+            data.ctrl[vel_act[s]] = out[4]
             r = tgt[s][kk]
             if k >= n_ref:  # squeeze: on towards the object centre, past first contact
                 if s not in squeeze:

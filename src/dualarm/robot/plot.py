@@ -141,9 +141,14 @@ def plot_robot(run: RobotRun, path: str | Path | None = None):
         bx = [run.plan.pair.arms[s].base[0, 3] for s in run.tracks]
         by = run.plan.pair.arms["right"].base[1, 3]
         ax.plot(bx, [by, by], [-0.3, -0.3], color="0.5", lw=6, label="torso")
+        tx, ty = [-0.9, 0.9, 0.9, -0.9, -0.9], [-0.15, -0.15, 0.95, 0.95, -0.15]
+        ax.plot(tx, ty, [z] * 5, color="0.6", lw=0.8, label="agents' plane (table height)")
         ax.set_zlabel("z (m)")
-        ax.set_box_aspect((1.6, 1.2, 0.8))
-        ax.view_init(elev=28, azim=-70)
+        ax.set_xlim(-0.9, 0.9)
+        ax.set_ylim(-0.15, 0.95)
+        ax.set_zlim(-0.3, 0.75)
+        ax.set_box_aspect((1.8, 1.1, 1.05))
+        ax.view_init(elev=22, azim=-58)
     else:
         bases = np.array([run.plan.pair.arms[s].base[:2, 3] for s in run.tracks])
         ax.plot(

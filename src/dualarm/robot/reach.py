@@ -10,7 +10,7 @@ import numpy as np
 from dualarm.errors import ScenarioError
 from dualarm.robot.chains import Chain
 from dualarm.robot.models import ArmPair
-from dualarm.robot.resolved_rate import RateParams, track
+from dualarm.robot.resolved_rate import track
 
 IK_ITERATIONS = 1500
 POSITION_TOL = 1e-3  # m
@@ -94,4 +94,4 @@ def check_pose(pair: ArmPair, side: str, pose, q_init: np.ndarray, field: str) -
     raise ScenarioError(field, _describe(pair, side, chain, pose, q_init) + "; move it")
 
 
-__all__ = ["IKResult", "RateParams", "check_pose", "solve_ik"]
+__all__ = ["IKResult", "check_pose", "solve_ik"]

@@ -62,6 +62,7 @@ def retime(
     w_max: float,
     dt: float,
     settle: float = 0.5,
+    accel: float = 2.0,
 ) -> Reference:
     """Slow the agents (pose (T, A, 3), command (T, A, 2)) down to at most ``v_max`` (m/s) and
     ``w_max`` (rad/s), keeping their paths.
@@ -69,12 +70,19 @@ def retime(
     Scaling u and ω by the same factor only reparametrizes time along a unicycle's path, so
     each recorded interval is stretched to ``max(Δt, |Δq| / v_max, |Δθ| / w_max)`` (the largest
     over the agents, which share one clock) and the commands are scaled by ``Δt / duration``.
-    The last poses are held ``settle`` seconds."""
+    Leaving the start, the limits grow as √(2 a s) (a = ``accel`` m/s², and 10 a rad/s² for
+    turning), so the arms are not asked for a velocity step. The last poses are held
+    ``settle`` seconds."""
     theta = np.unwrap(pose[..., 2], axis=0)
     dt_k = np.diff(t)
     ds = np.hypot(np.diff(pose[..., 0], axis=0), np.diff(pose[..., 1], axis=0)).max(axis=1)
     dth = np.abs(np.diff(theta, axis=0)).max(axis=1)
-    dur = np.maximum.reduce([dt_k, ds / v_max, dth / w_max])
+    # from rest the speed limits ramp up as √(2 a s): a soft start instead of a velocity step
+    s_mid = np.cumsum(ds) - 0.5 * ds
+    th_mid = np.cumsum(dth) - 0.5 * dth
+    v_allow = np.minimum(v_max, np.sqrt(2 * accel * s_mid) + 1e-3)
+    w_allow = np.minimum(w_max, np.sqrt(2 * accel * th_mid / 0.1) + 1e-3)
+    dur = np.maximum.reduce([dt_k, ds / v_allow, dth / w_allow])
     tau_k = np.concatenate([[0.0], np.cumsum(dur)])
     tau = np.arange(0.0, tau_k[-1] + settle, dt)
     t_agent = np.interp(tau, tau_k, t)

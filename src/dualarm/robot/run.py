@@ -199,3 +199,29 @@ class RobotRun:
             attach_render(self)
 
         return plot_robot(self, path)
+
+
+def summary_lines(r: dict[str, Any]) -> list[str]:
+    """The robot section in a few human-readable lines (the command line's summary)."""
+    ts = r["time_scaling"]
+    lines = [
+        f"robot {r['robot']} ({r['arms_model']} arms): agent path slowed to ≤ {ts['v_max']} m/s, "
+        f"≤ {ts['w_max']} rad/s: {ts['agent_duration_s']:.3g} s → {ts['arm_duration_s']:.3g} s"
+    ]
+    for side, a in r["arms"].items():
+        lines.append(
+            f"  {side} arm ({a['agent']}): tracking max {a['position_error_max'] * 1e3:.3g} mm, "
+            f"RMS {a['position_error_rms'] * 1e3:.3g} mm, orientation max "
+            f"{a['orientation_error_max']:.2g} rad; closest to a joint limit "
+            f"{a['joint_limit_margin_min']:.3g} rad (joint {a['joint_limit_margin_joint']}); "
+            f"min manipulability {a['manipulability_min']:.3g}"
+        )
+    if "physics" in r:
+        p = r["physics"]
+        lines.append(
+            f"  {p['engine']}: object {'HELD' if p['held'] else 'NOT held'} (touches fingers "
+            f"{p['object_touches_fingers']}, rose {p['object_rise'] * 1e3:.1f} of "
+            f"{p['lift_commanded'] * 1e3:.0f} mm, max penetration "
+            f"{p['object_max_penetration'] * 1e3:.2f} mm); {p.get('render', '')}"
+        )
+    return lines
