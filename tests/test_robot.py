@@ -181,9 +181,13 @@ def test_unreachable_poses_exit_2_naming_the_field(override, field, words):
     assert field in res.output and words in res.output
 
 
-def test_an_unknown_robot_exits_2():
-    res = _run("grasp", "--robot", "humanoid")
-    assert res.exit_code == 2 and "--robot" in res.output
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [(("grasp", "--robot", "humanoid"), "not one of"), (("fig4", "--robot", "mujoco"), "grasp")],
+)
+def test_a_robot_that_does_not_fit_exits_2_before_simulating(args, words):
+    res = _run(*args)
+    assert res.exit_code == 2 and "--robot" in res.output and words in res.output
 
 
 def test_beyond_limits_is_told_apart_from_out_of_reach():

@@ -27,6 +27,25 @@ import numpy as np
 
 # the GL backend is fixed when mujoco is first imported: offscreen EGL unless the user chose
 os.environ.setdefault("MUJOCO_GL", "egl")
+_GL_PROBLEM: list[str] = []  # why the chosen backend could not be loaded, if it could not
+
+
+def import_mujoco():
+    """``import mujoco``; if the chosen GL backend breaks the import (it raises AttributeError or
+    OSError, not ImportError, where e.g. libOSMesa is missing), import it with GL disabled:
+    physics needs no GL, and the figure falls back to matplotlib."""
+    import sys
+
+    try:
+        import mujoco
+    except (AttributeError, OSError, RuntimeError) as exc:
+        _GL_PROBLEM.append(f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}: {type(exc).__name__}")
+        for name in [m for m in sys.modules if m.split(".")[0] in ("mujoco", "OpenGL")]:
+            del sys.modules[name]
+        os.environ["MUJOCO_GL"] = "disable"
+        import mujoco
+    return mujoco
+
 
 from dualarm.robot.chains import Chain  # noqa: E402
 from dualarm.robot.resolved_rate import Reference, measure, rate_step  # noqa: E402
@@ -51,7 +70,7 @@ FINGER_KP, FINGER_KV, FINGER_FORCE = 500.0, 5.0, 5.0
 
 
 def _pos_quat(T: np.ndarray) -> str:
-    import mujoco
+    mujoco = import_mujoco()
 
     q = np.zeros(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(T[:3, :3]).ravel())
@@ -206,13 +225,13 @@ def _both_arms_step(plan: RobotPlan):
 
 def simulate_mujoco(plan: RobotPlan, traj, ref: Reference) -> RobotRun:
     import jax
-    import mujoco
 
     from dualarm.errors import ScenarioError
     from dualarm.robot.run import RobotRun
 
     if plan.grasp is None or "finger_offset" not in traj.data:
         raise ScenarioError("--robot", "mujoco runs grasp scenarios (kind = 'grasp')")
+    mujoco = import_mujoco()
     pair, task = plan.pair, plan.pair.task
     sides = list(pair.arms)
     agents = [str(a) for a in traj.data.agent.values]
@@ -336,8 +355,9 @@ def simulate_mujoco(plan: RobotPlan, traj, ref: Reference) -> RobotRun:
 
 def render(model, data, width: int = 640, height: int = 480) -> tuple[np.ndarray | None, str]:
     """An offscreen frame (H, W, 3) and how it was made, or None and why not."""
-    import mujoco
-
+    mujoco = import_mujoco()
+    if _GL_PROBLEM:
+        return None, f"no offscreen GL ({_GL_PROBLEM[0]}): matplotlib only"
     backend = os.environ.get("MUJOCO_GL", "")
     try:
         r = mujoco.Renderer(model, height, width)

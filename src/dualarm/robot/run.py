@@ -77,6 +77,8 @@ def plan_robot(scenario, robot: str) -> RobotPlan:
     if robot not in ROBOTS:
         raise ScenarioError("--robot", f"{robot!r} is not one of {', '.join(ROBOTS)}")
     sc, prefix = _sources(scenario)
+    if robot == "mujoco" and getattr(scenario, "kind", None) != "grasp":
+        raise ScenarioError("--robot", "mujoco runs grasp scenarios (kind = 'grasp'): the fingers")
     pair = arm_pair("planar" if robot == "mujoco" else robot)
     if len(sc.agents) != 2:
         raise ScenarioError(f"{prefix}agents", "the robot has two arms: give exactly two agents")
