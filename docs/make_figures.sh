@@ -10,3 +10,7 @@ dualarm run fig4 --law 1 --set solver.t_max=5 --plot docs/figures/fig4_first_law
   > docs/figures/fig4_first_law_k80.json
 dualarm run fig7 --set field.k=72 --set field.eps_nh=0.1 --set solver.t_max=20 \
   --plot docs/figures/fig7_k72.png --json > docs/figures/fig7_k72.json
+for robot in planar spatial mujoco; do
+  dualarm run grasp --robot "$robot" --plot "docs/figures/robot_grasp_$robot.png" --json \
+    > "docs/figures/robot_grasp_$robot.json"
+done

@@ -199,5 +199,12 @@ def plot_robot(run: RobotRun, path: str | Path | None = None):
         ax3.imshow(run.frame)
         ax3.set_axis_off()
         ax3.set_title(run.physics.get("render", "MuJoCo") if run.physics else "MuJoCo")
-    fig.suptitle(f"{run.traj.data.attrs.get('scenario', '')}: agents driving {run.plan.robot} arms")
+    title = f"{run.traj.data.attrs.get('scenario', '')}: agents driving {run.plan.robot} arms"
+    if run.physics is not None:
+        p = run.physics
+        title += (
+            f" — object {'HELD' if p['held'] else 'NOT held'} after a "
+            f"{p['lift_commanded'] * 1e3:.0f} mm lift (rose {p['object_rise'] * 1e3:.1f} mm)"
+        )
+    fig.suptitle(title)
     return finish_figure(fig, path)
