@@ -201,10 +201,20 @@ def test_beyond_limits_is_told_apart_from_out_of_reach():
         check_pose(folded, "right", (0.8, 0.8, -np.pi / 2), pair.home["right"], "agents.0.start")
 
 
-def test_mujoco_grasp_holds(tmp_path):
-    res = _run("grasp", "--robot", "mujoco", "--json", "--out", str(tmp_path))
-    assert res.exit_code == 0, res.output
-    s = json.loads(res.output.strip().splitlines()[-1])
+@pytest.fixture(scope="module")
+def grasp_run():
+    from dualarm.robot.run import plan_robot
+    from dualarm.scenario import load_scenario
+    from dualarm.simulate import simulate
+
+    sc = load_scenario("grasp")
+    return plan_robot(sc, "mujoco"), simulate(sc)
+
+
+def test_mujoco_grasp_holds(grasp_run, tmp_path):
+    plan, traj = grasp_run
+    run = plan.drive(traj)
+    s = run.summary()
     phys = s["robot"]["physics"]
     assert phys["mjcf_vs_fk_tool_mismatch"] < 1e-9  # the MJCF is the chain it came from
     assert phys["held"]
@@ -213,6 +223,26 @@ def test_mujoco_grasp_holds(tmp_path):
     assert phys["object_max_penetration"] < phys["penetration_tol"]
     for arm in s["robot"]["arms"].values():
         assert arm["position_error_final"] < 1e-4
+        assert arm["position_error_max"] < 0.01
         assert arm["joint_limit_margin_min"] > 0
+    run.write_outputs(tmp_path)
     assert (tmp_path / "robot.nc").exists()
     assert json.loads((tmp_path / "summary.json").read_text())["robot"]["physics"]["held"]
+
+
+def test_mujoco_fingers_that_stop_short_do_not_hold(grasp_run, monkeypatch):
+    from dualarm.robot import mujoco_model
+
+    monkeypatch.setattr(mujoco_model, "SQUEEZE_DEPTH", -0.01)  # stop 1 cm before the surface
+    plan, traj = grasp_run
+    phys = plan.drive(traj).physics
+    assert not phys["held"]
+    assert not any(phys["object_touches_fingers"].values())
+    assert phys["object_rise"] < 0.005  # the robot rose, the object stayed on the table
+
+
+def test_the_text_summary_reports_the_arms():
+    res = _run("grasp", "--robot", "planar")
+    assert res.exit_code == 0, res.output
+    assert "right arm (leader): tracking max" in res.output
+    assert "closest to a joint limit" in res.output

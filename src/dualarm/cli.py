@@ -107,7 +107,8 @@ def run(
                 console=err_console,
                 transient=True,
             ) as bar:
-                task = bar.add_task(sc.name, total=sc.solver.t_max)
+                settings = sc.arms.solver if sc.kind == "grasp" else sc.solver  # grasp: [arms]
+                task = bar.add_task(sc.name, total=settings.t_max)
                 traj = simulate(
                     sc,
                     law=LAW_ALIASES.get(law or ""),

@@ -362,8 +362,8 @@ def render(model, data, width: int = 640, height: int = 480) -> tuple[np.ndarray
     try:
         r = mujoco.Renderer(model, height, width)
         cam = mujoco.MjvCamera()
-        cam.lookat[:] = (0.0, 0.15, 0.05)
-        cam.distance, cam.azimuth, cam.elevation = 1.3, 90.0, -55.0
+        cam.lookat[:] = (0.0, 0.12, 0.08)
+        cam.distance, cam.azimuth, cam.elevation = 1.1, 90.0, -28.0
         r.update_scene(data, camera=cam)
         frame = r.render().copy()
         r.close()
