@@ -154,3 +154,15 @@ def test_thesis_reading_of_theta_nh_leaves_the_follower_short():
     assert not s["converged"]
     follower = next(a for a in s["agents"] if a["name"] == "follower")
     assert follower["position_error"] > 5e-3
+
+
+def test_segments_do_not_change_the_steps():
+    """A run cut into segments (for progress) takes exactly the steps of an uncut run, even
+    after subdivided steps have moved it off the dt grid (fig4_first, coarse dt, stalls)."""
+    base = ["solver.dt=1e-3", "solver.t_max=3.0", "field.k=4.0"]
+    finals = []
+    for segments in (1, 4):
+        sc = da.load_scenario("fig4_first", [*base, f"solver.segments={segments}"])
+        s = da.simulate(sc).summary()
+        finals.append((s["steps"], [a["final"] for a in s["agents"]]))
+    assert finals[0] == finals[1]

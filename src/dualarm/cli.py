@@ -175,6 +175,16 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
             console.print(f"{label}: {path}")
 
 
+def _register_sweeps() -> None:
+    from dualarm.sweep.cli import map_, sweep
+
+    app.command("sweep")(sweep)
+    app.command("map")(map_)
+
+
+_register_sweeps()
+
+
 def main() -> None:
     try:
         app()

@@ -127,7 +127,7 @@ def simulate(
     sys = assemble_system(scenario)
     control = step_control(scenario)
     s = scenario.solver
-    # Segment ends fall on the RK4 grid, so the number of segments never changes the steps.
+    # Segment ends are pauses, not step limits (see integrate), so segments never change the steps.
     steps_total = s.t_max / s.dt
     seg_ends = [s.dt * round(steps_total * (j + 1) / s.segments) for j in range(s.segments)]
     seg_ends[-1] = s.t_max

@@ -113,7 +113,8 @@ def integrate(
     ``stop(y)`` is the convergence predicate; ``feasible(y)`` says whether a state may be
     accepted. Records fall on the grid ``t0 + n · record_dt``; the first row is ``y0``.
     Must be called inside ``jit`` (``method`` and ``max_records`` are static). Reaching
-    ``t_end`` ends with TIME_LIMIT, so a long run can be driven segment by segment.
+    ``t_end`` ends with TIME_LIMIT, so a long run can be driven segment by segment; steps are
+    clipped only at ``control.t_max``, so a segment may end up to one step past ``t_end``.
     ``monitor(y)``, if given, is minimised over every accepted state (not only the recorded
     ones): the run's true minimum clearance, say.
     """
@@ -142,7 +143,9 @@ def integrate(
 
     def body(c):
         t, y, dt, steps, rejected, n, status, times, states, lowest = c
-        h = jnp.minimum(dt, t_end - t)
+        # Only t_max clips a step: a segment end (t_end < t_max) is a pause after the step that
+        # crosses it, so cutting a run into segments never changes the steps it takes.
+        h = jnp.minimum(dt, control.t_max - t)
         if method == "rk4":
             y_new = rk4_step(f, y, h)
             accept = jnp.array(True)

@@ -1,0 +1,191 @@
+"""``dualarm sweep`` and ``dualarm map`` (registered on the main typer app)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from dualarm.errors import ScenarioError
+
+Scenario = Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")]
+Vary = Annotated[
+    list[str] | None,
+    typer.Option("--vary", help="key=start:stop:count[:log] or key=a,b,c (repeatable)"),
+]
+Set = Annotated[list[str] | None, typer.Option("--set", help="Override a field in every run")]
+Law = Annotated[str | None, typer.Option(help="1 (4.1), 2 (4.4) or first-z")]
+Workers = Annotated[int | None, typer.Option(help="Run on a local Dask cluster of N processes")]
+Scheduler = Annotated[
+    str | None, typer.Option(help="Run on a Dask scheduler, e.g. tcp://host:8786")
+]
+ChunkSize = Annotated[int, typer.Option(help="Runs per batched computation (bounds memory)")]
+Json = Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object")]
+
+
+def _fail(message: str) -> None:
+    Console(stderr=True).print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code=2)
+
+
+def _law(law: str | None) -> str | None:
+    from dualarm.cli import LAW_ALIASES
+
+    if law is not None and law not in LAW_ALIASES:
+        raise ScenarioError("--law", f"{law!r} is not one of {', '.join(LAW_ALIASES)}")
+    return LAW_ALIASES.get(law or "")
+
+
+def _run(scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, quiet):
+    from dualarm._jax import enable_compilation_cache
+    from dualarm.sweep.run import run_sweep
+
+    cache = enable_compilation_cache()
+    kwargs = dict(
+        cache_dir=str(cache),
+        overrides=set_ or [],
+        random_start_count=random_starts,
+        seed=seed,
+        law=_law(law),
+        chunk_size=chunk_size,
+        workers=workers,
+        scheduler=scheduler,
+    )
+    if quiet:
+        return run_sweep(scenario, vary or [], **kwargs)
+    with Progress(
+        TextColumn("[bold]sweep"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("runs"),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task("sweep", total=None)
+        return run_sweep(
+            scenario,
+            vary or [],
+            progress=lambda done, total: bar.update(task, completed=done, total=total),
+            **kwargs,
+        )
+
+
+def _check_dir(out: Path | None, option: str = "--out") -> None:
+    if out is not None and out.exists() and not out.is_dir():
+        raise ScenarioError(option, f"{out} exists and is not a directory")
+
+
+def sweep(
+    scenario: Scenario,
+    vary: Vary = None,
+    random_starts: Annotated[
+        int | None, typer.Option(help="Also draw N random feasible starts for every agent")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Seed of --random-starts")] = 0,
+    set_: Set = None,
+    law: Law = None,
+    chunk_size: ChunkSize = 64,
+    workers: Workers = None,
+    scheduler: Scheduler = None,
+    out: Annotated[
+        Path | None, typer.Option(help="Write sweep.nc, sweep.csv and summary.json here")
+    ] = None,
+    json_: Json = False,
+) -> None:
+    """Run every combination of the varied keys as batched runs; one table row per run."""
+    try:
+        if not vary and random_starts is None:
+            raise ScenarioError("--vary", "give at least one --vary key=… or --random-starts N")
+        _check_dir(out)
+        result = _run(
+            scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, json_
+        )
+    except ScenarioError as exc:
+        _fail(str(exc))
+        return
+    summary = result.summary()
+    if out is not None:
+        result.save(out)
+    if json_:
+        sys.stdout.write(json.dumps(summary) + "\n")
+    else:
+        print_summary(summary, out)
+
+
+def map_(
+    scenario: Scenario,
+    x: Annotated[str, typer.Option("--x", help="Horizontal axis: key=start:stop:count")],
+    y: Annotated[str, typer.Option("--y", help="Vertical axis: key=start:stop:count")],
+    out: Annotated[Path, typer.Option(help="The map figure (.png, .pdf or .svg)")] = Path(
+        "map.png"
+    ),
+    data: Annotated[
+        Path | None, typer.Option(help="Also write the sweep table (sweep.nc, …) here")
+    ] = None,
+    set_: Set = None,
+    law: Law = None,
+    chunk_size: ChunkSize = 64,
+    workers: Workers = None,
+    scheduler: Scheduler = None,
+    json_: Json = False,
+) -> None:
+    """A convergence map: outcome and time to goal over a grid of two keys."""
+    from dualarm.cli import FIGURE_SUFFIXES
+
+    try:
+        if out.suffix.lower() not in FIGURE_SUFFIXES:
+            raise ScenarioError("--out", f"file name must end in {', '.join(FIGURE_SUFFIXES)}")
+        _check_dir(data, "--data")
+        result = _run(scenario, [x, y], set_, law, None, 0, chunk_size, workers, scheduler, json_)
+        from dualarm.sweep.maps import plot_map
+
+        keys = [k for k in result.rows[0]]
+        plot_map(result, keys[0], keys[1], out)
+    except ScenarioError as exc:
+        _fail(str(exc))
+        return
+    summary = result.summary()
+    summary["figure"] = str(out)
+    if data is not None:
+        result.save(data)
+    if json_:
+        sys.stdout.write(json.dumps(summary) + "\n")
+    else:
+        print_summary(summary, data)
+        Console().print(f"map: {out}")
+
+
+def print_summary(s: dict, out: Path | None) -> None:
+    console = Console()
+    console.print(
+        f"[bold]{s['scenario']}[/]: {s['converged']} of {s['valid']} valid runs converged "
+        f"({100 * s['success_rate']:.1f} %), {s['runs'] - s['valid']} invalid; "
+        f"{s['wall_s']:.1f} s wall"
+    )
+    console.print("reasons: " + ", ".join(f"{k} {v}" for k, v in s["reasons"].items()))
+    for key in ("min_clearance", "min_margin", "t_final_converged"):
+        if key in s:
+            console.print(f"{key}: {s[key]}")
+    if s["worst"]:
+        table = Table(title="worst runs (replay one with its command)", box=None)
+        for col in ("run", "reason", "error (m)", "command"):
+            table.add_column(col, overflow="fold")
+        for w in s["worst"]:
+            table.add_row(
+                str(w["run"]), w["reason"], f"{w.get('max_position_error', 0):.3g}", w["command"]
+            )
+        console.print(table)
+    if "invalid_example" in s:
+        console.print(
+            f"invalid, e.g. run {s['invalid_example']['run']}: "
+            f"{s['invalid_example'].get('message', '')}"
+        )
+    if out is not None:
+        console.print(f"table: {out}")

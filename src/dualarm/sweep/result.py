@@ -1,0 +1,137 @@
+"""The table of a sweep: one row per run, as an xarray Dataset, with a summary and replay."""
+
+from __future__ import annotations
+
+import json
+import shlex
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from dualarm.solvers import REASONS
+from dualarm.sweep.chunks import INVALID
+
+REASON_NAMES = {INVALID: "invalid", **REASONS}
+
+
+@dataclass
+class SweepResult:
+    """``data``: Dataset over ``run`` (and ``agent``/``finger``, ``constraint``, ``pose``)."""
+
+    data: xr.Dataset
+    rows: list[dict[str, Any]]
+    source: str  # the scenario as given on the command line (built-in name or path)
+    law: str | None = None
+    fixed: tuple[str, ...] = ()  # the sweep's --set overrides, applied to every row
+
+    @property
+    def converged(self) -> np.ndarray:
+        return self.data["converged"].values
+
+    def command(self, run: int) -> str:
+        """The ``dualarm run`` command that replays row ``run`` alone."""
+        parts = ["dualarm", "run", self.source]
+        if self.law:
+            parts += ["--law", self.law]
+        for item in self.fixed:
+            parts += ["--set", item]
+        for key, value in self.rows[run].items():
+            parts += ["--set", f"{key}={_format(value)}"]
+        return shlex.join(parts)
+
+    def summary(self, worst: int = 5) -> dict[str, Any]:
+        d = self.data
+        reasons = d["reason"].values.astype(str)
+        valid = reasons != "invalid"
+        n_valid = int(valid.sum())
+        ok = d["converged"].values
+        out: dict[str, Any] = {
+            "scenario": self.source,
+            "runs": int(d.sizes["run"]),
+            "valid": n_valid,
+            "converged": int(ok.sum()),
+            "success_rate": float(ok.sum() / n_valid) if n_valid else 0.0,
+            "reasons": {r: int((reasons == r).sum()) for r in sorted(set(reasons))},
+            "wall_s": float(d.attrs.get("wall_s", float("nan"))),
+        }
+        if "min_clearance" in d and n_valid:
+            out["min_clearance"] = float(np.nanmin(d["min_clearance"].values))
+        if "min_margin" in d and n_valid:
+            mm = np.nanmin(d["min_margin"].values, axis=0)
+            out["min_margin"] = dict(zip(d["constraint"].values.tolist(), mm.tolist(), strict=True))
+        if n_valid:
+            tf = d["t_final"].values
+            conv_t = tf[ok]
+            if conv_t.size:
+                out["t_final_converged"] = {
+                    "min": float(conv_t.min()),
+                    "median": float(np.median(conv_t)),
+                    "max": float(conv_t.max()),
+                }
+        out["worst"] = [self._row_report(i) for i in self._worst(worst)]
+        invalid = np.flatnonzero(~valid)
+        if invalid.size:
+            out["invalid_example"] = self._row_report(int(invalid[0]))
+        return out
+
+    def _worst(self, count: int) -> list[int]:
+        """Failed runs with the largest final error first; if none failed, the slowest."""
+        d = self.data
+        reasons = d["reason"].values.astype(str)
+        err = np.nan_to_num(d["max_position_error"].values, nan=-1.0)
+        failed = np.flatnonzero((reasons != "converged") & (reasons != "invalid"))
+        if failed.size:
+            return failed[np.argsort(-err[failed], kind="stable")][:count].tolist()
+        ok = np.flatnonzero(reasons == "converged")
+        tf = d["t_final"].values
+        return ok[np.argsort(-tf[ok], kind="stable")][:count].tolist()
+
+    def _row_report(self, i: int) -> dict[str, Any]:
+        d = self.data.isel(run=i)
+        report = {
+            "run": i,
+            "reason": str(d["reason"].values),
+            "values": {k: _plain(v) for k, v in self.rows[i].items()},
+            "command": self.command(i),
+        }
+        for key in ("t_final", "max_position_error", "min_clearance"):
+            if key in d:
+                report[key] = float(d[key].values)
+        if str(d["message"].values):
+            report["message"] = str(d["message"].values)
+        return report
+
+    def save(self, out_dir: str | Path) -> dict[str, Path]:
+        """``sweep.nc`` (the whole table), ``sweep.csv`` (scalar columns), ``summary.json``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {
+            "netcdf": out / "sweep.nc",
+            "csv": out / "sweep.csv",
+            "summary": out / "summary.json",
+        }
+        ds = self.data.copy()
+        ds.attrs["rows"] = json.dumps(self.rows)
+        ds.to_netcdf(paths["netcdf"], engine="h5netcdf", invalid_netcdf=True)
+        scalar = [v for v in ds.data_vars if ds[v].dims == ("run",)]
+        ds[scalar].to_dataframe().to_csv(paths["csv"])
+        paths["summary"].write_text(json.dumps(self.summary(), indent=2))
+        return paths
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, list | tuple):
+        return [float(v) for v in value]
+    return float(value) if isinstance(value, int | float | np.floating) else value
+
+
+def _format(value: Any) -> str:
+    """A value as ``--set`` parses it back exactly (``repr`` of a float round-trips)."""
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_format(v) for v in value) + "]"
+    if isinstance(value, float | np.floating):
+        return repr(float(value))
+    return str(value)

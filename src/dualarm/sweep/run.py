@@ -1,0 +1,181 @@
+"""``run_sweep``: every combination of the varied keys, as chunked batched runs, in one table."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from dualarm.errors import ScenarioError
+from dualarm.sweep.axes import Axis, grid_rows, parse_axis, random_starts
+from dualarm.sweep.chunks import INVALID, ChunkTask
+from dualarm.sweep.executors import chunked, run_in_process, run_on_dask
+from dualarm.sweep.result import REASON_NAMES, SweepResult
+
+CONSTRAINTS = ("max_distance", "min_distance", "angle")
+Progress = Callable[[int, int], None]  # (runs done, runs in all)
+
+
+def run_sweep(
+    scenario: str | Path,
+    vary: list[str | Axis] = (),
+    *,
+    overrides: list[str] = (),
+    random_start_count: int | None = None,
+    seed: int = 0,
+    law: str | None = None,
+    chunk_size: int = 64,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    client: Any = None,
+    progress: Progress | None = None,
+    cache_dir: str | None = None,
+) -> SweepResult:
+    """Run a scenario for every combination of ``vary`` (× random starts) and tabulate.
+
+    ``vary`` items are ``Axis`` or strings ``key=start:stop:count[:log]`` / ``key=a,b,c``;
+    ``overrides`` (``key=value``) apply to every row. ``workers`` starts a local Dask cluster,
+    ``scheduler`` connects to one, ``client`` uses a given Dask client; by default the chunks run
+    in this process. ``cache_dir``: the persistent compilation cache the workers should use.
+    Invalid rows (a start inside an obstacle, k ≤ 1, …) are reported in the
+    table with their message, not run; if every row is invalid the first error is raised.
+    """
+    from dualarm.scenario import apply_overrides, build_scenario, load_raw
+
+    if chunk_size < 1:
+        raise ScenarioError("--chunk-size", f"must be ≥ 1, got {chunk_size}")
+    if workers is not None and scheduler is not None:
+        raise ScenarioError("--workers", "give either --workers or --scheduler, not both")
+    base_raw = load_raw(scenario) if not isinstance(scenario, dict) else dict(scenario)
+    base_raw = apply_overrides(base_raw, list(overrides)) if overrides else base_raw
+    base = build_scenario(base_raw)  # the base itself must be valid
+    kind = base_raw.get("kind", "end_effectors")
+    if kind == "grasp":
+        raise ScenarioError("scenario", "grasp scenarios cannot be swept yet; sweep its parts")
+    if law is not None and kind == "fingers":
+        raise ScenarioError("law", "applies to end-effector scenarios, not to fingers")
+    axes = [a if isinstance(a, Axis) else parse_axis(a) for a in vary]
+    extra = None
+    if random_start_count is not None:
+        if kind == "fingers":
+            raise ScenarioError("--random-starts", "draws end-effector starts; not for fingers")
+        extra = random_starts(base, random_start_count, seed)
+    rows = grid_rows(axes, extra)
+    for key in rows[0]:  # an unknown key fails the same way in every row: say so once
+        _check_key(base_raw, key, rows[0][key])
+
+    tasks = [
+        ChunkTask(
+            base_raw,
+            chunk,
+            law=law,
+            chunk_size=min(chunk_size, len(rows)),
+            index=i,
+            options={"cache_dir": cache_dir} if cache_dir else {},
+        )
+        for i, chunk in chunked(rows, chunk_size)
+    ]
+    total, done_runs = len(rows), 0
+
+    def done(n: int) -> None:
+        nonlocal done_runs
+        done_runs += n
+        if progress is not None:
+            progress(done_runs, total)
+
+    wall0 = time.perf_counter()
+    if workers is None and scheduler is None and client is None:
+        results = run_in_process(tasks, done)
+    else:
+        results = run_on_dask(tasks, workers=workers, scheduler=scheduler, client=client, done=done)
+    wall = time.perf_counter() - wall0
+    data = _table(results, rows, axes, base, kind)
+    if (data["status"].values == INVALID).all():
+        first = results[0]["message"][0]
+        raise ScenarioError("--vary", f"every row is invalid; the first: {first}")
+    data.attrs.update(
+        scenario=str(scenario),
+        law=law or getattr(base, "law", ""),
+        chunk_size=tasks[0].chunk_size,
+        chunks=len(tasks),
+        wall_s=wall,
+        executor="in-process"
+        if len(tasks) and workers is None and scheduler is None and client is None
+        else "dask",
+    )
+    return SweepResult(data, rows, str(scenario), law, tuple(overrides))
+
+
+def _check_key(base_raw: dict, key: str, value: Any) -> None:
+    from dualarm.scenario import load_scenario
+
+    try:
+        load_scenario(base_raw, {key: value})
+    except ScenarioError as exc:
+        if "extra" in str(exc).lower() or "no item named" in str(exc) or "out of range" in str(exc):
+            raise ScenarioError("--vary", f"{key}: {exc}") from None
+
+
+def _table(results: list[dict], rows: list[dict], axes: list[Axis], base, kind: str) -> xr.Dataset:
+    def cat(key: str, fill_shape: tuple[int, ...] = ()) -> np.ndarray:
+        parts = []
+        for r in results:
+            n = len(r["message"])
+            if key in r:
+                parts.append(np.asarray(r[key]))
+            else:  # a chunk where every row was invalid
+                parts.append(np.full((n, *fill_shape), INVALID if key == "status" else np.nan))
+        return np.concatenate(parts)
+
+    status = cat("status").astype(int)
+    reason = np.array([REASON_NAMES[int(s)] for s in status])
+    message = np.array([m for r in results for m in r["message"]], dtype=object)
+    if kind == "fingers":
+        names = [f.name for f in base.fingers]
+        dim = base.hand.dim
+        per = "finger"
+        extra = {
+            "min_margin": (("run", "constraint"), cat("min_margin", (3,))),
+            "final_margin": (("run", "constraint"), cat("final_margin", (3,))),
+            "final": (("run", per, "coord"), cat("final", (len(names), dim))),
+        }
+        coords = {"finger": names, "constraint": list(CONSTRAINTS)}
+    else:
+        names = [a.name for a in base.agents]
+        per = "agent"
+        extra = {
+            "min_clearance": (("run",), cat("min_clearance")),
+            "heading_error": (("run", per), cat("heading_error", (len(names),))),
+            "final": (("run", per, "pose"), cat("final", (len(names), 3))),
+        }
+        coords = {"agent": names, "pose": ["x", "y", "theta"]}
+    pos_err = cat("position_error", (len(names),))
+    data_vars: dict[str, Any] = {
+        "status": (("run",), status),
+        "reason": (("run",), reason.astype(str)),
+        "converged": (("run",), reason == "converged"),
+        "message": (("run",), message.astype(str)),
+        "t_final": (("run",), cat("t_final")),
+        "steps": (("run",), cat("steps")),
+        "position_error": (("run", per), pos_err),
+        "max_position_error": (("run",), np.max(pos_err, axis=1)),
+        **extra,
+    }
+    if kind != "fingers":
+        data_vars["max_heading_error"] = (("run",), np.max(data_vars["heading_error"][1], axis=1))
+    for key in rows[0]:
+        values = [r[key] for r in rows]
+        if isinstance(values[0], list | tuple):
+            data_vars[key] = (("run", f"{key}.index"), np.array(values, dtype=float))
+        else:
+            data_vars[key] = (("run",), np.array(values, dtype=float))
+    ds = xr.Dataset(data_vars, coords={"run": np.arange(len(rows)), **coords})
+    ds.attrs["varied"] = ",".join(
+        [a.key for a in axes]
+        + [k for k in rows[0] if "start" in k and k not in {a.key for a in axes}]
+    )
+    return ds

@@ -1,0 +1,223 @@
+"""Sweeps: axes, batched rows equal to single runs, one compilation, invalid rows, maps, CLI."""
+
+from __future__ import annotations
+
+import json
+import shlex
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from dualarm.cli import app
+from dualarm.errors import ScenarioError
+from dualarm.scenario import load_scenario
+from dualarm.simulate import simulate
+from dualarm.sweep import parse_axis, run_sweep
+from dualarm.sweep.axes import grid_rows, random_starts
+from dualarm.sweep.chunks import batched_runner
+
+# fig4_first (law 1, k = 6) on a coarse step converges in under a second of model time.
+CHEAP = ["solver.dt=1e-3", "solver.t_max=3.0"]
+CHUNK = 4  # one chunk size everywhere: the batched code compiles once for this module
+
+
+def test_axis_forms():
+    assert parse_axis("field.k=2:8:4").values == (2.0, 4.0, 6.0, 8.0)
+    assert parse_axis("field.Kc=1e-3:1e-1:3:log").values == pytest.approx((1e-3, 1e-2, 1e-1))
+    assert parse_axis("agents.leader.start.2=-pi/2,0").values == pytest.approx((-np.pi / 2, 0))
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "field.k",
+        "field.k=",
+        "=1:2:3",
+        "field.k=1:2",
+        "field.k=1:2:0",
+        "field.k=a:b:3",
+        "field.k=1:2:3:cubic",
+        "law=1,2",
+        "solver.method=1,2",
+        "field.Kc=0:1:3:log",
+    ],
+)
+def test_bad_axis_names_the_option(spec):
+    with pytest.raises(ScenarioError) as err:
+        parse_axis(spec)
+    assert err.value.field == "--vary"
+
+
+def test_grid_is_a_product_first_axis_slowest():
+    rows = grid_rows([parse_axis("a=1,2"), parse_axis("b=3,4,5")])
+    assert [(r["a"], r["b"]) for r in rows] == [(1, 3), (1, 4), (1, 5), (2, 3), (2, 4), (2, 5)]
+    with pytest.raises(ScenarioError):
+        grid_rows([parse_axis("a=1,2"), parse_axis("a=3,4")])
+
+
+def test_random_starts_are_feasible_and_seeded():
+    sc = load_scenario("fig5")
+    rows = random_starts(sc, 50, seed=3)
+    assert rows == random_starts(sc, 50, seed=3) and rows != random_starts(sc, 50, seed=4)
+    for row in rows:
+        load_scenario("fig5", row)  # validation rejects infeasible starts
+        starts = np.array([row[f"agents.{a.name}.start"] for a in sc.agents])
+        for o in sc.obstacles:
+            assert np.all(np.hypot(*(starts[:, :2] - o.center).T) > o.radius)
+
+
+@pytest.fixture(scope="module")
+def k_sweep():
+    return run_sweep(
+        "fig4_first", ["field.k=4:8:3", "field.eps_nh=0.01,0.05"], overrides=CHEAP, chunk_size=CHUNK
+    )
+
+
+def test_each_row_equals_its_single_run(k_sweep):
+    d = k_sweep.data
+    assert d.sizes["run"] == 6 and d.attrs["chunks"] == 2
+    assert set(d["reason"].values) <= {"converged", "time_limit"}
+    assert d["converged"].values.any()
+    for i in (0, 3, 5):  # rows of both chunks, including the padded one
+        args = shlex.split(k_sweep.command(i))  # replay exactly what the table says
+        sets = [args[j + 1] for j, a in enumerate(args) if a == "--set"]
+        traj = simulate(load_scenario("fig4_first", sets))
+        s = traj.summary()
+        assert s["reason"] == d["reason"].values[i]
+        final = np.array([a["final"] for a in s["agents"]])
+        # bit for bit: same steps (segments are pauses), same compiled arithmetic
+        np.testing.assert_array_equal(d["final"].values[i], final)
+        assert d["t_final"].values[i] == s["t_final"]
+        assert d["min_clearance"].values[i] == pytest.approx(s["min_clearance"], rel=1e-6)
+
+
+def test_a_sweep_over_other_values_reuses_the_compiled_code(k_sweep):
+    runner = batched_runner("first", "dipole", "rk4")
+    before = runner._cache_size()
+    again = run_sweep("fig4_first", ["field.Kc=1e-3:1e-2:4"], overrides=CHEAP, chunk_size=CHUNK)
+    assert again.data.sizes["run"] == 4
+    assert runner._cache_size() == before == 1
+
+
+def test_invalid_rows_are_reported_not_run():
+    # the leader's start slides through the object (radius 0.1 at the origin)
+    r = run_sweep(
+        "fig4_first",
+        ["agents.leader.start.0=-0.05:0.25:4"],
+        overrides=[*CHEAP, "agents.leader.start.1=0.0"],
+        chunk_size=CHUNK,
+    )
+    reasons = r.data["reason"].values.tolist()
+    assert reasons[:2] == ["invalid", "invalid"] and "invalid" not in reasons[2:]
+    assert "inside or on obstacle" in r.data["message"].values[0]
+    assert np.isnan(r.data["t_final"].values[0])
+    assert r.summary()["valid"] == 2
+    with pytest.raises(ScenarioError, match="every row is invalid"):
+        run_sweep("fig4_first", ["field.k=0.5,0.9"], overrides=CHEAP, chunk_size=CHUNK)
+
+
+def test_unknown_key_is_named():
+    with pytest.raises(ScenarioError) as err:
+        run_sweep("fig4_first", ["field.kk=1,2"], overrides=CHEAP)
+    assert err.value.field == "--vary" and "field.kk" in str(err.value)
+
+
+def test_command_replays_the_row(k_sweep):
+    cmd = k_sweep.command(2)
+    assert cmd.startswith("dualarm run fig4_first --set solver.dt=1e-3")
+    assert "--set field.k=6.0" in cmd and "--set field.eps_nh=0.01" in cmd
+
+
+def test_save_writes_table_and_summary(k_sweep, tmp_path):
+    import xarray as xr
+
+    paths = k_sweep.save(tmp_path)
+    ds = xr.open_dataset(paths["netcdf"], engine="h5netcdf")
+    np.testing.assert_array_equal(ds["final"].values, k_sweep.data["final"].values)
+    assert json.loads(ds.attrs["rows"]) == k_sweep.rows
+    summary = json.loads(paths["summary"].read_text())
+    assert summary["runs"] == 6 and 0 < summary["success_rate"] <= 1
+    assert "field.k" in paths["csv"].read_text().splitlines()[0]
+
+
+def test_fingers_sweep_keeps_every_margin_positive():
+    r = run_sweep("fig11", ["field.k=2,3"], overrides=["solver.t_max=4"], chunk_size=2)
+    mm = r.data["min_margin"].values
+    assert mm.shape == (2, 3) and np.all(mm > 0)
+    assert set(r.data["reason"].values) <= {"converged", "time_limit"}
+    assert "min_margin" in r.summary()
+
+
+runner = CliRunner()
+
+
+def test_cli_sweep_json_and_table(tmp_path):
+    res = runner.invoke(
+        app,
+        [
+            "sweep",
+            "fig4_first",
+            "--vary",
+            "field.k=4:8:3",
+            "--vary",
+            "field.eps_nh=0.01,0.05",
+            *sum((["--set", c] for c in CHEAP), []),
+            "--chunk-size",
+            str(CHUNK),
+            "--json",
+            "--out",
+            str(tmp_path),
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.stdout)
+    assert summary["runs"] == 6 and summary["worst"][0]["command"].startswith("dualarm run")
+    assert (tmp_path / "sweep.nc").stat().st_size > 0
+
+
+def test_cli_map_writes_a_figure(tmp_path):
+    png = tmp_path / "map.png"
+    res = runner.invoke(
+        app,
+        [
+            "map",
+            "fig4_first",
+            "--x",
+            "agents.leader.start.0=0.3:0.9:2",
+            "--y",
+            "agents.leader.start.1=0.3:0.9:2",
+            *sum((["--set", c] for c in CHEAP), []),
+            "--chunk-size",
+            str(CHUNK),
+            "--out",
+            str(png),
+            "--json",
+        ],
+    )
+    assert res.exit_code == 0, res.output
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads(res.stdout)["runs"] == 4
+
+
+@pytest.mark.parametrize(
+    "args, field",
+    [
+        (["sweep", "fig4_first"], "--vary"),
+        (["sweep", "fig4_first", "--vary", "field.k=1:2"], "--vary"),
+        (["sweep", "fig4_first", "--vary", "field.nope=1,2"], "--vary"),
+        (["sweep", "fig4_first", "--vary", "field.k=2,3", "--chunk-size", "0"], "--chunk-size"),
+        (["sweep", "fig4_first", "--vary", "field.k=2,3", "--workers", "0"], "--workers"),
+        (["sweep", "fig4_first", "--vary", "field.k=2,3", "--law", "9"], "--law"),
+        (["sweep", "fig4_first", "--random-starts", "0"], "--random-starts"),
+        (["sweep", "grasp", "--vary", "field.k=2,3"], "scenario"),
+        (
+            ["map", "fig4_first", "--x", "field.k=2,3", "--y", "field.lam=1,2", "--out", "m.gif"],
+            "--out",
+        ),
+    ],
+)
+def test_cli_bad_input_exits_2(args, field):
+    res = runner.invoke(app, args)
+    assert res.exit_code == 2, res.output
+    assert field in res.output and "Traceback" not in res.output
