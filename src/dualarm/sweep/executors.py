@@ -65,7 +65,7 @@ class _Connection:
             return self.given
         if self.scheduler is not None:
             try:
-                c = Client(self.scheduler, timeout="10s")
+                c = Client(self.scheduler, timeout="5s")
             except (OSError, TimeoutError, ValueError) as exc:
                 raise ScenarioError(
                     "--scheduler", f"cannot reach {self.scheduler!r}: {exc}"
