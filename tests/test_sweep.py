@@ -13,7 +13,7 @@ from dualarm.cli import app
 from dualarm.errors import ScenarioError
 from dualarm.scenario import load_scenario
 from dualarm.simulate import simulate
-from dualarm.sweep import parse_axis, run_sweep
+from dualarm.sweep import SweepResult, parse_axis, run_sweep
 from dualarm.sweep.axes import grid_rows, random_starts
 from dualarm.sweep.chunks import batched_runner
 
@@ -136,6 +136,9 @@ def test_save_writes_table_and_summary(k_sweep, tmp_path):
     ds = xr.open_dataset(paths["netcdf"], engine="h5netcdf")
     np.testing.assert_array_equal(ds["final"].values, k_sweep.data["final"].values)
     assert json.loads(ds.attrs["rows"]) == k_sweep.rows
+    back = SweepResult.load(tmp_path)
+    assert back.rows == k_sweep.rows and back.command(4) == k_sweep.command(4)
+    np.testing.assert_array_equal(back.converged, k_sweep.converged)
     summary = json.loads(paths["summary"].read_text())
     assert summary["runs"] == 6 and 0 < summary["success_rate"] <= 1
     assert "field.k" in paths["csv"].read_text().splitlines()[0]

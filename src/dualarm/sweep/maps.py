@@ -8,13 +8,14 @@ from pathlib import Path
 import numpy as np
 from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm
 from matplotlib.patches import Circle, Patch
+from matplotlib.ticker import FixedFormatter, FixedLocator, NullLocator
 
 from dualarm.errors import ScenarioError
 from dualarm.plot import finish_figure, plt
 from dualarm.sweep.result import SweepResult
 
 # outcome classes, in colour order
-OUTCOMES = ("converged", "stalled", "fault", "invalid")
+OUTCOMES = ("converged", "time limit", "fault", "invalid")
 OUTCOME_COLOURS = ("#2ca02c", "#ffbf00", "#d62728", "#d9d9d9")
 _START_KEY = re.compile(r"^agents\.(?P<agent>[^.]+)\.start\.(?P<coord>[01])$")
 
@@ -51,18 +52,10 @@ def plot_map(
     xs, ys = np.unique(d[x_key].values), np.unique(d[y_key].values)
     outcome = np.vectorize(outcome_class)(grid(result, x_key, y_key, "reason"))
     t_goal = np.where(outcome == 0, grid(result, x_key, y_key, "t_final"), np.nan)
-    extent = _extent(xs, ys)
-    fig, axes = plt.subplots(1, 2, figsize=(11.5, 5.0))
+    (xe, x_log), (ye, y_log) = _edges(xs), _edges(ys)
+    fig, axes = plt.subplots(1, 2, figsize=(11.5, 5.4))
     cmap = ListedColormap(OUTCOME_COLOURS)
-    axes[0].imshow(
-        outcome,
-        origin="lower",
-        extent=extent,
-        aspect="auto",
-        cmap=cmap,
-        norm=BoundaryNorm(np.arange(-0.5, 4), cmap.N),
-        interpolation="nearest",
-    )
+    axes[0].pcolormesh(xe, ye, outcome, cmap=cmap, norm=BoundaryNorm(np.arange(-0.5, 4), cmap.N))
     counts = [(outcome == i).sum() for i in range(4)]
     axes[0].legend(
         handles=[
@@ -70,31 +63,32 @@ def plot_map(
             for o, c, n in zip(OUTCOMES, OUTCOME_COLOURS, counts, strict=True)
             if n
         ],
-        loc="upper left",
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.13),
+        ncol=4,
         fontsize=8,
-        framealpha=0.85,
+        frameon=False,
     )
     axes[0].set_title("outcome")
     finite = t_goal[np.isfinite(t_goal)]
     if finite.size:
         norm = LogNorm(max(finite.min(), 1e-3), max(finite.max(), finite.min() * 1.01))
-        im = axes[1].imshow(
-            t_goal,
-            origin="lower",
-            extent=extent,
-            aspect="auto",
-            cmap="viridis",
-            norm=norm,
-            interpolation="nearest",
-        )
+        im = axes[1].pcolormesh(xe, ye, t_goal, cmap="viridis", norm=norm)
         fig.colorbar(im, ax=axes[1], label="time to goal (s)")
     axes[1].set_title("time to goal (converged runs)")
     for ax in axes:
         ax.set_xlabel(x_key)
         ax.set_ylabel(y_key)
+        for axis, values, log in ((ax.xaxis, xs, x_log), (ax.yaxis, ys, y_log)):
+            if log:  # ticks on the swept values, plainly written
+                (ax.set_xscale if axis is ax.xaxis else ax.set_yscale)("log")
+                ticks = values[:: max(1, int(np.ceil(values.size / 7)))]
+                axis.set_major_locator(FixedLocator(ticks))
+                axis.set_major_formatter(FixedFormatter([f"{v:.3g}" for v in ticks]))
+                axis.set_minor_locator(NullLocator())
         _overlay_scene(ax, result, x_key, y_key)
-        ax.set_xlim(extent[0], extent[1])
-        ax.set_ylim(extent[2], extent[3])
+        ax.set_xlim(xe[0], xe[-1])
+        ax.set_ylim(ye[0], ye[-1])
     rate = 100 * counts[0] / max(sum(counts[:3]), 1)
     fixed = ", ".join(result.fixed)
     fig.suptitle(
@@ -106,12 +100,19 @@ def plot_map(
     return finish_figure(fig, path)
 
 
-def _extent(xs: np.ndarray, ys: np.ndarray) -> list[float]:
-    def edges(v):
-        step = (v[-1] - v[0]) / max(v.size - 1, 1) if v.size > 1 else 1.0
-        return v[0] - step / 2, v[-1] + step / 2
-
-    return [*edges(xs), *edges(ys)]
+def _edges(values: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Cell edges around sorted axis values, and whether the axis is log-spaced."""
+    if values.size == 1:
+        return np.array([values[0] - 0.5, values[0] + 0.5]), False
+    log = bool(np.all(values > 0) and values.size > 2)
+    if log:
+        steps = np.diff(np.log(values))
+        log = bool(np.allclose(steps, steps[0], rtol=1e-6) and steps[0] > 0)
+        log = log and not np.allclose(np.diff(values), np.diff(values)[0], rtol=1e-6)
+    v = np.log(values) if log else values
+    mid = (v[1:] + v[:-1]) / 2
+    edges = np.concatenate([[2 * v[0] - mid[0]], mid, [2 * v[-1] - mid[-1]]])
+    return (np.exp(edges) if log else edges), log
 
 
 def _overlay_scene(ax, result: SweepResult, x_key: str, y_key: str) -> None:

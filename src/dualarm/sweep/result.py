@@ -104,6 +104,18 @@ class SweepResult:
             report["message"] = str(d["message"].values)
         return report
 
+    @classmethod
+    def load(cls, path: str | Path) -> SweepResult:
+        """Read back what :meth:`save` wrote (the folder or its ``sweep.nc``)."""
+        nc = Path(path) / "sweep.nc" if Path(path).is_dir() else Path(path)
+        with xr.open_dataset(nc, engine="h5netcdf") as ds:
+            ds = ds.load()
+        rows = json.loads(ds.attrs.pop("rows"))
+        fixed = tuple(json.loads(ds.attrs.pop("fixed", "[]")))
+        law = ds.attrs.pop("law_option", "") or None
+        ds["converged"] = ds["converged"].astype(bool)
+        return cls(ds, rows, str(ds.attrs["scenario"]), law, fixed)
+
     def save(self, out_dir: str | Path) -> dict[str, Path]:
         """``sweep.nc`` (the whole table), ``sweep.csv`` (scalar columns), ``summary.json``."""
         out = Path(out_dir)
@@ -115,7 +127,12 @@ class SweepResult:
         }
         ds = self.data.copy()
         ds.attrs["rows"] = json.dumps(self.rows)
-        ds.to_netcdf(paths["netcdf"], engine="h5netcdf", invalid_netcdf=True)
+        ds.attrs["fixed"] = json.dumps(list(self.fixed))
+        ds.attrs["law_option"] = self.law or ""
+        for name in ds.data_vars:  # NetCDF-4 has no boolean type
+            if ds[name].dtype == bool:
+                ds[name] = ds[name].astype(np.int8)
+        ds.to_netcdf(paths["netcdf"], engine="h5netcdf")
         scalar = [v for v in ds.data_vars if ds[v].dims == ("run",)]
         ds[scalar].to_dataframe().to_csv(paths["csv"])
         paths["summary"].write_text(json.dumps(self.summary(), indent=2))
