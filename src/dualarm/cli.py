@@ -175,6 +175,11 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
             console.print(f"{label}: {path}")
 
 
+from dualarm.viz.commands import register as _register_viz  # noqa: E402
+
+_register_viz(app)  # animate, field, view
+
+
 def main() -> None:
     try:
         app()

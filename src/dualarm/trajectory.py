@@ -89,8 +89,27 @@ class Trajectory:
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
-        with xr.open_dataset(path, engine="h5netcdf") as ds:
-            return cls(ds.load())
+        """Read what :meth:`save` (``dualarm run --out DIR``) wrote. Called on this base class,
+        it returns the kind the file holds: Trajectory, FingerTrajectory or GraspTrajectory."""
+        from dualarm.errors import ScenarioError
+
+        path = Path(path)
+        if not path.is_file():
+            raise ScenarioError(
+                "trajectory", f"{path} is not a file (write one with dualarm run NAME --out DIR)"
+            )
+        try:
+            with xr.open_dataset(path, engine="h5netcdf") as ds:
+                data = ds.load()
+        except Exception as exc:  # h5py/h5netcdf raise OSError, ValueError, KeyError …
+            raise ScenarioError(
+                "trajectory", f"{path} is not a readable NetCDF file ({type(exc).__name__})"
+            ) from None
+        if "scenario_toml" not in data.attrs or "time" not in data.dims:
+            raise ScenarioError("trajectory", f"{path} was not written by dualarm run --out")
+        if cls is Trajectory:
+            cls = _trajectory_class(data)
+        return cls(data)
 
     # ------------------------------------------------------------------ views
     @property
@@ -210,12 +229,38 @@ class Trajectory:
 
         return plot_trajectory(self, path, **kwargs)
 
+    def animate(self, path: str | Path, **kwargs):
+        """Write the run as a GIF or MP4 (see :func:`dualarm.viz.animate.animate`); the returned
+        object shows the animation inline in a Jupyter notebook."""
+        from dualarm.viz.animate import animate
+
+        return animate(self, path, **kwargs)
+
+    def view(self, path: str | Path, **kwargs):
+        """Write the interactive HTML page (see :func:`dualarm.viz.view.write_view`); the
+        returned object shows it inline in a Jupyter notebook."""
+        from dualarm.viz.view import write_view
+
+        return write_view(self, path, **kwargs)
+
     def __repr__(self) -> str:
         s = self.summary()
         return (
             f"<Trajectory {s['scenario']} law={s['law']} {s['reason']} t={s['t_final']:.3g}s "
             f"steps={s['steps']} agents={[a['name'] for a in s['agents']]}>"
         )
+
+
+def _trajectory_class(data: xr.Dataset) -> type[Trajectory]:
+    if data.attrs.get("kind") == "fingers":
+        from dualarm.fingers.run import FingerTrajectory
+
+        return FingerTrajectory
+    if "grasp_toml" in data.attrs:
+        from dualarm.grasp import GraspTrajectory
+
+        return GraspTrajectory
+    return Trajectory
 
 
 def _num(value) -> float | None:

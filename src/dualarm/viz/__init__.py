@@ -1,0 +1,2 @@
+"""Seeing a run: animations (:mod:`.animate`), field pictures (:mod:`.field`) and the
+interactive HTML page (:mod:`.view`)."""

@@ -1,0 +1,138 @@
+"""What the animation, the field picture and the page share: getting a trajectory (from a
+scenario or a saved ``trajectory.nc``), rebuilding its scenario, the kind of run, output-path
+checks, sector outlines and the frame times."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dualarm.errors import ScenarioError
+from dualarm.plot import AGENT_COLOURS
+from dualarm.trajectory import Trajectory
+
+FINGER_COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta"]
+
+
+def kind_of(traj: Trajectory) -> str:
+    """``"end_effectors"``, ``"fingers"`` or ``"grasp"``."""
+    if traj.data.attrs.get("kind") == "fingers":
+        return "fingers"
+    if "grasp_toml" in traj.data.attrs:
+        return "grasp"
+    return "end_effectors"
+
+
+def scenario_of(traj: Trajectory):
+    """The validated scenario stored with the run (the grasp scenario for a grasp)."""
+    from dualarm.scenario import build_scenario
+
+    key = "grasp_toml" if kind_of(traj) == "grasp" else "scenario_toml"
+    return build_scenario(tomllib.loads(traj.data.attrs[key]))
+
+
+def scenario_kind(sc: Any) -> str:
+    kind = getattr(sc, "kind", None)
+    return {"fingers": "fingers", "grasp": "grasp"}.get(kind or "", "end_effectors")
+
+
+def is_trajectory_file(source: str | Path) -> bool:
+    return str(source).lower().endswith((".nc", ".nc4", ".netcdf"))
+
+
+def check_output(path: Path, suffixes: tuple[str, ...], option: str = "--out") -> None:
+    """Reject an output path before any simulation time is spent."""
+    if path.suffix.lower() not in suffixes:
+        raise ScenarioError(option, f"file name must end in {', '.join(suffixes)}, not {path.name}")
+    if path.is_dir():
+        raise ScenarioError(option, f"{path} is a directory")
+    parent = next((p for p in path.parents if p.exists()), Path("."))
+    if not parent.is_dir():
+        raise ScenarioError(option, f"{parent} is not a directory")
+
+
+def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
+    """``simulate(sc)`` with the rich progress bar of ``dualarm run`` (on stderr)."""
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from dualarm._jax import enable_compilation_cache
+    from dualarm.simulate import simulate
+
+    try:
+        enable_compilation_cache()
+    except OSError as exc:
+        raise ScenarioError("DUALARM_CACHE_DIR", f"cannot use it as a directory: {exc}") from exc
+    if quiet:
+        return simulate(sc)
+    t_max = sc.arms.solver.t_max if scenario_kind(sc) == "grasp" else sc.solver.t_max
+    with Progress(
+        TextColumn("[bold]simulate {task.description}"),
+        BarColumn(),
+        TextColumn("t = {task.completed:.3g} / {task.total:.3g} s"),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(sc.name, total=t_max)
+        return simulate(sc, progress=lambda t, _tmax: bar.update(task, completed=t))
+
+
+def obtain(source: str | Path, overrides: list[str] | None = None, quiet: bool = False):
+    """A trajectory from ``trajectory.nc`` (read) or from a scenario name/file (simulated)."""
+    from dualarm.scenario import load_scenario
+
+    if is_trajectory_file(source):
+        if overrides:
+            raise ScenarioError("--set", "applies to scenarios, not to a saved trajectory")
+        return Trajectory.load(source)
+    return simulate_with_progress(load_scenario(source, overrides or []), quiet=quiet)
+
+
+def frame_indices(times: np.ndarray, max_frames: int) -> np.ndarray:
+    """At most ``max_frames`` record indices, evenly spaced in time, first and last included."""
+    if max_frames < 2:
+        raise ScenarioError("--max-frames", "must be at least 2")
+    n = min(max_frames, len(times))
+    targets = np.linspace(times[0], times[-1], n)
+    idx = np.clip(np.searchsorted(times, targets), 0, len(times) - 1)
+    return np.unique(idx)
+
+
+def sector_bounds(f) -> tuple[float, float]:
+    """The hand-frame angles of a 2D finger's allowed sector (5.1)."""
+    if f.one_sided:
+        return f.center, f.center + f.span
+    return f.center - f.span, f.center + f.span
+
+
+def sector_outline(q0, heading: float, lo: float, hi: float, d_min: float, d_max: float, n=48):
+    """Closed outline (x, y) of the annular sector ``d_min ≤ ρ ≤ d_max``, ``lo ≤ ψ ≤ hi``."""
+    a = heading + np.linspace(lo, hi, n)
+    xs = np.concatenate([d_max * np.cos(a), d_min * np.cos(a[::-1]), [d_max * np.cos(a[0])]])
+    ys = np.concatenate([d_max * np.sin(a), d_min * np.sin(a[::-1]), [d_max * np.sin(a[0])]])
+    return q0[0] + xs, q0[1] + ys
+
+
+def agent_colour(i: int) -> str:
+    return AGENT_COLOURS[i % len(AGENT_COLOURS)]
+
+
+def grasp_finger_colour(hand: int, finger: int) -> str:
+    """The colours of :func:`dualarm.plot.plot_grasp`."""
+    return AGENT_COLOURS[(2 * hand + finger + 2) % len(AGENT_COLOURS)]
+
+
+def leaders(traj: Trajectory) -> set[str]:
+    raw = tomllib.loads(traj.data.attrs["scenario_toml"])
+    return {a["name"] for a in raw.get("agents", []) if "goal" in a}
+
+
+def obstacles(traj: Trajectory) -> list[tuple[float, float, float, str]]:
+    raw = tomllib.loads(traj.data.attrs["scenario_toml"])
+    return [
+        (o["center"][0], o["center"][1], o["radius"], o["name"]) for o in raw.get("obstacles", [])
+    ]

@@ -1,0 +1,469 @@
+"""One agent's navigation function over a plane at one instant, the others frozen.
+
+End effector i: φ_i of (3.2) over (x, y) at its own heading θ_i(T), the other agents at their
+simulated poses, so the picture is the slice of the field its controller descends. A finger:
+φ_i of (3.8) with the constraint (5.1) over the plane of its hand (2D), or in 3D over the plane
+through the hand that holds the cone's axis and the fingertip. φ is evaluated by the package's
+own field functions, vmapped over the grid, and −∇φ (its direction, from the well-scaled bracket
+``∇γ − (γ/k)∇ log B`` of :mod:`dualarm.fields.logspace`) gives the streamlines.
+
+Colour: at large k, φ is 1 to machine precision away from the goal, so the picture uses
+``ψ = log10(−ln φ) = log10(softplus(log B − k log γ) / k)``, computed in log space without ever
+forming φ, and colours by rank (the quantile of φ over the grid): equal colour steps are equal
+shares of the plane, and contours are level sets of φ.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dualarm import _jax  # noqa: E402, F401  (float64)
+from dualarm.errors import ScenarioError  # noqa: E402
+from dualarm.fields.dipolar import agent_goals, field_parts  # noqa: E402
+from dualarm.fields.holonomic import finger_parts  # noqa: E402
+from dualarm.viz.common import scenario_kind, sector_bounds, sector_outline  # noqa: E402
+
+SUFFIXES = (".png", ".pdf", ".svg")
+
+
+@dataclass
+class FieldSlice:
+    """φ of one agent on a regular grid ``u`` × ``v`` of a plane, with what to draw on it."""
+
+    agent: str
+    time: float
+    u: np.ndarray  # (nu,)
+    v: np.ndarray  # (nv,)
+    psi: np.ndarray  # (nv, nu) log10(−ln φ); NaN where φ is undefined
+    descent: np.ndarray  # (nv, nu, 2) unit direction of −∇φ in the plane
+    labels: tuple[str, str] = ("x", "y")
+    position: np.ndarray | None = None  # the agent (u, v)
+    heading: float | None = None
+    goal: np.ndarray | None = None  # (u, v, θ) or (u, v)
+    pseudo_line: np.ndarray | None = None  # (2, 2) ends of the H_nh minimum line (3.3)
+    circles: list[tuple[float, float, float]] = field(default_factory=list)  # obstacles
+    others: list[tuple[float, float, float, str]] = field(default_factory=list)  # frozen agents
+    outlines: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)  # allowed regions
+    hand: tuple[float, float, float] | None = None  # a finger's hand (u, v, heading)
+    note: str = ""
+
+    def phi_rank(self) -> np.ndarray:
+        """The quantile of φ over the grid, in [0, 1] (NaN outside the feasible set)."""
+        return rank_of(-self.psi)
+
+
+def psi_from_parts(gamma: np.ndarray, log_b: np.ndarray, k: float) -> np.ndarray:
+    """``log10(−ln φ)`` for ``φ = γ/(γ^k + B)^(1/k)``, from γ and log B, NaN where undefined."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = log_b - k * np.log(gamma)
+        log_softplus = np.where(
+            z > 30, np.log(np.abs(z)) + np.log1p(np.exp(-np.abs(z)) / np.abs(z)), 0.0
+        )
+        mid = (z <= 30) & (z >= -30)
+        log_softplus = np.where(mid, np.log(np.log1p(np.exp(np.clip(z, -30, 30)))), log_softplus)
+        log_softplus = np.where(z < -30, z, log_softplus)
+        psi = (log_softplus - np.log(k)) / np.log(10.0)
+    return np.where(np.isfinite(gamma) & np.isfinite(log_b), psi, np.nan)
+
+
+def rank_of(values: np.ndarray) -> np.ndarray:
+    out = np.full(values.shape, np.nan)
+    ok = np.isfinite(values)
+    if ok.sum() > 1:
+        order = np.argsort(np.argsort(values[ok]))
+        out[ok] = order / (ok.sum() - 1)
+    return out
+
+
+# ------------------------------------------------------------------------------- grids
+@jax.jit
+def _dipolar_grid(sys, P, i, pts):
+    theta = P[i, 2]
+
+    def parts(xy):
+        return field_parts(sys, P.at[i].set(jnp.array([xy[0], xy[1], theta])), i)
+
+    vals = jax.vmap(parts)(pts)
+    jac = jax.vmap(jax.jacfwd(parts))(pts)  # (n, 2, 2)
+    bracket = jac[:, 0, :] - (vals[:, 0] / sys.k[i])[:, None] * jac[:, 1, :]
+    return vals, bracket
+
+
+@jax.jit
+def _finger_grid(fs, j, q0, R0, origin, E, pts):
+    def parts(uv):
+        return finger_parts(fs, origin + uv @ E - q0, R0, j)
+
+    vals = jax.vmap(parts)(pts)
+    jac = jax.vmap(jax.jacfwd(parts))(pts)
+    bracket = jac[:, 0, :] - (vals[:, 0] / fs.k[j])[:, None] * jac[:, 1, :]
+    return vals, bracket
+
+
+def _grid(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    U, V = np.meshgrid(u, v)
+    return np.stack([U.ravel(), V.ravel()], axis=1)
+
+
+def _finish(vals, bracket, k, nu, nv):
+    vals, bracket = np.asarray(vals), np.asarray(bracket)
+    psi = psi_from_parts(vals[:, 0], vals[:, 1], k).reshape(nv, nu)
+    norm = np.linalg.norm(bracket, axis=1, keepdims=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        descent = -bracket / norm
+    descent[~np.isfinite(psi.ravel())] = np.nan
+    return psi, descent.reshape(nv, nu, 2)
+
+
+# ------------------------------------------------------------------------------- agents
+def agent_names(sc) -> list[str]:
+    kind = scenario_kind(sc)
+    if kind == "fingers":
+        return [f.name for f in sc.fingers]
+    if kind == "grasp":
+        arms = [a.name for a in sc.arms.agents]
+        return arms + [f"{h.agent}.{f.name}" for h in sc.hands for f in h.fingers]
+    return [a.name for a in sc.agents]
+
+
+def check_agent(sc, agent: str) -> None:
+    names = agent_names(sc)
+    if agent not in names:
+        raise ScenarioError("--agent", f"{agent!r} is not an agent here; choose one of {names}")
+
+
+def time_index(traj, t: float) -> int:
+    times = traj.data.time.values
+    if not times[0] - 1e-9 <= t <= times[-1] + 1e-9:
+        raise ScenarioError(
+            "--time", f"{t:g} s is outside the run (0 … {times[-1]:.4g} s); pick a time inside it"
+        )
+    return int(np.argmin(np.abs(times - t)))
+
+
+def arm_extent(sc, traj=None) -> tuple[np.ndarray, np.ndarray]:
+    """A square-ish box holding the paths (or starts and goals), the obstacles and a margin."""
+    if traj is not None:
+        d = traj.data
+        xs = [d.x.values.ravel(), d.goal_x.values.ravel()]
+        ys = [d.y.values.ravel(), d.goal_y.values.ravel()]
+    else:
+        xs = [[a.start[0] for a in sc.agents] + [a.goal[0] for a in sc.agents if a.goal]]
+        ys = [[a.start[1] for a in sc.agents] + [a.goal[1] for a in sc.agents if a.goal]]
+    for o in sc.obstacles:
+        xs.append([o.center[0] - o.radius, o.center[0] + o.radius])
+        ys.append([o.center[1] - o.radius, o.center[1] + o.radius])
+    xs, ys = np.concatenate(xs), np.concatenate(ys)
+    span = max(np.ptp(xs), np.ptp(ys), 1e-3)
+    pad = 0.1 * span
+    return np.array([xs.min() - pad, xs.max() + pad]), np.array([ys.min() - pad, ys.max() + pad])
+
+
+def arm_slice(sc, P: np.ndarray, i: int, name: str, t: float, extent, n: int = 160) -> FieldSlice:
+    from dualarm.assemble import assemble_system
+
+    sys = assemble_system(sc)
+    (x0, x1), (y0, y1) = extent
+    nu = n
+    nv = max(8, int(round(n * (y1 - y0) / (x1 - x0))))
+    u, v = np.linspace(x0, x1, nu), np.linspace(y0, y1, nv)
+    vals, bracket = _dipolar_grid(sys, jnp.asarray(P), i, jnp.asarray(_grid(u, v)))
+    psi, descent = _finish(vals, bracket, float(sys.k[i]), nu, nv)
+    goal = np.asarray(agent_goals(sys, jnp.asarray(P)))[i]
+    along = np.array([-np.sin(goal[2]), np.cos(goal[2])])
+    reach = 2.0 * max(x1 - x0, y1 - y0)
+    line = np.stack([goal[:2] - reach * along, goal[:2] + reach * along])
+    others = [
+        (float(P[j, 0]), float(P[j, 1]), float(P[j, 2]), a.name)
+        for j, a in enumerate(sc.agents)
+        if j != i
+    ]
+    return FieldSlice(
+        agent=name,
+        time=t,
+        u=u,
+        v=v,
+        psi=psi,
+        descent=descent,
+        position=P[i, :2].copy(),
+        heading=float(P[i, 2]),
+        goal=goal,
+        pseudo_line=line,
+        circles=[(o.center[0], o.center[1], o.radius) for o in sc.obstacles],
+        others=others,
+        note=f"slice at the agent's heading θ = {P[i, 2]:.3f} rad; the others frozen",
+    )
+
+
+def finger_slice(
+    fsc, j: int, name: str, t: float, q0, R0, position, n: int = 160, heading: float = 0.0
+) -> FieldSlice:
+    """φ of finger j of a hand at (q0, R0) whose tip is at world ``position``."""
+    from dualarm.fingers.run import finger_system
+
+    fs = finger_system(fsc)
+    f = fsc.fingers[j]
+    q0, R0, position = (np.asarray(a, float) for a in (q0, R0, position))
+    reach = 1.15 * f.d_max
+    if q0.shape[0] == 2:
+        origin, E = np.zeros(2), np.eye(2)
+        u = np.linspace(q0[0] - reach, q0[0] + reach, n)
+        v = np.linspace(q0[1] - reach, q0[1] + reach, n)
+        lo, hi = sector_bounds(f)
+        outline = sector_outline(q0, heading, lo, hi, f.d_min, f.d_max)
+        goal = q0 + R0 @ np.asarray(f.goal, float)
+        pos_uv, labels = position, ("x", "y")
+        note = "grey: outside the allowed region, where φ is undefined"
+    else:  # the plane through the hand holding the cone's axis and the fingertip
+        e1 = R0 @ (np.asarray(f.axis, float) / np.linalg.norm(f.axis))
+        r = position - q0
+        e2 = r - (r @ e1) * e1
+        if np.linalg.norm(e2) < 1e-9 * max(np.linalg.norm(r), 1e-12):
+            e2 = np.cross(e1, [1.0, 0, 0] if abs(e1[0]) < 0.9 else [0, 1.0, 0])
+        e2 /= np.linalg.norm(e2)
+        origin, E = q0, np.stack([e1, e2])
+        u, v = np.linspace(-0.15 * reach, reach, n), np.linspace(-reach, reach, n)
+        outline = sector_outline((0.0, 0.0), 0.0, -f.span, f.span, f.d_min, f.d_max)
+        g = R0 @ np.asarray(f.goal, float)
+        goal, pos_uv = np.array([g @ e1, g @ e2]), np.array([r @ e1, r @ e2])
+        labels = ("along the cone axis", "across, towards the fingertip")
+        note = "plane through the hand holding the cone axis and the fingertip; goal projected"
+    vals, bracket = _finger_grid(
+        fs,
+        j,
+        jnp.asarray(q0),
+        jnp.asarray(R0),
+        jnp.asarray(origin),
+        jnp.asarray(E),
+        jnp.asarray(_grid(u, v)),
+    )
+    psi, descent = _finish(vals, bracket, float(fs.k[j]), len(u), len(v))
+    return FieldSlice(
+        agent=name,
+        time=t,
+        u=u,
+        v=v,
+        psi=psi,
+        descent=descent,
+        labels=labels,
+        position=pos_uv,
+        goal=goal,
+        outlines=[outline],
+        hand=(q0[0], q0[1], heading) if q0.shape[0] == 2 else (0.0, 0.0, 0.0),
+        note=note,
+    )
+
+
+def rotation_2d(theta: float) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def slice_at(sc, traj, agent: str, t: float, n: int = 160, extent=None) -> FieldSlice:
+    """The field of ``agent`` at time ``t`` (``traj`` None means t = 0, from the starts)."""
+    from dualarm.assemble import initial_poses
+
+    kind = scenario_kind(sc)
+    k = time_index(traj, t) if traj is not None else None
+    if traj is not None:
+        t = float(traj.data.time.values[k])
+    if kind == "fingers":
+        j = [f.name for f in sc.fingers].index(agent)
+        q0, R0 = np.asarray(sc.hand.position, float), sc.hand.rotation()
+        if traj is None:
+            pos = q0 + R0 @ np.asarray(sc.fingers[j].start, float)
+        else:
+            pos = traj.data.position.isel(time=k).sel(finger=agent).values
+        return finger_slice(sc, j, agent, t, q0, R0, pos, n, heading=sc.hand.heading)
+    arms = sc.arms if kind == "grasp" else sc
+    if traj is None:
+        P = initial_poses(arms)
+    else:
+        d = traj.data.isel(time=k)
+        P = np.stack([d.x.values, d.y.values, d.theta.values], axis=1)
+    names = [a.name for a in arms.agents]
+    if agent in names:
+        ext = extent if extent is not None else arm_extent(arms, traj)
+        return arm_slice(arms, P, names.index(agent), agent, t, ext, n)
+    hand_name, finger_name = agent.split(".", 1)
+    h = [hd.agent for hd in sc.hands].index(hand_name)
+    fsc = sc.finger_scenario(h)
+    j = [f.name for f in fsc.fingers].index(finger_name)
+    pose = P[names.index(hand_name)]
+    if traj is None:
+        pos = pose[:2] + rotation_2d(pose[2]) @ np.asarray(fsc.fingers[j].start, float)
+    else:
+        pos = traj.data.finger_position.isel(time=k).sel(finger=agent).values
+    return finger_slice(fsc, j, agent, t, pose[:2], rotation_2d(pose[2]), pos, n, pose[2])
+
+
+# ------------------------------------------------------------------------------- picture
+def _phi_label(psi: float) -> str:
+    x = 10.0**psi  # −ln φ
+    phi = np.exp(-x)
+    return f"{phi:.3g}" if phi < 0.99 else f"1−{-np.expm1(-x):.1e}"
+
+
+def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | None = None):
+    rank = fsl.phi_rank()
+    ratio = np.ptp(fsl.v) / max(np.ptp(fsl.u), 1e-12)
+    fig, ax = plt.subplots(figsize=(7.6, float(np.clip(1.3 + 5.6 * ratio, 3.6, 8.0))))
+    ax.set_facecolor("0.86")
+    mesh = ax.pcolormesh(fsl.u, fsl.v, rank, cmap="viridis", shading="auto", vmin=0, vmax=1)
+    if np.isfinite(rank).sum() > 16:
+        ax.contour(
+            fsl.u,
+            fsl.v,
+            rank,
+            levels=np.linspace(0.05, 0.95, 10),
+            colors="white",
+            linewidths=0.4,
+            alpha=0.7,
+        )
+        du = np.ma.masked_invalid(fsl.descent[..., 0])
+        dv = np.ma.masked_invalid(fsl.descent[..., 1])
+        ax.streamplot(fsl.u, fsl.v, du, dv, color="0.95", density=1.2, linewidth=0.6, arrowsize=0.7)
+    ok = np.sort(fsl.psi[np.isfinite(fsl.psi)])[::-1]  # increasing φ
+    bar = fig.colorbar(mesh, ax=ax, fraction=0.046, pad=0.03, shrink=0.9)
+    if ok.size:
+        qs = np.array([0, 0.25, 0.5, 0.75, 1.0])
+        bar.set_ticks(qs)
+        bar.set_ticklabels([_phi_label(ok[int(q * (ok.size - 1))]) for q in qs])
+    bar.set_label(f"φ_{fsl.agent} (colour = its rank over the picture)", fontsize=8)
+    for cx, cy, r in fsl.circles:
+        ax.add_patch(plt.Circle((cx, cy), r, fill=False, color="blue", lw=1.5))
+    for x, y, th, name in fsl.others:
+        ax.plot(x, y, "o", color="darkorange", ms=6)
+        ax.quiver(
+            x,
+            y,
+            np.cos(th),
+            np.sin(th),
+            color="darkorange",
+            angles="xy",
+            scale_units="xy",
+            scale=1 / (0.05 * max(np.ptp(fsl.u), np.ptp(fsl.v))),
+            width=0.004,
+        )
+        ax.annotate(
+            f"{name} (frozen)",
+            (x, y),
+            fontsize=7,
+            xytext=(4, 4),
+            textcoords="offset points",
+            color="darkorange",
+        )
+    for xs, ys in fsl.outlines:
+        ax.plot(xs, ys, "b-", lw=1.2)
+    span = max(np.ptp(fsl.u), np.ptp(fsl.v))
+    if fsl.hand is not None:
+        hx, hy, hth = fsl.hand
+        ax.quiver(
+            hx,
+            hy,
+            np.cos(hth),
+            np.sin(hth),
+            color="blue",
+            angles="xy",
+            scale_units="xy",
+            scale=1 / (0.15 * span),
+            width=0.006,
+            label="hand",
+        )
+    if fsl.pseudo_line is not None:
+        ax.plot(*fsl.pseudo_line.T, "k--", lw=1, label="pseudo-obstacle H_nh minimum (3.3)")
+    if fsl.goal is not None:
+        ax.plot(fsl.goal[0], fsl.goal[1], "x", color="blue", ms=10, mew=2.5, label="goal")
+        if len(fsl.goal) == 3:
+            ax.quiver(
+                fsl.goal[0],
+                fsl.goal[1],
+                np.cos(fsl.goal[2]),
+                np.sin(fsl.goal[2]),
+                color="blue",
+                angles="xy",
+                scale_units="xy",
+                scale=1 / (0.06 * span),
+                width=0.005,
+            )
+    if fsl.position is not None:
+        ax.plot(*fsl.position, "o", color="red", ms=7, mec="white", label=fsl.agent)
+        if fsl.heading is not None:
+            ax.quiver(
+                fsl.position[0],
+                fsl.position[1],
+                np.cos(fsl.heading),
+                np.sin(fsl.heading),
+                color="red",
+                angles="xy",
+                scale_units="xy",
+                scale=1 / (0.07 * span),
+                width=0.006,
+            )
+    ax.set_xlim(fsl.u[0], fsl.u[-1])
+    ax.set_ylim(fsl.v[0], fsl.v[-1])
+    ax.set_aspect("equal")
+    ax.set_xlabel(fsl.labels[0])
+    ax.set_ylabel(fsl.labels[1])
+    ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
+    ax.set_title(
+        title or f"φ of {fsl.agent} at t = {fsl.time:.3g} s, with −∇φ streamlines", fontsize=10
+    )
+    ax.text(0.0, -0.1, fsl.note, transform=ax.transAxes, fontsize=7, va="top", color="0.3")
+    from dualarm.plot import finish_figure
+
+    return finish_figure(fig, path)
+
+
+def field_picture(
+    source: str,
+    agent: str,
+    t: float,
+    out: Path,
+    overrides: list[str] | None = None,
+    resolution: int = 160,
+    quiet: bool = False,
+) -> FieldSlice:
+    """What ``dualarm field`` does: check, simulate up to ``t`` if needed, draw."""
+    from dualarm.scenario import load_scenario
+    from dualarm.trajectory import Trajectory
+    from dualarm.viz.common import (
+        check_output,
+        is_trajectory_file,
+        scenario_of,
+        simulate_with_progress,
+    )
+
+    check_output(out, SUFFIXES)
+    if not 16 <= resolution <= 600:
+        raise ScenarioError("--resolution", "must be between 16 and 600")
+    if not np.isfinite(t) or t < 0:
+        raise ScenarioError("--time", f"{t:g} s is outside the run; use a time ≥ 0")
+    if is_trajectory_file(source):
+        traj = Trajectory.load(source)
+        sc = scenario_of(traj)
+        check_agent(sc, agent)
+        time_index(traj, t)
+    else:
+        sc = load_scenario(source, overrides or [])
+        check_agent(sc, agent)
+        kind = scenario_kind(sc)
+        t_max = sc.arms.solver.t_max if kind == "grasp" else sc.solver.t_max
+        if t > t_max:
+            raise ScenarioError("--time", f"{t:g} s is after the run's t_max = {t_max:g} s")
+        traj = simulate_with_progress(sc, quiet=quiet) if t > 0 else None
+    fsl = slice_at(sc, traj, agent, t, n=resolution)
+    plot_field(fsl, out)
+    return fsl
+
+
+__all__ = ["FieldSlice", "field_picture", "plot_field", "slice_at"]

@@ -1,0 +1,607 @@
+"""One self-contained interactive page (plotly, with plotly.js inline: no server, works offline).
+
+Left: the run played back with a time slider (agents with their headings, trails, obstacles,
+fingers' allowed regions; 3D scenes rotate with the mouse). Right: the field of one agent at
+the current time (precomputed at a bounded number of instants; the slider shows the nearest
+one), V(t) and the constraint margins with a cursor. Below: the run's facts and the scenario.
+The page records its state in ``document.body.dataset`` (``frame``, ``time``, ``fieldTime``).
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+
+import numpy as np
+
+from dualarm.errors import ScenarioError
+from dualarm.viz.common import (
+    FINGER_COLOURS,
+    agent_colour,
+    check_output,
+    frame_indices,
+    grasp_finger_colour,
+    kind_of,
+    obstacles,
+    scenario_of,
+    sector_bounds,
+    sector_outline,
+)
+
+SUFFIXES = (".html", ".htm")
+DIV_ID = "dualarm-plot"
+TRAIL_POINTS = 300
+
+
+class Page:
+    """A written page; shows itself inline in Jupyter (``_repr_html_``, an iframe)."""
+
+    def __init__(self, path: Path, frames: int, agent: str):
+        self.path, self.frames, self.agent = path, frames, agent
+
+    @property
+    def size_mb(self) -> float:
+        return self.path.stat().st_size / 1e6
+
+    def _repr_html_(self) -> str:
+        doc = html.escape(self.path.read_text(encoding="utf-8"), quote=True)
+        return f'<iframe srcdoc="{doc}" style="width:100%;height:780px;border:0"></iframe>'
+
+    def __repr__(self) -> str:
+        return f"<Page {self.path} {self.frames} frames, field of {self.agent}>"
+
+
+def _circle(cx, cy, r, n=60):
+    a = np.linspace(0, 2 * np.pi, n)
+    return cx + r * np.cos(a), cy + r * np.sin(a)
+
+
+def _heading_deg(theta: np.ndarray) -> np.ndarray:
+    """plotly's marker angle: degrees clockwise from up."""
+    return 90.0 - np.degrees(theta)
+
+
+def _f32(a) -> np.ndarray:
+    return np.asarray(a, dtype=np.float32)
+
+
+def write_view(
+    traj,
+    path: str | Path,
+    *,
+    agent: str | None = None,
+    frames: int = 80,
+    field_times: int = 12,
+    field_resolution: int = 50,
+) -> Page:
+    """Write the page for ``traj`` to ``path``; ``agent`` picks whose field is shown."""
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+
+    from dualarm.viz.field import agent_names, arm_extent, check_agent, rank_of, slice_at
+
+    path = Path(path)
+    check_output(path, SUFFIXES)
+    if not 2 <= frames <= 400:
+        raise ScenarioError("--frames", "must be between 2 and 400")
+    if not 1 <= field_times <= 60:
+        raise ScenarioError("--field-times", "must be between 1 and 60")
+    sc = scenario_of(traj)
+    kind = kind_of(traj)
+    agent = agent or agent_names(sc)[0]
+    check_agent(sc, agent)
+    d = traj.data
+    t = d.time.values
+    idx = frame_indices(t, frames)
+    three_d = kind == "fingers" and sc.hand.dim == 3
+
+    fig = make_subplots(
+        rows=3,
+        cols=2,
+        column_widths=[0.56, 0.44],
+        row_heights=[0.5, 0.25, 0.25],
+        specs=[
+            [{"type": "scene" if three_d else "xy", "rowspan": 3}, {"type": "xy"}],
+            [None, {"type": "xy"}],
+            [None, {"type": "xy"}],
+        ],
+        subplot_titles=("run", f"φ of {agent} (colour: rank of φ)", "V(t)", "margins"),
+        horizontal_spacing=0.07,
+        vertical_spacing=0.08,
+    )
+    dynamic: list[int] = []  # trace indices the frames update, in order
+    per_frame: list[list] = [[] for _ in idx]  # per frame, the data dicts for `dynamic`
+
+    def add(trace, row=1, col=1, frame_data=None):
+        fig.add_trace(trace, row=row, col=col)
+        if frame_data is not None:
+            dynamic.append(len(fig.data) - 1)
+            for n, k in enumerate(idx):
+                per_frame[n].append({"type": trace.type, **frame_data(n, int(k))})
+
+    sub = np.unique(np.linspace(0, len(t) - 1, min(TRAIL_POINTS, len(t))).astype(int))
+
+    def upto(k):  # trail indices up to record k
+        return np.append(sub[sub < k], k)
+
+    # ---------------------------------------------------------------- the scene
+    if kind in ("end_effectors", "grasp"):
+        for cx, cy, r, name in obstacles(traj):
+            xs, ys = _circle(cx, cy, r)
+            add(go.Scatter(x=xs, y=ys, mode="lines", line={"color": "blue"}, name=name))
+        x, y, th = d.x.values, d.y.values, d.theta.values
+        for j, name in enumerate(traj.agents):
+            c = agent_colour(j)
+            add(
+                go.Scatter(
+                    x=_f32(x[sub, j]),
+                    y=_f32(y[sub, j]),
+                    mode="lines",
+                    opacity=0.2,
+                    line={"color": c, "width": 1},
+                    showlegend=False,
+                    hoverinfo="skip",
+                )
+            )
+            add(
+                go.Scatter(mode="lines", line={"color": c, "width": 2}, showlegend=False),
+                frame_data=lambda n, k, j=j: {"x": _f32(x[upto(k), j]), "y": _f32(y[upto(k), j])},
+            )
+            add(
+                go.Scatter(
+                    mode="markers", name=name, marker={"symbol": "arrow", "size": 16, "color": c}
+                ),
+                frame_data=lambda n, k, j=j: {
+                    "x": [x[k, j]],
+                    "y": [y[k, j]],
+                    "marker": {"angle": [float(_heading_deg(th[k, j]))]},
+                },
+            )
+            gx, gy = d.goal_x.values[:, j], d.goal_y.values[:, j]
+            add(
+                go.Scatter(
+                    mode="markers",
+                    marker={"symbol": "x", "color": "blue", "size": 9},
+                    showlegend=False,
+                    hoverinfo="skip",
+                ),
+                frame_data=lambda n, k, gx=gx, gy=gy: {"x": [gx[k]], "y": [gy[k]]},
+            )
+        if kind == "grasp":
+            for h, hand in enumerate(sc.hands):
+                pose = d.sel(agent=hand.agent)
+                hx, hy, hth = pose.x.values, pose.y.values, pose.theta.values
+                for j, f in enumerate(hand.fingers):
+                    c = grasp_finger_colour(h, j)
+                    lo, hi = sector_bounds(f)
+                    p = d.finger_position.sel(finger=f"{hand.agent}.{f.name}").values
+
+                    def outline(n, k, hx=hx, hy=hy, hth=hth, lo=lo, hi=hi, f=f):
+                        xs, ys = sector_outline(
+                            (hx[k], hy[k]), hth[k], lo, hi, f.d_min, f.d_max, 24
+                        )
+                        return {"x": _f32(xs), "y": _f32(ys)}
+
+                    add(
+                        go.Scatter(
+                            mode="lines",
+                            line={"color": "blue", "width": 1},
+                            showlegend=False,
+                            hoverinfo="skip",
+                        ),
+                        frame_data=outline,
+                    )
+                    add(
+                        go.Scatter(
+                            mode="markers",
+                            marker={"color": c, "size": 7},
+                            name=f"{hand.agent}.{f.name}",
+                        ),
+                        frame_data=lambda n, k, p=p: {"x": [p[k, 0]], "y": [p[k, 1]]},
+                    )
+        fig.update_xaxes(title_text="x", row=1, col=1)
+        fig.update_yaxes(title_text="y", scaleanchor="x", scaleratio=1, row=1, col=1)
+    else:
+        _finger_scene(fig, add, sc, d, upto, three_d)
+
+    # ---------------------------------------------------------------- the field
+    keys = np.unique(idx[np.linspace(0, len(idx) - 1, min(field_times, len(idx))).astype(int)])
+    arms = None if kind == "fingers" else getattr(sc, "arms", sc)
+    extent = None
+    if arms is not None and agent in [a.name for a in arms.agents]:
+        extent = arm_extent(arms, traj)
+    slices = [
+        slice_at(sc, traj, agent, float(t[k]), n=field_resolution, extent=extent) for k in keys
+    ]
+    pooled = rank_of(-np.concatenate([s.psi.ravel() for s in slices]))
+    sizes = np.cumsum([0] + [s.psi.size for s in slices])
+    ranks = [
+        pooled[a:b].reshape(s.psi.shape)
+        for a, b, s in zip(sizes[:-1], sizes[1:], slices, strict=True)
+    ]
+    nearest = [int(np.argmin(np.abs(t[keys] - t[k]))) for k in idx]
+
+    def heat(n, k):
+        s, z = slices[nearest[n]], ranks[nearest[n]]
+        return {
+            "x": _f32(s.u),
+            "y": _f32(s.v),
+            "z": np.where(np.isfinite(z), z, np.nan).astype(np.float32),
+        }
+
+    add(
+        go.Heatmap(
+            colorscale="Viridis",
+            zmin=0,
+            zmax=1,
+            showscale=True,
+            colorbar={"len": 0.45, "y": 0.78, "x": 1.0, "title": {"text": "rank φ"}},
+        ),
+        row=1,
+        col=2,
+        frame_data=heat,
+    )
+    first = slices[0]
+    for cx, cy, r in first.circles:
+        xs, ys = _circle(cx, cy, r)
+        add(go.Scatter(x=xs, y=ys, mode="lines", line={"color": "blue"}, showlegend=False), 1, 2)
+    if first.pseudo_line is not None:
+        add(
+            go.Scatter(
+                mode="lines",
+                line={"color": "black", "dash": "dash", "width": 1},
+                name="H_nh minimum (3.3)",
+            ),
+            1,
+            2,
+            frame_data=lambda n, k: {
+                "x": slices[nearest[n]].pseudo_line[:, 0],
+                "y": slices[nearest[n]].pseudo_line[:, 1],
+            },
+        )
+    if first.outlines:
+        add(
+            go.Scatter(mode="lines", line={"color": "blue", "width": 1.5}, showlegend=False),
+            1,
+            2,
+            frame_data=lambda n, k: {
+                "x": _f32(slices[nearest[n]].outlines[0][0]),
+                "y": _f32(slices[nearest[n]].outlines[0][1]),
+            },
+        )
+    add(
+        go.Scatter(
+            mode="markers", marker={"symbol": "x", "color": "blue", "size": 10}, showlegend=False
+        ),
+        1,
+        2,
+        frame_data=lambda n, k: {
+            "x": [slices[nearest[n]].goal[0]],
+            "y": [slices[nearest[n]].goal[1]],
+        },
+    )
+    add(
+        go.Scatter(
+            mode="markers",
+            marker={"color": "red", "size": 9, "line": {"color": "white", "width": 1}},
+            showlegend=False,
+        ),
+        1,
+        2,
+        frame_data=lambda n, k: {
+            "x": [slices[nearest[n]].position[0]],
+            "y": [slices[nearest[n]].position[1]],
+        },
+    )
+    fig.update_xaxes(range=[first.u[0], first.u[-1]], title_text=first.labels[0], row=1, col=2)
+    fig.update_yaxes(range=[first.v[0], first.v[-1]], title_text=first.labels[1], row=1, col=2)
+    if extent is None:  # the grid moves with a hand: let the axes follow
+        fig.update_xaxes(autorange=True, row=1, col=2)
+        fig.update_yaxes(autorange=True, row=1, col=2)
+
+    # ---------------------------------------------------------------- V(t) and margins
+    add(
+        go.Scatter(
+            x=_f32(t[sub]),
+            y=_f32(np.maximum(d.V.values[sub], 1e-300)),
+            mode="lines",
+            line={"color": "black"},
+            name="V",
+        ),
+        2,
+        2,
+    )
+    fig.update_yaxes(type="log", title_text="V = Σφ", row=2, col=2)
+    vmin, vmax = float(np.nanmin(np.maximum(d.V.values, 1e-300))), float(np.nanmax(d.V.values))
+    add(
+        go.Scatter(mode="lines", line={"color": "red"}, showlegend=False),
+        2,
+        2,
+        frame_data=lambda n, k: {"x": [t[k], t[k]], "y": [vmin, vmax]},
+    )
+    lo_m, hi_m = np.inf, -np.inf
+    for label, series, colour in _margins(traj, kind):
+        add(
+            go.Scatter(
+                x=_f32(t[sub]),
+                y=_f32(series[sub]),
+                mode="lines",
+                name=label,
+                line={"color": colour, "width": 1},
+            ),
+            3,
+            2,
+        )
+        lo_m, hi_m = min(lo_m, float(np.nanmin(series))), max(hi_m, float(np.nanmax(series)))
+    add(
+        go.Scatter(mode="lines", line={"color": "red"}, showlegend=False),
+        3,
+        2,
+        frame_data=lambda n, k: {"x": [t[k], t[k]], "y": [min(lo_m, 0.0), hi_m]},
+    )
+    fig.update_xaxes(title_text="t [s]", row=3, col=2)
+
+    # ---------------------------------------------------------------- frames and slider
+    fig.frames = [go.Frame(name=str(n), data=per_frame[n], traces=dynamic) for n in range(len(idx))]
+    for trace_index, data in zip(dynamic, per_frame[0], strict=True):
+        fig.data[trace_index].update(data)
+    anim = {
+        "mode": "immediate",
+        "frame": {"duration": 0, "redraw": True},
+        "transition": {"duration": 0},
+    }
+    fig.update_layout(
+        height=760,
+        margin={"l": 50, "r": 30, "t": 60, "b": 40},
+        title=f"{d.attrs['scenario']}: {traj.reason} at t = {t[-1]:.4g} s",
+        legend={"orientation": "h", "y": -0.08},
+        sliders=[
+            {
+                "active": 0,
+                "currentvalue": {"prefix": "t = ", "suffix": " s"},
+                "pad": {"t": 40},
+                "steps": [
+                    {
+                        "label": f"{t[k]:.3f}",
+                        "method": "animate",
+                        "value": str(n),
+                        "args": [[str(n)], anim],
+                    }
+                    for n, k in enumerate(idx)
+                ],
+            }
+        ],
+        updatemenus=[
+            {
+                "type": "buttons",
+                "direction": "left",
+                "x": 0.0,
+                "y": -0.02,
+                "xanchor": "right",
+                "buttons": [
+                    {
+                        "label": "▶",
+                        "method": "animate",
+                        "args": [
+                            None,
+                            {
+                                **anim,
+                                "frame": {"duration": 80, "redraw": True},
+                                "fromcurrent": True,
+                            },
+                        ],
+                    },
+                    {"label": "❚❚", "method": "animate", "args": [[None], anim]},
+                ],
+            }
+        ],
+    )
+    if three_d:
+        fig.update_scenes(aspectmode="data", row=1, col=1)
+    times = [float(t[k]) for k in idx]
+    field_t = [float(slices[m].time) for m in nearest]
+    script = _PAGE_SCRIPT.replace("TIMES", json.dumps(times)).replace(
+        "FIELD_T", json.dumps(field_t)
+    )
+    body = fig.to_html(
+        include_plotlyjs=True,
+        full_html=False,
+        div_id=DIV_ID,
+        post_script=script,
+        config={"responsive": True},
+    )
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(_page(traj, body), encoding="utf-8")
+    return Page(path, len(idx), agent)
+
+
+def _finger_scene(fig, add, sc, d, upto, three_d: bool) -> None:
+    import plotly.graph_objects as go
+
+    q0 = np.asarray(sc.hand.position, float)
+    R0 = sc.hand.rotation()
+    pos = d.position.values
+    for j, f in enumerate(sc.fingers):
+        c = FINGER_COLOURS[j % len(FINGER_COLOURS)]
+        goal = q0 + R0 @ np.asarray(f.goal, float)
+        if three_d:
+            xs, ys, zs = _cone_lines(q0, R0, f)
+            add(
+                go.Scatter3d(
+                    x=xs,
+                    y=ys,
+                    z=zs,
+                    mode="lines",
+                    line={"color": "blue", "width": 2},
+                    name="allowed region",
+                    hoverinfo="skip",
+                )
+            )
+            add(
+                go.Scatter3d(
+                    x=[goal[0]],
+                    y=[goal[1]],
+                    z=[goal[2]],
+                    mode="markers",
+                    marker={"symbol": "x", "color": "blue", "size": 5},
+                    name="goal",
+                )
+            )
+            add(
+                go.Scatter3d(mode="lines", line={"color": c, "width": 5}, name=f.name),
+                frame_data=lambda n, k, j=j: {
+                    "x": pos[upto(k), j, 0],
+                    "y": pos[upto(k), j, 1],
+                    "z": pos[upto(k), j, 2],
+                },
+            )
+            add(
+                go.Scatter3d(mode="markers", marker={"color": c, "size": 5}, showlegend=False),
+                frame_data=lambda n, k, j=j: {
+                    "x": [pos[k, j, 0]],
+                    "y": [pos[k, j, 1]],
+                    "z": [pos[k, j, 2]],
+                },
+            )
+        else:
+            lo, hi = sector_bounds(f)
+            xs, ys = sector_outline(q0, sc.hand.heading, lo, hi, f.d_min, f.d_max)
+            add(go.Scatter(x=xs, y=ys, mode="lines", line={"color": "blue"}, showlegend=False))
+            add(
+                go.Scatter(
+                    x=[goal[0]],
+                    y=[goal[1]],
+                    mode="markers",
+                    showlegend=False,
+                    marker={"symbol": "x", "color": "blue", "size": 10},
+                )
+            )
+            add(
+                go.Scatter(mode="lines", line={"color": c, "width": 2}, showlegend=False),
+                frame_data=lambda n, k, j=j: {"x": pos[upto(k), j, 0], "y": pos[upto(k), j, 1]},
+            )
+            add(
+                go.Scatter(mode="markers", marker={"color": c, "size": 10}, name=f.name),
+                frame_data=lambda n, k, j=j: {"x": [pos[k, j, 0]], "y": [pos[k, j, 1]]},
+            )
+    if not three_d:
+        fig.update_yaxes(scaleanchor="x", scaleratio=1, row=1, col=1)
+
+
+def _cone_lines(q0, R0, f):
+    """The cone segment's rims, caps and meridians as one polyline (None between pieces)."""
+    a = np.asarray(f.axis, float) / np.linalg.norm(f.axis)
+    u = np.cross(a, [1.0, 0, 0] if abs(a[0]) < 0.9 else [0, 1.0, 0])
+    u /= np.linalg.norm(u)
+    v = np.cross(a, u)
+    az = np.linspace(0, 2 * np.pi, 33)
+    pieces = []
+    for rad in (f.d_min, f.d_max):
+        for psi in np.linspace(0, f.span, 4)[1:]:
+            pts = rad * (
+                np.cos(psi) * a[:, None]
+                + np.sin(psi) * (np.outer(u, np.cos(az)) + np.outer(v, np.sin(az)))
+            )
+            pieces.append(q0[:, None] + R0 @ pts)
+    for phi in az[:-1:4]:
+        dvec = np.cos(f.span) * a + np.sin(f.span) * (np.cos(phi) * u + np.sin(phi) * v)
+        pieces.append(q0[:, None] + R0 @ np.outer(dvec, [f.d_min, f.d_max]))
+    out = [[], [], []]
+    for p in pieces:
+        for axis in range(3):
+            out[axis] += [*p[axis].tolist(), None]
+    return out
+
+
+def _margins(traj, kind: str):
+    d = traj.data
+    if kind == "fingers":
+        for j, name in enumerate(traj.agents):
+            yield name, d.margin.sel(finger=name).min("constraint").values, FINGER_COLOURS[j % 6]
+        return
+    yield "min clearance", d.min_clearance.values, "black"
+    if kind == "grasp":
+        for j, name in enumerate(d.finger.values):
+            yield (
+                str(name),
+                d.finger_margin.sel(finger=name).min("constraint").values,
+                FINGER_COLOURS[j % 6],
+            )
+
+
+_PAGE_SCRIPT = """
+(function () {
+  const gd = document.getElementById('{plot_id}');
+  const times = TIMES, fieldTimes = FIELD_T;
+  const readout = document.getElementById('readout');
+  function show(name) {
+    const k = Number(name);
+    if (!Number.isInteger(k) || k < 0 || k >= times.length) return;
+    document.body.dataset.frame = String(k);
+    document.body.dataset.time = String(times[k]);
+    document.body.dataset.fieldTime = String(fieldTimes[k]);
+    readout.textContent = 'frame ' + k + ' of ' + times.length + ': t = ' + times[k].toFixed(3) +
+      ' s; field drawn at t = ' + fieldTimes[k].toFixed(3) + ' s';
+  }
+  gd.on('plotly_sliderchange', function (e) { show(e.step.value); });
+  gd.on('plotly_animatingframe', function (e) { show(e.name); });
+  show(0);
+  document.body.dataset.ready = '1';
+})();
+"""
+
+
+def _page(traj, body: str) -> str:
+    d = traj.data
+    s = traj.summary()
+    facts = {
+        k: s[k]
+        for k in (
+            "scenario",
+            "kind",
+            "law",
+            "solver",
+            "reason",
+            "t_final",
+            "steps",
+            "V_initial",
+            "V_final",
+            "min_clearance",
+        )
+        if k in s
+    }
+    rows = "".join(
+        f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(_fmt(v))}</td></tr>"
+        for k, v in facts.items()
+    )
+    toml = d.attrs.get("grasp_toml", d.attrs["scenario_toml"])
+    title = html.escape(f"dualarm: {d.attrs['scenario']}")
+    desc = html.escape(str(d.attrs.get("description", "")))
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{title}</title>
+<style>
+body {{ font-family: sans-serif; margin: 12px 20px; }}
+#readout {{ font-family: monospace; margin: 4px 0 10px; }}
+table {{ border-collapse: collapse; margin-right: 30px; }}
+th, td {{ text-align: left; padding: 2px 8px; border-bottom: 1px solid #ddd; font-size: 13px; }}
+pre {{ background: #f6f6f6; padding: 8px; font-size: 12px; max-height: 420px; overflow: auto; }}
+.row {{ display: flex; flex-wrap: wrap; align-items: flex-start; gap: 20px; }}
+</style></head>
+<body>
+<h2>{title}</h2><p>{desc}</p>
+<div id="readout"></div>
+{body}
+<div class="row">
+<div><h3>The run</h3><table>{rows}</table></div>
+<div style="flex:1;min-width:320px"><h3>The scenario (parameters)</h3>
+<pre>{html.escape(toml)}</pre></div>
+</div>
+</body></html>
+"""
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
