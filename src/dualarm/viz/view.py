@@ -352,10 +352,10 @@ def write_view(
         "transition": {"duration": 0},
     }
     fig.update_layout(
-        height=760,
-        margin={"l": 50, "r": 30, "t": 60, "b": 40},
+        height=860,
+        margin={"l": 50, "r": 30, "t": 60, "b": 150},
         title=f"{d.attrs['scenario']}: {traj.reason} at t = {t[-1]:.4g} s",
-        legend={"orientation": "h", "y": -0.08},
+        legend={"orientation": "h", "y": -0.22, "font": {"size": 10}},
         sliders=[
             {
                 "active": 0,
@@ -409,6 +409,7 @@ def write_view(
         full_html=False,
         div_id=DIV_ID,
         post_script=script,
+        auto_play=False,
         config={"responsive": True},
     )
     path.parent.mkdir(parents=True, exist_ok=True)
