@@ -333,7 +333,9 @@ def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | Non
         dv = np.ma.masked_invalid(fsl.descent[..., 1])
         ax.streamplot(fsl.u, fsl.v, du, dv, color="0.95", density=1.2, linewidth=0.6, arrowsize=0.7)
     ok = np.sort(fsl.psi[np.isfinite(fsl.psi)])[::-1]  # increasing φ
-    bar = fig.colorbar(mesh, ax=ax, fraction=0.046, pad=0.03, shrink=0.9)
+    from mpl_toolkits.axes_grid1 import make_axes_locatable
+
+    bar = fig.colorbar(mesh, cax=make_axes_locatable(ax).append_axes("right", "4%", pad=0.12))
     if ok.size:
         qs = np.array([0, 0.25, 0.5, 0.75, 1.0])
         bar.set_ticks(qs)
@@ -358,7 +360,8 @@ def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | Non
             f"{name} (frozen)",
             (x, y),
             fontsize=7,
-            xytext=(4, 4),
+            xytext=(-10, -14),
+            ha="right",
             textcoords="offset points",
             color="darkorange",
         )
@@ -416,9 +419,10 @@ def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | Non
     ax.set_ylabel(fsl.labels[1])
     ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
     ax.set_title(
-        title or f"φ of {fsl.agent} at t = {fsl.time:.3g} s, with −∇φ streamlines", fontsize=10
+        (title or f"φ of {fsl.agent} at t = {fsl.time:.3g} s, with −∇φ streamlines")
+        + f"\n{fsl.note}",
+        fontsize=10,
     )
-    ax.text(0.0, -0.1, fsl.note, transform=ax.transAxes, fontsize=7, va="top", color="0.3")
     from dualarm.plot import finish_figure
 
     return finish_figure(fig, path)

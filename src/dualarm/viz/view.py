@@ -108,7 +108,7 @@ def write_view(
         ],
         subplot_titles=("run", f"φ of {agent} (colour: rank of φ)", "V(t)", "margins"),
         horizontal_spacing=0.07,
-        vertical_spacing=0.08,
+        vertical_spacing=0.11,
     )
     dynamic: list[int] = []  # trace indices the frames update, in order
     per_frame: list[list] = [[] for _ in idx]  # per frame, the data dicts for `dynamic`
@@ -296,6 +296,8 @@ def write_view(
     )
     fig.update_xaxes(range=[first.u[0], first.u[-1]], title_text=first.labels[0], row=1, col=2)
     fig.update_yaxes(range=[first.v[0], first.v[-1]], title_text=first.labels[1], row=1, col=2)
+    field_axes = fig.get_subplot(1, 2)
+    fig.update_yaxes(scaleanchor=field_axes.yaxis.anchor, scaleratio=1, row=1, col=2)
     if extent is None:  # the grid moves with a hand: let the axes follow
         fig.update_xaxes(autorange=True, row=1, col=2)
         fig.update_yaxes(autorange=True, row=1, col=2)
@@ -338,9 +340,11 @@ def write_view(
         go.Scatter(mode="lines", line={"color": "red"}, showlegend=False),
         3,
         2,
-        frame_data=lambda n, k: {"x": [t[k], t[k]], "y": [min(lo_m, 0.0), hi_m]},
+        frame_data=lambda n, k: {"x": [t[k], t[k]], "y": [lo_m if lo_m > 0 else 0.0, hi_m]},
     )
     fig.update_xaxes(title_text="t [s]", row=3, col=2)
+    if lo_m > 0:  # clearances span decades
+        fig.update_yaxes(type="log", row=3, col=2)
 
     # ---------------------------------------------------------------- frames and slider
     fig.frames = [go.Frame(name=str(n), data=per_frame[n], traces=dynamic) for n in range(len(idx))]
