@@ -82,6 +82,27 @@ def test_animate_gif_has_the_asked_frames_and_size_and_moves(fig4_nc, tmp_path):
     assert np.any((last[:, 2] > 200) & (last[:, 0] < 60) & (last[:, 1] < 60))
 
 
+def test_blitted_frames_match_a_full_redraw(fig4_nc):
+    from dualarm.viz.animate import _dynamic_artists, build_scene
+
+    fig, update = build_scene(Trajectory.load(fig4_nc), size=320)
+    dynamic = _dynamic_artists(fig)
+    assert len(dynamic) >= 8  # trails, dots, goals, arrows, cursor, clock
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+    update(7)
+    fig.canvas.restore_region(background)
+    for artist in dynamic:
+        fig.draw_artist(artist)
+    blitted = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+    for artist in dynamic:
+        artist.set_animated(False)
+    fig.canvas.draw()
+    full = np.asarray(fig.canvas.buffer_rgba())[..., :3]
+    differ = np.any(np.abs(blitted.astype(int) - full.astype(int)) > 8, axis=-1)
+    assert differ.mean() < 0.002
+
+
 def test_animate_mp4_decodes_to_its_frames(fig11_nc, tmp_path):
     imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
     out = tmp_path / "a.mp4"

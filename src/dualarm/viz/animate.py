@@ -18,6 +18,7 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.legend  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -83,9 +84,17 @@ def animate(
     writer = _writer(path, fps)
     shape = None
     try:
+        dynamic = _dynamic_artists(fig)
+        fig.canvas.draw()  # everything that does not move, once
+        background = fig.canvas.copy_from_bbox(fig.bbox) if dynamic else None
         for n, i in enumerate(idx):
             update(int(i))
-            fig.canvas.draw()
+            if background is None:
+                fig.canvas.draw()
+            else:
+                fig.canvas.restore_region(background)
+                for artist in dynamic:
+                    fig.draw_artist(artist)
             rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3]
             rgb = rgb[: rgb.shape[0] // 2 * 2, : rgb.shape[1] // 2 * 2]  # even, for yuv420p
             shape = rgb.shape
@@ -157,6 +166,22 @@ def _writer(path: Path, fps: float):
 
 
 # ------------------------------------------------------------------------------- scenes
+def _dyn(artist, animated: bool = True):
+    """Mark an artist that changes per frame: drawn over a cached background (blitting)."""
+    artist.set_animated(animated)
+    return artist
+
+
+def _dynamic_artists(fig) -> list:
+    """The animated artists, in drawing order; legends' copies of them stay static."""
+    for legend in fig.findobj(matplotlib.legend.Legend):
+        for handle in legend.legend_handles:
+            if handle is not None:
+                handle.set_animated(False)
+    found = fig.findobj(lambda a: a.get_animated())
+    return sorted(found, key=lambda a: a.get_zorder())
+
+
 def build_scene(traj, size: int = 800, dpi: int = 100):
     """The figure and ``update(record_index)`` that moves it to that record."""
     kind = kind_of(traj)
@@ -208,23 +233,26 @@ def _arm_layer(traj, ax, arrows: bool = True) -> Updater:
         c = agent_colour(j)
         role = "" if name in ("leader", "follower") else (" (leader)" if name in lead else "")
         ax.plot(x[:, j], y[:, j], "-", color=c, lw=0.8, alpha=0.15)
-        trails.append(ax.plot([], [], "-", color=c, lw=1.6)[0])
-        dots.append(ax.plot([], [], "o", color=c, ms=4, label=f"Agent {j + 1} − {name}{role}")[0])
-        goals.append(ax.plot([], [], "x", color="blue", ms=7, mew=2)[0])
+        trails.append(_dyn(ax.plot([], [], "-", color=c, lw=1.6)[0]))
+        label = f"Agent {j + 1} − {name}{role}"
+        dots.append(_dyn(ax.plot([], [], "o", color=c, ms=4, label=label)[0]))
+        goals.append(_dyn(ax.plot([], [], "x", color="blue", ms=7, mew=2)[0]))
     length = 0.07 * span
     quiv = None
     if arrows:
-        quiv = ax.quiver(
-            x[0],
-            y[0],
-            np.cos(th[0]),
-            np.sin(th[0]),
-            color=[agent_colour(j) for j in range(x.shape[1])],
-            angles="xy",
-            scale_units="xy",
-            scale=1 / length,
-            width=0.006,
-            zorder=5,
+        quiv = _dyn(
+            ax.quiver(
+                x[0],
+                y[0],
+                np.cos(th[0]),
+                np.sin(th[0]),
+                color=[agent_colour(j) for j in range(x.shape[1])],
+                angles="xy",
+                scale_units="xy",
+                scale=1 / length,
+                width=0.006,
+                zorder=5,
+            )
         )
         ax.legend(loc="upper center", fontsize=7, ncol=min(4, x.shape[1]))
     ax.tick_params(labelsize=7)
@@ -253,10 +281,10 @@ def _grasp_layer(traj, ax, dots: bool) -> Updater:
             c = grasp_finger_colour(h, j)
             lo, hi = sector_bounds(f)
             p = d.finger_position.sel(finger=f"{hand.agent}.{f.name}").values
-            outlines.append((ax.plot([], [], "b-", lw=0.7)[0], hx, hy, hth, lo, hi, f))
-            trails.append((ax.plot([], [], "-", color=c, lw=0.8, alpha=0.7)[0], p))
-            tips.append((ax.plot([], [], "o", color=c, ms=5 if dots else 2.5)[0], p))
-            links.append((ax.plot([], [], "-", color=c, lw=0.8)[0], p, hx, hy))
+            outlines.append((_dyn(ax.plot([], [], "b-", lw=0.7)[0]), hx, hy, hth, lo, hi, f))
+            trails.append((_dyn(ax.plot([], [], "-", color=c, lw=0.8, alpha=0.7)[0]), p))
+            tips.append((_dyn(ax.plot([], [], "o", color=c, ms=5 if dots else 2.5)[0]), p))
+            links.append((_dyn(ax.plot([], [], "-", color=c, lw=0.8)[0]), p, hx, hy))
 
     def update(i: int) -> None:
         for line, hx, hy, hth, lo, hi, f in outlines:
@@ -271,7 +299,7 @@ def _grasp_layer(traj, ax, dots: bool) -> Updater:
     return update
 
 
-def _strip(traj, ax) -> Updater:
+def _strip(traj, ax, blit: bool = True) -> Updater:
     """V(t) for end effectors; the smallest constraint margin per finger otherwise."""
     d = traj.data
     t = d.time.values
@@ -288,16 +316,19 @@ def _strip(traj, ax) -> Updater:
     ax.tick_params(labelsize=6)
     ax.grid(alpha=0.3)
     ax.set_xlabel("t [s]", fontsize=7, labelpad=1)
-    cursor = ax.axvline(t[0], color="red", lw=1)
-    clock = ax.text(
-        0.995,
-        0.9,
-        "",
-        transform=ax.transAxes,
-        ha="right",
-        va="top",
-        fontsize=9,
-        bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8},
+    cursor = _dyn(ax.axvline(t[0], color="red", lw=1), blit)
+    clock = _dyn(
+        ax.text(
+            0.995,
+            0.9,
+            "",
+            transform=ax.transAxes,
+            ha="right",
+            va="top",
+            fontsize=9,
+            bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8},
+        ),
+        blit,
     )
 
     def update(i: int) -> None:
@@ -327,9 +358,9 @@ def _finger_scene(traj, size: int, dpi: int):
             _sector_2d(ax, q0, sc.hand.heading, f)
             ax.plot(*pos[0, j], "o", mfc="none", mec="blue", ms=8)
             ax.plot(*goal, "x", color="blue", ms=8, mew=2)
-            trails.append(ax.plot([], [], "-", color=c, lw=1.2)[0])
-            tips.append(ax.plot([], [], "o", color=c, ms=6, label=f.name)[0])
-            links.append(ax.plot([], [], "-", color=c, lw=0.6, alpha=0.6)[0])
+            trails.append(_dyn(ax.plot([], [], "-", color=c, lw=1.2)[0]))
+            tips.append(_dyn(ax.plot([], [], "o", color=c, ms=6, label=f.name)[0]))
+            links.append(_dyn(ax.plot([], [], "-", color=c, lw=0.6, alpha=0.6)[0]))
         else:
             _cone_3d(ax, q0, R0, f)
             ax.scatter(*pos[0, j], color="blue", s=25)
@@ -355,7 +386,7 @@ def _finger_scene(traj, size: int, dpi: int):
     ax.legend(fontsize=7, loc="upper right")
     ax.set_title(f"{d.attrs['scenario']}: fingers under (5.3)", fontsize=9)
     strip = fig.add_subplot(grid[1])
-    cursor = _strip(traj, strip)
+    cursor = _strip(traj, strip, blit=dim == 2)
     fig.tight_layout(pad=0.6)
     t = d.time.values
     azim0 = ax.azim if dim == 3 else 0.0
