@@ -205,16 +205,36 @@ def arm_slice(sc, P: np.ndarray, i: int, name: str, t: float, extent, n: int = 1
 
 
 def finger_slice(
-    fsc, j: int, name: str, t: float, q0, R0, position, n: int = 160, heading: float = 0.0
+    fsc,
+    j: int,
+    name: str,
+    t: float,
+    q0,
+    R0,
+    position,
+    n: int = 160,
+    heading: float = 0.0,
+    hand_frame: bool = False,
 ) -> FieldSlice:
-    """φ of finger j of a hand at (q0, R0) whose tip is at world ``position``."""
+    """φ of finger j of a hand at (q0, R0) whose tip is at world ``position``; in 2D drawn in
+    world axes, or with ``hand_frame`` in the hand's (x forward), where a moving hand's
+    allowed region stands still."""
     from dualarm.fingers.run import finger_system
 
     fs = finger_system(fsc)
     f = fsc.fingers[j]
     q0, R0, position = (np.asarray(a, float) for a in (q0, R0, position))
     reach = 1.15 * f.d_max
-    if q0.shape[0] == 2:
+    if q0.shape[0] == 2 and hand_frame:
+        origin, E = q0, R0.T  # rows: the hand's axes in world coordinates
+        u = v = np.linspace(-reach, reach, n)
+        lo, hi = sector_bounds(f)
+        outline = sector_outline((0.0, 0.0), 0.0, lo, hi, f.d_min, f.d_max)
+        goal = np.asarray(f.goal, float)
+        pos_uv, labels = R0.T @ (position - q0), ("x in the hand frame (forward)", "y (hand)")
+        note = "in the hand frame; grey: outside the allowed region"
+        heading = 0.0
+    elif q0.shape[0] == 2:
         origin, E = np.zeros(2), np.eye(2)
         u = np.linspace(q0[0] - reach, q0[0] + reach, n)
         v = np.linspace(q0[1] - reach, q0[1] + reach, n)
@@ -237,6 +257,7 @@ def finger_slice(
         goal, pos_uv = np.array([g @ e1, g @ e2]), np.array([r @ e1, r @ e2])
         labels = ("along the cone axis", "across, towards the fingertip")
         note = "plane through the hand holding the cone axis and the fingertip; goal projected"
+    pos_hand = q0 if q0.shape[0] == 2 and not hand_frame else np.zeros(2)
     vals, bracket = _finger_grid(
         fs,
         j,
@@ -258,7 +279,7 @@ def finger_slice(
         position=pos_uv,
         goal=goal,
         outlines=[outline],
-        hand=(q0[0], q0[1], heading) if q0.shape[0] == 2 else (0.0, 0.0, 0.0),
+        hand=(float(pos_hand[0]), float(pos_hand[1]), heading),
         note=note,
     )
 
@@ -268,7 +289,9 @@ def rotation_2d(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def slice_at(sc, traj, agent: str, t: float, n: int = 160, extent=None) -> FieldSlice:
+def slice_at(
+    sc, traj, agent: str, t: float, n: int = 160, extent=None, hand_frame: bool = False
+) -> FieldSlice:
     """The field of ``agent`` at time ``t`` (``traj`` None means t = 0, from the starts)."""
     from dualarm.assemble import initial_poses
 
@@ -303,7 +326,8 @@ def slice_at(sc, traj, agent: str, t: float, n: int = 160, extent=None) -> Field
         pos = pose[:2] + rotation_2d(pose[2]) @ np.asarray(fsc.fingers[j].start, float)
     else:
         pos = traj.data.finger_position.isel(time=k).sel(finger=agent).values
-    return finger_slice(fsc, j, agent, t, pose[:2], rotation_2d(pose[2]), pos, n, pose[2])
+    R = rotation_2d(pose[2])
+    return finger_slice(fsc, j, agent, t, pose[:2], R, pos, n, pose[2], hand_frame)
 
 
 # ------------------------------------------------------------------------------- picture

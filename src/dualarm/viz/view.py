@@ -211,8 +211,10 @@ def write_view(
     extent = None
     if arms is not None and agent in [a.name for a in arms.agents]:
         extent = arm_extent(arms, traj)
+    moving_hand = kind == "grasp" and extent is None  # a grasp finger: draw it in the hand frame
     slices = [
-        slice_at(sc, traj, agent, float(t[k]), n=field_resolution, extent=extent) for k in keys
+        slice_at(sc, traj, agent, float(t[k]), field_resolution, extent, hand_frame=moving_hand)
+        for k in keys
     ]
     pooled = rank_of(-np.concatenate([s.psi.ravel() for s in slices]))
     sizes = np.cumsum([0] + [s.psi.size for s in slices])
@@ -298,9 +300,6 @@ def write_view(
     fig.update_yaxes(range=[first.v[0], first.v[-1]], title_text=first.labels[1], row=1, col=2)
     field_axes = fig.get_subplot(1, 2)
     fig.update_yaxes(scaleanchor=field_axes.yaxis.anchor, scaleratio=1, row=1, col=2)
-    if extent is None:  # the grid moves with a hand: let the axes follow
-        fig.update_xaxes(autorange=True, row=1, col=2)
-        fig.update_yaxes(autorange=True, row=1, col=2)
 
     # ---------------------------------------------------------------- V(t) and margins
     add(
