@@ -11,6 +11,7 @@ import os
 import shutil
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from PIL import Image
@@ -264,3 +265,20 @@ _HEAT_Z = (
     " const h = gd._fullData.find(t => t.type === 'heatmap');"
     " return JSON.stringify(Array.from(h.z, row => Array.from(row))); }"
 )
+
+
+def test_notebook_display_of_plot_animation_and_page(fig11_nc, tmp_path):
+    from IPython.core.interactiveshell import InteractiveShell
+
+    traj = Trajectory.load(fig11_nc)
+    shell = InteractiveShell.instance()
+    try:
+        fig = traj.plot()
+        data, _ = shell.display_formatter.format(fig)
+        assert data["image/png"][:4] == b"\x89PNG"
+        plt.close(fig)
+        page = traj.view(tmp_path / "p.html", frames=4, field_times=2)
+        html_data, _ = shell.display_formatter.format(page)
+        assert html_data["text/html"].startswith("<iframe srcdoc=")
+    finally:
+        InteractiveShell.clear_instance()

@@ -38,6 +38,10 @@ def finish_figure(fig, path: str | Path | None):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(path, dpi=110)
         plt.close(fig)
+    else:  # returned to the caller: in Jupyter, show it inline
+        from dualarm.viz.notebook import register_figure_display
+
+        register_figure_display()
     return fig
 
 
