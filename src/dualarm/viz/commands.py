@@ -95,15 +95,14 @@ def view_cmd(
     set_: SetOpt = None,
 ) -> None:
     """Write one self-contained interactive HTML page (plotly, works offline)."""
-    from dualarm.viz.common import check_output, obtain, scenario_of
+    from dualarm.viz.common import check_output, obtain
     from dualarm.viz.field import check_agent
     from dualarm.viz.view import SUFFIXES, write_view
 
     try:
         check_output(out, SUFFIXES)
-        traj = obtain(scenario, set_)
-        if agent is not None:
-            check_agent(scenario_of(traj), agent)
+        check = None if agent is None else (lambda sc: check_agent(sc, agent))
+        traj = obtain(scenario, set_, check=check)
         page = write_view(traj, out, agent=agent, frames=frames, field_times=field_times)
     except ScenarioError as exc:
         _fail(str(exc))

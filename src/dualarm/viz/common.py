@@ -5,6 +5,7 @@ checks, sector outlines and the frame times."""
 from __future__ import annotations
 
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -81,15 +82,27 @@ def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
         return simulate(sc, progress=lambda t, _tmax: bar.update(task, completed=t))
 
 
-def obtain(source: str | Path, overrides: list[str] | None = None, quiet: bool = False):
-    """A trajectory from ``trajectory.nc`` (read) or from a scenario name/file (simulated)."""
+def obtain(
+    source: str | Path,
+    overrides: list[str] | None = None,
+    quiet: bool = False,
+    check: Callable[[Any], None] | None = None,
+):
+    """A trajectory from ``trajectory.nc`` (read) or from a scenario name/file (simulated).
+    ``check(scenario)`` runs before any simulation time is spent."""
     from dualarm.scenario import load_scenario
 
     if is_trajectory_file(source):
         if overrides:
             raise ScenarioError("--set", "applies to scenarios, not to a saved trajectory")
-        return Trajectory.load(source)
-    return simulate_with_progress(load_scenario(source, overrides or []), quiet=quiet)
+        traj = Trajectory.load(source)
+        if check is not None:
+            check(scenario_of(traj))
+        return traj
+    sc = load_scenario(source, overrides or [])
+    if check is not None:
+        check(sc)
+    return simulate_with_progress(sc, quiet=quiet)
 
 
 def frame_indices(times: np.ndarray, max_frames: int) -> np.ndarray:

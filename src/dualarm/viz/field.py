@@ -477,6 +477,8 @@ def field_picture(
     if not np.isfinite(t) or t < 0:
         raise ScenarioError("--time", f"{t:g} s is outside the run; use a time ≥ 0")
     if is_trajectory_file(source):
+        if overrides:
+            raise ScenarioError("--set", "applies to scenarios, not to a saved trajectory")
         traj = Trajectory.load(source)
         sc = scenario_of(traj)
         check_agent(sc, agent)
