@@ -183,6 +183,9 @@ def _register_sweeps() -> None:
 
 
 _register_sweeps()
+from dualarm.viz.commands import register as _register_viz  # noqa: E402
+
+_register_viz(app)  # animate, field, view
 
 
 def main() -> None:
