@@ -190,6 +190,19 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
             console.print(f"{label}: {path}")
 
 
+def _register_sweeps() -> None:
+    from dualarm.sweep.cli import map_, sweep
+
+    app.command("sweep")(sweep)
+    app.command("map")(map_)
+
+
+_register_sweeps()
+from dualarm.viz.commands import register as _register_viz  # noqa: E402
+
+_register_viz(app)  # animate, field, view
+
+
 def main() -> None:
     try:
         app()
