@@ -92,12 +92,13 @@ def test_each_row_equals_its_single_run(k_sweep):
         assert d["min_clearance"].values[i] == pytest.approx(s["min_clearance"], rel=1e-6)
 
 
-def test_a_sweep_over_other_values_reuses_the_compiled_code(k_sweep):
+def test_a_sweep_over_other_values_reuses_the_compiled_code():
     runner = batched_runner("first", "dipole", "rk4")
-    before = runner._cache_size()
-    again = run_sweep("fig4_first", ["field.Kc=1e-3:1e-2:4"], overrides=CHEAP, chunk_size=CHUNK)
-    assert again.data.sizes["run"] == 4
-    assert runner._cache_size() == before == 1
+    sizes = [runner._cache_size()]
+    for vary in (["field.Kc=1e-3:1e-2:3"], ["field.k=5,7,9"], ["agents.leader.start.0=0.5:0.9:3"]):
+        run_sweep("fig4_first", vary, overrides=CHEAP, chunk_size=3)  # a chunk size of its own
+        sizes.append(runner._cache_size())
+    assert sizes[1] == sizes[0] + 1 and sizes[3] == sizes[2] == sizes[1]  # compiled once
 
 
 def test_invalid_rows_are_reported_not_run():
