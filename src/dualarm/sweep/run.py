@@ -17,6 +17,7 @@ from dualarm.sweep.executors import chunked, run_in_process, run_on_dask
 from dualarm.sweep.result import REASON_NAMES, SweepResult
 
 CONSTRAINTS = ("max_distance", "min_distance", "angle")
+SWEEPABLE = ("end_effectors", "fingers")
 Progress = Callable[[int, int], None]  # (runs done, runs in all)
 
 
@@ -54,8 +55,10 @@ def run_sweep(
     base_raw = apply_overrides(base_raw, list(overrides)) if overrides else base_raw
     base = build_scenario(base_raw)  # the base itself must be valid
     kind = base_raw.get("kind", "end_effectors")
-    if kind == "grasp":
-        raise ScenarioError("scenario", "grasp scenarios cannot be swept yet; sweep its parts")
+    if kind not in SWEEPABLE:
+        raise ScenarioError(
+            "scenario", f"kind {kind!r} cannot be swept yet (sweepable: {', '.join(SWEEPABLE)})"
+        )
     if law is not None and kind == "fingers":
         raise ScenarioError("law", "applies to end-effector scenarios, not to fingers")
     axes = [a if isinstance(a, Axis) else parse_axis(a) for a in vary]
