@@ -356,6 +356,10 @@ def build_scenario(raw: dict[str, Any]):
         from dualarm.grasp import GraspScenario
 
         model = GraspScenario
+    elif raw.get("kind") == "network":
+        from dualarm.fingers.network_model import NetworkScenario
+
+        model = NetworkScenario
     else:
         model = Scenario
     try:

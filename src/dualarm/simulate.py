@@ -116,6 +116,10 @@ def simulate(
         for option, value in (("law", law), ("solver", solver), ("theta_nh", theta_nh)):
             if value is not None:
                 _check_choice(option, value, ())
+        if getattr(scenario, "kind", None) == "network":  # general neighbour sets (5.2)
+            from dualarm.fingers.network_run import simulate_network
+
+            return simulate_network(scenario, progress=progress)
         return simulate_fingers(scenario, progress=progress)
     law = law or scenario.law
     method = solver or scenario.solver.method

@@ -1,0 +1,137 @@
+"""The general-neighbour law (5.2): every agent constrained relative to a set of neighbours.
+
+Agents ``q`` (N, d), d = 2 or 3; a directed edge e = (i → j) says j ∈ N_i. For agent i
+
+* goal (3.9): ``γ_i = Σ_{e=(i→j)} ‖q_i − q_j − c_e‖²``;
+* constraint, per edge, either the distance-only (3.10) of Dimarogonas & Johansson
+  ``(d_e − ‖c_e‖)² − ‖q_i − q_j − c_e‖²`` (with ``c_e = 0`` its consensus form), or the
+  extended (5.1) ``β_1 β_2 β_3`` with ``β_1 = d_max² − ‖q_i − q_j‖²``,
+  ``β_2 = ‖q_i − q_j‖² − d_min²`` and the angle factor ``β_3`` below;
+* ``G_i`` the product over i's edges, ``φ_i`` (3.8) in the shared log-space core, and the law
+  (5.2) ``u_i = −K ∂φ_i/∂q_i`` (the partial derivative: neighbours held still).
+
+Angles are measured about a central agent, the hand h (thesis Section 3.3), ``r_i = q_i − q_h``:
+
+* (3.11) ``"sector"``: ``θ_i = atan2(r_i) − θ_n,i``, each agent's bearing relative to the centre
+  θ_n,i of its own sector; the hand's own angle is its heading θ_h;
+* (3.12) ``"relative"``: ``θ_i = atan2(r_i)``, the plain bearing, so an edge between two fingers
+  bounds the angle between them (thesis Figure 2: ``|θ_i − θ_j − θ_e| ≤ dθ``; Figure 3,
+  one-sided: ``0 ≤ θ_i − θ_j − θ_e ≤ dθ`` with ``β_3 = ψ (dθ − ψ)``, SPEC §2 [R]).
+
+Then ``ψ_e = wrap(θ_i − θ_j − θ_e)`` and ``β_3 = dθ_e² − ψ_e²``. In 3D ψ_e is the angle between
+``r_i`` and ``r_j`` (finger neighbours) or between ``r_i`` and the edge's axis in the hand
+frame (the hand as neighbour: the cone of SPEC §2), through the smooth ``angle_squared``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from dualarm.angles import wrap_angle
+from dualarm.fields.holonomic import angle_squared
+from dualarm.fields.logspace import navigation_value
+
+
+class Network(NamedTuple):
+    """Edges and parameters as arrays (a JAX pytree); offsets and axes in world axes."""
+
+    src: jax.Array  # (E,) int: agent i
+    dst: jax.Array  # (E,) int: neighbour j
+    offset: jax.Array  # (E, d) c_e
+    extended: jax.Array  # () bool: (5.1) if true, else (3.10)
+    d: jax.Array  # (E,) d_e of (3.10)
+    d_min: jax.Array  # (E,)
+    d_max: jax.Array  # (E,)
+    has_angle: jax.Array  # (E,) bool
+    span: jax.Array  # (E,) dθ_e
+    center: jax.Array  # (E,) θ_e (2D)
+    axis: jax.Array  # (E, 3) unit axis, world axes (3D, neighbour = hand)
+    one_sided: jax.Array  # (E,) bool
+    sector_center: jax.Array  # (N,) θ_n,i: subtracted under (3.11), zero under (3.12)
+    hand: jax.Array  # () int: the central agent
+    hand_heading: jax.Array  # () θ_h (2D)
+    k: jax.Array  # (N,)
+    K: jax.Array  # (N,) gains; zero for agents without neighbours (the hand)
+
+
+def _bearings(net: Network, q: jax.Array) -> jax.Array:
+    """θ_i of (3.11)/(3.12) for every agent (2D); the hand's is its heading."""
+    is_hand = jnp.arange(q.shape[0]) == net.hand
+    r = jnp.where(is_hand[:, None], 1.0, q - q[net.hand])  # keeps atan2 away from (0, 0)
+    theta = jnp.arctan2(r[:, 1], r[:, 0]) - net.sector_center
+    return jnp.where(is_hand, net.hand_heading, theta)
+
+
+def edge_angles(net: Network, q_self: jax.Array, q: jax.Array) -> jax.Array:
+    """ψ_e per edge (2D, signed) or ψ_e² (3D): agent i taken from ``q_self``, j from ``q``."""
+    if q.shape[-1] == 2:
+        th_i = _bearings(net, q_self)[net.src]
+        th_j = _bearings(net, q)[net.dst]
+        return wrap_angle(th_i - th_j - net.center)
+    r_i = q_self[net.src] - q[net.hand]
+    r_j = q[net.dst] - q[net.hand]
+    ref = jnp.where((net.dst == net.hand)[:, None], net.axis, r_j)
+    return jax.vmap(angle_squared)(r_i, ref)
+
+
+def edge_factors(net: Network, q_self: jax.Array, q: jax.Array) -> jax.Array:
+    """(E, 3) factors: (5.1) ``[β_1, β_2, β_3]`` (β_3 = 1 without an angle), or (3.10) in
+    column 0 and ones elsewhere."""
+    diff = q_self[net.src] - q[net.dst]
+    dist_sq = jnp.sum(diff**2, axis=-1)
+    err_sq = jnp.sum((diff - net.offset) ** 2, axis=-1)
+    dj = (net.d - jnp.linalg.norm(net.offset, axis=-1)) ** 2 - err_sq
+    ang = edge_angles(net, q_self, q)
+    if q.shape[-1] == 2:
+        two = net.span**2 - ang**2
+        beta3 = jnp.where(net.one_sided, ang * (net.span - ang), two)
+    else:
+        beta3 = net.span**2 - ang
+    beta3 = jnp.where(net.has_angle, beta3, 1.0)
+    ones = jnp.ones_like(dj)
+    ext = jnp.stack([net.d_max**2 - dist_sq, dist_sq - net.d_min**2, beta3], axis=1)
+    return jnp.where(net.extended, ext, jnp.stack([dj, ones, ones], axis=1))
+
+
+def agent_parts(net: Network, q_self: jax.Array, q: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``γ_i`` (3.9) and ``log G_i`` per agent (N,); NaN/−inf where a factor is ≤ 0."""
+    n = q.shape[0]
+    err_sq = jnp.sum((q_self[net.src] - q[net.dst] - net.offset) ** 2, axis=-1)
+    gamma = jax.ops.segment_sum(err_sq, net.src, num_segments=n)
+    log_g = jax.ops.segment_sum(
+        jnp.sum(jnp.log(edge_factors(net, q_self, q)), axis=1), net.src, num_segments=n
+    )
+    return gamma, log_g
+
+
+def navigation_functions(net: Network, q_self: jax.Array, q: jax.Array) -> jax.Array:
+    """φ_i (3.8) of every agent, (N,); the agent's own position read from ``q_self``."""
+    gamma, log_g = agent_parts(net, q_self, q)
+    return navigation_value(gamma, log_g, net.k)
+
+
+def network_velocities(net: Network, q: jax.Array) -> jax.Array:
+    """(5.2): ``u_i = −K_i ∂φ_i/∂q_i`` with every neighbour held at its position."""
+    grad = jax.grad(lambda s: jnp.sum(navigation_functions(net, s, q)))(q)
+    return -net.K[:, None] * grad
+
+
+def edge_margins(net: Network, q: jax.Array) -> jax.Array:
+    """(E, 3) margins in natural units, each positive exactly when its factor is: (5.1)
+    ``[d_max − ρ, ρ − d_min, angle margin]`` (angle +inf without one), or (3.10)
+    ``[d − ‖c‖ − ‖q_i − q_j − c‖, +inf, +inf]``."""
+    diff = q[net.src] - q[net.dst]
+    rho = jnp.linalg.norm(diff, axis=-1)
+    dj = net.d - jnp.linalg.norm(net.offset, axis=-1) - jnp.linalg.norm(diff - net.offset, axis=-1)
+    ang = edge_angles(net, q, q)
+    if q.shape[-1] == 2:
+        angle = jnp.where(net.one_sided, jnp.minimum(ang, net.span - ang), net.span - jnp.abs(ang))
+    else:
+        angle = net.span - jnp.sqrt(jnp.maximum(ang, 0.0))
+    angle = jnp.where(net.has_angle, angle, jnp.inf)
+    inf = jnp.full_like(dj, jnp.inf)
+    ext = jnp.stack([net.d_max - rho, rho - net.d_min, angle], axis=1)
+    return jnp.where(net.extended, ext, jnp.stack([dj, inf, inf], axis=1))

@@ -1,0 +1,261 @@
+"""Simulating a `kind = "network"` scenario under the law (5.2), and its trajectory."""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+
+from dualarm.fields.network import (
+    Network,
+    edge_factors,
+    edge_margins,
+    navigation_functions,
+    network_velocities,
+)
+from dualarm.scenario import scenario_to_toml
+from dualarm.solvers import REASONS, StepControl, integrate
+from dualarm.trajectory import Trajectory, _num
+
+EXTENDED = ("max_distance", "min_distance", "angle")
+
+
+def network_of(sc) -> Network:
+    """The arrays of :class:`Network` for a NetworkScenario (rows: agents, then the hand)."""
+    names = sc.names
+    edges = [e for _, e in sc.all_edges()]
+    n_agents = len(sc.agents)
+    R0 = sc.rotation()
+
+    def col(key, default=0.0):
+        return np.array(
+            [getattr(e, key) if getattr(e, key) is not None else default for e in edges]
+        )
+
+    axes = []
+    for e in edges:
+        a = np.zeros(3)
+        if sc.dim == 3:
+            a = R0 @ (np.asarray(e.axis, float) / np.linalg.norm(e.axis))
+        axes.append(a)
+    sector = [a.center if sc.angles == "sector" else 0.0 for a in sc.agents]
+    has_neighbours = {e.agent for e in edges}
+    gains = [sc.field.K if name in has_neighbours else 0.0 for name in names]
+    hand_heading = sc.hand.heading if sc.hand else 0.0
+    if sc.hand is not None and sc.angles == "sector":
+        sector = [c + hand_heading for c in sector]  # θ_n,i is relative to the hand
+    net = Network(
+        src=np.array([names.index(e.agent) for e in edges], dtype=np.int32),
+        dst=np.array([names.index(e.neighbour) for e in edges], dtype=np.int32),
+        offset=np.array([sc.offset(e) for e in edges]).reshape(len(edges), sc.dim),
+        extended=np.array(sc.constraint == "extended"),
+        d=col("d", 1.0),
+        d_min=col("d_min"),
+        d_max=col("d_max", 1.0),
+        has_angle=np.array([e.span is not None for e in edges], dtype=bool),
+        span=col("span"),
+        center=col("center"),
+        axis=np.array(axes).reshape(len(edges), 3),
+        one_sided=np.array([e.one_sided for e in edges], dtype=bool),
+        sector_center=np.array(sector + ([0.0] if sc.hand else [])),
+        hand=np.array(n_agents if sc.hand else 0, dtype=np.int32),
+        hand_heading=np.array(hand_heading),
+        k=np.full(len(names), sc.field.k),
+        K=np.array(gains, dtype=float),
+    )
+    return jax.tree.map(jnp.asarray, net)
+
+
+def start_margins(net: Network, q: np.ndarray) -> np.ndarray:
+    """(E, 3) margins at the start (for validation)."""
+    if net.src.shape[0] == 0:
+        return np.zeros((0, 3))
+    return np.asarray(edge_margins(net, jnp.asarray(q)))
+
+
+def edge_errors(net: Network, q: jax.Array) -> jax.Array:
+    """‖q_i − q_j − c_ij‖ per edge: zero at the formation."""
+    return jnp.linalg.norm(q[net.src] - q[net.dst] - net.offset, axis=-1)
+
+
+@functools.lru_cache(maxsize=16)
+def _runner(max_records: int):
+    def run(net, q0, control, position_tol):
+        return integrate(
+            lambda q: network_velocities(net, q),
+            q0,
+            control,
+            method="rk4",
+            max_records=max_records,
+            stop=lambda q: jnp.all(edge_errors(net, q) <= position_tol),
+            feasible=lambda q: jnp.all(edge_factors(net, q, q) > 0),
+        )
+
+    return jax.jit(run)
+
+
+def simulate_network(sc, progress=None) -> NetworkTrajectory:
+    net = network_of(sc)
+    s = sc.solver
+    control = StepControl(
+        *(
+            jnp.array(v)
+            for v in (s.dt, s.t_max, s.record_dt, s.rtol, s.atol, s.dt_min, s.dt_max, s.max_steps)
+        )
+    )
+    max_records = min(int(math.ceil(s.t_max / s.record_dt)), s.max_steps) + 2
+    wall0 = time.perf_counter()
+    out = _runner(max_records)(net, jnp.asarray(sc.positions()), control, sc.stop.position_tol)
+    n = int(out.n_records)
+    wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(float(out.t_final), s.t_max)
+    q = jnp.asarray(np.asarray(out.states[:n]))
+    phi = np.asarray(jax.vmap(lambda x: navigation_functions(net, x, x))(q))
+    marg = np.asarray(jax.vmap(lambda x: edge_margins(net, x))(q))
+    err = np.asarray(jax.vmap(lambda x: edge_errors(net, x))(q))
+    return NetworkTrajectory.build(
+        sc,
+        net,
+        np.asarray(out.times[:n]),
+        np.asarray(q),
+        phi,
+        marg,
+        err,
+        REASONS[int(out.status)],
+        int(out.steps),
+        wall,
+    )
+
+
+class NetworkTrajectory(Trajectory):
+    """``position`` over (time, agent, axis), ``phi`` (time, agent), per edge ``margin``
+    (time, edge, constraint) and ``edge_error`` (time, edge)."""
+
+    @classmethod
+    def build(cls, sc, net, times, q, phi, marg, err, reason, steps, wall) -> NetworkTrajectory:
+        edges = [e for _, e in sc.all_edges()]
+        kinds = list(EXTENDED) if sc.constraint == "extended" else ["distance"]
+        data = xr.Dataset(
+            {
+                "position": (("time", "agent", "axis"), q),
+                "phi": (("time", "agent"), phi),
+                "V": ("time", phi.sum(axis=1)),
+                "margin": (("time", "edge", "constraint"), marg[..., : len(kinds)]),
+                "edge_error": (("time", "edge"), err),
+                "edge_agent": (("edge",), np.array([e.agent for e in edges])),
+                "edge_neighbour": (("edge",), np.array([e.neighbour for e in edges])),
+                "edge_offset": (("edge", "axis"), np.asarray(net.offset)),
+            },
+            coords={
+                "time": times,
+                "agent": sc.names,
+                "axis": ["x", "y", "z"][: q.shape[-1]],
+                "edge": [f"{e.agent}->{e.neighbour}" for e in edges],
+                "constraint": kinds,
+            },
+            attrs={
+                "scenario": sc.name,
+                "description": sc.description,
+                "kind": "network",
+                "law": f"gradient (5.2), {'(5.1)' if kinds != ['distance'] else '(3.10)'}",
+                "angles": sc.angles,
+                "solver": "rk4",
+                "reason": reason,
+                "steps": steps,
+                "rejected_steps": 0,
+                "wall_s": wall,
+                "position_tol": sc.stop.position_tol,
+                "hand": sc.hand.name if sc.hand else "",
+                "scenario_toml": scenario_to_toml(sc),
+            },
+        )
+        return cls(data)
+
+    def goals(self) -> np.ndarray:
+        """Each agent's (3.9) minimiser given its neighbours' final positions: the mean of
+        ``q_j + c_ij`` over its edges (its own position where it has none)."""
+        d = self.data
+        last = d.position.isel(time=-1)
+        goal = last.values.copy()
+        names = list(d.agent.values)
+        for i, name in enumerate(names):
+            mine = np.flatnonzero(d.edge_agent.values == name)
+            if len(mine):
+                targets = [
+                    last.sel(agent=str(d.edge_neighbour.values[e])).values + d.edge_offset.values[e]
+                    for e in mine
+                ]
+                goal[i] = np.mean(targets, axis=0)
+        return goal
+
+    def summary(self) -> dict[str, Any]:
+        d = self.data
+        last = d.isel(time=-1)
+        goal = self.goals()
+        agents = []
+        for i, name in enumerate(self.agents):
+            final = last.position.sel(agent=name).values
+            agents.append(
+                {
+                    "name": name,
+                    "final": final.tolist(),
+                    "goal": goal[i].tolist(),
+                    "position_error": float(np.linalg.norm(final - goal[i])),
+                    "heading_error": None,
+                }
+            )
+        kinds = [str(c) for c in d.constraint.values]
+        low = d.margin.min("time")
+        edges = [
+            {
+                "agent": str(d.edge_agent.values[e]),
+                "neighbour": str(d.edge_neighbour.values[e]),
+                "final_error": float(last.edge_error.values[e]),
+                "min_margin": {c: _num(low.isel(edge=e).sel(constraint=c)) for c in kinds},
+            }
+            for e in range(d.sizes["edge"])
+        ]
+        return {
+            "scenario": d.attrs["scenario"],
+            "kind": "network",
+            "law": d.attrs["law"],
+            "angles": d.attrs["angles"],
+            "solver": "rk4",
+            "converged": self.converged,
+            "reason": self.reason,
+            "t_final": float(d.time.values[-1]),
+            "steps": int(d.attrs["steps"]),
+            "rejected_steps": 0,
+            "wall_s": float(d.attrs["wall_s"]),
+            "V_initial": _num(d.V.isel(time=0)),
+            "V_final": _num(d.V.isel(time=-1)),
+            "max_edge_error": float(last.edge_error.max()) if d.sizes["edge"] else 0.0,
+            "min_clearance": _num(
+                d.margin.sel(constraint=[c for c in kinds if c != "angle"]).min()
+            ),
+            "min_margin": {c: _num(d.margin.sel(constraint=c).min()) for c in kinds},
+            "agents": agents,
+            "edges": edges,
+        }
+
+    def save(self, path: str | Path) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.suffix == ".csv":
+            self.data[["position"]].to_dataframe().reset_index().to_csv(path, index=False)
+        else:
+            self.data.to_netcdf(path, engine="h5netcdf")
+        return path
+
+    def plot(self, path: str | Path | None = None, **kwargs):
+        from dualarm.fingers.network_plot import plot_network
+
+        return plot_network(self, path, **kwargs)
