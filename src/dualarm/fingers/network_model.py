@@ -82,7 +82,7 @@ class NetworkScenario(_Strict):
     # ---- derived ----------------------------------------------------------------------------
     @property
     def dim(self) -> int:
-        return len(self.agents[0].start)
+        return self.hand.dim if self.hand else len(self.agents[0].start)
 
     @property
     def names(self) -> list[str]:
@@ -125,8 +125,6 @@ class NetworkScenario(_Strict):
         for i, a in enumerate(self.agents):
             if len(a.start) != dim:
                 raise ValueError(f"agents.{i}.start: has {len(a.start)} coordinates, not {dim}")
-        if self.hand is not None and self.hand.dim != dim:
-            raise ValueError(f"hand.position: the hand is {self.hand.dim}D, the agents {dim}D")
         names = self.names
         if len(set(names)) != len(names):
             raise ValueError("agents: names (and the hand's) must be unique")

@@ -49,8 +49,6 @@ def network_of(sc) -> Network:
     has_neighbours = {e.agent for e in edges}
     gains = [sc.field.K if name in has_neighbours else 0.0 for name in names]
     hand_heading = sc.hand.heading if sc.hand else 0.0
-    if sc.hand is not None and sc.angles == "sector":
-        sector = [c + hand_heading for c in sector]  # θ_n,i is relative to the hand
     net = Network(
         src=np.array([names.index(e.agent) for e in edges], dtype=np.int32),
         dst=np.array([names.index(e.neighbour) for e in edges], dtype=np.int32),
@@ -77,7 +75,10 @@ def start_margins(net: Network, q: np.ndarray) -> np.ndarray:
     """(E, 3) margins at the start (for validation)."""
     if net.src.shape[0] == 0:
         return np.zeros((0, 3))
-    return np.asarray(edge_margins(net, jnp.asarray(q)))
+    return np.asarray(_margins_jit(net, jnp.asarray(q)))
+
+
+_margins_jit = jax.jit(edge_margins)
 
 
 def edge_errors(net: Network, q: jax.Array) -> jax.Array:
@@ -101,6 +102,16 @@ def _runner(max_records: int):
     return jax.jit(run)
 
 
+@jax.jit
+def _diagnostics(net: Network, states: jax.Array):
+    """φ, margins and edge errors over the whole record buffer (one shape: one compile)."""
+
+    def one(q):
+        return navigation_functions(net, q, q), edge_margins(net, q), edge_errors(net, q)
+
+    return jax.vmap(one)(states)
+
+
 def simulate_network(sc, progress=None) -> NetworkTrajectory:
     net = network_of(sc)
     s = sc.solver
@@ -117,15 +128,12 @@ def simulate_network(sc, progress=None) -> NetworkTrajectory:
     wall = time.perf_counter() - wall0
     if progress is not None:
         progress(float(out.t_final), s.t_max)
-    q = jnp.asarray(np.asarray(out.states[:n]))
-    phi = np.asarray(jax.vmap(lambda x: navigation_functions(net, x, x))(q))
-    marg = np.asarray(jax.vmap(lambda x: edge_margins(net, x))(q))
-    err = np.asarray(jax.vmap(lambda x: edge_errors(net, x))(q))
+    phi, marg, err = (np.asarray(a)[:n] for a in _diagnostics(net, out.states))
     return NetworkTrajectory.build(
         sc,
         net,
         np.asarray(out.times[:n]),
-        np.asarray(q),
+        np.asarray(out.states[:n]),
         phi,
         marg,
         err,
