@@ -82,7 +82,9 @@ def test_grasp_hands_enclose_and_fingers_close_without_touching():
     s = traj.summary()
     assert s["converged"] and s["grasp"]["held"], s["grasp"]
     for finger in s["fingers"]:
-        assert 0 < finger["gap_to_object"] <= 0.015
+        # avoid_object: the goals lie inside the object, the fingertips rest on its surface
+        assert finger["goal_inside_object"] and finger["final_speed"] <= 1e-4
+        assert 0 < finger["gap_to_object"] < 0.003
         assert all(m > 0 for m in finger["min_margin"].values())
     assert float(traj.data.finger_gap.min()) > 0  # no fingertip ever inside the object
     assert float(traj.data.min_clearance.min()) > 0  # nor a hand
@@ -105,3 +107,61 @@ def test_grasp_through_the_cli(tmp_path):
 def test_grasp_rejects_a_hand_on_an_unknown_agent():
     res = CliRunner().invoke(app, ["run", "grasp", "--set", "hands.0.agent=nobody"])
     assert res.exit_code == 2 and "hands.0.agent" in res.stderr
+
+
+def _pinch(with_object: bool) -> dict:
+    """Two fingers whose goals lie inside a disc in front of the palm (as in `grasp`)."""
+    fingers = [
+        {
+            "name": name,
+            "start": [-0.02, sign * 0.03],
+            "goal": [0.03, sign * 0.035],
+            "expect": "boundary",
+            "d_min": 0.02,
+            "d_max": 0.06,
+            "span": 1.0,
+            "center": sign * 1.5707963267948966,
+        }
+        for name, sign in (("upper", 1), ("lower", -1))
+    ]
+    raw = {
+        "kind": "fingers",
+        "hand": {"position": [0.0, 0.0]},
+        "field": {"k": 6.0, "K": 1e-2},
+        "fingers": fingers,
+        "solver": {"dt": 0.01, "t_max": 12.0, "record_dt": 0.02},
+    }
+    if with_object:
+        raw["object"] = {"center": [0.105, 0.0], "radius": 0.1}
+    return raw
+
+
+def test_obstacle_aware_fingertips_stop_on_the_object_and_never_enter_it():
+    import numpy as np
+
+    traj = da.simulate(_pinch(with_object=True))
+    s = traj.summary()
+    gap = traj.data.margin.sel(constraint="object")
+    assert float(gap.min()) > 0  # never inside, at any recorded time
+    for finger in s["agents"]:
+        assert finger["active_constraint"] == "object"
+        assert 0 < finger["final_margin"]["object"] < 0.003, finger["final_margin"]
+    # the same fingers without the object factor run straight into the disc
+    blind = da.simulate(_pinch(with_object=False)).data.offset.values
+    inside = np.linalg.norm(blind - np.array([0.105, 0.0]), axis=-1) < 0.1
+    assert inside.any()
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"start": [0.02, 0.03]}, "fingers.0.start"),
+        ({"goal": [0.03, 0.035], "expect": "reach"}, "fingers.0.goal"),
+    ],
+)
+def test_object_rejects_starts_inside_and_reachable_goals_inside(change, field):
+    raw = _pinch(with_object=True)
+    raw["fingers"][0] |= change
+    with pytest.raises(da.ScenarioError) as err:
+        da.load_scenario(raw)
+    assert err.value.field == field

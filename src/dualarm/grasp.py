@@ -15,11 +15,18 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationError, model_validator
 
+from dualarm.errors import ScenarioError
 from dualarm.fingers.model import Finger, FingerField, FingerScenario
 from dualarm.fingers.run import simulate_fingers
-from dualarm.scenario import Positive, Scenario, SolverSettings, _Strict
+from dualarm.scenario import (
+    Positive,
+    Scenario,
+    SolverSettings,
+    _format_validation_error,
+    _Strict,
+)
 from dualarm.trajectory import Trajectory
 
 
@@ -37,6 +44,9 @@ class GraspScenario(_Strict):
     arms: Scenario
     hands: list[HandFingers] = Field(min_length=1)
     object: str = "object"  # the obstacle the fingers close around
+    # fingertip fields include the object (as it lies in each hand's frame at the hand's final
+    # pose) as an obstacle factor, so a goal may lie inside it: the fingertip stops on it
+    avoid_object: bool = False
     grip_distance: Positive = 0.015
     finger_solver: SolverSettings = SolverSettings(dt=1e-2, t_max=20.0, record_dt=0.02)
 
@@ -55,16 +65,31 @@ class GraspScenario(_Strict):
                 raise ValueError(f"hands.{i}.{exc}") from None
         return self
 
-    def finger_scenario(self, i: int) -> FingerScenario:
+    def finger_scenario(self, i: int, pose: np.ndarray | None = None) -> FingerScenario:
+        """Hand i's fingers in its frame; with ``avoid_object`` and the hand's final ``pose``
+        (x, y, θ) the object joins their fields, placed where it lies in that frame."""
         hand = self.hands[i]
+        obj = None
+        if self.avoid_object and pose is not None:
+            o = next(o for o in self.arms.obstacles if o.name == self.object)
+            c, s = np.cos(pose[2]), np.sin(pose[2])
+            rel = np.asarray(o.center, float) - np.asarray(pose[:2], float)
+            obj = {
+                "center": [c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1]],
+                "radius": o.radius,
+            }
         return FingerScenario(
             kind="fingers",
             name=f"{self.name}:{hand.agent}",
             hand={"position": [0.0, 0.0]},
             field=hand.field,
             fingers=hand.fingers,
+            object=obj,
             solver=self.finger_solver,
         )
+
+
+REST_SPEED = 1e-4  # m/s: a fingertip pressed against the object is at rest below this
 
 
 class GraspTrajectory(Trajectory):
@@ -88,12 +113,17 @@ class GraspTrajectory(Trajectory):
                 )
             )
             low = d.finger_margin.sel(finger=name).min("time")
+            pressing = "finger_goal_inside" in d and bool(d.finger_goal_inside.sel(finger=name))
+            speed = float(d.finger_final_speed.sel(finger=name)) if pressing else None
             fingers.append(
                 {
                     "name": str(name),
                     "hand": str(d.finger_hand.sel(finger=name).values),
                     "position_error": err,
                     "gap_to_object": gap,
+                    # a goal inside the object (avoid_object): the fingertip rests on it
+                    "goal_inside_object": pressing,
+                    "final_speed": speed,
                     "min_margin": {
                         str(c): float(low.sel(constraint=c)) for c in d.constraint.values
                     },
@@ -101,7 +131,13 @@ class GraspTrajectory(Trajectory):
             )
         grip = float(d.attrs["grip_distance"])
         fingers_ok = all(
-            f["position_error"] <= 1e-4 and 0 < f["gap_to_object"] <= grip for f in fingers
+            0 < f["gap_to_object"] <= grip
+            and (
+                f["position_error"] <= 1e-4
+                or f["goal_inside_object"]
+                and f["final_speed"] <= REST_SPEED
+            )
+            for f in fingers
         )
         never_inside = bool(float(d.finger_gap.min()) > 0)
         s["kind"] = "grasp"
@@ -124,6 +160,12 @@ class GraspTrajectory(Trajectory):
         return plot_grasp(self, path, **kwargs)
 
 
+def _goal_inside(ft, finger: Finger) -> bool:
+    """Whether the finger's goal lies inside the object as placed in its hand's field."""
+    c = np.array([ft.data.attrs["object_center_x"], ft.data.attrs["object_center_y"]])
+    return bool(np.linalg.norm(np.asarray(finger.goal) - c) < ft.data.attrs["object_radius"])
+
+
 def simulate_grasp(
     scenario: GraspScenario, *, law=None, solver=None, theta_nh=None, progress=None
 ) -> GraspTrajectory:
@@ -131,9 +173,18 @@ def simulate_grasp(
 
     arms = simulate(scenario.arms, law=law, solver=solver, theta_nh=theta_nh, progress=progress)
     obstacle = next(o for o in scenario.arms.obstacles if o.name == scenario.object)
-    finger_runs = [
-        simulate_fingers(scenario.finger_scenario(i)) for i in range(len(scenario.hands))
-    ]
+    final = arms.data.isel(time=-1)
+    finger_runs = []
+    for i, hand in enumerate(scenario.hands):
+        pose = final.sel(agent=hand.agent)
+        xyt = np.array([float(pose.x), float(pose.y), float(pose.theta)])
+        try:
+            fsc = scenario.finger_scenario(i, xyt)
+        except ValidationError as exc:
+            err = _format_validation_error(exc)
+            detail = str(err).partition(": ")[2]
+            raise ScenarioError(f"hands.{i}.{err.field}", f"{detail} (object avoidance)") from None
+        finger_runs.append(simulate_fingers(fsc))
     # if the fingers are still closing when the hands arrive, hold the hands at their last pose
     arm_data = arms.data
     t_arms = arm_data.time.values
@@ -145,6 +196,7 @@ def simulate_grasp(
         )
     t = arm_data.time.values
     offsets, worlds, margins, goals, hands, names = [], [], [], [], [], []
+    inside, speeds = [], []
     for hand, ft in zip(scenario.hands, finger_runs, strict=True):
         tf = ft.data.time.values
         pose = arm_data.sel(agent=hand.agent)
@@ -152,7 +204,7 @@ def simulate_grasp(
             off = ft.data.offset.sel(finger=f.name).values  # (Tf, 2)
             off_t = np.stack([np.interp(t, tf, off[:, k]) for k in range(2)], axis=1)
             mar = ft.data.margin.sel(finger=f.name).values
-            mar_t = np.stack([np.interp(t, tf, mar[:, k]) for k in range(3)], axis=1)
+            mar_t = np.stack([np.interp(t, tf, mar[:, k]) for k in range(mar.shape[1])], axis=1)
             c, s_ = np.cos(pose.theta.values), np.sin(pose.theta.values)
             world = np.stack(
                 [
@@ -165,6 +217,10 @@ def simulate_grasp(
             worlds.append(world)
             margins.append(mar_t)
             goals.append(np.asarray(f.goal, float))
+            inside.append(bool(ft.data.attrs.get("object_avoided")) and _goal_inside(ft, f))
+            speeds.append(
+                float(np.linalg.norm(off[-1] - off[-2]) / (tf[-1] - tf[-2])) if len(tf) > 1 else 0.0
+            )
             hands.append(hand.agent)
             names.append(f"{hand.agent}.{f.name}")
     world = np.stack(worlds, axis=1)
@@ -176,8 +232,10 @@ def simulate_grasp(
         finger_gap=(("time", "finger"), gap - obstacle.radius),
         finger_goal=(("finger", "axis"), np.stack(goals)),
         finger_hand=(("finger",), np.array(hands)),
+        finger_goal_inside=(("finger",), np.array(inside)),
+        finger_final_speed=(("finger",), np.array(speeds)),
     ).assign_coords(
-        finger=names, axis=["x", "y"], constraint=["max_distance", "min_distance", "angle"]
+        finger=names, axis=["x", "y"], constraint=list(finger_runs[0].data.constraint.values)
     )
     from dualarm.scenario import scenario_to_toml
 

@@ -11,6 +11,8 @@ With ``r = q_i − q_0`` the finger's offset from the hand, in world coordinates
   (Figure 3, reconstructed [R] in SPEC §2), ``β_3 = ψ (dθ − ψ)``;
 * the angle ψ (3.11): in 2D ``ψ = wrap(atan2(r_h,y, r_h,x) − θ_n)``; in 3D the angle between
   ``r_h`` and the sector's unit axis, ``ψ = atan2(‖a × r_h‖, a · r_h)`` ([R] SPEC §2);
+* optionally the grasped object (circle / sphere) as one more factor of G_i,
+  ``β_o = ‖r_h − o‖² − R_o²`` (:func:`object_factor`), so the fingertip cannot enter it;
 * φ_i (3.8) through the shared log-space core, and the law (5.2)/(5.3) ``u = −K ∂φ_i/∂q_i``.
 
 The distance-only constraint (3.10) of Dimarogonas & Johansson for general neighbour sets is
@@ -40,6 +42,9 @@ class FingerSystem(NamedTuple):
     one_sided: jax.Array  # (F,) bool
     k: jax.Array  # (F,)
     K: jax.Array  # (F,) gain of (5.2)
+    # an object the fingertips keep out of (a circle / sphere in the hand frame); None: none
+    object_center: jax.Array | None = None  # (d,)
+    object_radius: jax.Array | None = None  # ()
 
 
 @jax.custom_jvp
@@ -94,10 +99,21 @@ def constraint_factors(fs: FingerSystem, r: jax.Array, R0: jax.Array, i) -> jax.
     )
 
 
+def object_factor(fs: FingerSystem, r_h: jax.Array) -> jax.Array:
+    """``β_o = ‖r_h − o‖² − R_o²``: an obstacle factor for the grasped object (the form of the
+    thesis's obstacle factors, (3.4)), multiplied into G_i so the fingertip cannot enter it;
+    1 without an object."""
+    if fs.object_center is None:
+        return jnp.ones(())
+    return jnp.sum((r_h - fs.object_center) ** 2) - fs.object_radius**2
+
+
 def finger_parts(fs: FingerSystem, r: jax.Array, R0: jax.Array, i) -> jax.Array:
     """``[γ_i, log G_i]`` for finger i; log G is NaN/−inf outside the allowed region."""
-    gamma = jnp.sum((R0.T @ r - fs.goal[i]) ** 2)
-    return jnp.stack([gamma, jnp.sum(jnp.log(constraint_factors(fs, r, R0, i)))])
+    r_h = R0.T @ r
+    gamma = jnp.sum((r_h - fs.goal[i]) ** 2)
+    log_g = jnp.sum(jnp.log(constraint_factors(fs, r, R0, i))) + jnp.log(object_factor(fs, r_h))
+    return jnp.stack([gamma, log_g])
 
 
 def finger_navigation_function(fs: FingerSystem, r: jax.Array, R0: jax.Array, i) -> jax.Array:

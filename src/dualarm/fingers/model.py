@@ -82,6 +82,17 @@ class Finger(_Strict):
         return np.array([self.d_max**2 - rho_sq, rho_sq - self.d_min**2, b3])
 
 
+class FingerObject(_Strict):
+    """The grasped object, a circle (2D) or sphere (3D) in the hand frame: with it every
+    fingertip's G_i gets the obstacle factor ``‖r_h − o‖² − R_o²`` and cannot enter it."""
+
+    center: Vector = Field(min_length=2, max_length=3)
+    radius: Positive
+
+    def gap(self, r_h: np.ndarray) -> float:
+        return float(np.linalg.norm(np.asarray(r_h) - np.asarray(self.center)) - self.radius)
+
+
 class FingerField(_Strict):
     k: Annotated[float, Field(gt=1, allow_inf_nan=False)] = 2.0
     K: Positive = 1e-4
@@ -96,12 +107,15 @@ class FingerScenario(_Strict):
     hand: Hand
     field: FingerField = FingerField()
     fingers: list[Finger] = Field(min_length=1)
+    object: FingerObject | None = None
     solver: SolverSettings = SolverSettings(dt=1e-2, t_max=20.0, record_dt=0.02, dt_max=1e-2)
     stop: StopRule = StopRule(position_tol=1e-5, heading_tol=1.0)
 
     @model_validator(mode="after")
     def _consistent(self) -> FingerScenario:
         dim = self.hand.dim
+        if self.object is not None and len(self.object.center) != dim:
+            raise ValueError(f"object.center: has {len(self.object.center)} coordinates, not {dim}")
         names = [f.name for f in self.fingers]
         if len(set(names)) != len(names):
             raise ValueError("fingers: names must be unique")
@@ -121,6 +135,16 @@ class FingerScenario(_Strict):
                 raise ValueError(
                     f"fingers.{i}.start: finger {f.name!r} starts outside its allowed region "
                     f"({broken}); move it inside d_min < |r| < d_max and the angle span"
+                )
+            if self.object is not None and self.object.gap(f.start) <= 0:
+                raise ValueError(
+                    f"fingers.{i}.start: finger {f.name!r} starts inside the object; move it out"
+                )
+            goal_in_object = self.object is not None and self.object.gap(f.goal) <= 0
+            if f.expect == "reach" and goal_in_object:
+                raise ValueError(
+                    f'fingers.{i}.goal: lies inside the object but expect = "reach"; '
+                    'move it out or set expect = "boundary"'
                 )
             if f.expect == "reach" and np.any(f.factors(np.asarray(f.goal, dtype=float)) <= 0):
                 raise ValueError(

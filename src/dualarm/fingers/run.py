@@ -18,6 +18,7 @@ from dualarm.fields.holonomic import (
     constraint_factors,
     finger_navigation_function,
     finger_velocities,
+    object_factor,
 )
 from dualarm.fingers.model import FingerScenario
 from dualarm.scenario import scenario_to_toml
@@ -25,6 +26,7 @@ from dualarm.solvers import REASONS, StepControl, integrate
 from dualarm.trajectory import Trajectory, _num
 
 CONSTRAINTS = ("max_distance", "min_distance", "angle")
+OBJECT = "object"  # the margin to the grasped object's surface, where there is one
 
 
 def finger_system(sc: FingerScenario) -> FingerSystem:
@@ -42,19 +44,27 @@ def finger_system(sc: FingerScenario) -> FingerSystem:
             one_sided=np.array([f.one_sided for f in fs]),
             k=np.full(len(fs), sc.field.k),
             K=np.full(len(fs), sc.field.K),
+            object_center=None if sc.object is None else np.asarray(sc.object.center, float),
+            object_radius=None if sc.object is None else np.array(sc.object.radius),
         ),
     )
 
 
 def _factors(fs: FingerSystem, r_h: jax.Array) -> jax.Array:
+    """(F, 4): β_1, β_2, β_3 of (5.1) and the object factor (1 without an object)."""
     eye = jnp.eye(r_h.shape[-1])
-    return jax.vmap(lambda i, r: constraint_factors(fs, r, eye, i))(jnp.arange(r_h.shape[0]), r_h)
+
+    def one(i, r):
+        return jnp.append(constraint_factors(fs, r, eye, i), object_factor(fs, r))
+
+    return jax.vmap(one)(jnp.arange(r_h.shape[0]), r_h)
 
 
 def margins(fs: FingerSystem, r_h: jax.Array) -> jax.Array:
-    """Margins in natural units, (F, 3): d_max − ρ, ρ − d_min (m) and the angle margin (rad).
+    """Margins in natural units, (F, 3) or, with an object, (F, 4): d_max − ρ, ρ − d_min (m),
+    the angle margin (rad) and the gap to the object's surface (m).
 
-    Each is positive exactly when its factor β of (5.1) is; the angle margin is
+    Each is positive exactly when its factor is; the angle margin is
     dθ − |ψ| (two-sided) or min(ψ, dθ − ψ) (one-sided).
     """
     rho = jnp.linalg.norm(r_h, axis=-1)
@@ -65,7 +75,10 @@ def margins(fs: FingerSystem, r_h: jax.Array) -> jax.Array:
         angle = jnp.where(fs.one_sided, jnp.minimum(psi, fs.span - psi), fs.span - jnp.abs(psi))
     else:
         angle = fs.span - jnp.sqrt(jnp.maximum(fs.span**2 - beta3, 0.0))
-    return jnp.stack([fs.d_max - rho, rho - fs.d_min, angle], axis=1)
+    out = [fs.d_max - rho, rho - fs.d_min, angle]
+    if fs.object_center is not None:
+        out.append(jnp.linalg.norm(r_h - fs.object_center, axis=-1) - fs.object_radius)
+    return jnp.stack(out, axis=1)
 
 
 @functools.lru_cache(maxsize=16)
@@ -89,6 +102,19 @@ def _runner(max_records: int):
     return jax.jit(run)
 
 
+@jax.jit
+def _diagnostics(fs: FingerSystem, states: jax.Array):
+    """φ_i and the margins over the whole record buffer (one shape: one compile)."""
+    eye = jnp.eye(states.shape[-1])
+
+    def one(r):
+        idx = jnp.arange(r.shape[0])
+        phi = jax.vmap(lambda i, ri: finger_navigation_function(fs, ri, eye, i))(idx, r)
+        return phi, margins(fs, r)
+
+    return jax.vmap(one)(states)
+
+
 def simulate_fingers(sc: FingerScenario, progress=None) -> FingerTrajectory:
     fs = finger_system(sc)
     s = sc.solver
@@ -107,15 +133,7 @@ def simulate_fingers(sc: FingerScenario, progress=None) -> FingerTrajectory:
     if progress is not None:
         progress(float(out.t_final), s.t_max)
     offsets = np.asarray(out.states[:n])
-    eye = jnp.eye(offsets.shape[-1])
-    phi = np.asarray(
-        jax.vmap(
-            lambda r: jax.vmap(lambda i, ri: finger_navigation_function(fs, ri, eye, i))(
-                jnp.arange(r.shape[0]), r
-            )
-        )(jnp.asarray(offsets))
-    )
-    marg = np.asarray(jax.vmap(lambda r: margins(fs, r))(jnp.asarray(offsets)))
+    phi, marg = (np.asarray(a)[:n] for a in _diagnostics(fs, out.states))
     R0 = sc.hand.rotation()
     world = np.asarray(sc.hand.position) + offsets @ R0.T
     return FingerTrajectory.build(
@@ -149,7 +167,12 @@ class FingerTrajectory(Trajectory):
                 "V": ("time", phi.sum(axis=1)),
                 "margin": (("time", "finger", "constraint"), marg),
             },
-            coords={"time": times, "finger": names, "axis": axes, "constraint": list(CONSTRAINTS)},
+            coords={
+                "time": times,
+                "finger": names,
+                "axis": axes,
+                "constraint": list(CONSTRAINTS) + ([OBJECT] if sc.object is not None else []),
+            },
             attrs={
                 "scenario": sc.name,
                 "description": sc.description,
@@ -162,8 +185,13 @@ class FingerTrajectory(Trajectory):
                 "wall_s": wall,
                 "position_tol": sc.stop.position_tol,
                 "scenario_toml": scenario_to_toml(sc),
+                "object_avoided": int(sc.object is not None),
             },
         )
+        if sc.object is not None:
+            for axis, value in zip(axes, sc.object.center, strict=True):
+                data.attrs[f"object_center_{axis}"] = float(value)
+            data.attrs["object_radius"] = float(sc.object.radius)
         return cls(data)
 
     @property
@@ -176,9 +204,13 @@ class FingerTrajectory(Trajectory):
         err = np.linalg.norm((last.offset - d.goal).values, axis=1)
         low = d.margin.min("time")
         sc_raw = self._finger_table()
-        scales = np.array(
-            [[f["d_max"] - f["d_min"], f["d_max"] - f["d_min"], f["span"]] for f in sc_raw]
-        )
+        kinds = [str(c) for c in d.constraint.values]
+        scales = np.array(  # the object's gap compares with the distance band
+            [
+                [f["d_max"] - f["d_min"]] * 2 + [f["span"]] + [f["d_max"] - f["d_min"]]
+                for f in sc_raw
+            ]
+        )[:, : len(kinds)]
         fingers = []
         for j, name in enumerate(self.agents):
             final_margin = last.margin.sel(finger=name).values
@@ -189,14 +221,10 @@ class FingerTrajectory(Trajectory):
                     "goal": d.goal.sel(finger=name).values.tolist(),
                     "position_error": float(err[j]),
                     "heading_error": None,
-                    "min_margin": {
-                        c: _num(low.sel(finger=name, constraint=c)) for c in CONSTRAINTS
-                    },
+                    "min_margin": {c: _num(low.sel(finger=name, constraint=c)) for c in kinds},
                     # margins relative to their band / span, so metres and radians compare
-                    "active_constraint": CONSTRAINTS[int(np.argmin(final_margin / scales[j]))],
-                    "final_margin": {
-                        c: float(m) for c, m in zip(CONSTRAINTS, final_margin, strict=True)
-                    },
+                    "active_constraint": kinds[int(np.argmin(final_margin / scales[j]))],
+                    "final_margin": {c: float(m) for c, m in zip(kinds, final_margin, strict=True)},
                 }
             )
         return {
@@ -212,8 +240,10 @@ class FingerTrajectory(Trajectory):
             "wall_s": float(d.attrs["wall_s"]),
             "V_initial": _num(d.V.isel(time=0)),
             "V_final": _num(d.V.isel(time=-1)),
-            "min_clearance": _num(d.margin.sel(constraint=["max_distance", "min_distance"]).min()),
-            "min_margin": {c: _num(d.margin.sel(constraint=c).min()) for c in CONSTRAINTS},
+            "min_clearance": _num(
+                d.margin.sel(constraint=[c for c in kinds if c != "angle"]).min()
+            ),
+            "min_margin": {c: _num(d.margin.sel(constraint=c).min()) for c in kinds},
             "agents": fingers,
         }
 
