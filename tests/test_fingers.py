@@ -165,3 +165,32 @@ def test_object_rejects_starts_inside_and_reachable_goals_inside(change, field):
     with pytest.raises(da.ScenarioError) as err:
         da.load_scenario(raw)
     assert err.value.field == field
+
+
+def test_grasp3d_fingers_converge_in_cones_that_move_with_the_hands():
+    """3D hands on moving end effectors: in the world, every fingertip stays in the cone
+    segment about its hand's current axis (heading and pitch), converges to its goal, and the
+    sphere is never entered."""
+    import numpy as np
+
+    from dualarm.grasp import hand_rotation
+
+    traj = da.simulate("grasp3d")
+    s = traj.summary()
+    assert s["grasp"]["held"], s["grasp"]
+    d = traj.data
+    sc = da.load_scenario("grasp3d")
+    for hand in sc.hands:
+        pose = d.sel(agent=hand.agent)
+        assert np.ptp(pose.x.values) > 0.5  # the hand really travels
+        q = np.stack([pose.x.values, pose.y.values, np.full(d.sizes["time"], hand.height)], 1)
+        axis = hand_rotation(pose.theta.values, hand.pitch, 3)[:, :, 0]  # the hand's x axis
+        for f in hand.fingers:
+            name = f"{hand.agent}.{f.name}"
+            r = d.finger_position.sel(finger=name).values - q  # world offset from the hand
+            rho = np.linalg.norm(r, axis=1)
+            psi = np.arccos(np.clip(np.sum(r * axis, 1) / rho, -1, 1))
+            assert np.all((f.d_min < rho) & (rho < f.d_max) & (psi < f.span))
+            err = next(x for x in s["fingers"] if x["name"] == name)["position_error"]
+            assert err <= 1e-5
+    assert float(d.finger_gap.min()) > 0

@@ -21,6 +21,7 @@ from dualarm.errors import ScenarioError
 from dualarm.fingers.model import Finger, FingerField, FingerScenario
 from dualarm.fingers.run import simulate_fingers
 from dualarm.scenario import (
+    Number,
     Positive,
     Scenario,
     SolverSettings,
@@ -31,9 +32,35 @@ from dualarm.trajectory import Trajectory
 
 
 class HandFingers(_Strict):
+    """The fingers of the hand on end effector ``agent``. With 3D fingers the planar end
+    effector is lifted to 3D: the hand sits at ``height`` above the arms' plane and its frame is
+    ``R_z(θ) R_y(−pitch)`` (x forward along the heading, tilted up by ``pitch``; z up), so a
+    cone segment about the hand's x axis turns and moves with the end effector."""
+
     agent: str
     field: FingerField = FingerField()
     fingers: list[Finger] = Field(min_length=1)
+    height: Number = 0.0
+    pitch: Number = 0.0
+
+    @property
+    def dim(self) -> int:
+        return len(self.fingers[0].start)
+
+
+def hand_rotation(theta: np.ndarray, pitch: float, dim: int) -> np.ndarray:
+    """(T, d, d) hand-frame → world rotations: ``R(θ)`` in 2D, ``R_z(θ) R_y(−pitch)`` in 3D."""
+    c, s = np.cos(theta), np.sin(theta)
+    if dim == 2:
+        return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    zero, one = np.zeros_like(c), np.ones_like(c)
+    rz = np.stack(
+        [np.stack([c, -s, zero], -1), np.stack([s, c, zero], -1), np.stack([zero, zero, one], -1)],
+        -2,
+    )
+    ry = np.array([[cp, 0.0, -sp], [0.0, 1.0, 0.0], [sp, 0.0, cp]])  # R_y(−pitch)
+    return rz @ ry
 
 
 class GraspScenario(_Strict):
@@ -56,14 +83,24 @@ class GraspScenario(_Strict):
         for i, hand in enumerate(self.hands):
             if hand.agent not in agents:
                 raise ValueError(f"hands.{i}.agent: {hand.agent!r} is not an agent of [arms]")
+            if hand.dim != self.hands[0].dim:
+                raise ValueError(f"hands.{i}.fingers: every hand's fingers must be 2D or all 3D")
+            if hand.dim == 2 and (hand.pitch != 0 or hand.height != 0):
+                raise ValueError(f"hands.{i}.pitch: pitch and height need 3D fingers")
         if self.object not in {o.name for o in self.arms.obstacles}:
             raise ValueError(f"object: {self.object!r} is not an obstacle of [arms]")
         for i in range(len(self.hands)):
             try:
                 self.finger_scenario(i)
-            except ValueError as exc:
-                raise ValueError(f"hands.{i}.{exc}") from None
+            except ValidationError as exc:
+                err = _format_validation_error(exc)
+                raise ValueError(f"hands.{i}.{err}") from None
         return self
+
+    @property
+    def solver(self) -> SolverSettings:
+        """The arms' solver (the command line's progress bar runs on its t_max)."""
+        return self.arms.solver
 
     def finger_scenario(self, i: int, pose: np.ndarray | None = None) -> FingerScenario:
         """Hand i's fingers in its frame; with ``avoid_object`` and the hand's final ``pose``
@@ -72,16 +109,14 @@ class GraspScenario(_Strict):
         obj = None
         if self.avoid_object and pose is not None:
             o = next(o for o in self.arms.obstacles if o.name == self.object)
-            c, s = np.cos(pose[2]), np.sin(pose[2])
-            rel = np.asarray(o.center, float) - np.asarray(pose[:2], float)
-            obj = {
-                "center": [c * rel[0] + s * rel[1], -s * rel[0] + c * rel[1]],
-                "radius": o.radius,
-            }
+            rel = np.append(np.asarray(o.center, float) - np.asarray(pose[:2], float), -hand.height)
+            rel = rel[: hand.dim]  # the object: a circle in 2D, a sphere about its centre in 3D
+            R = hand_rotation(np.asarray(pose[2]), hand.pitch, hand.dim)
+            obj = {"center": (R.T @ rel).tolist(), "radius": o.radius}
         return FingerScenario(
             kind="fingers",
             name=f"{self.name}:{hand.agent}",
-            hand={"position": [0.0, 0.0]},
+            hand={"position": [0.0] * hand.dim},
             field=hand.field,
             fingers=hand.fingers,
             object=obj,
@@ -100,12 +135,10 @@ class GraspTrajectory(Trajectory):
     def summary(self) -> dict[str, Any]:
         s = super().summary()
         d = self.data
-        ox, oy, radius = d.attrs["object_x"], d.attrs["object_y"], d.attrs["object_radius"]
         last = d.isel(time=-1)
         fingers = []
         for name in d.finger.values:
-            p = last.finger_position.sel(finger=name).values
-            gap = float(np.hypot(p[0] - ox, p[1] - oy) - radius)
+            gap = float(last.finger_gap.sel(finger=name))
             err = float(
                 np.linalg.norm(
                     last.finger_offset.sel(finger=name).values
@@ -155,6 +188,10 @@ class GraspTrajectory(Trajectory):
         return s
 
     def plot(self, path: str | Path | None = None, **kwargs):
+        if self.data.sizes["axis"] == 3:
+            from dualarm.fingers.plot3d import plot_grasp3d
+
+            return plot_grasp3d(self, path, **kwargs)
         from dualarm.plot import plot_grasp
 
         return plot_grasp(self, path, **kwargs)
@@ -162,7 +199,8 @@ class GraspTrajectory(Trajectory):
 
 def _goal_inside(ft, finger: Finger) -> bool:
     """Whether the finger's goal lies inside the object as placed in its hand's field."""
-    c = np.array([ft.data.attrs["object_center_x"], ft.data.attrs["object_center_y"]])
+    axes = [str(a) for a in ft.data.axis.values]
+    c = np.array([ft.data.attrs[f"object_center_{a}"] for a in axes])
     return bool(np.linalg.norm(np.asarray(finger.goal) - c) < ft.data.attrs["object_radius"])
 
 
@@ -195,24 +233,20 @@ def simulate_grasp(
             time=np.concatenate([t_arms, extra, [t_fingers]]), method="ffill"
         )
     t = arm_data.time.values
+    dim = scenario.hands[0].dim
     offsets, worlds, margins, goals, hands, names = [], [], [], [], [], []
     inside, speeds = [], []
     for hand, ft in zip(scenario.hands, finger_runs, strict=True):
         tf = ft.data.time.values
         pose = arm_data.sel(agent=hand.agent)
         for f in hand.fingers:
-            off = ft.data.offset.sel(finger=f.name).values  # (Tf, 2)
-            off_t = np.stack([np.interp(t, tf, off[:, k]) for k in range(2)], axis=1)
+            off = ft.data.offset.sel(finger=f.name).values  # (Tf, d)
+            off_t = np.stack([np.interp(t, tf, off[:, k]) for k in range(dim)], axis=1)
             mar = ft.data.margin.sel(finger=f.name).values
             mar_t = np.stack([np.interp(t, tf, mar[:, k]) for k in range(mar.shape[1])], axis=1)
-            c, s_ = np.cos(pose.theta.values), np.sin(pose.theta.values)
-            world = np.stack(
-                [
-                    pose.x.values + c * off_t[:, 0] - s_ * off_t[:, 1],
-                    pose.y.values + s_ * off_t[:, 0] + c * off_t[:, 1],
-                ],
-                axis=1,
-            )
+            base = np.stack([pose.x.values, pose.y.values, np.full(len(t), hand.height)], 1)
+            R = hand_rotation(pose.theta.values, hand.pitch, dim)
+            world = base[:, :dim] + np.einsum("tij,tj->ti", R, off_t)
             offsets.append(off_t)
             worlds.append(world)
             margins.append(mar_t)
@@ -224,7 +258,8 @@ def simulate_grasp(
             hands.append(hand.agent)
             names.append(f"{hand.agent}.{f.name}")
     world = np.stack(worlds, axis=1)
-    gap = np.hypot(world[..., 0] - obstacle.center[0], world[..., 1] - obstacle.center[1])
+    centre = np.append(np.asarray(obstacle.center, float), 0.0)[:dim]
+    gap = np.linalg.norm(world - centre, axis=-1)
     data = arm_data.assign(
         finger_offset=(("time", "finger", "axis"), np.stack(offsets, axis=1)),
         finger_position=(("time", "finger", "axis"), world),
@@ -235,7 +270,9 @@ def simulate_grasp(
         finger_goal_inside=(("finger",), np.array(inside)),
         finger_final_speed=(("finger",), np.array(speeds)),
     ).assign_coords(
-        finger=names, axis=["x", "y"], constraint=list(finger_runs[0].data.constraint.values)
+        finger=names,
+        axis=["x", "y", "z"][:dim],
+        constraint=list(finger_runs[0].data.constraint.values),
     )
     from dualarm.scenario import scenario_to_toml
 

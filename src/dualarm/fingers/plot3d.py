@@ -1,0 +1,131 @@
+"""Figure of a 3D grasp (`grasp3d`) in the thesis's 3D style: cone segments as blue grids,
+fingers in red, goals as blue crosses. Left: the world, with the end-effector paths lifted to
+the hands' height, each hand's cone segment drawn at several poses along its path (the region
+moves with the hand) and the object as a grey sphere. Middle: one hand's frame, where its
+fingers converge while the hand moves. Right: the hands' distance to goal and every finger's
+smallest margin over time."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dualarm.fingers.model import Finger  # noqa: E402
+from dualarm.fingers.plot import _cone_3d  # noqa: E402
+from dualarm.plot import finish_figure  # noqa: E402
+
+HAND_COLOURS = ["black", "darkgreen", "purple", "brown"]  # red is the fingers' colour
+
+
+def _sphere(ax, centre, radius, n=16):
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 2 * n), np.linspace(0, np.pi, n))
+    ax.plot_wireframe(
+        centre[0] + radius * np.cos(u) * np.sin(v),
+        centre[1] + radius * np.sin(u) * np.sin(v),
+        centre[2] + radius * np.cos(v),
+        color="grey",
+        lw=0.3,
+        alpha=0.5,
+    )
+
+
+def _equal(ax, lo, hi):
+    """Limits ``lo``..``hi`` per axis on one common scale (cones and spheres keep their shape)."""
+    for setter, a, b in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), lo, hi, strict=True):
+        setter(a, b)
+    ax.set_box_aspect(np.subtract(hi, lo))
+
+
+def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None):
+    from dualarm.grasp import GraspScenario, hand_rotation
+
+    d = traj.data
+    sc = GraspScenario.model_validate(tomllib.loads(d.attrs["grasp_toml"]))
+    obstacle = next(o for o in sc.arms.obstacles if o.name == sc.object)
+    centre = np.array([*obstacle.center, 0.0])
+    fig = plt.figure(figsize=(15, 5.6))
+    grid = fig.add_gridspec(2, 3, width_ratios=[1.25, 1.1, 0.9])
+    world = fig.add_subplot(grid[:, 0], projection="3d")
+    local = fig.add_subplot(grid[:, 1], projection="3d")
+    t = d.time.values
+    _sphere(world, centre, obstacle.radius)
+    for h, hand in enumerate(sc.hands):
+        pose = d.sel(agent=hand.agent)
+        x, y, th = pose.x.values, pose.y.values, pose.theta.values
+        z = np.full_like(x, hand.height)
+        world.plot(x, y, z, color=HAND_COLOURS[h % len(HAND_COLOURS)], lw=1.5, label=hand.agent)
+        moving = np.flatnonzero(np.hypot(np.diff(x), np.diff(y)) > 0)
+        end = int(moving[-1]) + 1 if len(moving) else len(t) - 1
+        for k in np.linspace(0, end, 4).astype(int):  # the cone segment travels with the hand
+            R = hand_rotation(np.asarray(th[k]), hand.pitch, 3)
+            for f in hand.fingers:
+                _cone_3d(world, np.array([x[k], y[k], z[k]]), R, f)
+        for f in hand.fingers:
+            p = d.finger_position.sel(finger=f"{hand.agent}.{f.name}").values
+            world.plot(p[:, 0], p[:, 1], p[:, 2], color="red", lw=1)
+    world.legend(fontsize=8, loc="upper left")
+    xy = np.stack([d.x.values.ravel(), d.y.values.ravel()])
+    lo = np.append(xy.min(axis=1) - 0.1, -0.2)
+    hi = np.append(xy.max(axis=1) + 0.1, 0.2)
+    _equal(world, lo, hi)
+    world.view_init(elev=35, azim=-70)
+    world.set_zticks([-0.2, 0.0, 0.2])
+    world.set_xlabel("x")
+    world.set_ylabel("y")
+    world.set_zlabel("z")
+    s = traj.summary()
+    held = "held" if s["grasp"]["held"] else "not held"
+    fig.suptitle(
+        title or f"{s['scenario']}: hands {s['reason']}, object {held} (t = {s['t_final']:.3g} s)",
+        fontsize=11,
+    )
+    # the first hand's frame: its cone segment, the sphere where it lies at the final pose
+    hand = sc.hands[0]
+    last = d.isel(time=-1).sel(agent=hand.agent)
+    R = hand_rotation(np.asarray(float(last.theta)), hand.pitch, 3)
+    q = np.array([float(last.x), float(last.y), hand.height])
+    _sphere(local, R.T @ (centre - q), obstacle.radius, n=24)
+    for f in hand.fingers:
+        f = Finger.model_validate(f.model_dump())
+        _cone_3d(local, np.zeros(3), np.eye(3), f)
+        off = d.finger_offset.sel(finger=f"{hand.agent}.{f.name}").values
+        local.plot(off[:, 0], off[:, 1], off[:, 2], color="red", lw=1.5)
+        local.scatter(*off[0], color="blue", s=25)
+        local.scatter(*f.goal, color="blue", marker="x", s=60)
+    local.quiver(0, 0, 0, 0.03, 0, 0, color="blue", lw=2)  # the hand's axis
+    reach = max(f.d_max for f in hand.fingers)
+    _equal(local, -reach * np.ones(3), reach * np.ones(3))
+    local.view_init(elev=12, azim=-75)
+    local.set_xlabel("x (hand axis)")
+    local.set_ylabel("y")
+    local.set_zlabel("z")
+    local.set_title(f"{hand.agent}'s hand frame: fingers converge as it moves", fontsize=10)
+    axe = fig.add_subplot(grid[0, 2])
+    err = traj.position_error()
+    for i, name in enumerate(traj.agents):
+        axe.semilogy(
+            t,
+            np.maximum(err.sel(agent=name).values, 1e-6),
+            label=name,
+            color=HAND_COLOURS[i % len(HAND_COLOURS)],
+        )
+    axe.set_ylabel("‖q_i − q_di‖ (hands)")
+    axe.legend(fontsize=7)
+    axe.grid(alpha=0.3)
+    axm = fig.add_subplot(grid[1, 2], sharex=axe)
+    for name in d.finger.values:
+        axm.plot(
+            t, d.finger_margin.sel(finger=name).min("constraint").values, lw=0.8, label=str(name)
+        )
+    axm.axhline(0, color="grey", lw=0.8)
+    axm.set_ylabel("smallest finger margin")
+    axm.set_xlabel("t [s]")
+    axm.legend(fontsize=6, ncol=2)
+    axm.grid(alpha=0.3)
+    return finish_figure(fig, path)
