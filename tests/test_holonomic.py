@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -20,6 +22,8 @@ from dualarm.fields.holonomic import (
 )
 from dualarm.solvers import CONVERGED, TIME_LIMIT, StepControl, integrate
 
+PHI = jax.jit(finger_navigation_function)  # compiled once per shape: Hypothesis examples reuse it
+GRAD_PHI = jax.jit(jax.grad(finger_navigation_function, argnums=1))
 CENTRES = np.array([-np.pi / 3, 0.0, np.pi / 3])
 D_MIN, D_MAX, SPAN = 0.01, 0.02, np.pi / 8
 
@@ -90,8 +94,8 @@ def test_2d_gradient_matches_finite_differences(rho, psi, hand, i, k):
     R0 = rot2(hand)
     a = CENTRES[i] + psi
     r = R0 @ jnp.array([rho * np.cos(a), rho * np.sin(a)])
-    exact = np.asarray(jax.grad(finger_navigation_function, argnums=1)(fs, r, R0, i))
-    approx = fd_grad(lambda x: finger_navigation_function(fs, jnp.asarray(x), R0, i), np.asarray(r))
+    exact = np.asarray(GRAD_PHI(fs, r, R0, jnp.asarray(i)))
+    approx = fd_grad(lambda x: PHI(fs, jnp.asarray(x), R0, jnp.asarray(i)), np.asarray(r))
     # φ = O(1) over centimetres: gradients are O(1e1–1e2); 1e-7 is far below that and above FD noise
     np.testing.assert_allclose(exact, approx, rtol=1e-4, atol=1e-7)
 
@@ -108,8 +112,8 @@ def test_3d_gradient_matches_finite_differences(rho, psi, az, hand):
     R0 = rot3_z(hand)
     r_h = rho * np.array([np.sin(psi) * np.cos(az), np.sin(psi) * np.sin(az), np.cos(psi)])
     r = R0 @ jnp.asarray(r_h)
-    exact = np.asarray(jax.grad(finger_navigation_function, argnums=1)(fs, r, R0, 0))
-    approx = fd_grad(lambda x: finger_navigation_function(fs, jnp.asarray(x), R0, 0), np.asarray(r))
+    exact = np.asarray(GRAD_PHI(fs, r, R0, jnp.asarray(0)))
+    approx = fd_grad(lambda x: PHI(fs, jnp.asarray(x), R0, jnp.asarray(0)), np.asarray(r))
     # φ = O(1) over centimetres: gradients are O(1e1–1e2); 1e-7 is far below that and above FD noise
     np.testing.assert_allclose(exact, approx, rtol=1e-4, atol=1e-7)
 
@@ -140,6 +144,32 @@ def test_one_sided_sector_factor_is_positive_only_inside():
         assert (beta3 > 0) == inside
 
 
+def _factors_of(fs, R0, r):
+    return jax.vmap(lambda i, ri: constraint_factors(fs, ri, R0, i))(jnp.arange(r.shape[0]), r)
+
+
+@functools.lru_cache(maxsize=8)
+def _runner(max_records: int):
+    """One compiled run per record count: fs, R0 and the start are arguments, so every
+    Hypothesis example of one shape reuses it."""
+
+    def run(fs, r0, R0, ctrl):
+        return integrate(
+            lambda x: finger_velocities(fs, x, R0),
+            r0,
+            ctrl,
+            method="rk4",
+            max_records=max_records,
+            stop=lambda r: jnp.all(jnp.linalg.norm(r @ R0 - fs.goal, axis=1) < 1e-5),
+            feasible=lambda x: jnp.all(_factors_of(fs, R0, x) > 0),
+        )
+
+    return jax.jit(run)
+
+
+_all_factors = jax.jit(jax.vmap(_factors_of, in_axes=(None, None, 0)))
+
+
 def run_fingers(fs, r0, R0, t_max=20.0):
     ctrl = StepControl(
         dt=jnp.array(1e-2),
@@ -151,27 +181,8 @@ def run_fingers(fs, r0, R0, t_max=20.0):
         dt_max=jnp.array(1e-2),
         max_steps=jnp.array(10**6),
     )
-    n = r0.shape[0]
-
-    def factors(r):
-        return jax.vmap(lambda i, ri: constraint_factors(fs, ri, R0, i))(jnp.arange(n), r)
-
-    def stop(r):
-        return jnp.all(jnp.linalg.norm(r @ R0 - fs.goal, axis=1) < 1e-5)
-
-    out = jax.jit(
-        lambda r: integrate(
-            lambda x: finger_velocities(fs, x, R0),
-            r,
-            ctrl,
-            method="rk4",
-            max_records=int(t_max / 0.05) + 3,
-            stop=stop,
-            feasible=lambda x: jnp.all(factors(x) > 0),
-        )
-    )(r0)
-    recorded = np.asarray(out.states[: int(out.n_records)])
-    margins = np.asarray(jax.vmap(factors)(jnp.asarray(recorded)))
+    out = _runner(int(30.0 / 0.05) + 3)(fs, jnp.asarray(r0), jnp.asarray(R0), ctrl)
+    margins = np.asarray(_all_factors(fs, jnp.asarray(R0), out.states))[: int(out.n_records)]
     return out, margins
 
 
@@ -236,3 +247,70 @@ def test_3d_finger_reaches_random_goals_inside_the_cone_and_never_leaves(start, 
     out, margins = run_fingers(fs, jnp.asarray([_cone_point(*start)]), jnp.eye(3), t_max=30.0)
     assert int(out.status) == CONVERGED
     assert margins.min() > 0
+
+
+AXES_3D = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, -0.6, 0.8]])
+SPAN_3D = np.pi / 5
+
+
+def _fingers_3d(goals, K=1e-3):
+    f = lambda v: jnp.full(3, v)  # noqa: E731
+    return FingerSystem(
+        goal=jnp.asarray(goals),
+        d_min=f(D_MIN),
+        d_max=f(D_MAX),
+        span=f(SPAN_3D),
+        center=f(0.0),
+        axis=jnp.asarray(AXES_3D),
+        one_sided=jnp.zeros(3, bool),
+        k=f(2.0),
+        K=f(K),
+    )
+
+
+def _in_cone(axis, rho, psi, az):
+    """A point at radius rho, angle psi from the unit ``axis``, azimuth az about it."""
+    u = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    return rho * (np.cos(psi) * axis + np.sin(psi) * (np.cos(az) * u + np.sin(az) * v))
+
+
+cone_point = st.tuples(
+    st.floats(D_MIN * 1.1, D_MAX * 0.9), st.floats(0.0, SPAN_3D * 0.85), st.floats(-np.pi, np.pi)
+)
+
+
+@settings(max_examples=5, deadline=None)
+@given(
+    starts=st.lists(cone_point, min_size=3, max_size=3),
+    goals=st.lists(cone_point, min_size=3, max_size=3),
+    rotation=st.tuples(*[st.floats(-2.0, 2.0)] * 3),
+    inside=st.booleans(),
+)
+def test_several_3d_fingers_keep_every_beta_positive_and_reach_goals_inside(
+    starts, goals, rotation, inside
+):
+    """Three 3D fingers in three differently oriented cone segments of a rotated hand: every
+    β of (5.1) stays > 0 along the run; goals inside are reached; goals pushed out beyond
+    d_max or the cone are not, and the fingers stay inside."""
+    from dualarm.fingers.model import Hand
+
+    R0 = jnp.asarray(Hand(position=[0.0, 0.0, 0.0], rotation_vector=rotation).rotation())
+    r_h = np.array([_in_cone(a, *p) for a, p in zip(AXES_3D, starts, strict=True)])
+    g = np.array([_in_cone(a, *p) for a, p in zip(AXES_3D, goals, strict=True)])
+    if not inside:  # beyond d_max, or past the cone's edge
+        g = np.array(
+            [_in_cone(a, 1.5 * D_MAX, p[1], p[2]) for a, p in zip(AXES_3D, goals, strict=True)]
+        )
+        g[1] = _in_cone(AXES_3D[1], 0.015, 1.6 * SPAN_3D, goals[1][2])
+    out, margins = run_fingers(
+        _fingers_3d(g), jnp.asarray(r_h) @ R0.T, R0, t_max=30.0 if inside else 4.0
+    )
+    assert margins.min() > 0  # every β > 0 at every recorded time
+    assert bool(np.all(np.isfinite(np.asarray(out.y_final))))
+    if inside:
+        assert int(out.status) == CONVERGED
+        np.testing.assert_allclose(np.asarray(out.y_final) @ np.asarray(R0), g, atol=1.1e-5)
+    else:
+        assert int(out.status) == TIME_LIMIT
