@@ -3,7 +3,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p docs/figures
-for name in fig4 fig5 fig6 fig7 fig4_first robust ring3 fig8 fig9 fig10 fig11 fig12 fig13 grasp; do
+for name in fig4 fig5 fig6 fig7 fig4_first robust ring3 fig8 fig9 fig10 fig11 fig12 fig13 grasp grasp3d consensus neighbours; do
   dualarm run "$name" --plot "docs/figures/$name.png" --json > "docs/figures/$name.json"
 done
 dualarm run fig4 --law 1 --set solver.t_max=5 --plot docs/figures/fig4_first_law_k80.png --json \

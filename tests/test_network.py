@@ -216,6 +216,7 @@ def test_network_cli_reports_margins_per_edge(tmp_path):
         (["neighbours", "--set", "agents.thumb.start=[0.01, 0.0, 0.0]"], "agents.0.start"),
         (["consensus", "--set", "agents.e.start=[0.08, -0.01]"], "edges"),
         (["consensus", "--set", "angles=hand"], "angles"),
+        (["consensus", "--set", "neighbour_radius=0.001"], "neighbour_radius"),
     ],
 )
 def test_bad_network_input_exits_2(args, field):
@@ -223,3 +224,36 @@ def test_bad_network_input_exits_2(args, field):
     assert res.exit_code == 2, res.stdout
     line = res.stderr.strip()
     assert field in line and len(line.splitlines()) == 1, line
+
+
+def test_distance_constraint_formation_form_of_3_10():
+    """(3.10) with formation vectors c_ij ≠ 0: the law against finite differences, then the
+    formation is reached with every (d − ‖c‖)² − ‖q_i − q_j − c‖² > 0 along the way."""
+    c_ab, c_bc = [0.012, 0.0], [0.0, 0.012]
+    raw = {
+        "kind": "network",
+        "constraint": "distance",
+        "connected": True,
+        "field": {"k": 2.0, "K": 1e-2},
+        "agents": [
+            {"name": "a", "start": [0.0, 0.0]},
+            {"name": "b", "start": [-0.004, 0.006]},
+            {"name": "c", "start": [0.0, -0.004]},
+        ],
+        "edges": [
+            {"agent": "a", "neighbour": "b", "offset": c_ab, "d": 0.03, "mutual": True},
+            {"agent": "b", "neighbour": "c", "offset": c_bc, "d": 0.03, "mutual": True},
+        ],
+        "solver": {"dt": 0.01, "t_max": 40.0, "record_dt": 0.02},
+    }
+    sc = load_scenario(raw)
+    net = network_of(sc)
+    q = sc.positions()
+    u = np.asarray(velocities(net, jnp.asarray(q)))
+    for i in range(3):
+        np.testing.assert_allclose(u[i], -1e-2 * _fd_own_gradient(net, q, i), rtol=1e-4, atol=1e-9)
+    s = da.simulate(sc).summary()
+    assert s["converged"] and s["max_edge_error"] <= 1e-5
+    assert all(e["min_margin"]["distance"] > 0 for e in s["edges"])
+    final = {a["name"]: np.array(a["final"]) for a in s["agents"]}
+    np.testing.assert_allclose(final["a"] - final["b"], c_ab, atol=2e-5)

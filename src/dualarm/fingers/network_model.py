@@ -135,6 +135,9 @@ class NetworkScenario(_Strict):
                 raise ValueError(
                     'neighbour_radius: is the (3.10) rule; set constraint = "distance"'
                 )
+        if not self.all_edges():
+            where = "neighbour_radius" if self.neighbour_radius is not None else "edges"
+            raise ValueError(f"{where}: no agent has a neighbour; nothing would move")
         seen: set[tuple[str, str]] = set()
         for n, e in self.all_edges():
             self._check_edge(n, e, names, seen)
