@@ -257,3 +257,14 @@ def test_distance_constraint_formation_form_of_3_10():
     assert all(e["min_margin"]["distance"] > 0 for e in s["edges"])
     final = {a["name"]: np.array(a["final"]) for a in s["agents"]}
     np.testing.assert_allclose(final["a"] - final["b"], c_ab, atol=2e-5)
+
+
+@pytest.mark.parametrize("one_sided", [False, True])
+def test_a_mutual_edge_bounds_the_same_pair_both_ways(one_sided):
+    """`mutual = true` adds j → i with −c and the mirrored span (one-sided: Figure 3)."""
+    raw = _three_fingers("relative")
+    if one_sided:
+        raw["edges"][3] |= {"one_sided": True, "span": 1.2, "center": 1.5}
+    sc = load_scenario(raw)
+    m = np.asarray(edge_margins(network_of(sc), jnp.asarray(sc.positions())))
+    np.testing.assert_allclose(m[4], m[3], atol=1e-12)  # index → thumb and thumb → index

@@ -50,16 +50,13 @@ class NetworkEdge(_Strict):
     mutual: bool = False  # also the edge neighbour → agent, with −offset
 
     def reverse(self) -> NetworkEdge:
+        """The edge neighbour → agent bounding the same relative position and angle."""
         offset = None if self.offset is None else [-c for c in self.offset]
-        return self.model_copy(
-            update={
-                "agent": self.neighbour,
-                "neighbour": self.agent,
-                "offset": offset,
-                "mutual": False,
-                "center": -self.center,
-            }
-        )
+        # |θ_j − θ_i + θ_e| = |θ_i − θ_j − θ_e|; one-sided 0 ≤ θ_i − θ_j − θ_e ≤ dθ becomes
+        # 0 ≤ θ_j − θ_i − (−θ_e − dθ) ≤ dθ
+        center = -self.center - (self.span or 0.0) if self.one_sided else -self.center
+        update = {"agent": self.neighbour, "neighbour": self.agent, "offset": offset}
+        return self.model_copy(update=update | {"mutual": False, "center": center})
 
 
 class NetworkScenario(_Strict):
