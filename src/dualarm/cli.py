@@ -107,8 +107,7 @@ def run(
                 console=err_console,
                 transient=True,
             ) as bar:
-                settings = sc.arms.solver if sc.kind == "grasp" else sc.solver  # grasp: [arms]
-                task = bar.add_task(sc.name, total=settings.t_max)
+                task = bar.add_task(sc.name, total=sc.solver.t_max)
                 traj = simulate(
                     sc,
                     law=LAW_ALIASES.get(law or ""),
