@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 
 from dualarm.fields.logspace import gradient_scale_log, navigation_value
+from dualarm.fields.neighbours import Sensing, candidates, clip, clipped_factor, pair_rho
 
 
 class DipolarSystem(NamedTuple):
@@ -55,6 +56,7 @@ class DipolarSystem(NamedTuple):
     edge_c: jax.Array  # (E,)
     edge_kc: jax.Array  # (E,) K_c: weight of the edge in the source's γ (3.5)
     edge_kf: jax.Array  # (E,) weight of the edge in the target's γ (3.6; 1 in the thesis)
+    sensing: Sensing | None = None  # sensing radius of (3.4) (None: every pair, as the thesis)
 
     @property
     def n_agents(self) -> int:
@@ -105,13 +107,18 @@ def clearance_factors(sys: DipolarSystem, P: jax.Array, i) -> tuple[jax.Array, j
     """The factors of G_i in (3.4): ``‖q_i − q_j‖² − (r_i + r_j)²``.
 
     Returns ``(agents, obstacles)`` of shapes (N,) and (M,); the entry for j = i is +1 (its log
-    is 0), so the product over the vector is G_i.
+    is 0), so the product over the vector is G_i. With a sensing radius each factor β is the
+    sensed factor ``ρ c(β/ρ)`` of :mod:`dualarm.fields.neighbours` (dense, all pairs).
     """
     n = P.shape[0]
-    d_agents = jnp.sum((P[i, :2] - P[:, :2]) ** 2, axis=1) - (sys.radius[i] + sys.radius) ** 2
+    s_agents = sys.radius[i] + sys.radius
+    s_obst = sys.radius[i] + sys.obstacle_radius
+    d_agents = jnp.sum((P[i, :2] - P[:, :2]) ** 2, axis=1) - s_agents**2
+    d_obst = jnp.sum((P[i, :2] - sys.obstacle_center) ** 2, axis=1) - s_obst**2
+    if sys.sensing is not None:
+        d_agents = clipped_factor(d_agents, pair_rho(sys.sensing.radius, s_agents))
+        d_obst = clipped_factor(d_obst, pair_rho(sys.sensing.radius, s_obst))
     d_agents = jnp.where(jnp.arange(n) == i, 1.0, d_agents)
-    d_obst = jnp.sum((P[i, :2] - sys.obstacle_center) ** 2, axis=1)
-    d_obst = d_obst - (sys.radius[i] + sys.obstacle_radius) ** 2
     return d_agents, d_obst
 
 
@@ -163,8 +170,9 @@ class OwnGradient(NamedTuple):
         return jnp.exp(self.log_scale)[..., None] * self.bracket
 
 
-def own_gradients(sys: DipolarSystem, P: jax.Array) -> OwnGradient:
-    """φ_i and ∂φ_i/∂p_i for every agent: what agent i's controller is allowed to compute."""
+def own_gradients_autodiff(sys: DipolarSystem, P: jax.Array) -> OwnGradient:
+    """:func:`own_gradients` by forward-mode differentiation of (3.2)–(3.6) (the test oracle;
+    O(N²) work per agent)."""
 
     def one(i):
         def parts_of_own_pose(p_i):
@@ -184,4 +192,132 @@ def own_gradients(sys: DipolarSystem, P: jax.Array) -> OwnGradient:
         bracket=bracket,
         log_scale=gradient_scale_log(gamma, log_b, sys.k),
         goal=agent_goals(sys, P),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The same quantities by hand: O(N + E) plus the pair terms, shared by all agents.
+# Every formula is the exact derivative of the ones above (tests compare with autodiff).
+
+
+def _sum_into(values: jax.Array, index: jax.Array, n: int) -> jax.Array:
+    """``out[i] = Σ_{e: index[e] = i} values[e]``; a masked sum for small graphs (vectorises
+    well under vmap), a segment sum for large ones."""
+    if index.shape[-1] * n <= 4096:
+        hit = index[:, None] == jnp.arange(n)  # (E, N)
+        hit = hit.reshape(hit.shape + (1,) * (values.ndim - 1))
+        return jnp.sum(jnp.where(hit, values[:, None], 0.0), axis=0)
+    return jax.ops.segment_sum(values, index, num_segments=n)
+
+
+def goal_terms(sys: DipolarSystem, P: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """γ_i of (3.5)/(3.6) and ``∂γ_i/∂p_i`` for every agent, (N,) and (N, 3).
+
+    An edge ``a → b`` with error ``e = p_b − T(p_a)`` gives b ``w ‖e‖²_λ`` (gradient
+    ``2w Λe``) and a ``K_c ‖e‖²_λ`` (gradient ``−2K_c Jᵀ Λe``, J = blockdiag(A, σ)).
+    """
+    n = P.shape[0]
+    d_own = P - sys.goal
+    lam_own = sys.lam[:, None] * jnp.array([0.0, 0.0, 1.0]) + jnp.array([1.0, 1.0, 0.0])
+    gamma = jnp.where(sys.has_goal, lambda_norm_sq(d_own, sys.lam), 0.0)
+    grad = jnp.where(sys.has_goal[:, None], 2.0 * lam_own * d_own, 0.0)
+    if sys.edge_source.shape[-1] == 0:
+        return gamma, grad
+    err = P[sys.edge_target] - formation_targets(sys, P)  # (E, 3)
+    lam_t, lam_s = sys.lam[sys.edge_target], sys.lam[sys.edge_source]
+    g_t = sys.edge_kf * lambda_norm_sq(err, lam_t)
+    g_s = sys.edge_kc * lambda_norm_sq(err, lam_s)
+    d_t = 2.0 * sys.edge_kf[:, None] * jnp.concatenate(
+        [err[:, :2], (lam_t * err[:, 2])[:, None]], axis=1
+    )
+    d_s_q = -2.0 * sys.edge_kc[:, None] * jnp.einsum("eji,ej->ei", sys.edge_A, err[:, :2])
+    d_s_th = -2.0 * sys.edge_kc * sys.edge_sigma * lam_s * err[:, 2]
+    d_s = jnp.concatenate([d_s_q, d_s_th[:, None]], axis=1)
+    gamma = gamma + _sum_into(g_t, sys.edge_target, n) + _sum_into(g_s, sys.edge_source, n)
+    grad = grad + _sum_into(d_t, sys.edge_target, n) + _sum_into(d_s, sys.edge_source, n)
+    return gamma, grad
+
+
+FUSE_LOG_FACTORS = 8  # up to this many factors, log(H·G) is one log of their product
+
+
+def _log_and_grad(beta: jax.Array, dq: jax.Array, rho: jax.Array | None, valid=None):
+    """Σ log of the pair factors and its gradient in q_i, for pairs on the last axes."""
+    if rho is None:
+        return jnp.sum(jnp.log(beta), axis=-1), jnp.sum(2.0 * dq / beta[..., None], axis=-2)
+    u = beta / rho
+    if valid is not None:
+        u = jnp.where(valid, u, 1.0)  # c(1) = 1, c'(1) = 0: no term
+    c, dc = clip(u)
+    return jnp.sum(jnp.log(c), axis=-1), jnp.sum((2.0 * dc / (c * rho))[..., None] * dq, axis=-2)
+
+
+def collision_terms(sys: DipolarSystem, P: jax.Array, H: jax.Array):
+    """``log(H_i G_i)`` of (3.3)/(3.4) and ``∂ log G_i/∂q_i``, (N,) and (N, 2).
+
+    Without a sensing radius all pairs are used, and for at most ``FUSE_LOG_FACTORS`` factors
+    the logarithm is taken once of their product (NaN if any factor is ≤ 0, like the sum of
+    logs). With a radius the clipped factors are used, on all pairs (dense) or on cell-list
+    candidates (``sensing.capacity``).
+    """
+    n = P.shape[0]
+    q = P[:, :2]
+    dq_o = q[:, None, :] - sys.obstacle_center[None, :, :]  # (N, M, 2)
+    s_o = sys.radius[:, None] + sys.obstacle_radius[None, :]
+    beta_o = jnp.sum(dq_o**2, axis=-1) - s_o**2
+    sensing = sys.sensing
+    if sensing is None or sensing.capacity is None:
+        dq = q[:, None, :] - q[None, :, :]  # (N, N, 2)
+        s = sys.radius[:, None] + sys.radius[None, :]
+        beta = jnp.sum(dq**2, axis=-1) - s**2
+        beta = jnp.where(jnp.eye(n, dtype=bool), 1.0, beta)
+        valid = ~jnp.eye(n, dtype=bool)
+    else:
+        cand = candidates(q, sensing.cell_size, sensing.capacity)
+        dq = q[:, None, :] - q[cand.index]  # (N, 9C, 2)
+        s = sys.radius[:, None] + sys.radius[cand.index]
+        beta = jnp.sum(dq**2, axis=-1) - s**2
+        valid = cand.valid
+    if sensing is None:
+        if n + beta_o.shape[-1] <= FUSE_LOG_FACTORS:
+            factors = jnp.concatenate([H[:, None], beta, beta_o], axis=1)
+            positive = jnp.all(factors > 0, axis=1)
+            log_hg = jnp.where(positive, jnp.log(jnp.prod(factors, axis=1)), jnp.nan)
+        else:
+            log_hg = jnp.log(H) + jnp.sum(jnp.log(beta), axis=1)
+            log_hg = log_hg + jnp.sum(jnp.log(beta_o), axis=1)
+        grad = jnp.sum(2.0 * dq / beta[..., None], axis=1)
+        grad = grad + jnp.sum(2.0 * dq_o / beta_o[..., None], axis=1)
+        return log_hg, grad
+    log_a, grad_a = _log_and_grad(beta, dq, pair_rho(sensing.radius, s), valid)
+    log_o, grad_o = _log_and_grad(beta_o, dq_o, pair_rho(sensing.radius, s_o))
+    return jnp.log(H) + sensing.log_far + log_a + log_o, grad_a + grad_o
+
+
+def own_gradients(sys: DipolarSystem, P: jax.Array) -> OwnGradient:
+    """φ_i and ∂φ_i/∂p_i for every agent: what agent i's controller is allowed to compute.
+
+    Evaluated by hand (:func:`goal_terms`, :func:`collision_terms`); a follower's goal does not
+    depend on its own pose (formation edges join distinct agents), so ∂p_di/∂p_i = 0.
+    Equal to :func:`own_gradients_autodiff` up to round-off.
+    """
+    goal = agent_goals(sys, P)
+    gamma, d_gamma = goal_terms(sys, P)
+    cos_d, sin_d = jnp.cos(goal[:, 2]), jnp.sin(goal[:, 2])
+    along = (P[:, 0] - goal[:, 0]) * cos_d + (P[:, 1] - goal[:, 1]) * sin_d
+    H = sys.eps_nh + sys.h * along**2  # (3.3)
+    log_b, d_log_g = collision_terms(sys, P, H)
+    w = 2.0 * sys.h * along / H
+    d_log_b = jnp.stack([w * cos_d + d_log_g[:, 0], w * sin_d + d_log_g[:, 1]], axis=1)
+    ratio = gamma / sys.k
+    bracket = jnp.concatenate(
+        [d_gamma[:, :2] - ratio[:, None] * d_log_b, d_gamma[:, 2:]], axis=1
+    )
+    return OwnGradient(
+        phi=navigation_value(gamma, log_b, sys.k),
+        gamma=gamma,
+        log_b=log_b,
+        bracket=bracket,
+        log_scale=gradient_scale_log(gamma, log_b, sys.k),
+        goal=goal,
     )
