@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 
 from dualarm.fields.dipolar import DipolarSystem, all_navigation_functions, lyapunov
+from dualarm.fields.neighbours import candidates, cell_overflow
 from dualarm.laws.feedback import feedback
 
 
@@ -23,6 +24,30 @@ def clearances(sys: DipolarSystem, P: jax.Array) -> jax.Array:
     d_obst = jnp.linalg.norm(P[:, None, :2] - sys.obstacle_center[None, :, :], axis=-1)
     d_obst = d_obst - (sys.radius[:, None] + sys.obstacle_radius[None, :])
     return jnp.concatenate([d_agents, d_obst], axis=1)
+
+
+def min_clearance(sys: DipolarSystem, P: jax.Array) -> jax.Array:
+    """``min(clearances(sys, P))``; with a cell list, over the cell-list candidates only
+    (O(N) per call): exact whenever the smallest clearance is below the sensing radius, since
+    every sensed pair is a candidate (without overflow)."""
+    sensing = sys.sensing
+    if sensing is None or sensing.capacity is None:
+        return jnp.min(clearances(sys, P))
+    q = P[:, :2]
+    cand = candidates(q, sensing.cell_size, sensing.capacity)
+    gap = jnp.linalg.norm(q[:, None, :] - q[cand.index], axis=-1)
+    gap = gap - (sys.radius[:, None] + sys.radius[cand.index])
+    lowest = jnp.min(jnp.where(cand.valid, gap, jnp.inf))
+    d_obst = jnp.linalg.norm(q[:, None, :] - sys.obstacle_center[None, :, :], axis=-1)
+    d_obst = d_obst - (sys.radius[:, None] + sys.obstacle_radius[None, :])
+    return jnp.minimum(lowest, jnp.min(d_obst, initial=jnp.inf))
+
+
+def neighbour_overflow(sys: DipolarSystem, P: jax.Array) -> jax.Array:
+    """True when the cell list of the sensing radius overflows (never without one)."""
+    if sys.sensing is None:
+        return jnp.array(False)
+    return cell_overflow(P[:, :2], sys.sensing)
 
 
 def lyapunov_rate(sys: DipolarSystem, P: jax.Array, law: str, reading: str) -> jax.Array:

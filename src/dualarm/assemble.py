@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from dualarm.fields.dipolar import DipolarSystem
+from dualarm.fields.neighbours import make_sensing
 from dualarm.formation import AffinePoseMap, mirror_map, offset_map, rotation_map
 from dualarm.scenario import FormationEdge, Scenario
 from dualarm.solvers import StepControl
@@ -29,6 +30,12 @@ def assemble_system(scenario: Scenario) -> DipolarSystem:
     maps = [edge_map(e) for e in scenario.formation]
     index = {a.name: i for i, a in enumerate(scenario.agents)}
     obstacles = scenario.obstacles
+    radius = np.array([a.radius for a in scenario.agents])
+    obstacle_radius = np.array([o.radius for o in obstacles]).reshape(-1)
+    sensing = None
+    if f.sensing_radius is not None:
+        capacity = f.cell_capacity if f.neighbours == "cells" else None
+        sensing = make_sensing(f.sensing_radius, radius, obstacle_radius, capacity)
     return DipolarSystem(
         has_goal=np.array([a.goal is not None for a in scenario.agents]),
         goal=np.array([a.goal if a.goal is not None else (0.0, 0.0, 0.0) for a in scenario.agents]),
@@ -39,9 +46,9 @@ def assemble_system(scenario: Scenario) -> DipolarSystem:
         Ku=per_agent(g.Ku),
         Kw=per_agent(g.Kw),
         Kz=per_agent(g.Kz),
-        radius=np.array([a.radius for a in scenario.agents]),
+        radius=radius,
         obstacle_center=np.array([o.center for o in obstacles]).reshape(-1, 2),
-        obstacle_radius=np.array([o.radius for o in obstacles]).reshape(-1),
+        obstacle_radius=obstacle_radius,
         edge_source=np.array([index[e.source] for e in scenario.formation], dtype=np.int32),
         edge_target=np.array([index[e.target] for e in scenario.formation], dtype=np.int32),
         edge_A=np.array(np.array([m.A for m in maps]).reshape(-1, 2, 2)),
@@ -50,6 +57,7 @@ def assemble_system(scenario: Scenario) -> DipolarSystem:
         edge_c=np.array([m.c for m in maps]).reshape(-1),
         edge_kc=np.array([f.Kc if e.Kc is None else e.Kc for e in scenario.formation]).reshape(-1),
         edge_kf=np.array([e.weight for e in scenario.formation]).reshape(-1),
+        sensing=sensing,
     )
 
 

@@ -70,6 +70,11 @@ class FieldParams(_Strict):
     eps_nh: Positive = 0.1
     h: Positive = 1.0
     Kc: NonNegative = 0.001
+    # sensing radius of (3.4): a clearance (m); None = every pair, as in the thesis.
+    # See dualarm.fields.neighbours and docs/scale.md.
+    sensing_radius: Positive | None = None
+    neighbours: Literal["cells", "dense"] = "cells"  # how the cut-off sum is evaluated
+    cell_capacity: Annotated[int, Field(gt=0, le=4096)] = 16  # agents per cell (cells only)
 
 
 class Gains(_Strict):
@@ -347,7 +352,14 @@ def _format_validation_error(exc: ValidationError) -> ScenarioError:
 
 
 def build_scenario(raw: dict[str, Any]):
-    """A :class:`Scenario` (end effectors) or, for ``kind = "fingers"``, a FingerScenario."""
+    """A :class:`Scenario` (end effectors) or, for ``kind = "fingers"``, a FingerScenario.
+
+    A ``[swarm]`` table is expanded into agents first (:mod:`dualarm.swarm`).
+    """
+    if "swarm" in raw:
+        from dualarm.swarm import expand_swarm
+
+        raw = expand_swarm(raw)
     if raw.get("kind") == "fingers":
         from dualarm.fingers.model import FingerScenario
 
@@ -382,26 +394,32 @@ def load_scenario(
 def check_feasible_start(scenario: Scenario) -> None:
     """Reject starts where φ is undefined: inside/on an obstacle, or on another agent (3.4)."""
     agents = scenario.agents
-    for i, a in enumerate(agents):
-        qi = np.array(a.start[:2])
-        for obs in scenario.obstacles:
-            gap = float(np.linalg.norm(qi - np.array(obs.center))) - (a.radius + obs.radius)
-            if gap <= 0:
-                raise ScenarioError(
-                    f"agents.{i}.start",
-                    f"agent {a.name!r} starts inside or on obstacle {obs.name!r} "
-                    f"(clearance {gap:.3g}); move it outside radius {obs.radius + a.radius:g} "
-                    f"of {tuple(obs.center)}",
-                )
-        for j in range(i + 1, len(agents)):
-            b = agents[j]
-            gap = float(np.linalg.norm(qi - np.array(b.start[:2]))) - (a.radius + b.radius)
-            if gap <= 0:
-                raise ScenarioError(
-                    f"agents.{j}.start",
-                    f"agent {b.name!r} starts on agent {a.name!r} (clearance {gap:.3g}); "
-                    "agents must start apart",
-                )
+    q = np.array([a.start[:2] for a in agents], dtype=float)
+    r = np.array([a.radius for a in agents], dtype=float)
+    if scenario.obstacles:  # vectorised: swarms have thousands of agents
+        centers = np.array([o.center for o in scenario.obstacles], dtype=float)
+        radii = np.array([o.radius for o in scenario.obstacles], dtype=float)
+        gaps = np.linalg.norm(q[:, None] - centers[None], axis=-1) - (r[:, None] + radii)
+        bad = np.argwhere(gaps <= 0)
+        if len(bad):
+            i, m = bad[0]
+            a, obs = agents[i], scenario.obstacles[m]
+            raise ScenarioError(
+                f"agents.{i}.start",
+                f"agent {a.name!r} starts inside or on obstacle {obs.name!r} "
+                f"(clearance {gaps[i, m]:.3g}); move it outside radius {obs.radius + a.radius:g} "
+                f"of {tuple(obs.center)}",
+            )
+    gaps = np.linalg.norm(q[:, None] - q[None], axis=-1) - (r[:, None] + r[None])
+    bad = np.argwhere(np.triu(gaps <= 0, k=1))
+    if len(bad):
+        i, j = sorted(bad.tolist(), key=lambda ij: (ij[0], ij[1]))[0]
+        a, b = agents[i], agents[j]
+        raise ScenarioError(
+            f"agents.{j}.start",
+            f"agent {b.name!r} starts on agent {a.name!r} (clearance {gaps[i, j]:.3g}); "
+            "agents must start apart",
+        )
 
 
 def scenario_to_toml(scenario: Scenario) -> str:

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dualarm import _jax  # noqa: F401  (float64)
-from dualarm.analysis import clearances, diagnostics
+from dualarm.analysis import diagnostics, min_clearance, neighbour_overflow
 from dualarm.angles import wrap_angle
 from dualarm.assemble import assemble_system, initial_poses, step_control
 from dualarm.dynamics import unicycle
@@ -72,8 +72,9 @@ def segment_runner(law: str, reading: str, method: str, max_records: int):
             max_records=max_records,
             stop=lambda P: goal_reached(sys, P, position_tol, heading_tol),
             # one clearance computation serves both: feasible ⇔ every clearance > 0 (3.4)
-            feasible=lambda P: jnp.min(clearances(sys, P)) > 0,
-            monitor=lambda P: jnp.min(clearances(sys, P)),
+            feasible=lambda P: min_clearance(sys, P) > 0,
+            monitor=lambda P: min_clearance(sys, P),
+            fault=None if sys.sensing is None else lambda P: neighbour_overflow(sys, P),
         )
 
     return jax.jit(run)

@@ -19,7 +19,7 @@ import jax.numpy as jnp
 SolverName = Literal["rk4", "dopri5"]
 SOLVERS: tuple[str, ...] = get_args(SolverName)
 
-RUNNING, CONVERGED, TIME_LIMIT, NON_FINITE, INFEASIBLE, STEP_LIMIT = range(6)
+RUNNING, CONVERGED, TIME_LIMIT, NON_FINITE, INFEASIBLE, STEP_LIMIT, OVERFLOW = range(7)
 DIVERGED = 1e8  # |state| above this is reported as a numerical fault
 REASONS = {
     RUNNING: "running",
@@ -28,6 +28,7 @@ REASONS = {
     NON_FINITE: "numerical_fault",
     INFEASIBLE: "left_feasible_set",
     STEP_LIMIT: "step_limit",
+    OVERFLOW: "neighbour_overflow",  # a cell list could not hold every sensed neighbour
 }
 
 
@@ -107,6 +108,7 @@ def integrate(
     stop: Callable[[jax.Array], jax.Array],
     feasible: Callable[[jax.Array], jax.Array],
     monitor: Callable[[jax.Array], jax.Array] | None = None,
+    fault: Callable[[jax.Array], jax.Array] | None = None,
 ) -> Integration:
     """Integrate ``y' = f(y)`` from ``y0`` at ``t0`` to at most ``t_end`` (default t_max).
 
@@ -115,7 +117,8 @@ def integrate(
     Must be called inside ``jit`` (``method`` and ``max_records`` are static). Reaching
     ``t_end`` ends with TIME_LIMIT, so a long run can be driven segment by segment.
     ``monitor(y)``, if given, is minimised over every accepted state (not only the recorded
-    ones): the run's true minimum clearance, say.
+    ones): the run's true minimum clearance, say. ``fault(y)``, if given, is checked on every
+    new state: True stops the run with OVERFLOW, keeping the last good state.
     """
     t_end = control.t_max if t_end is None else t_end
     dt0 = control.dt if dt0 is None else dt0
@@ -165,19 +168,21 @@ def integrate(
         can_shrink = h > control.dt_min * (1 + 1e-12)
         retry = accept & ~ok & can_shrink
         dt_next = jnp.where(retry, jnp.maximum(0.25 * h, control.dt_min), dt_next)
-        take = accept & ok
+        faulty = fault(y_new) & accept & ok if fault is not None else jnp.array(False)
+        take = accept & ok & ~faulty
         t_new = jnp.where(take, t + h, t)
         y_next = jnp.where(take, y_new, y)
         steps_new = steps + take.astype(steps.dtype)
         new_status = jnp.select(
             [
+                faulty,
                 accept & ~finite & ~can_shrink,
                 accept & finite & ~ok & ~can_shrink,
                 take & stop(y_next),
                 take & (t_new >= t_end - 1e-12 * jnp.maximum(1.0, jnp.abs(t_end))),
                 steps_new >= control.max_steps,
             ],
-            [NON_FINITE, INFEASIBLE, CONVERGED, TIME_LIMIT, STEP_LIMIT],
+            [OVERFLOW, NON_FINITE, INFEASIBLE, CONVERGED, TIME_LIMIT, STEP_LIMIT],
             default=RUNNING,
         )
         times, states, n = record(t_new, y_next, n, times, states, take, new_status != RUNNING)
