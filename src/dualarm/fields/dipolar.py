@@ -227,8 +227,10 @@ def goal_terms(sys: DipolarSystem, P: jax.Array) -> tuple[jax.Array, jax.Array]:
     lam_t, lam_s = sys.lam[sys.edge_target], sys.lam[sys.edge_source]
     g_t = sys.edge_kf * lambda_norm_sq(err, lam_t)
     g_s = sys.edge_kc * lambda_norm_sq(err, lam_s)
-    d_t = 2.0 * sys.edge_kf[:, None] * jnp.concatenate(
-        [err[:, :2], (lam_t * err[:, 2])[:, None]], axis=1
+    d_t = (
+        2.0
+        * sys.edge_kf[:, None]
+        * jnp.concatenate([err[:, :2], (lam_t * err[:, 2])[:, None]], axis=1)
     )
     d_s_q = -2.0 * sys.edge_kc[:, None] * jnp.einsum("eji,ej->ei", sys.edge_A, err[:, :2])
     d_s_th = -2.0 * sys.edge_kc * sys.edge_sigma * lam_s * err[:, 2]
@@ -310,9 +312,7 @@ def own_gradients(sys: DipolarSystem, P: jax.Array) -> OwnGradient:
     w = 2.0 * sys.h * along / H
     d_log_b = jnp.stack([w * cos_d + d_log_g[:, 0], w * sin_d + d_log_g[:, 1]], axis=1)
     ratio = gamma / sys.k
-    bracket = jnp.concatenate(
-        [d_gamma[:, :2] - ratio[:, None] * d_log_b, d_gamma[:, 2:]], axis=1
-    )
+    bracket = jnp.concatenate([d_gamma[:, :2] - ratio[:, None] * d_log_b, d_gamma[:, 2:]], axis=1)
     return OwnGradient(
         phi=navigation_value(gamma, log_b, sys.k),
         gamma=gamma,
