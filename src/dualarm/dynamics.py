@@ -5,7 +5,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from dualarm.angles import cos_sin
+
 
 def unicycle(P: jax.Array, u: jax.Array, omega: jax.Array) -> jax.Array:
     """(3.1): ``x' = u cos θ, y' = u sin θ, θ' = ω`` for poses P (N, 3)."""
-    return jnp.stack([u * jnp.cos(P[:, 2]), u * jnp.sin(P[:, 2]), omega], axis=1)
+    cos_t, sin_t = cos_sin(P[:, 2])
+    return jnp.stack([u * cos_t, u * sin_t, omega], axis=1)

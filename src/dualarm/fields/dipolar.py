@@ -25,6 +25,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from dualarm.angles import cos_sin
 from dualarm.fields.logspace import gradient_scale_log, navigation_value
 from dualarm.fields.neighbours import Sensing, candidates, clip, clipped_factor, pair_rho
 
@@ -305,7 +306,7 @@ def own_gradients(sys: DipolarSystem, P: jax.Array) -> OwnGradient:
     """
     goal = agent_goals(sys, P)
     gamma, d_gamma = goal_terms(sys, P)
-    cos_d, sin_d = jnp.cos(goal[:, 2]), jnp.sin(goal[:, 2])
+    cos_d, sin_d = cos_sin(goal[:, 2])
     along = (P[:, 0] - goal[:, 0]) * cos_d + (P[:, 1] - goal[:, 1]) * sin_d
     H = sys.eps_nh + sys.h * along**2  # (3.3)
     log_b, d_log_g = collision_terms(sys, P, H)

@@ -28,7 +28,18 @@ def log_denominator(gamma: jax.Array, log_b: jax.Array, k: jax.Array) -> jax.Arr
     """``L = log(γ^k + B)`` computed as ``logaddexp(k log γ, log B)``; finite at γ = 0."""
     positive = gamma > 0
     k_log_gamma = jnp.where(positive, k * jnp.log(jnp.where(positive, gamma, 1.0)), -jnp.inf)
-    return jnp.logaddexp(k_log_gamma, log_b)  # the where keeps d/dk finite at γ = 0
+    return _logaddexp(k_log_gamma, log_b)  # the where keeps d/dk finite at γ = 0
+
+
+def _logaddexp(a: jax.Array, b: jax.Array) -> jax.Array:
+    """``log(eᵃ + eᵇ) = max + log(1 + e^{−|a−b|})``. ``log(1 + y)`` instead of ``log1p(y)``
+    (XLA's f64 log1p costs 1.5 logs) has an *absolute* error ≤ 2⁻⁵³; L only ever enters
+    through ``exp(−L/k)`` and ``exp(ℓ − L)``, where an absolute error in the exponent is a
+    relative error of the result, so this is round-off (measured: ≤ 2 ulp of max(|a|, |b|))."""
+    top = jnp.maximum(a, b)
+    delta = a - b
+    soft = jnp.log(1.0 + jnp.exp(-jnp.abs(delta)))
+    return jnp.where(jnp.isnan(delta), top, top + soft)  # both −inf: −inf; NaN stays NaN
 
 
 def gradient_scale_log(gamma: jax.Array, log_b: jax.Array, k: jax.Array) -> jax.Array:

@@ -17,7 +17,7 @@ from typing import Literal, NamedTuple, get_args
 import jax
 import jax.numpy as jnp
 
-from dualarm.angles import thesis_sign, wrap_angle
+from dualarm.angles import cos_sin, thesis_sign, wrap_angle
 from dualarm.fields.dipolar import DipolarSystem, OwnGradient, own_gradients
 from dualarm.laws.heading import ThetaNhReading, desired_heading
 
@@ -47,7 +47,8 @@ def first_law(sys: DipolarSystem, f: OwnGradient, P: jax.Array, theta_nh, with_z
     ``K_u Q_i`` is replaced by ``Z_i`` of (4.6), which keeps the agent moving where φ is flat.
     """
     g = f.grad
-    s_sign = thesis_sign(f.bracket[:, 0] * jnp.cos(P[:, 2]) + f.bracket[:, 1] * jnp.sin(P[:, 2]))
+    cos_t, sin_t = cos_sin(P[:, 2])
+    s_sign = thesis_sign(f.bracket[:, 0] * cos_t + f.bracket[:, 1] * sin_t)
     speed = speed_magnitude(sys, g, P, f.goal) if with_z else sys.Ku * (g[:, 0] ** 2 + g[:, 1] ** 2)
     u = -s_sign * speed
     omega = -sys.Kw * thesis_sign(f.bracket[:, 2]) * jnp.abs(heading_error(theta_nh, P[:, 2]))
@@ -67,7 +68,7 @@ def second_law(sys: DipolarSystem, f: OwnGradient, P: jax.Array, theta_nh):
     expression on the bracket, so its sign is taken there.
     """
     g = f.grad
-    cos_t, sin_t = jnp.cos(P[:, 2]), jnp.sin(P[:, 2])
+    cos_t, sin_t = cos_sin(P[:, 2])
     s_bracket = f.bracket[:, 0] * cos_t + f.bracket[:, 1] * sin_t
     z = speed_magnitude(sys, g, P, f.goal)
     err = heading_error(theta_nh, P[:, 2])

@@ -7,7 +7,7 @@ from typing import Literal, get_args
 import jax
 import jax.numpy as jnp
 
-from dualarm.angles import safe_atan2, thesis_sign
+from dualarm.angles import cos_sin, safe_atan2, thesis_sign
 
 ThetaNhReading = Literal["dipole", "thesis"]
 THETA_NH_READINGS: tuple[str, ...] = get_args(ThetaNhReading)
@@ -31,7 +31,8 @@ def desired_heading(
     dx = P[:, 0] - goal[:, 0]
     dy = P[:, 1] - goal[:, 1]
     if reading == "dipole":
-        s = thesis_sign(dx * jnp.cos(goal[:, 2]) + dy * jnp.sin(goal[:, 2]))
+        cos_d, sin_d = cos_sin(goal[:, 2])
+        s = thesis_sign(dx * cos_d + dy * sin_d)
         return safe_atan2(s * bracket[:, 1], s * bracket[:, 0])
     if reading == "thesis":
         s = thesis_sign(dx)

@@ -1,0 +1,100 @@
+"""Benchmark 1: batched throughput, agent-steps per second against batch size.
+
+    python benchmarks/bench_throughput.py [--sizes 1,16,256,1024] [--t-end 0.2]
+
+Two measurements per batch size B, on fig4 variants (leader start jittered, fixed-step RK4,
+dt = 2e-4, every run still running at ``t_end`` so no lane idles):
+
+* ``run_batch``: the public :func:`dualarm.batch.run_batch` (vmapped closed loop with the
+  feasibility check, clearance monitor and stopping rule on every step);
+* ``rk4_only``: the vmapped closed-loop right-hand side under bare RK4 steps
+  (``lax.fori_loop``), the upper bound for the integrator's per-step bookkeeping.
+
+Compilation is excluded (one warm-up call per size). Results: results/throughput.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _common import best_of, write
+
+import dualarm as da
+from dualarm.assemble import assemble_system, initial_poses
+from dualarm.batch import run_batch
+from dualarm.simulate import closed_loop_rate
+from dualarm.solvers import rk4_step
+
+
+def variants(b: int, t_end: float) -> list:
+    rng = np.random.default_rng(0)
+    return [
+        da.load_scenario(
+            "fig4",
+            {
+                "solver.t_max": t_end,
+                "agents.leader.start": [float(0.8 + 0.1 * rng.random()), 0.8, -np.pi / 2],
+            },
+        )
+        for _ in range(b)
+    ]
+
+
+@jax.jit
+def _rk4_only(sys, P, dt, n):
+    def one(P):
+        def f(y):
+            return closed_loop_rate(sys, y, "second", "dipole")
+
+        return jax.lax.fori_loop(0, n, lambda _, y: rk4_step(f, y, dt), P)
+
+    return jax.vmap(one)(P)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", default="1,16,256,1024,4096")
+    ap.add_argument("--t-end", type=float, default=0.2)
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    rows = []
+    for b in map(int, args.sizes.split(",")):
+        scs = variants(b, args.t_end)
+        steps = sum(r["steps"] for r in run_batch(scs))  # compile + count the real steps
+        timing = best_of(lambda scs=scs: run_batch(scs), args.repeats)
+        agent_steps = steps * len(scs[0].agents)
+        sys0 = assemble_system(scs[0])
+        P = jnp.asarray(np.stack([initial_poses(s) for s in scs]))
+        n = int(round(args.t_end / scs[0].solver.dt))
+        _rk4_only(sys0, P, 2e-4, n).block_until_ready()
+        raw = best_of(
+            lambda s=sys0, P=P, n=n: _rk4_only(s, P, 2e-4, n).block_until_ready(), args.repeats
+        )
+        raw_agent_steps = b * n * len(scs[0].agents)
+        row = {
+            "batch": b,
+            "agent_steps": agent_steps,
+            "run_batch": timing,
+            "run_batch_agent_steps_per_s": agent_steps / timing["wall_s"],
+            "run_batch_agent_steps_per_cpu_s": agent_steps / timing["cpu_s"],
+            "rk4_only": raw,
+            "rk4_only_agent_steps_per_s": raw_agent_steps / raw["wall_s"],
+            "rk4_only_agent_steps_per_cpu_s": raw_agent_steps / raw["cpu_s"],
+        }
+        rows.append(row)
+        print(
+            f"B={b:5d}  run_batch {row['run_batch_agent_steps_per_s']:.3g}/s "
+            f"({row['run_batch_agent_steps_per_cpu_s']:.3g}/cpu-s)  rk4_only "
+            f"{row['rk4_only_agent_steps_per_s']:.3g}/s  load {os.getloadavg()[0]:.1f}",
+            flush=True,
+        )
+    path = write("throughput", {"scenario": "fig4", "t_end": args.t_end, "rows": rows})
+    print(path)
+
+
+if __name__ == "__main__":
+    main()
