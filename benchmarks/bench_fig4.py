@@ -1,12 +1,12 @@
-"""Benchmark: `dualarm run fig4` end to end (cold / warm compilation cache) and the simulator's
-agent-steps per second. Run:  python benchmarks/bench_fig4.py  (writes benchmarks/results/).
+"""Benchmark 2: `dualarm run fig4` end to end (cold / warm compilation cache) and the
+simulator's agent-steps per second. Run:  python benchmarks/bench_fig4.py  (writes
+benchmarks/results/fig4.json; the load average is recorded with every timing).
 """
 
 from __future__ import annotations
 
 import json
 import os
-import platform
 import shutil
 import subprocess
 import sys
@@ -14,11 +14,14 @@ import tempfile
 import time
 from pathlib import Path
 
+from _common import write
+
 HERE = Path(__file__).resolve().parent
 
 
-def end_to_end(cache_dir: Path) -> float:
+def end_to_end(cache_dir: Path) -> dict:
     env = dict(os.environ, DUALARM_CACHE_DIR=str(cache_dir))
+    load = os.getloadavg()[0]
     t0 = time.perf_counter()
     subprocess.run(
         [sys.executable, "-m", "dualarm.cli", "run", "fig4", "--json"],
@@ -26,7 +29,7 @@ def end_to_end(cache_dir: Path) -> float:
         check=True,
         capture_output=True,
     )
-    return time.perf_counter() - t0
+    return {"wall_s": time.perf_counter() - t0, "loadavg_1min": load}
 
 
 def simulator_rate() -> dict:
@@ -34,15 +37,21 @@ def simulator_rate() -> dict:
 
     sc = da.load_scenario("fig4")
     da.simulate(sc, law="second")  # compile
-    t0 = time.perf_counter()
-    traj = da.simulate(sc, law="second")
-    wall = time.perf_counter() - t0
+    walls, loads = [], []
+    for _ in range(3):
+        loads.append(os.getloadavg()[0])
+        t0 = time.perf_counter()
+        traj = da.simulate(sc, law="second")
+        walls.append(time.perf_counter() - t0)
+    wall = min(walls)
     steps = traj.summary()["steps"]
     n = len(sc.agents)
     return {
         "steps": steps,
         "agents": n,
         "wall_s": wall,
+        "walls_s": walls,
+        "loadavg_1min": loads,
         "agent_steps_per_s": steps * n / wall,
         "rhs_evals_per_step": 4,
     }
@@ -51,25 +60,20 @@ def simulator_rate() -> dict:
 def main() -> None:
     cache = Path(tempfile.mkdtemp(prefix="dualarm-bench-cache-"))
     try:
-        cold = end_to_end(cache)
-        warm = [end_to_end(cache) for _ in range(2)]
+        cold = [end_to_end(cache)]
+        warm = [end_to_end(cache) for _ in range(3)]
     finally:
         shutil.rmtree(cache, ignore_errors=True)
     result = {
-        "command": "dualarm run fig4 --json",
-        "end_to_end_cold_s": cold,
-        "end_to_end_warm_s": min(warm),
+        "run": "dualarm run fig4 --json",
+        "end_to_end_cold_s": cold[0]["wall_s"],
+        "end_to_end_warm_s": min(w["wall_s"] for w in warm),
+        "cold": cold,
+        "warm": warm,
         "simulator": simulator_rate(),
-        "machine": {
-            "cpus": os.cpu_count(),
-            "platform": platform.platform(),
-            "python": platform.python_version(),
-        },
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
     }
-    out = HERE / "results" / "fig4.json"
-    out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))
+    print(write("fig4", result))
 
 
 if __name__ == "__main__":

@@ -115,7 +115,7 @@ def run_swarm(sc, t_end):
 
 
 def test_overflow_is_reported_not_silent():
-    sc = swarm(40, **{"field.sensing_radius": 50.0})  # ≥ 28 agents share a cell of 16 slots
+    sc = swarm(60, **{"field.sensing_radius": 50.0})  # ≥ 49 agents in one column of 48 slots
     assert bool(jax.jit(neighbour_overflow)(assemble_system(sc), jnp.asarray(initial_poses(sc))))
     out = run_swarm(sc, 0.1)
     assert REASONS[int(out.status)] == "neighbour_overflow"

@@ -16,9 +16,11 @@ silent; docs/scale.md):
 
 Two evaluations of the cut-off sum: ``capacity = None`` evaluates the clip on all N² pairs
 (dense, still O(N²) per step) and ``capacity = C`` finds candidates with a cell list
-(cell side = the largest centre distance that can be sensed, agents sorted by cell, 9 cells ×
-C slots per agent, O(N log N) per step). A cell holding more than C agents is an *overflow*:
-:func:`cell_overflow` reports it and the simulator stops with ``neighbour_overflow``.
+(cell side = the largest centre distance that can be sensed, agents sorted by cell; the 3 × 3
+cells around an agent are three column ranges of 3C slots each, K = 9C candidates per agent,
+O(N log N) per step). A column of three cells holding more than 3C agents is an *overflow*
+(C is the average capacity per cell): :func:`cell_overflow` reports it and the simulator
+stops with ``neighbour_overflow``.
 """
 
 from __future__ import annotations
@@ -88,39 +90,43 @@ def clipped_factor(beta: jax.Array, rho: jax.Array) -> jax.Array:
 
 
 class Candidates(NamedTuple):
-    """For each agent, up to ``9 C`` candidate neighbours from the 3 × 3 cells around it."""
+    """For each agent, up to ``9C`` candidate neighbours from the 3 × 3 cells around it."""
 
     index: jax.Array  # (N, 9C) int, agent index (or i itself in unused slots)
     valid: jax.Array  # (N, 9C) bool, a real other agent
-    overflow: jax.Array  # () bool, some cell holds more than C agents
+    overflow: jax.Array  # () bool, some column of 3 cells holds more than 3C agents
 
 
-_OFFSET = 1 << 31
-
-
-def _cell_keys(q: jax.Array, cell: jax.Array) -> tuple[jax.Array, jax.Array]:
-    c = jnp.floor(q / cell).astype(jnp.int64)
-    return c[:, 0], c[:, 1]
+_KEY_LIMIT = 1 << 62
 
 
 def candidates(q: jax.Array, cell: jax.Array, capacity: int) -> Candidates:
-    """Cell-list candidates: agents sorted by cell key, ranges found by binary search."""
+    """Cell-list candidates. Cells are numbered ``key = cx·W + cy`` from the occupied bounding
+    box (``cx, cy ≥ 1``, ``W`` = rows + 2), so the three cells ``(cx + dx, cy − 1 … cy + 1)`` of
+    each column dx are one contiguous key range. Agents are sorted by ``key·N + i`` (one
+    integer sort, several times faster on CPU than an argsort), the ranges found by binary
+    search; ``3C`` slots per column, 9C in all. A bounding box too large for 62-bit keys
+    counts as an overflow."""
     n = q.shape[0]
-    cx, cy = _cell_keys(q, cell)
-    key = cx * _OFFSET + cy
-    order = jnp.argsort(key)
-    sorted_key = key[order]
-    dx, dy = jnp.meshgrid(jnp.arange(-1, 2), jnp.arange(-1, 2), indexing="ij")
-    nkey = (cx[:, None] + dx.reshape(-1)) * _OFFSET + (cy[:, None] + dy.reshape(-1))  # (N, 9)
-    start = jnp.searchsorted(sorted_key, nkey, side="left")
-    stop = jnp.searchsorted(sorted_key, nkey, side="right")
-    slot = start[..., None] + jnp.arange(capacity)  # (N, 9, C)
+    c = jnp.floor(q / cell).astype(jnp.int64)
+    c = c - jnp.min(c, axis=0) + 1
+    cx, cy = c[:, 0], c[:, 1]
+    width = jnp.max(cy) + 2
+    key = cx * width + cy
+    packed = jnp.sort(key * n + jnp.arange(n))
+    order = packed % n
+    sorted_key = packed // n
+    column = (cx[:, None] + jnp.arange(-1, 2)) * width  # (N, 3)
+    start = jnp.searchsorted(sorted_key, column + (cy[:, None] - 1), side="left")
+    stop = jnp.searchsorted(sorted_key, column + (cy[:, None] + 1), side="right")
+    slot = start[..., None] + jnp.arange(3 * capacity)  # (N, 3, 3C)
     inside = slot < stop[..., None]
     idx = order[jnp.clip(slot, 0, n - 1)]
     me = jnp.arange(n)[:, None, None]
     valid = inside & (idx != me)
     idx = jnp.where(valid, idx, me)
-    overflow = jnp.any(stop - start > capacity)
+    too_wide = (jnp.max(cx) + 2).astype(jnp.float64) * width * n >= _KEY_LIMIT
+    overflow = jnp.any(stop - start > 3 * capacity) | too_wide
     return Candidates(idx.reshape(n, -1), valid.reshape(n, -1), overflow)
 
 

@@ -1,0 +1,136 @@
+"""Benchmark 5: this machine's limit for the closed-loop right-hand side, and the fraction
+achieved.
+
+    python benchmarks/bench_limit.py [--batch 4096]
+
+* XLA's own count: ``jax.jit(...).lower(...).compile().cost_analysis()`` of one vmapped RK4
+  step of the fig4 closed loop (flops, transcendentals), divided by the agent count;
+* a hand count of the operations the equations need (HAND_COUNT below, per agent and per
+  right-hand side, fig4: N = 2, M = 1, E = 1);
+* the cores' peak from lscpu: cores × GHz × f64 lanes × 2 (FMA) × FMA units per core (2
+  assumed for this AVX-512 Xeon; lscpu does not report it), GHz = BogoMIPS / 2 when lscpu
+  has no MHz line;
+* the measured rate of the same step (vmapped, ``lax.fori_loop``, compilation excluded).
+
+A transcendental is priced at TRANSCENDENTAL_FLOPS flop-equivalents (a vectorised f64 log or
+exp polynomial). Results: results/limit.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _common import best_of, lscpu, write
+
+import dualarm as da
+from dualarm.assemble import assemble_system, initial_poses
+from dualarm.simulate import closed_loop_rate
+from dualarm.solvers import rk4_step
+
+TRANSCENDENTAL_FLOPS = 25
+FMA_UNITS = 2
+# Per agent and right-hand side (fig4), counted from the equations as implemented:
+HAND_COUNT = {
+    "formation target and goal (3.5)/(3.6), edge terms and their gradients": 45,
+    "own goal term γ and gradient": 13,
+    "pseudo-obstacle (3.3) and its gradient": 14,
+    "pair + obstacle factors (3.4), product, gradients 2Δq/β": 24,
+    "log-space core: k log γ, softplus, scale exponent": 12,
+    "bracket ∇γ − (γ/k)∇ℓ and ∇φ = scale · bracket": 8,
+    "second law (4.4)-(4.6): S, Z, Δ, branch, ω, u": 22,
+    "unicycle (3.1)": 2,
+    "two polynomial sincos (θ, θ_d): reduction + 2 × degree-13/12 kernels": 60,
+    "polynomial atan2 for θ_nh (4.7), wrap": 40,
+}
+HAND_TRANSCENDENTALS = 5  # log γ, log(H·G), log(1 + e^−|δ|), e^−|δ|, e^{scale}
+RK4_COMBINE = 3 * 4 * 3  # y + a·k (3 stages) and the weighted sum, 3 coordinates
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--batch", type=int, default=4096)
+    ap.add_argument("--steps", type=int, default=50)
+    args = ap.parse_args()
+    B, n_steps = args.batch, args.steps
+    sc = da.load_scenario("fig4")
+    sys0 = assemble_system(sc)
+    n = len(sc.agents)
+    rng = np.random.default_rng(0)
+    P = jnp.asarray(initial_poses(sc)[None] + rng.uniform(-0.05, 0.05, (B, n, 3)))
+
+    def f(y):
+        return closed_loop_rate(sys0, y, "second", "dipole")
+
+    one_step = jax.jit(jax.vmap(lambda y: rk4_step(f, y, 2e-4)))
+    rhs = jax.jit(jax.vmap(f))
+    cost_step = one_step.lower(P).compile().cost_analysis()
+    cost_rhs = rhs.lower(P).compile().cost_analysis()
+    cost_step = cost_step[0] if isinstance(cost_step, list) else cost_step
+    cost_rhs = cost_rhs[0] if isinstance(cost_rhs, list) else cost_rhs
+
+    @jax.jit
+    def many(P):
+        return jax.lax.fori_loop(
+            0, n_steps, lambda _, y: jax.vmap(lambda z: rk4_step(f, z, 2e-4))(y), P
+        )
+
+    many(P).block_until_ready()
+    timing = best_of(lambda: many(P).block_until_ready(), 5)
+    agent_steps = B * n * n_steps
+    rate_wall = agent_steps / timing["wall_s"]
+    rate_cpu = agent_steps / timing["cpu_s"]
+
+    cpu = lscpu()
+    ghz = (cpu.get("mhz") or cpu["bogomips"] / 2) / 1000
+    peak = cpu["cpus"] * ghz * 1e9 * cpu["f64_lanes"] * (2 if cpu["fma"] else 1) * FMA_UNITS
+    per_agent_rhs_xla = cost_rhs["flops"] / (B * n)
+    trans_rhs_xla = cost_rhs.get("transcendentals", 0.0) / (B * n)
+    per_agent_step_xla = cost_step["flops"] / (B * n)
+    trans_step_xla = cost_step.get("transcendentals", 0.0) / (B * n)
+    hand_rhs = sum(HAND_COUNT.values())
+    hand_step = 4 * (hand_rhs + TRANSCENDENTAL_FLOPS * HAND_TRANSCENDENTALS) + RK4_COMBINE
+    xla_step = per_agent_step_xla + TRANSCENDENTAL_FLOPS * trans_step_xla
+    result = {
+        "scenario": "fig4, second law, dipole reading, RK4",
+        "batch": B,
+        "xla_cost_per_agent_rhs": {"flops": per_agent_rhs_xla, "transcendentals": trans_rhs_xla},
+        "xla_cost_per_agent_step": {"flops": per_agent_step_xla, "transcendentals": trans_step_xla},
+        "hand_count_per_agent_rhs": {
+            "flops": hand_rhs,
+            "transcendentals": HAND_TRANSCENDENTALS,
+            "items": HAND_COUNT,
+        },
+        "flop_equivalents_per_agent_step": {"hand": hand_step, "xla": xla_step},
+        "transcendental_flops": TRANSCENDENTAL_FLOPS,
+        "peak": {
+            "ghz": ghz,
+            "cores": cpu["cpus"],
+            "f64_lanes": cpu["f64_lanes"],
+            "fma": cpu["fma"],
+            "fma_units_assumed": FMA_UNITS,
+            "flops_per_s": peak,
+        },
+        "limit_agent_steps_per_s": {"hand": peak / hand_step, "xla": peak / xla_step},
+        "measured": {
+            "timing": timing,
+            "agent_steps_per_s": rate_wall,
+            "agent_steps_per_cpu_s": rate_cpu,
+        },
+        "fraction_of_peak": {
+            "hand": rate_wall * hand_step / peak,
+            "xla": rate_wall * xla_step / peak,
+            "hand_per_cpu_s": rate_cpu * hand_step / (peak / cpu["cpus"]),
+        },
+    }
+    for key in ("xla_cost_per_agent_rhs", "flop_equivalents_per_agent_step", "peak"):
+        print(key, result[key])
+    print("limit", result["limit_agent_steps_per_s"], "measured", f"{rate_wall:.3g}/s")
+    print("fraction", result["fraction_of_peak"])
+    print(write("limit", result))
+
+
+if __name__ == "__main__":
+    main()
