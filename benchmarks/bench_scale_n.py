@@ -36,11 +36,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", default="2,8,32,128,512,1024,2048")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--dense-max", type=int, default=1024, help="largest N for the O(N²) modes")
     args = ap.parse_args()
     runner = segment_runner("second", "dipole", "rk4", 2)
     rows = []
     for n in map(int, args.sizes.split(",")):
         for mode, overrides in MODES.items():
+            if mode != "cells_cutoff" and n > args.dense_max:
+                continue
             raw = {**overrides, "swarm.n": n}
             if overrides.get("field.sensing_radius", 0) is None:
                 sc = da.load_scenario("swarm", {"swarm.n": n})
@@ -50,7 +53,7 @@ def main() -> None:
             else:
                 sc = da.load_scenario("swarm", raw)
             sys, P0, control = assemble_system(sc), initial_poses(sc), step_control(sc)
-            steps = max(4, min(400, 40_000 // n))
+            steps = max(3, min(400, 10_000 // n))
             dt = sc.solver.dt
             call = (sys, P0, control, 0.0, steps * dt, jnp.asarray(dt), 1e-2, 5e-2)
             out = runner(*call)  # compile
@@ -76,7 +79,7 @@ def main() -> None:
                 f"load {os.getloadavg()[0]:.1f}",
                 flush=True,
             )
-    print(write("scale_n", {"scenario": "swarm", "rows": rows}))
+    print(write("scale_n", {"scenario": "swarm", "dense_max": args.dense_max, "rows": rows}))
 
 
 if __name__ == "__main__":
