@@ -90,7 +90,8 @@ class Trajectory:
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
         """Read what :meth:`save` (``dualarm run --out DIR``) wrote. Called on this base class,
-        it returns the kind the file holds: Trajectory, FingerTrajectory or GraspTrajectory."""
+        it returns the kind the file holds: Trajectory, FingerTrajectory, NetworkTrajectory or
+        GraspTrajectory."""
         from dualarm.errors import ScenarioError
 
         path = Path(path)
@@ -256,6 +257,10 @@ def _trajectory_class(data: xr.Dataset) -> type[Trajectory]:
         from dualarm.fingers.run import FingerTrajectory
 
         return FingerTrajectory
+    if data.attrs.get("kind") == "network":
+        from dualarm.fingers.network_run import NetworkTrajectory
+
+        return NetworkTrajectory
     if "grasp_toml" in data.attrs:
         from dualarm.grasp import GraspTrajectory
 

@@ -187,6 +187,14 @@ def build_scene(traj, size: int = 800, dpi: int = 100):
     kind = kind_of(traj)
     if kind == "fingers":
         return _finger_scene(traj, size, dpi)
+    if kind == "network":
+        from dualarm.viz.animate_more import network_scene
+
+        return network_scene(traj, size, dpi)
+    if kind == "grasp3d":
+        from dualarm.viz.animate_more import grasp3d_scene
+
+        return grasp3d_scene(traj, size, dpi)
     wide = kind == "grasp"
     aspect = 0.5 if wide else 0.78
     fig = plt.figure(figsize=(size / dpi, size * aspect / dpi), dpi=dpi)
@@ -300,10 +308,19 @@ def _grasp_layer(traj, ax, dots: bool) -> Updater:
 
 
 def _strip(traj, ax, blit: bool = True) -> Updater:
-    """V(t) for end effectors; the smallest constraint margin per finger otherwise."""
+    """V(t) for end effectors; the smallest constraint margin per finger or per network edge
+    otherwise."""
     d = traj.data
     t = d.time.values
-    if "margin" in d:  # fingers
+    if "edge" in d.dims:  # a network: per edge, in its agent's colour
+        names = list(d.agent.values)
+        for e in range(d.sizes["edge"]):
+            m = d.margin.isel(edge=e).min("constraint").values
+            j = names.index(str(d.edge_agent.values[e]))
+            ax.plot(t, m, color=agent_colour(j), lw=1)
+        ax.axhline(0, color="grey", lw=0.8)
+        ax.set_ylabel("edge margin", fontsize=7)
+    elif "margin" in d:  # fingers
         for j, name in enumerate(traj.agents):
             m = d.margin.sel(finger=name).min("constraint").values
             ax.plot(t, m, color=FINGER_COLOURS[j % len(FINGER_COLOURS)], lw=1)

@@ -18,26 +18,44 @@ from dualarm.trajectory import Trajectory
 FINGER_COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta"]
 
 
+KINDS = ("end_effectors", "fingers", "grasp", "grasp3d", "network")
+
+
 def kind_of(traj: Trajectory) -> str:
-    """``"end_effectors"``, ``"fingers"`` or ``"grasp"``."""
-    if traj.data.attrs.get("kind") == "fingers":
-        return "fingers"
-    if "grasp_toml" in traj.data.attrs:
-        return "grasp"
+    """One of :data:`KINDS`, from what the saved run holds: ``kind`` attribute ``"fingers"``
+    or ``"network"`` (FingerTrajectory, NetworkTrajectory), a ``grasp_toml`` (GraspTrajectory;
+    ``grasp3d`` when its fingers have three axes), else end effectors."""
+    d = traj.data
+    if d.attrs.get("kind") in ("fingers", "network"):
+        return str(d.attrs["kind"])
+    if "grasp_toml" in d.attrs:
+        return "grasp3d" if d.sizes.get("axis") == 3 else "grasp"
     return "end_effectors"
+
+
+def is_grasp(kind: str) -> bool:
+    return kind in ("grasp", "grasp3d")
 
 
 def scenario_of(traj: Trajectory):
     """The validated scenario stored with the run (the grasp scenario for a grasp)."""
     from dualarm.scenario import build_scenario
 
-    key = "grasp_toml" if kind_of(traj) == "grasp" else "scenario_toml"
+    key = "grasp_toml" if is_grasp(kind_of(traj)) else "scenario_toml"
     return build_scenario(tomllib.loads(traj.data.attrs[key]))
 
 
 def scenario_kind(sc: Any) -> str:
-    kind = getattr(sc, "kind", None)
-    return {"fingers": "fingers", "grasp": "grasp"}.get(kind or "", "end_effectors")
+    """:func:`kind_of` for a scenario."""
+    kind = getattr(sc, "kind", None) or ""
+    if kind == "grasp":
+        return "grasp3d" if sc.hands[0].dim == 3 else "grasp"
+    return kind if kind in ("fingers", "network") else "end_effectors"
+
+
+def unsupported(option: str, what: str, supported: str) -> ScenarioError:
+    """The one-line refusal for a combination the pictures do not draw."""
+    return ScenarioError(option, f"{what} is not drawn; supported: {supported}")
 
 
 def is_trajectory_file(source: str | Path) -> bool:
@@ -69,7 +87,7 @@ def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
         raise ScenarioError("DUALARM_CACHE_DIR", f"cannot use it as a directory: {exc}") from exc
     if quiet:
         return simulate(sc)
-    t_max = sc.arms.solver.t_max if scenario_kind(sc) == "grasp" else sc.solver.t_max
+    t_max = sc.arms.solver.t_max if is_grasp(scenario_kind(sc)) else sc.solver.t_max
     with Progress(
         TextColumn("[bold]simulate {task.description}"),
         BarColumn(),

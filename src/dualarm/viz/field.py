@@ -30,7 +30,12 @@ from dualarm import _jax  # noqa: E402, F401  (float64)
 from dualarm.errors import ScenarioError  # noqa: E402
 from dualarm.fields.dipolar import agent_goals, field_parts  # noqa: E402
 from dualarm.fields.holonomic import finger_parts  # noqa: E402
-from dualarm.viz.common import scenario_kind, sector_bounds, sector_outline  # noqa: E402
+from dualarm.viz.common import (  # noqa: E402
+    is_grasp,
+    scenario_kind,
+    sector_bounds,
+    sector_outline,
+)
 
 SUFFIXES = (".png", ".pdf", ".svg")
 
@@ -129,7 +134,9 @@ def agent_names(sc) -> list[str]:
     kind = scenario_kind(sc)
     if kind == "fingers":
         return [f.name for f in sc.fingers]
-    if kind == "grasp":
+    if kind == "network":
+        return [a.name for a in sc.agents]
+    if is_grasp(kind):
         arms = [a.name for a in sc.arms.agents]
         return arms + [f"{h.agent}.{f.name}" for h in sc.hands for f in h.fingers]
     return [a.name for a in sc.agents]
@@ -307,7 +314,16 @@ def slice_at(
         else:
             pos = traj.data.position.isel(time=k).sel(finger=agent).values
         return finger_slice(sc, j, agent, t, q0, R0, pos, n, heading=sc.hand.heading)
-    arms = sc.arms if kind == "grasp" else sc
+    if kind == "network":
+        from dualarm.viz.network import network_slice
+
+        if traj is None:
+            q, q_all = sc.positions(), sc.positions()[None]
+        else:
+            q_all = traj.data.position.values
+            q = q_all[k]
+        return network_slice(sc, q, q_all, agent, t, n)
+    arms = sc.arms if is_grasp(kind) else sc
     if traj is None:
         P = initial_poses(arms)
     else:
@@ -319,9 +335,21 @@ def slice_at(
         return arm_slice(arms, P, names.index(agent), agent, t, ext, n)
     hand_name, finger_name = agent.split(".", 1)
     h = [hd.agent for hd in sc.hands].index(hand_name)
-    fsc = sc.finger_scenario(h)
-    j = [f.name for f in fsc.fingers].index(finger_name)
+    j = [f.name for f in sc.hands[h].fingers].index(finger_name)
     pose = P[names.index(hand_name)]
+    if kind == "grasp3d":  # in the hand's frame, the object placed as the run placed it
+        if traj is None:
+            raise ScenarioError("--time", "a grasp3d finger's field needs the run; use --time > 0")
+        last = traj.data.isel(time=-1).sel(agent=hand_name)
+        fsc = sc.finger_scenario(h, np.array([float(last.x), float(last.y), float(last.theta)]))
+        off = traj.data.finger_offset.isel(time=k).sel(finger=agent).values
+        fsl = finger_slice(fsc, j, agent, t, np.zeros(3), np.eye(3), off, n)
+        fsl.note = f"{hand_name}'s hand frame: " + fsl.note
+        return fsl
+    final = traj.data.isel(time=-1).sel(agent=hand_name) if traj is not None else None
+    fsc = sc.finger_scenario(
+        h, None if final is None else np.array([float(final.x), float(final.y), float(final.theta)])
+    )
     if traj is None:
         pos = pose[:2] + rotation_2d(pose[2]) @ np.asarray(fsc.fingers[j].start, float)
     else:
@@ -369,17 +397,18 @@ def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | Non
         ax.add_patch(plt.Circle((cx, cy), r, fill=False, color="blue", lw=1.5))
     for x, y, th, name in fsl.others:
         ax.plot(x, y, "o", color="darkorange", ms=6)
-        ax.quiver(
-            x,
-            y,
-            np.cos(th),
-            np.sin(th),
-            color="darkorange",
-            angles="xy",
-            scale_units="xy",
-            scale=1 / (0.05 * max(np.ptp(fsl.u), np.ptp(fsl.v))),
-            width=0.004,
-        )
+        if np.isfinite(th):
+            ax.quiver(
+                x,
+                y,
+                np.cos(th),
+                np.sin(th),
+                color="darkorange",
+                angles="xy",
+                scale_units="xy",
+                scale=1 / (0.05 * max(np.ptp(fsl.u), np.ptp(fsl.v))),
+                width=0.004,
+            )
         ax.annotate(
             f"{name} (frozen)",
             (x, y),
@@ -487,10 +516,15 @@ def field_picture(
         sc = load_scenario(source, overrides or [])
         check_agent(sc, agent)
         kind = scenario_kind(sc)
-        t_max = sc.arms.solver.t_max if kind == "grasp" else sc.solver.t_max
+        if kind == "network":
+            from dualarm.viz.network import require_2d
+
+            require_2d(sc)
+        t_max = sc.arms.solver.t_max if is_grasp(kind) else sc.solver.t_max
         if t > t_max:
             raise ScenarioError("--time", f"{t:g} s is after the run's t_max = {t_max:g} s")
-        traj = simulate_with_progress(sc, quiet=quiet) if t > 0 else None
+        needs_run = t > 0 or (kind == "grasp3d" and "." in agent)  # fields placed by the run
+        traj = simulate_with_progress(sc, quiet=quiet) if needs_run else None
     fsl = slice_at(sc, traj, agent, t, n=resolution)
     plot_field(fsl, out)
     return fsl

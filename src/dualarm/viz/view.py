@@ -94,7 +94,11 @@ def write_view(
     d = traj.data
     t = d.time.values
     idx = frame_indices(t, frames)
-    three_d = kind == "fingers" and sc.hand.dim == 3
+    three_d = kind == "grasp3d" or (kind == "fingers" and sc.hand.dim == 3)
+    if kind == "network":
+        from dualarm.viz.network import require_2d
+
+        require_2d(sc)
 
     fig = make_subplots(
         rows=3,
@@ -202,12 +206,20 @@ def write_view(
                     )
         fig.update_xaxes(title_text="x", row=1, col=1)
         fig.update_yaxes(title_text="y", scaleanchor="x", scaleratio=1, row=1, col=1)
+    elif kind == "network":
+        from dualarm.viz.view_more import network_scene
+
+        network_scene(fig, add, sc, d, upto)
+    elif kind == "grasp3d":
+        from dualarm.viz.view_more import grasp3d_scene
+
+        grasp3d_scene(fig, add, sc, d, upto)
     else:
         _finger_scene(fig, add, sc, d, upto, three_d)
 
     # ---------------------------------------------------------------- the field
     keys = np.unique(idx[np.linspace(0, len(idx) - 1, min(field_times, len(idx))).astype(int)])
-    arms = None if kind == "fingers" else getattr(sc, "arms", sc)
+    arms = None if kind in ("fingers", "network") else getattr(sc, "arms", sc)
     extent = None
     if arms is not None and agent in [a.name for a in arms.agents]:
         extent = arm_extent(arms, traj)
@@ -267,10 +279,9 @@ def write_view(
             go.Scatter(mode="lines", line={"color": "blue", "width": 1.5}, showlegend=False),
             1,
             2,
-            frame_data=lambda n, k: {
-                "x": _f32(slices[nearest[n]].outlines[0][0]),
-                "y": _f32(slices[nearest[n]].outlines[0][1]),
-            },
+            frame_data=lambda n, k: dict(
+                zip("xy", _joined(slices[nearest[n]].outlines), strict=True)
+            ),
         )
     add(
         go.Scatter(
@@ -493,6 +504,13 @@ def _finger_scene(fig, add, sc, d, upto, three_d: bool) -> None:
         fig.update_yaxes(scaleanchor="x", scaleratio=1, row=1, col=1)
 
 
+def _joined(outlines) -> tuple[np.ndarray, np.ndarray]:
+    """Outlines as one polyline, NaN (a gap for plotly) between them."""
+    xs = np.concatenate([np.append(np.asarray(o[0], float), np.nan) for o in outlines])
+    ys = np.concatenate([np.append(np.asarray(o[1], float), np.nan) for o in outlines])
+    return _f32(xs), _f32(ys)
+
+
 def _cone_lines(q0, R0, f):
     """The cone segment's rims, caps and meridians as one polyline (None between pieces)."""
     a = np.asarray(f.axis, float) / np.linalg.norm(f.axis)
@@ -524,8 +542,14 @@ def _margins(traj, kind: str):
         for j, name in enumerate(traj.agents):
             yield name, d.margin.sel(finger=name).min("constraint").values, FINGER_COLOURS[j % 6]
         return
+    if kind == "network":
+        names = list(d.agent.values)
+        for e, edge in enumerate(d.edge.values):
+            j = names.index(str(d.edge_agent.values[e]))
+            yield str(edge), d.margin.isel(edge=e).min("constraint").values, agent_colour(j)
+        return
     yield "min clearance", d.min_clearance.values, "black"
-    if kind == "grasp":
+    if kind in ("grasp", "grasp3d"):
         for j, name in enumerate(d.finger.values):
             yield (
                 str(name),
