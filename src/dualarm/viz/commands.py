@@ -35,11 +35,11 @@ def animate_cmd(
 ) -> None:
     """Write the run as an animated GIF or MP4."""
     from dualarm.viz.animate import SUFFIXES, animate
-    from dualarm.viz.common import check_output, obtain
+    from dualarm.viz.common import check_drawable, check_output, obtain
 
     try:
         check_output(out, SUFFIXES)
-        traj = obtain(scenario, set_)
+        traj = obtain(scenario, set_, check=check_drawable)
         with Progress(
             TextColumn("[bold]render"),
             BarColumn(),
@@ -95,13 +95,17 @@ def view_cmd(
     set_: SetOpt = None,
 ) -> None:
     """Write one self-contained interactive HTML page (plotly, works offline)."""
-    from dualarm.viz.common import check_output, obtain
+    from dualarm.viz.common import check_drawable, check_output, obtain
     from dualarm.viz.field import check_agent
     from dualarm.viz.view import SUFFIXES, write_view
 
+    def check(sc) -> None:
+        check_drawable(sc)
+        if agent is not None:
+            check_agent(sc, agent)
+
     try:
         check_output(out, SUFFIXES)
-        check = None if agent is None else (lambda sc: check_agent(sc, agent))
         traj = obtain(scenario, set_, check=check)
         page = write_view(traj, out, agent=agent, frames=frames, field_times=field_times)
     except ScenarioError as exc:

@@ -53,9 +53,12 @@ def scenario_kind(sc: Any) -> str:
     return kind if kind in ("fingers", "network") else "end_effectors"
 
 
-def unsupported(option: str, what: str, supported: str) -> ScenarioError:
-    """The one-line refusal for a combination the pictures do not draw."""
-    return ScenarioError(option, f"{what} is not drawn; supported: {supported}")
+def check_drawable(sc: Any) -> None:
+    """Refuse, before any simulation, what the pictures do not draw: a 3D network."""
+    if scenario_kind(sc) == "network":
+        from dualarm.viz.network import require_2d
+
+        require_2d(sc)
 
 
 def is_trajectory_file(source: str | Path) -> bool:

@@ -383,7 +383,10 @@ def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | Non
         )
         du = np.ma.masked_invalid(fsl.descent[..., 0])
         dv = np.ma.masked_invalid(fsl.descent[..., 1])
-        ax.streamplot(fsl.u, fsl.v, du, dv, color="0.95", density=1.2, linewidth=0.6, arrowsize=0.7)
+        density = float(np.clip(len(fsl.u) / 100, 0.5, 1.2))  # a coarse grid: fewer lines
+        ax.streamplot(
+            fsl.u, fsl.v, du, dv, color="0.95", density=density, linewidth=0.6, arrowsize=0.7
+        )
     ok = np.sort(fsl.psi[np.isfinite(fsl.psi)])[::-1]  # increasing φ
     from mpl_toolkits.axes_grid1 import make_axes_locatable
 
@@ -494,6 +497,7 @@ def field_picture(
     from dualarm.scenario import load_scenario
     from dualarm.trajectory import Trajectory
     from dualarm.viz.common import (
+        check_drawable,
         check_output,
         is_trajectory_file,
         scenario_of,
@@ -510,16 +514,14 @@ def field_picture(
             raise ScenarioError("--set", "applies to scenarios, not to a saved trajectory")
         traj = Trajectory.load(source)
         sc = scenario_of(traj)
+        check_drawable(sc)
         check_agent(sc, agent)
         time_index(traj, t)
     else:
         sc = load_scenario(source, overrides or [])
         check_agent(sc, agent)
         kind = scenario_kind(sc)
-        if kind == "network":
-            from dualarm.viz.network import require_2d
-
-            require_2d(sc)
+        check_drawable(sc)
         t_max = sc.arms.solver.t_max if is_grasp(kind) else sc.solver.t_max
         if t > t_max:
             raise ScenarioError("--time", f"{t:g} s is after the run's t_max = {t_max:g} s")
