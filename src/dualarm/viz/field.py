@@ -134,8 +134,9 @@ def agent_names(sc) -> list[str]:
     kind = scenario_kind(sc)
     if kind == "fingers":
         return [f.name for f in sc.fingers]
-    if kind == "network":
-        return [a.name for a in sc.agents]
+    if kind == "network":  # those with neighbours: the others (and the hand) have no φ
+        moving = {e.agent for _, e in sc.all_edges()}
+        return [a.name for a in sc.agents if a.name in moving]
     if is_grasp(kind):
         arms = [a.name for a in sc.arms.agents]
         return arms + [f"{h.agent}.{f.name}" for h in sc.hands for f in h.fingers]
