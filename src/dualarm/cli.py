@@ -75,6 +75,9 @@ def run(
     robot: Annotated[
         str | None, typer.Option(help="Drive two arms with the agents: planar, spatial or mujoco")
     ] = None,
+    animate: Annotated[
+        Path | None, typer.Option(help="With --robot: the arms moving, FILE.gif or FILE.mp4")
+    ] = None,
 ) -> None:
     """Simulate a scenario and report whether it converged."""
     from dualarm._jax import enable_compilation_cache
@@ -85,6 +88,10 @@ def run(
         if law is not None and law not in LAW_ALIASES:
             raise ScenarioError("--law", f"{law!r} is not one of {', '.join(LAW_ALIASES)}")
         _check_outputs(out, plot, csv)
+        if animate is not None:
+            from dualarm.robot.animate import check_animate_option
+
+            check_animate_option(animate, robot)
         sc = load_scenario(scenario, set_ or [])
         if robot is not None:  # reachability is checked here, before any simulation
             from dualarm.robot.run import plan_robot
@@ -117,6 +124,10 @@ def run(
                 )
         if robot is not None:
             traj = robot_plan.drive(traj)
+        if animate is not None:
+            from dualarm.robot.animate import animate_with_progress
+
+            anim = animate_with_progress(traj, animate, quiet=json_)
     except ScenarioError as exc:
         _fail(str(exc))
         return
@@ -129,6 +140,8 @@ def run(
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
         _print_summary(summary, out, plot)
+        if animate is not None:
+            print(f"animation: {anim!r}")
 
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")

@@ -287,6 +287,7 @@ def simulate_mujoco(plan: RobotPlan, traj, ref: Reference) -> RobotRun:
     max_pen = 0.0
     squeeze: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # side → (unit (F, 2), travel (F,))
     zero = np.zeros(6)
+    history = []  # qpos after every control step: what an animation replays
     for k in range(n_ref + n_extra):
         kk = min(k, n_ref - 1)
         after = (k - n_ref) * dt  # time since the reference ended
@@ -313,6 +314,7 @@ def simulate_mujoco(plan: RobotPlan, traj, ref: Reference) -> RobotRun:
             data.ctrl[lift_act] = LIFT * float(np.clip((after - SQUEEZE_TIME) / LIFT_TIME, 0, 1))
         for _ in range(n_sub):
             mujoco.mj_step(model, data)
+        history.append(data.qpos.copy())
         if data.ncon:
             con = data.contact
             on_obj = ((con.geom1 == obj_geom) | (con.geom2 == obj_geom))[: data.ncon]
@@ -350,6 +352,7 @@ def simulate_mujoco(plan: RobotPlan, traj, ref: Reference) -> RobotRun:
     }
     run = RobotRun(plan, traj, ref, tracks, physics=physics)
     run.mujoco = (model, data)  # type: ignore[attr-defined]
+    run.mujoco_history = {"qpos": np.array(history), "qadr": qadr, "n_ref": n_ref}  # type: ignore[attr-defined]
     return run
 
 
@@ -361,15 +364,45 @@ def render(model, data, width: int = 640, height: int = 480) -> tuple[np.ndarray
     backend = os.environ.get("MUJOCO_GL", "")
     try:
         r = mujoco.Renderer(model, height, width)
-        cam = mujoco.MjvCamera()
-        cam.lookat[:] = (0.0, 0.12, 0.08)
-        cam.distance, cam.azimuth, cam.elevation = 1.1, 90.0, -28.0
-        r.update_scene(data, camera=cam)
+        r.update_scene(data, camera=_camera(mujoco))
         frame = r.render().copy()
         r.close()
         return frame, f"MuJoCo offscreen render (MUJOCO_GL={backend})"
     except Exception as exc:  # noqa: BLE001 - any GL failure means: fall back to matplotlib
         return None, f"no offscreen GL (MUJOCO_GL={backend}: {type(exc).__name__}): matplotlib only"
+
+
+def _camera(mujoco, wide: bool = False):
+    """The object close up, or (``wide``, for animations) the arms' whole workspace."""
+    cam = mujoco.MjvCamera()
+    cam.lookat[:] = (0.0, 0.3, 0.05) if wide else (0.0, 0.12, 0.08)
+    cam.distance, cam.azimuth, cam.elevation = (1.9, 90.0, -50.0) if wide else (1.1, 90.0, -28.0)
+    return cam
+
+
+def render_frames(
+    model, qpos: np.ndarray, width: int = 480, height: int = 360
+) -> tuple[list[np.ndarray] | None, str]:
+    """Offscreen frames (H, W, 3), one per row of ``qpos``, and how they were made; or None and
+    why not (the caller falls back to matplotlib)."""
+    mujoco = import_mujoco()
+    if _GL_PROBLEM:
+        return None, f"no offscreen GL ({_GL_PROBLEM[0]}): matplotlib stick figures"
+    backend = os.environ.get("MUJOCO_GL", "")
+    data = mujoco.MjData(model)
+    try:
+        r = mujoco.Renderer(model, height, width)
+        cam, frames = _camera(mujoco, wide=True), []
+        for q in qpos:
+            data.qpos[:] = q
+            mujoco.mj_forward(model, data)
+            r.update_scene(data, camera=cam)
+            frames.append(r.render().copy())
+        r.close()
+        return frames, f"MuJoCo offscreen render (MUJOCO_GL={backend})"
+    except Exception as exc:  # noqa: BLE001 - any GL failure means: fall back to matplotlib
+        why = f"no offscreen GL (MUJOCO_GL={backend}: {type(exc).__name__})"
+        return None, f"{why}: matplotlib stick figures"
 
 
 def attach_render(run: RobotRun) -> dict[str, Any]:

@@ -76,6 +76,41 @@ def _draw_arms_3d(ax, run: RobotRun, k: int, alpha: float) -> None:
                 ax.plot(*np.stack([P[-1], tip]).T, color="0.45", lw=1.2, alpha=alpha)
 
 
+def draw_stage(ax, run: RobotRun) -> None:
+    """What does not move: the torso and the table plane (Pandas, fixed 3D view) or the common
+    base bar (planar, equal axes)."""
+    spatial = run.plan.pair.kind == "spatial"
+    z = run.plan.pair.task.height
+    if spatial:
+        for side in run.tracks:
+            b = run.plan.pair.arms[side].base[:3, 3]
+            ax.plot([b[0], b[0]], [b[1], b[1]], [b[2] - 0.3, b[2]], color="0.5", lw=6)
+        bx = [run.plan.pair.arms[s].base[0, 3] for s in run.tracks]
+        by = run.plan.pair.arms["right"].base[1, 3]
+        ax.plot(bx, [by, by], [-0.3, -0.3], color="0.5", lw=6, label="torso")
+        tx, ty = [-0.9, 0.9, 0.9, -0.9, -0.9], [-0.15, -0.15, 0.95, 0.95, -0.15]
+        ax.plot(tx, ty, [z] * 5, color="0.6", lw=0.8, label="agents' plane (table height)")
+        ax.set_zlabel("z (m)")
+        ax.set_xlim(-0.9, 0.9)
+        ax.set_ylim(-0.15, 0.95)
+        ax.set_zlim(-0.3, 0.75)
+        ax.set_box_aspect((1.8, 1.1, 1.05))
+        ax.view_init(elev=22, azim=-58)
+    else:
+        bases = np.array([run.plan.pair.arms[s].base[:2, 3] for s in run.tracks])
+        ax.plot(
+            bases[:, 0],
+            bases[:, 1],
+            color="0.5",
+            lw=6,
+            solid_capstyle="butt",
+            label="common base",
+            zorder=1,
+        )
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+
+
 def plot_robot(run: RobotRun, path: str | Path | None = None):
     spatial = run.plan.pair.kind == "spatial"
     has_frame = run.frame is not None
@@ -134,34 +169,7 @@ def plot_robot(run: RobotRun, path: str | Path | None = None):
         else:
             ax.fill(cx, cy, color="tab:blue", alpha=0.25)
             ax.plot(cx, cy, color="tab:blue")
-    if spatial:
-        for side in run.tracks:
-            b = run.plan.pair.arms[side].base[:3, 3]
-            ax.plot([b[0], b[0]], [b[1], b[1]], [b[2] - 0.3, b[2]], color="0.5", lw=6)
-        bx = [run.plan.pair.arms[s].base[0, 3] for s in run.tracks]
-        by = run.plan.pair.arms["right"].base[1, 3]
-        ax.plot(bx, [by, by], [-0.3, -0.3], color="0.5", lw=6, label="torso")
-        tx, ty = [-0.9, 0.9, 0.9, -0.9, -0.9], [-0.15, -0.15, 0.95, 0.95, -0.15]
-        ax.plot(tx, ty, [z] * 5, color="0.6", lw=0.8, label="agents' plane (table height)")
-        ax.set_zlabel("z (m)")
-        ax.set_xlim(-0.9, 0.9)
-        ax.set_ylim(-0.15, 0.95)
-        ax.set_zlim(-0.3, 0.75)
-        ax.set_box_aspect((1.8, 1.1, 1.05))
-        ax.view_init(elev=22, azim=-58)
-    else:
-        bases = np.array([run.plan.pair.arms[s].base[:2, 3] for s in run.tracks])
-        ax.plot(
-            bases[:, 0],
-            bases[:, 1],
-            color="0.5",
-            lw=6,
-            solid_capstyle="butt",
-            label="common base",
-            zorder=1,
-        )
-        ax.set_aspect("equal")
-        ax.grid(alpha=0.3)
+    draw_stage(ax, run)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.legend(loc="upper center", fontsize=8)

@@ -202,6 +202,14 @@ class RobotRun:
 
         return plot_robot(self, path)
 
+    def animate(self, path: str | Path, **options):
+        """The arms moving beside the agents' paths, as ``path`` (.gif or .mp4); ``options``:
+        ``fps``, ``max_frames`` (120), ``size`` (800 px wide), ``dpi``, ``progress``. See
+        :func:`dualarm.robot.animate.animate_robot`."""
+        from dualarm.robot.animate import animate_robot
+
+        return animate_robot(self, path, **options)
+
 
 def summary_lines(r: dict[str, Any]) -> list[str]:
     """The robot section in a few human-readable lines (the command line's summary)."""

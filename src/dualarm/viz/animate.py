@@ -71,23 +71,30 @@ def animate(
     """Write ``traj`` as ``path`` (``.gif`` or ``.mp4``), at most ``max_frames`` frames evenly
     spaced in time, ``size`` pixels wide. ``progress(done, total)`` is called per frame."""
     path = Path(path)
-    check_output(path, SUFFIXES)
-    if not 0 < fps <= 60:
-        raise ScenarioError("--fps", "must be in (0, 60]")
-    if not 160 <= size <= 1920:
-        raise ScenarioError("--size", "must be between 160 and 1920 pixels")
-    if not 30 <= dpi <= 300:
-        raise ScenarioError("--dpi", "must be between 30 and 300")
+    check_settings(path, fps, size, dpi)
     times = traj.data.time.values
     idx = frame_indices(times, max_frames)
     fig, update = build_scene(traj, size=size, dpi=dpi)
+    return write_frames(fig, update, idx, path, fps, progress)
+
+
+def write_frames(
+    fig,
+    update: Updater,
+    indices,
+    path: Path,
+    fps: float,
+    progress: Callable[[int, int], None] | None = None,
+) -> Animation:
+    """Render ``fig`` after ``update(i)`` for each ``i`` in ``indices`` into ``path`` (.gif or
+    .mp4), blitting the animated artists over a background drawn once; closes ``fig``."""
     writer = _writer(path, fps)
     shape = None
     try:
         dynamic = _dynamic_artists(fig)
         fig.canvas.draw()  # everything that does not move, once
         background = fig.canvas.copy_from_bbox(fig.bbox) if dynamic else None
-        for n, i in enumerate(idx):
+        for n, i in enumerate(indices):
             update(int(i))
             if background is None:
                 fig.canvas.draw()
@@ -100,11 +107,22 @@ def animate(
             shape = rgb.shape
             writer.add(rgb)
             if progress is not None:
-                progress(n + 1, len(idx))
+                progress(n + 1, len(indices))
     finally:
         plt.close(fig)
     writer.close()
-    return Animation(path, len(idx), (shape[1], shape[0]), fps)
+    return Animation(path, len(indices), (shape[1], shape[0]), fps)
+
+
+def check_settings(path: Path, fps: float, size: int, dpi: int, option: str = "--out") -> None:
+    """Reject an unusable file name or frame settings before any rendering."""
+    check_output(path, SUFFIXES, option)
+    if not 0 < fps <= 60:
+        raise ScenarioError("--fps", "must be in (0, 60]")
+    if not 160 <= size <= 1920:
+        raise ScenarioError("--size", "must be between 160 and 1920 pixels")
+    if not 30 <= dpi <= 300:
+        raise ScenarioError("--dpi", "must be between 30 and 300")
 
 
 # ------------------------------------------------------------------------------- writers

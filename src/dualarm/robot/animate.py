@@ -1,0 +1,267 @@
+"""A robot run as an animation: the arms moving (left) beside the agents' paths (right).
+
+Left: stick figures of both arms on their base with the ideal agent paths dashed and each hand's
+actual path drawn as it goes (top view for the planar pair, fixed 3D view for the Pandas); for
+``--robot mujoco`` the frames of MuJoCo's offscreen renderer replayed from the recorded states,
+through the squeeze and the lift, or, where no offscreen GL loads, the planar stick figures.
+Right: the agents' own animation layers (:mod:`dualarm.viz.animate`) at the agents' time that
+the arms are at. Frames follow the hands' path length more than time (:meth:`_Steps.frames`);
+the writer is that of ``dualarm animate``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dualarm.errors import ScenarioError  # noqa: E402
+from dualarm.plot import AGENT_COLOURS  # noqa: E402
+from dualarm.robot.plot import _fingers_world, _objects, draw_stage  # noqa: E402
+from dualarm.viz.animate import (  # noqa: E402
+    Animation,
+    _arm_layer,
+    _dyn,
+    _grasp_layer,
+    check_settings,
+    write_frames,
+)
+from dualarm.viz.common import frame_indices, kind_of  # noqa: E402
+
+if TYPE_CHECKING:
+    from dualarm.robot.run import RobotRun
+
+
+def check_animate_option(path: Path | None, robot: str | None) -> None:
+    """``dualarm run --animate``: needs ``--robot`` and a .gif/.mp4 name (before simulating)."""
+    if path is None:
+        return
+    if robot is None:
+        raise ScenarioError(
+            "--animate",
+            "needs --robot planar|spatial|mujoco (the agents alone: dualarm animate NAME --out F)",
+        )
+    check_settings(path, 20.0, 800, 100, option="--animate")
+
+
+def animate_robot(
+    run: RobotRun,
+    path: str | Path,
+    *,
+    fps: float = 20.0,
+    max_frames: int = 120,
+    size: int = 800,
+    dpi: int = 100,
+    progress: Callable[[int, int], None] | None = None,
+) -> Animation:
+    """Write ``run`` as ``path`` (.gif or .mp4): at most ``max_frames`` frames evenly spaced in
+    arm time, ``size`` pixels wide."""
+    path = Path(path)
+    check_settings(path, fps, size, dpi, option="--animate")
+    steps = _Steps(run)
+    idx = steps.frames(max_frames)
+    spatial = run.plan.pair.kind == "spatial"
+    fig = plt.figure(figsize=(size / dpi, size * (0.5 if spatial else 0.42) / dpi), dpi=dpi)
+    grid = fig.add_gridspec(1, 2, width_ratios=[1.3 if spatial else 1.0, 1.0])
+    left = fig.add_subplot(grid[0], projection="3d" if spatial else None)
+    right = fig.add_subplot(grid[1])
+    frames, how = steps.rendered(idx)
+    if frames is not None:
+        arms = _image_layer(left, frames, idx, how)
+    else:
+        arms = _arms_layer(left, run, steps, idx, spatial, how)
+    agents = [_arm_layer(run.traj, right)]
+    if kind_of(run.traj) == "grasp":
+        agents.append(_grasp_layer(run.traj, right, dots=False))
+    right.set_title("the agents (end effectors)", fontsize=8)
+    clock = _dyn(fig.text(0.5, 0.01, "", ha="center", va="bottom", fontsize=8))
+    name = f"{run.traj.data.attrs.get('scenario', '')}, {run.plan.robot} arms"
+    fig.tight_layout(pad=0.6, rect=(0, 0.05, 1, 1))
+    if spatial:  # 3D lines are not blitted: the whole figure is redrawn per frame
+        for artist in fig.findobj(lambda a: a.get_animated()):
+            artist.set_animated(False)
+
+    def update(k: int) -> None:
+        arms(k)
+        i = steps.agent_record(k)
+        for u in agents:
+            u(i)
+        clock.set_text(
+            f"{name}:   arm t = {steps.t[k]:.2f} s   agents' t = {steps.t_agent(k):.3g} s   "
+            f"{steps.phase(k)}"
+        )
+
+    return write_frames(fig, update, idx, path, fps, progress)
+
+
+class _Steps:
+    """The control steps of a run: arm time, joints per side, and (MuJoCo) the full states."""
+
+    def __init__(self, run: RobotRun):
+        self.run = run
+        self.n_ref = len(run.ref.t)
+        self.history = getattr(run, "mujoco_history", None)
+        dt = run.plan.pair.params.dt
+        n = self.n_ref if self.history is None else len(self.history["qpos"])
+        self.t = run.ref.t[0] + dt * np.arange(n)
+        self.t[: self.n_ref] = run.ref.t
+        self.times = run.traj.data.time.values
+
+    def frames(self, max_frames: int) -> np.ndarray:
+        """At most ``max_frames`` steps, first and last included, spaced 70 % by the hands' path
+        length and 30 % by time (the arms move early and then hold: evenly in time, most
+        frames would be still); MuJoCo's squeeze and lift get the last quarter of the frames."""
+        frame_indices(self.t, max_frames)  # checks max_frames
+        n = self.n_ref
+        arc = sum(
+            np.concatenate(
+                [[0.0], np.cumsum(np.linalg.norm(np.diff(tr.pose[:, :2], axis=0), axis=1))]
+            )
+            for tr in self.run.tracks.values()
+        )
+        tt = self.t[:n] - self.t[0]
+        prog = 0.7 * arc / max(arc[-1], 1e-12) + 0.3 * tt / max(tt[-1], 1e-12)
+        if len(self.t) > n:  # the squeeze and lift after the reference
+            extra = self.t[n:] - self.t[n - 1]
+            prog = np.concatenate([0.75 * prog, 0.75 + 0.25 * extra / extra[-1]])
+        targets = np.linspace(0.0, prog[-1], min(max_frames, len(prog)))
+        return np.unique(np.clip(np.searchsorted(prog, targets), 0, len(prog) - 1))
+
+    def q(self, side: str, k: int) -> np.ndarray:
+        if self.history is None:
+            return self.run.tracks[side].q[k]
+        return self.history["qpos"][k, self.history["qadr"][side]]
+
+    def ref_step(self, k: int) -> int:
+        return min(k, self.n_ref - 1)
+
+    def t_agent(self, k: int) -> float:
+        return float(self.run.ref.t_agent[self.ref_step(k)])
+
+    def agent_record(self, k: int) -> int:
+        i = int(np.searchsorted(self.times, self.t_agent(k)))
+        return min(i, len(self.times) - 1)
+
+    def phase(self, k: int) -> str:
+        if k < self.n_ref:
+            return "following the agents" if self.history is not None else ""
+        from dualarm.robot.mujoco_model import SQUEEZE_TIME
+
+        after = self.t[k] - self.t[self.n_ref - 1]
+        return "squeeze" if after <= SQUEEZE_TIME else "lift and hold"
+
+    def rendered(self, idx: np.ndarray) -> tuple[list[np.ndarray] | None, str]:
+        if self.history is None:
+            return None, ""
+        from dualarm.robot.mujoco_model import render_frames
+
+        model, _ = self.run.mujoco  # type: ignore[attr-defined]
+        return render_frames(model, self.history["qpos"][idx])
+
+
+def _image_layer(ax, frames: list[np.ndarray], idx: np.ndarray, how: str):
+    image = _dyn(ax.imshow(frames[0]))
+    ax.set_axis_off()
+    ax.set_title(how, fontsize=8)
+    where = {int(k): j for j, k in enumerate(idx)}
+
+    def update(k: int) -> None:
+        image.set_data(frames[where[k]])
+
+    return update
+
+
+def _arms_layer(ax, run: RobotRun, steps: _Steps, idx: np.ndarray, spatial: bool, why: str):
+    """Stick figures (links, joints, fingers) and each hand's path so far."""
+    draw_stage(ax, run)
+    z = run.plan.pair.task.height
+    sides = list(run.tracks)
+    P = {  # joint positions at the frame steps: (frames, joints + 1, 3)
+        s: np.array(
+            [np.asarray(run.plan.pair.arms[s].frames(steps.q(s, int(k))))[:, :3, 3] for k in idx]
+        )
+        for s in sides
+    }
+    where = {int(k): j for j, k in enumerate(idx)}
+    dims = 3 if spatial else 2
+    plot = ax.plot
+    links, fingers, trails = {}, {}, {}
+    for s in sides:
+        a = run._agent_index(s)
+        colour = AGENT_COLOURS[a % len(AGENT_COLOURS)]
+        ideal = run.ref.pose[:, a]
+        ideal_xyz = [ideal[:, 0], ideal[:, 1]] + ([np.full(len(ideal), z)] if spatial else [])
+        plot(*ideal_xyz, "--", color="k", lw=0.8, label="ideal agent path" if a == 0 else None)
+        empty = [[]] * dims
+        trails[s] = _dyn(plot(*empty, color=colour, lw=1.6, label=f"{s} hand")[0])
+        links[s] = _dyn(plot(*empty, "-o", color="0.25", lw=2.5, ms=3)[0])
+        n_tips = len(_fingers_world(run, s, 0)) if "finger_offset" in run.traj.data else 0
+        fingers[s] = [_dyn(plot(*empty, color="0.45", lw=1.2)[0]) for _ in range(n_tips)]
+    for ob in _objects(run):
+        th = np.linspace(0, 2 * np.pi, 80)
+        cx, cy = ob.center[0] + ob.radius * np.cos(th), ob.center[1] + ob.radius * np.sin(th)
+        if spatial:
+            plot(cx, cy, np.full_like(cx, z), color="tab:blue")
+        else:
+            ax.fill(cx, cy, color="tab:blue", alpha=0.25)
+    if not spatial:
+        pts = np.concatenate(
+            [P[s].reshape(-1, 3)[:, :2] for s in sides] + [run.ref.pose[:, :, :2].reshape(-1, 2)]
+        )
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        pad = 0.06 * (hi - lo).max()
+        ax.set_xlim(lo[0] - pad, hi[0] + pad)
+        ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.tick_params(labelsize=6)
+    if spatial:
+        ax.set_zlabel("")
+        ax.legend(loc="upper left", fontsize=6, ncol=2, framealpha=0.6)
+    else:
+        ax.legend(loc="upper center", fontsize=6, ncol=2)
+    ax.set_title(why or f"{run.plan.pair.name} arms", fontsize=8)
+    hand = {s: tr.T[:, :3, 3] for s, tr in run.tracks.items()}  # every control step
+
+    def set_line(line, xyz: np.ndarray) -> None:  # xyz (n, 3)
+        if spatial:
+            line.set_data_3d(xyz[:, 0], xyz[:, 1], xyz[:, 2])
+        else:
+            line.set_data(xyz[:, 0], xyz[:, 1])
+
+    def update(k: int) -> None:
+        j = where[k]
+        for s in sides:
+            set_line(links[s], P[s][j])
+            set_line(trails[s], hand[s][: steps.ref_step(k) + 1])
+            if fingers[s]:
+                tips = _fingers_world(run, s, steps.ref_step(k))
+                for line, tip in zip(fingers[s], tips, strict=True):
+                    set_line(line, np.stack([P[s][j, -1], tip]))
+
+    return update
+
+
+def animate_with_progress(run: RobotRun, path: Path, quiet: bool = False) -> Animation:
+    """``run.animate(path)`` with a rich progress bar on stderr (none when ``quiet``)."""
+    if quiet:
+        return run.animate(path)
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("[bold]animate"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task("frames", total=None)
+        return run.animate(
+            path, progress=lambda n, total: bar.update(task, completed=n, total=total)
+        )
