@@ -48,7 +48,7 @@ def _links(rgb: np.ndarray) -> np.ndarray:
 
 def test_planar_gif_has_bounded_frames_and_the_arms_move(planar_run, tmp_path):
     run, _ = planar_run
-    anim = run.animate(tmp_path / "arms.gif")
+    anim = run.animate(tmp_path / "arms.gif")  # the defaults
     frames = _frames(tmp_path / "arms.gif")
     assert (
         anim.frames == len(frames) == 120
@@ -99,3 +99,33 @@ def test_bad_animate_options_exit_2_before_simulating(args, words, tmp_path, mon
     assert "--animate" in res.output and words in res.output
     assert "Traceback" not in res.output
     assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_without_offscreen_gl_a_physics_run_falls_back_to_stick_figures(
+    planar_run, tmp_path, monkeypatch
+):
+    """A MuJoCo-like run (recorded joint states, extra squeeze/lift steps) whose renderer is
+    unavailable: matplotlib stick figures, the reason in the panel title, all steps covered."""
+    import copy
+
+    from dualarm.robot import mujoco_model
+    from dualarm.robot.animate import _Steps
+
+    run = copy.copy(planar_run[0])
+    q = {s: tr.q for s, tr in run.tracks.items()}
+    n, n_extra = len(run.ref.t), 500
+    qpos = np.concatenate([q["right"], q["left"]], axis=1)
+    qpos = np.concatenate([qpos, np.repeat(qpos[-1:], n_extra, axis=0)])
+    run.mujoco_history = {"qpos": qpos, "qadr": {"right": np.arange(4), "left": np.arange(4, 8)}}
+    run.mujoco = (None, None)
+    why = "no offscreen GL (test): matplotlib stick figures"
+    monkeypatch.setattr(mujoco_model, "render_frames", lambda model, qp: (None, why))
+    steps = _Steps(run)
+    idx = steps.frames(40)
+    assert idx[0] == 0 and idx[-1] == n + n_extra - 1
+    assert (idx >= n).sum() >= 8  # the squeeze and lift get their share of frames
+    assert steps.phase(n + n_extra - 1) == "lift and hold"
+    anim = run.animate(tmp_path / "fallback.gif", max_frames=40, size=480)
+    frames = _frames(tmp_path / "fallback.gif")
+    assert anim.frames == len(frames) == len(idx) and frames[0].shape[1] == 480
+    assert (_links(frames[0]) ^ _links(frames[-1])).sum() > 50
