@@ -193,17 +193,24 @@ def plot_grasp(traj, path: str | Path | None = None, title: str | None = None):
     axe.set_ylabel("‖q_i − q_di‖")
     axe.legend(fontsize=7)
     axe.grid(alpha=0.3)
-    axm = fig.add_subplot(grid[1, 1], sharex=axe)
-    for name in d.finger.values:
-        axm.plot(
-            t, d.finger_margin.sel(finger=name).min("constraint").values, lw=0.8, label=str(name)
-        )
-    axm.axhline(0, color="grey", lw=0.8)
-    axm.set_ylabel("smallest finger margin")
-    axm.set_xlabel("t [s]")
-    axm.legend(fontsize=6, ncol=2)
-    axm.grid(alpha=0.3)
+    plot_finger_margins(fig.add_subplot(grid[1, 1], sharex=axe), d)
     return finish_figure(fig, path)
+
+
+def plot_finger_margins(ax, d) -> None:
+    """Each finger's smallest constraint margin over time (> 0: every β of (5.1) held)."""
+    for name in d.finger.values:
+        ax.plot(
+            d.time.values,
+            d.finger_margin.sel(finger=name).min("constraint").values,
+            lw=0.8,
+            label=str(name),
+        )
+    ax.axhline(0, color="grey", lw=0.8)
+    ax.set_ylabel("smallest finger margin")
+    ax.set_xlabel("t [s]")
+    ax.legend(fontsize=6, ncol=2)
+    ax.grid(alpha=0.3)
 
 
 def _num(value) -> float:

@@ -20,6 +20,7 @@ from dualarm.fields.network import (
     navigation_functions,
     network_velocities,
 )
+from dualarm.fingers.run import margin_run_summary
 from dualarm.scenario import scenario_to_toml
 from dualarm.solvers import REASONS, StepControl, integrate
 from dualarm.trajectory import Trajectory, _num
@@ -232,24 +233,9 @@ class NetworkTrajectory(Trajectory):
             for e in range(d.sizes["edge"])
         ]
         return {
-            "scenario": d.attrs["scenario"],
-            "kind": "network",
-            "law": d.attrs["law"],
+            **margin_run_summary(self, "network"),
             "angles": d.attrs["angles"],
-            "solver": "rk4",
-            "converged": self.converged,
-            "reason": self.reason,
-            "t_final": float(d.time.values[-1]),
-            "steps": int(d.attrs["steps"]),
-            "rejected_steps": 0,
-            "wall_s": float(d.attrs["wall_s"]),
-            "V_initial": _num(d.V.isel(time=0)),
-            "V_final": _num(d.V.isel(time=-1)),
             "max_edge_error": float(last.edge_error.max()) if d.sizes["edge"] else 0.0,
-            "min_clearance": _num(
-                d.margin.sel(constraint=[c for c in kinds if c != "angle"]).min()
-            ),
-            "min_margin": {c: _num(d.margin.sel(constraint=c).min()) for c in kinds},
             "agents": agents,
             "edges": edges,
         }

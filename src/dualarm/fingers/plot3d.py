@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 
 from dualarm.fingers.model import Finger  # noqa: E402
 from dualarm.fingers.plot import _cone_3d  # noqa: E402
-from dualarm.plot import finish_figure  # noqa: E402
+from dualarm.plot import finish_figure, plot_finger_margins  # noqa: E402
 
 HAND_COLOURS = ["black", "darkgreen", "purple", "brown"]  # red is the fingers' colour
 
@@ -118,14 +118,5 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
     axe.set_ylabel("‖q_i − q_di‖ (hands)")
     axe.legend(fontsize=7)
     axe.grid(alpha=0.3)
-    axm = fig.add_subplot(grid[1, 2], sharex=axe)
-    for name in d.finger.values:
-        axm.plot(
-            t, d.finger_margin.sel(finger=name).min("constraint").values, lw=0.8, label=str(name)
-        )
-    axm.axhline(0, color="grey", lw=0.8)
-    axm.set_ylabel("smallest finger margin")
-    axm.set_xlabel("t [s]")
-    axm.legend(fontsize=6, ncol=2)
-    axm.grid(alpha=0.3)
+    plot_finger_margins(fig.add_subplot(grid[1, 2], sharex=axe), d)
     return finish_figure(fig, path)

@@ -115,6 +115,29 @@ def _diagnostics(fs: FingerSystem, states: jax.Array):
     return jax.vmap(one)(states)
 
 
+def margin_run_summary(traj: Trajectory, kind: str) -> dict[str, Any]:
+    """The summary keys shared by every run whose constraints are margins (fingers, networks):
+    the run's outcome, V at both ends, and the smallest margin of each constraint kind."""
+    d = traj.data
+    kinds = [str(c) for c in d.constraint.values]
+    return {
+        "scenario": d.attrs["scenario"],
+        "kind": kind,
+        "law": d.attrs["law"],
+        "solver": "rk4",
+        "converged": traj.converged,
+        "reason": traj.reason,
+        "t_final": float(d.time.values[-1]),
+        "steps": int(d.attrs["steps"]),
+        "rejected_steps": 0,
+        "wall_s": float(d.attrs["wall_s"]),
+        "V_initial": _num(d.V.isel(time=0)),
+        "V_final": _num(d.V.isel(time=-1)),
+        "min_clearance": _num(d.margin.sel(constraint=[c for c in kinds if c != "angle"]).min()),
+        "min_margin": {c: _num(d.margin.sel(constraint=c).min()) for c in kinds},
+    }
+
+
 def simulate_fingers(sc: FingerScenario, progress=None) -> FingerTrajectory:
     fs = finger_system(sc)
     s = sc.solver
@@ -227,25 +250,7 @@ class FingerTrajectory(Trajectory):
                     "final_margin": {c: float(m) for c, m in zip(kinds, final_margin, strict=True)},
                 }
             )
-        return {
-            "scenario": d.attrs["scenario"],
-            "kind": "fingers",
-            "law": d.attrs["law"],
-            "solver": "rk4",
-            "converged": self.converged,
-            "reason": self.reason,
-            "t_final": float(d.time.values[-1]),
-            "steps": int(d.attrs["steps"]),
-            "rejected_steps": 0,
-            "wall_s": float(d.attrs["wall_s"]),
-            "V_initial": _num(d.V.isel(time=0)),
-            "V_final": _num(d.V.isel(time=-1)),
-            "min_clearance": _num(
-                d.margin.sel(constraint=[c for c in kinds if c != "angle"]).min()
-            ),
-            "min_margin": {c: _num(d.margin.sel(constraint=c).min()) for c in kinds},
-            "agents": fingers,
-        }
+        return {**margin_run_summary(self, "fingers"), "agents": fingers}
 
     def _finger_table(self) -> list[dict]:
         import tomllib
