@@ -10,56 +10,62 @@ import time
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from dualarm.assemble import assemble_system, initial_poses, step_control
 from dualarm.fields.dipolar import agent_goals
 from dualarm.scenario import Scenario
-from dualarm.simulate import segment_runner
 from dualarm.solvers import REASONS
+from dualarm.sweep.chunks import batched_runner
 
 
 def _stack(trees):
-    return jax.tree.map(lambda *xs: jnp.stack(xs), *trees)
+    # stacked on the host: one transfer per leaf (jnp.stack dispatches per leaf and per run)
+    return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *trees)
 
 
 def run_batch(scenarios: list[Scenario], *, law: str | None = None) -> list[dict[str, Any]]:
-    """Final outcome of each scenario: reason, t_final, steps, per-agent final errors."""
+    """Final outcome of each scenario: reason, t_final, steps, per-agent final errors.
+
+    ``batch_wall_s`` is the wall time of the batched computation alone.
+    """
     first = scenarios[0]
     law = law or first.law
     for s in scenarios[1:]:  # these choose the compiled code, so they must agree
         if (s.theta_nh, s.solver.method) != (first.theta_nh, first.solver.method):
             raise ValueError("all scenarios of a batch need the same theta_nh and solver.method")
-    runner = segment_runner(law, first.theta_nh, first.solver.method, 2)
-    systems = [assemble_system(s) for s in scenarios]
-    controls = [step_control(s) for s in scenarios]
+    runner = batched_runner(law, first.theta_nh, first.solver.method)
+    systems = _stack([assemble_system(s) for s in scenarios])
+    controls = _stack([step_control(s) for s in scenarios])
     t0 = time.perf_counter()
-    out = jax.vmap(runner)(
-        _stack(systems),
-        jnp.stack([initial_poses(s) for s in scenarios]),
-        _stack(controls),
-        jnp.zeros(len(scenarios)),
-        jnp.array([s.solver.t_max for s in scenarios]),
-        jnp.array([s.solver.dt for s in scenarios]),
-        jnp.array([s.stop.position_tol for s in scenarios]),
-        jnp.array([s.stop.heading_tol for s in scenarios]),
+    out = runner(
+        systems,
+        np.stack([initial_poses(s) for s in scenarios]),
+        controls,
+        np.zeros(len(scenarios)),
+        np.array([s.solver.t_max for s in scenarios]),
+        np.array([s.solver.dt for s in scenarios]),
+        np.array([s.stop.position_tol for s in scenarios]),
+        np.array([s.stop.heading_tol for s in scenarios]),
     )
     jax.block_until_ready(out.y_final)
     wall = time.perf_counter() - t0
-    rows = []
-    for j, sys in enumerate(systems):
-        P = out.y_final[j]
-        goal = np.asarray(agent_goals(sys, P))
-        P = np.asarray(P)
-        rows.append(
-            {
-                "reason": REASONS[int(out.status[j])],
-                "t_final": float(out.t_final[j]),
-                "steps": int(out.steps[j]),
-                "position_error": np.hypot(P[:, 0] - goal[:, 0], P[:, 1] - goal[:, 1]).tolist(),
-                "final": P.tolist(),
-                "batch_wall_s": wall,
-            }
-        )
-    return rows
+    # One batched goal computation and one device-to-host copy per output, not one per run.
+    goals = np.asarray(_batched_goals(systems, out.y_final))
+    final = np.asarray(out.y_final)
+    errors = np.hypot(final[..., 0] - goals[..., 0], final[..., 1] - goals[..., 1])
+    status, t_final, steps = (np.asarray(x) for x in (out.status, out.t_final, out.steps))
+    return [
+        {
+            "reason": REASONS[int(status[j])],
+            "t_final": float(t_final[j]),
+            "steps": int(steps[j]),
+            "position_error": errors[j].tolist(),
+            "final": final[j].tolist(),
+            "batch_wall_s": wall,
+        }
+        for j in range(len(scenarios))
+    ]
+
+
+_batched_goals = jax.jit(jax.vmap(agent_goals))
