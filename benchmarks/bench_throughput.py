@@ -6,7 +6,8 @@ Two measurements per batch size B, on fig4 variants (leader start jittered, fixe
 dt = 2e-4, every run still running at ``t_end`` so no lane idles):
 
 * ``run_batch``: the public :func:`dualarm.batch.run_batch` (vmapped closed loop with the
-  feasibility check, clearance monitor and stopping rule on every step);
+  feasibility check, clearance monitor and stopping rule on every step), end to end (assembly,
+  the batched loop, results) and the batched loop alone (``loop``, its ``batch_wall_s``);
 * ``rk4_only``: the vmapped closed-loop right-hand side under bare RK4 steps
   (``lax.fori_loop``), the upper bound for the integrator's per-step bookkeeping.
 
@@ -65,7 +66,10 @@ def main() -> None:
     for b in map(int, args.sizes.split(",")):
         scs = variants(b, args.t_end)
         steps = sum(r["steps"] for r in run_batch(scs))  # compile + count the real steps
-        timing = best_of(lambda scs=scs: run_batch(scs), args.repeats)
+        loop_walls: list[float] = []
+        timing = best_of(
+            lambda scs=scs, w=loop_walls: w.append(run_batch(scs)[0]["batch_wall_s"]), args.repeats
+        )
         agent_steps = steps * len(scs[0].agents)
         sys0 = assemble_system(scs[0])
         P = jnp.asarray(np.stack([initial_poses(s) for s in scs]))
@@ -81,6 +85,8 @@ def main() -> None:
             "run_batch": timing,
             "run_batch_agent_steps_per_s": agent_steps / timing["wall_s"],
             "run_batch_agent_steps_per_cpu_s": agent_steps / timing["cpu_s"],
+            "loop_wall_s": min(loop_walls),
+            "loop_agent_steps_per_s": agent_steps / min(loop_walls),
             "rk4_only": raw,
             "rk4_only_agent_steps_per_s": raw_agent_steps / raw["wall_s"],
             "rk4_only_agent_steps_per_cpu_s": raw_agent_steps / raw["cpu_s"],
@@ -88,7 +94,8 @@ def main() -> None:
         rows.append(row)
         print(
             f"B={b:5d}  run_batch {row['run_batch_agent_steps_per_s']:.3g}/s "
-            f"({row['run_batch_agent_steps_per_cpu_s']:.3g}/cpu-s)  rk4_only "
+            f"({row['run_batch_agent_steps_per_cpu_s']:.3g}/cpu-s)  "
+            f"loop {row['loop_agent_steps_per_s']:.3g}/s  rk4_only "
             f"{row['rk4_only_agent_steps_per_s']:.3g}/s  load {os.getloadavg()[0]:.1f}",
             flush=True,
         )

@@ -225,3 +225,18 @@ def test_cli_bad_input_exits_2(args, field):
     res = runner.invoke(app, args)
     assert res.exit_code == 2, res.output
     assert field in res.output and "Traceback" not in res.output
+
+
+def test_run_batch_rows_equal_single_runs():
+    from dualarm.batch import run_batch
+
+    # CHUNK runs of the sweep's shapes: the compiled batched runner is shared with the sweeps
+    scs = [
+        load_scenario("fig4_first", {"solver.dt": 1e-3, "solver.t_max": 3.0, "field.k": k})
+        for k in (5.0, 6.0, 7.0, 8.0)
+    ]
+    rows = run_batch(scs)
+    for sc, row in zip(scs, rows, strict=True):
+        s = simulate(sc).summary()
+        assert row["reason"] == s["reason"] and row["t_final"] == s["t_final"]
+        np.testing.assert_array_equal(row["final"], [a["final"] for a in s["agents"]])
