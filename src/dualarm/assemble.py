@@ -66,14 +66,4 @@ def initial_poses(scenario: Scenario) -> np.ndarray:
 
 
 def step_control(scenario: Scenario) -> StepControl:
-    s = scenario.solver
-    return StepControl(
-        dt=np.array(s.dt),
-        t_max=np.array(s.t_max),
-        record_dt=np.array(s.record_dt),
-        rtol=np.array(s.rtol),
-        atol=np.array(s.atol),
-        dt_min=np.array(s.dt_min),
-        dt_max=np.array(s.dt_max),
-        max_steps=np.array(s.max_steps),
-    )
+    return StepControl.from_settings(scenario.solver)

@@ -44,6 +44,27 @@ class StepControl(NamedTuple):
     dt_max: jax.Array
     max_steps: jax.Array
 
+    @classmethod
+    def from_settings(cls, s) -> StepControl:
+        """From a scenario's ``[solver]`` table (NumPy arrays; ``jit`` converts them)."""
+        import numpy as np
+
+        return cls(
+            *(
+                np.array(v)
+                for v in (
+                    s.dt,
+                    s.t_max,
+                    s.record_dt,
+                    s.rtol,
+                    s.atol,
+                    s.dt_min,
+                    s.dt_max,
+                    s.max_steps,
+                )
+            )
+        )
+
 
 class Integration(NamedTuple):
     times: jax.Array  # (R,)

@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from dualarm.fingers.plot import COLOURS  # noqa: E402
+from dualarm.fingers.plot import COLOURS, draw_hand_arrow  # noqa: E402
 from dualarm.plot import finish_figure  # noqa: E402
 
 LABELS = {
@@ -66,17 +66,7 @@ def plot_network(traj, path: str | Path | None = None, title: str | None = None)
                             alpha=0.5,
                         )
         span = float(np.ptp(d.position.values[..., 0]))
-        ax.quiver(
-            q0[0],
-            q0[1],
-            0.25 * span * np.cos(heading),
-            0.25 * span * np.sin(heading),
-            color="blue",
-            angles="xy",
-            scale_units="xy",
-            scale=1,
-            width=0.006,
-        )
+        draw_hand_arrow(ax, q0, heading, 0.25 * span)
     ax.set_aspect("equal")
     ax.set_xlabel("x")
     ax.set_ylabel("y")

@@ -116,12 +116,7 @@ def _diagnostics(net: Network, states: jax.Array):
 def simulate_network(sc, progress=None) -> NetworkTrajectory:
     net = network_of(sc)
     s = sc.solver
-    control = StepControl(
-        *(
-            jnp.array(v)
-            for v in (s.dt, s.t_max, s.record_dt, s.rtol, s.atol, s.dt_min, s.dt_max, s.max_steps)
-        )
-    )
+    control = StepControl.from_settings(s)
     max_records = min(int(math.ceil(s.t_max / s.record_dt)), s.max_steps) + 2
     wall0 = time.perf_counter()
     out = _runner(max_records)(net, jnp.asarray(sc.positions()), control, sc.stop.position_tol)

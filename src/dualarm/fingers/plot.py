@@ -23,6 +23,21 @@ from dualarm.plot import finish_figure  # noqa: E402
 COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta"]
 
 
+def draw_hand_arrow(ax, position, heading: float, length: float) -> None:
+    """The hand as a blue arrow along its heading (the thesis's Figures 8–10)."""
+    ax.quiver(
+        position[0],
+        position[1],
+        length * np.cos(heading),
+        length * np.sin(heading),
+        color="blue",
+        angles="xy",
+        scale_units="xy",
+        scale=1,
+        width=0.006,
+    )
+
+
 def _scenario(traj) -> FingerScenario:
     return FingerScenario.model_validate(tomllib.loads(traj.data.attrs["scenario_toml"]))
 
@@ -90,17 +105,7 @@ def plot_fingers(traj, path: str | Path | None = None, title: str | None = None)
             ax.scatter(*goal_w, color="blue", marker="x", s=60)
     if dim == 2:
         scale = max(f.d_max for f in sc.fingers)
-        ax.quiver(
-            q0[0],
-            q0[1],
-            0.6 * scale * np.cos(sc.hand.heading),
-            0.6 * scale * np.sin(sc.hand.heading),
-            color="blue",
-            angles="xy",
-            scale_units="xy",
-            scale=1,
-            width=0.006,
-        )
+        draw_hand_arrow(ax, q0, sc.hand.heading, 0.6 * scale)
         ax.set_aspect("equal")
     else:
         ax.set_box_aspect((1, 1, 1))

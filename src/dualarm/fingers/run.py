@@ -141,12 +141,7 @@ def margin_run_summary(traj: Trajectory, kind: str) -> dict[str, Any]:
 def simulate_fingers(sc: FingerScenario, progress=None) -> FingerTrajectory:
     fs = finger_system(sc)
     s = sc.solver
-    control = StepControl(
-        *(
-            jnp.array(v)
-            for v in (s.dt, s.t_max, s.record_dt, s.rtol, s.atol, s.dt_min, s.dt_max, s.max_steps)
-        )
-    )
+    control = StepControl.from_settings(s)
     max_records = min(int(math.ceil(s.t_max / s.record_dt)), s.max_steps) + 2
     r0 = np.array([f.start for f in sc.fingers], dtype=float)
     wall0 = time.perf_counter()

@@ -164,24 +164,7 @@ def _run_fingers(scenarios: list, chunk_size: int) -> dict[str, np.ndarray]:
             raise ScenarioError("--vary", f"row {i} changes the number of fingers or the dimension")
     padded = _pad(scenarios, chunk_size)
     systems = _stack([jax.tree.map(np.asarray, finger_system(s)) for s in padded])
-    controls = [
-        StepControl(
-            *(
-                np.array(v)
-                for v in (
-                    s.solver.dt,
-                    s.solver.t_max,
-                    s.solver.record_dt,
-                    s.solver.rtol,
-                    s.solver.atol,
-                    s.solver.dt_min,
-                    s.solver.dt_max,
-                    s.solver.max_steps,
-                )
-            )
-        )
-        for s in padded
-    ]
+    controls = [StepControl.from_settings(s.solver) for s in padded]
     r0 = np.stack([np.array([f.start for f in s.fingers], dtype=float) for s in padded])
     tol = np.array([s.stop.position_tol for s in padded])
     out = batched_finger_runner()(systems, r0, _stack(controls), tol)

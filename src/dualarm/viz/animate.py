@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dualarm.errors import ScenarioError  # noqa: E402
+from dualarm.fingers.plot import draw_hand_arrow  # noqa: E402
 from dualarm.viz.common import (  # noqa: E402
     FINGER_COLOURS,
     agent_colour,
@@ -404,16 +405,7 @@ def _finger_scene(traj, size: int, dpi: int):
             tips.append(ax.plot([], [], [], "o", color=c, ms=6, label=f.name)[0])
     if dim == 2:
         scale = max(f.d_max for f in sc.fingers)
-        ax.quiver(
-            *q0,
-            0.6 * scale * np.cos(sc.hand.heading),
-            0.6 * scale * np.sin(sc.hand.heading),
-            color="blue",
-            angles="xy",
-            scale_units="xy",
-            scale=1,
-            width=0.006,
-        )
+        draw_hand_arrow(ax, q0, sc.hand.heading, 0.6 * scale)
         ax.set_aspect("equal")
     else:
         ax.set_box_aspect((1, 1, 1))
