@@ -115,8 +115,15 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
     )
     t = d.time.values
     axv = fig.add_subplot(grid[0, 1])
-    axv.semilogy(t, np.maximum(d.V.values, 1e-300), color="black")
-    axv.set_ylabel("V = Σ φ_i")
+    V = d.V.values
+    finite = V[np.isfinite(V)]
+    if finite.size and finite.min() > 0 and finite.max() / finite.min() < 1.5:
+        # V hardly changes (a run that cannot move): a log axis would label every tick ≈ 1
+        axv.plot(t, V - V[0], color="black")
+        axv.set_ylabel(f"V − V(0),  V(0) = {V[0]:.6g}")
+    else:
+        axv.semilogy(t, np.maximum(V, 1e-300), color="black")
+        axv.set_ylabel("V = Σ φ_i")
     axv.grid(alpha=0.3)
     axe = fig.add_subplot(grid[1, 1], sharex=axv)
     err = traj.position_error()
