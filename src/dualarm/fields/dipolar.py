@@ -166,6 +166,18 @@ class OwnGradient(NamedTuple):
     log_scale: jax.Array  # (N,)
     goal: jax.Array  # (N, 3)
 
+    @classmethod
+    def of(cls, gamma, log_b, bracket, k, goal) -> OwnGradient:
+        """φ (3.2) and the log of its gradient's scale from γ, log(HG) and the bracket."""
+        return cls(
+            phi=navigation_value(gamma, log_b, k),
+            gamma=gamma,
+            log_b=log_b,
+            bracket=bracket,
+            log_scale=gradient_scale_log(gamma, log_b, k),
+            goal=goal,
+        )
+
     @property
     def grad(self) -> jax.Array:
         return jnp.exp(self.log_scale)[..., None] * self.bracket
@@ -186,14 +198,7 @@ def own_gradients_autodiff(sys: DipolarSystem, P: jax.Array) -> OwnGradient:
     vals, jac = jax.vmap(one)(jnp.arange(P.shape[0]))
     gamma, log_b = vals[:, 0], vals[:, 1]
     bracket = jac[:, 0, :] - (gamma / sys.k)[:, None] * jac[:, 1, :]
-    return OwnGradient(
-        phi=navigation_value(gamma, log_b, sys.k),
-        gamma=gamma,
-        log_b=log_b,
-        bracket=bracket,
-        log_scale=gradient_scale_log(gamma, log_b, sys.k),
-        goal=agent_goals(sys, P),
-    )
+    return OwnGradient.of(gamma, log_b, bracket, sys.k, agent_goals(sys, P))
 
 
 # --------------------------------------------------------------------------------------------
@@ -314,11 +319,4 @@ def own_gradients(sys: DipolarSystem, P: jax.Array) -> OwnGradient:
     d_log_b = jnp.stack([w * cos_d + d_log_g[:, 0], w * sin_d + d_log_g[:, 1]], axis=1)
     ratio = gamma / sys.k
     bracket = jnp.concatenate([d_gamma[:, :2] - ratio[:, None] * d_log_b, d_gamma[:, 2:]], axis=1)
-    return OwnGradient(
-        phi=navigation_value(gamma, log_b, sys.k),
-        gamma=gamma,
-        log_b=log_b,
-        bracket=bracket,
-        log_scale=gradient_scale_log(gamma, log_b, sys.k),
-        goal=goal,
-    )
+    return OwnGradient.of(gamma, log_b, bracket, sys.k, goal)

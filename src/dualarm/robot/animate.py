@@ -60,8 +60,8 @@ def animate_robot(
     dpi: int = 100,
     progress: Callable[[int, int], None] | None = None,
 ) -> Animation:
-    """Write ``run`` as ``path`` (.gif or .mp4): at most ``max_frames`` frames evenly spaced in
-    arm time, ``size`` pixels wide."""
+    """Write ``run`` as ``path`` (.gif or .mp4): at most ``max_frames`` frames, ``size`` pixels
+    wide, spaced 70 % by the hands' path length and 30 % by arm time (docs/robot.md)."""
     path = Path(path)
     check_settings(path, fps, size, dpi, option="--animate")
     steps = _Steps(run)

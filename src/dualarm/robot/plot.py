@@ -127,40 +127,24 @@ def plot_robot(run: RobotRun, path: str | Path | None = None):
         a = run._agent_index(side)
         colour = AGENT_COLOURS[a % len(AGENT_COLOURS)]
         ideal = run.ref.pose[:, a]
-        if spatial:
-            ax.plot(
-                ideal[:, 0],
-                ideal[:, 1],
-                z,
-                "--",
-                color="k",
-                lw=1,
-                label="ideal agent path" if a == 0 else None,
-            )
-            ax.plot(
-                tr.pose[:, 0],
-                tr.pose[:, 1],
-                tr.T[:, 2, 3],
-                color=colour,
-                lw=1.8,
-                label=f"{agents[a]} ({side} arm)",
-            )
-        else:
-            ax.plot(
-                ideal[:, 0],
-                ideal[:, 1],
-                "--",
-                color="k",
-                lw=1,
-                label="ideal agent path" if a == 0 else None,
-            )
-            ax.plot(
-                tr.pose[:, 0],
-                tr.pose[:, 1],
-                color=colour,
-                lw=1.8,
-                label=f"{agents[a]} ({side} arm)",
-            )
+        lift = ((z,), (tr.T[:, 2, 3],)) if spatial else ((), ())  # 3D axes take a z too
+        ax.plot(
+            ideal[:, 0],
+            ideal[:, 1],
+            *lift[0],
+            "--",
+            color="k",
+            lw=1,
+            label="ideal agent path" if a == 0 else None,
+        )
+        ax.plot(
+            tr.pose[:, 0],
+            tr.pose[:, 1],
+            *lift[1],
+            color=colour,
+            lw=1.8,
+            label=f"{agents[a]} ({side} arm)",
+        )
     for ob in _objects(run):
         th = np.linspace(0, 2 * np.pi, 80)
         cx, cy = ob.center[0] + ob.radius * np.cos(th), ob.center[1] + ob.radius * np.sin(th)
