@@ -23,6 +23,7 @@ from _common import best_of, write
 
 import dualarm as da
 from dualarm.assemble import assemble_system, initial_poses, step_control
+from dualarm.fields.dipolar import split_structure
 from dualarm.simulate import segment_runner
 
 MODES = {
@@ -38,7 +39,6 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--dense-max", type=int, default=1024, help="largest N for the O(N²) modes")
     args = ap.parse_args()
-    runner = segment_runner("second", "dipole", "rk4", 2)
     rows = []
     for n in map(int, args.sizes.split(",")):
         for mode, overrides in MODES.items():
@@ -52,14 +52,16 @@ def main() -> None:
                 )
             else:
                 sc = da.load_scenario("swarm", raw)
-            sys, P0, control = assemble_system(sc), initial_poses(sc), step_control(sc)
+            numbers, structure = split_structure(assemble_system(sc))
+            runner = segment_runner("second", "dipole", "rk4", 2, structure)
+            P0, control = initial_poses(sc), step_control(sc)
             steps = max(3, min(400, 10_000 // n))
             dt = sc.solver.dt
-            call = (sys, P0, control, 0.0, steps * dt, jnp.asarray(dt), 1e-2, 5e-2)
+            call = (numbers, P0, control, 0.0, steps * dt, jnp.asarray(dt), 1e-2, 5e-2)
             out = runner(*call)  # compile
             taken = int(out.steps)
             timing = best_of(
-                lambda call=call: runner(*call).y_final.block_until_ready(), args.repeats
+                lambda call=call, run=runner: run(*call).y_final.block_until_ready(), args.repeats
             )
             row = {
                 "n": n,

@@ -26,6 +26,7 @@ from scipy.integrate import solve_ivp
 
 import dualarm as da
 from dualarm.assemble import assemble_system, initial_poses, step_control
+from dualarm.fields.dipolar import split_structure
 from dualarm.simulate import segment_runner
 
 
@@ -113,8 +114,9 @@ def main() -> None:
 
     def runner_only(s):
         """The compiled integration alone (what simulate() drives segment by segment)."""
-        run = segment_runner(s.law, s.theta_nh, s.solver.method, 2)
-        args_ = (assemble_system(s), initial_poses(s), step_control(s), 0.0, T, s.solver.dt)
+        numbers, structure = split_structure(assemble_system(s))
+        run = segment_runner(s.law, s.theta_nh, s.solver.method, 2, structure)
+        args_ = (numbers, initial_poses(s), step_control(s), 0.0, T, s.solver.dt)
         tol = (s.stop.position_tol, s.stop.heading_tol)
         return lambda: np.asarray(run(*args_, *tol).y_final).reshape(-1)
 

@@ -9,7 +9,9 @@ dt = 2e-4, every run still running at ``t_end`` so no lane idles):
   feasibility check, clearance monitor and stopping rule on every step), end to end (assembly,
   the batched loop, results) and the batched loop alone (``loop``, its ``batch_wall_s``);
 * ``rk4_only``: the vmapped closed-loop right-hand side under bare RK4 steps
-  (``lax.fori_loop``), the upper bound for the integrator's per-step bookkeeping.
+  (``lax.fori_loop``), the upper bound for the integrator's per-step bookkeeping, twice: the
+  array code under a plain ``vmap`` (``array``) and entry by entry with the runs on the minor
+  axis (``elementwise``, :mod:`dualarm.elementwise`, what ``run_batch`` and sweeps use).
 
 Compilation is excluded (one warm-up call per size). Results: results/throughput.json.
 """
@@ -17,6 +19,7 @@ Compilation is excluded (one warm-up call per size). Results: results/throughput
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 
 import jax
@@ -27,7 +30,8 @@ from _common import best_of, write
 import dualarm as da
 from dualarm.assemble import assemble_system, initial_poses
 from dualarm.batch import run_batch
-from dualarm.simulate import closed_loop_rate
+from dualarm.fields.dipolar import split_structure, with_structure
+from dualarm.simulate import batchable_rate, closed_loop_rate
 from dualarm.solvers import rk4_step
 
 
@@ -45,11 +49,17 @@ def variants(b: int, t_end: float) -> list:
     ]
 
 
-@jax.jit
-def _rk4_only(sys, P, dt, n):
+@functools.partial(jax.jit, static_argnames=("structure", "elementwise"))
+def _rk4_only(numbers, P, dt, n, structure, elementwise):
+    """Bare vmapped RK4 of the closed loop: the array code, or entry by entry (batch_minor)."""
+    array_rate = functools.partial(closed_loop_rate, law="second", reading="dipole")
+    rate = batchable_rate("second", "dipole", structure) if elementwise else None
+
     def one(P):
         def f(y):
-            return closed_loop_rate(sys, y, "second", "dipole")
+            if elementwise:
+                return rate(numbers, y)
+            return array_rate(with_structure(numbers, structure), y)
 
         return jax.lax.fori_loop(0, n, lambda _, y: rk4_step(f, y, dt), P)
 
@@ -71,13 +81,19 @@ def main() -> None:
             lambda scs=scs, w=loop_walls: w.append(run_batch(scs)[0]["batch_wall_s"]), args.repeats
         )
         agent_steps = steps * len(scs[0].agents)
-        sys0 = assemble_system(scs[0])
+        numbers, structure = split_structure(assemble_system(scs[0]))
         P = jnp.asarray(np.stack([initial_poses(s) for s in scs]))
         n = int(round(args.t_end / scs[0].solver.dt))
-        _rk4_only(sys0, P, 2e-4, n).block_until_ready()
-        raw = best_of(
-            lambda s=sys0, P=P, n=n: _rk4_only(s, P, 2e-4, n).block_until_ready(), args.repeats
-        )
+        raw = {}
+        for mode in ("array", "elementwise"):
+            bare = functools.partial(
+                _rk4_only, structure=structure, elementwise=mode == "elementwise"
+            )
+            bare(numbers, P, 2e-4, n).block_until_ready()
+            raw[mode] = best_of(
+                lambda f=bare, P=P, n=n, c=numbers: f(c, P, 2e-4, n).block_until_ready(),
+                args.repeats,
+            )
         raw_agent_steps = b * n * len(scs[0].agents)
         row = {
             "batch": b,
@@ -88,15 +104,18 @@ def main() -> None:
             "loop_wall_s": min(loop_walls),
             "loop_agent_steps_per_s": agent_steps / min(loop_walls),
             "rk4_only": raw,
-            "rk4_only_agent_steps_per_s": raw_agent_steps / raw["wall_s"],
-            "rk4_only_agent_steps_per_cpu_s": raw_agent_steps / raw["cpu_s"],
+            **{
+                f"rk4_only_{mode}_agent_steps_per_s": raw_agent_steps / t["wall_s"]
+                for mode, t in raw.items()
+            },
         }
         rows.append(row)
         print(
             f"B={b:5d}  run_batch {row['run_batch_agent_steps_per_s']:.3g}/s "
             f"({row['run_batch_agent_steps_per_cpu_s']:.3g}/cpu-s)  "
-            f"loop {row['loop_agent_steps_per_s']:.3g}/s  rk4_only "
-            f"{row['rk4_only_agent_steps_per_s']:.3g}/s  load {os.getloadavg()[0]:.1f}",
+            f"loop {row['loop_agent_steps_per_s']:.3g}/s  rk4_only array "
+            f"{row['rk4_only_array_agent_steps_per_s']:.3g}/s elementwise "
+            f"{row['rk4_only_elementwise_agent_steps_per_s']:.3g}/s  load {os.getloadavg()[0]:.1f}",
             flush=True,
         )
     path = write("throughput", {"scenario": "fig4", "t_end": args.t_end, "rows": rows})

@@ -94,6 +94,8 @@ def test_a_killed_workers_chunk_is_retried(cluster, in_process, cache_dir):
     assert killed, "no worker was busy to be killed"
     single = run_sweep("fig4_first", VARY, overrides=CHEAP, chunk_size=1, cache_dir=cache_dir)
     _same(retried, single)
+    # another chunk size is another vector width; with dualarm's reproducible instruction set
+    # (no fused multiply-adds, dualarm._jax) every lane rounds the same at every width
     np.testing.assert_allclose(
         retried.data["final"].values, in_process.data["final"].values, rtol=0, atol=0
     )

@@ -11,7 +11,12 @@ import dualarm as da
 from dualarm.analysis import clearances, min_clearance, neighbour_overflow
 from dualarm.assemble import assemble_system, initial_poses, step_control
 from dualarm.errors import ScenarioError
-from dualarm.fields.dipolar import navigation_function, own_gradients, own_gradients_autodiff
+from dualarm.fields.dipolar import (
+    navigation_function,
+    own_gradients,
+    own_gradients_autodiff,
+    split_structure,
+)
 from dualarm.fields.neighbours import candidates, clip, pair_rho
 from dualarm.simulate import segment_runner
 from dualarm.solvers import REASONS
@@ -109,9 +114,10 @@ def test_min_clearance_with_cells_is_exact():
 
 
 def run_swarm(sc, t_end):
-    runner = segment_runner("second", "dipole", "rk4", 2)
-    sys, P0, control = assemble_system(sc), initial_poses(sc), step_control(sc)
-    return runner(sys, P0, control, 0.0, t_end, jnp.asarray(sc.solver.dt), 1e-2, 5e-2)
+    numbers, structure = split_structure(assemble_system(sc))
+    runner = segment_runner("second", "dipole", "rk4", 2, structure)
+    P0, control = initial_poses(sc), step_control(sc)
+    return runner(numbers, P0, control, 0.0, t_end, jnp.asarray(sc.solver.dt), 1e-2, 5e-2)
 
 
 def test_overflow_is_reported_not_silent():
@@ -153,8 +159,6 @@ def test_bad_scale_input_names_the_field(override, field):
 @pytest.mark.slow
 def test_swarm_1024_keeps_clearance():
     sc = swarm(1024)
-    sys, P0, control = assemble_system(sc), initial_poses(sc), step_control(sc)
-    runner = segment_runner("second", "dipole", "rk4", 2)
-    out = runner(sys, P0, control, 0.0, 1.0, jnp.asarray(1e-3), 1e-2, 5e-2)
+    out = run_swarm(sc, 1.0)  # dt = 1e-3
     assert int(out.steps) == 1000
     assert 0 < float(out.monitor_min) < 0.3

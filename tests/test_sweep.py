@@ -82,18 +82,30 @@ def test_each_row_equals_its_single_run(k_sweep):
     for i in (0, 3, 5):  # rows of both chunks, including the padded one
         args = shlex.split(k_sweep.command(i))  # replay exactly what the table says
         sets = [args[j + 1] for j, a in enumerate(args) if a == "--set"]
-        traj = simulate(load_scenario("fig4_first", sets))
+        assert args[args.index("--evaluation") + 1] == "elementwise"
+        traj = simulate(load_scenario("fig4_first", sets), evaluation="elementwise")
         s = traj.summary()
         assert s["reason"] == d["reason"].values[i]
         final = np.array([a["final"] for a in s["agents"]])
-        # bit for bit: same steps (segments are pauses), same compiled arithmetic
+        # bit for bit: same steps (segments are pauses), same arithmetic (a batch of one)
         np.testing.assert_array_equal(d["final"].values[i], final)
         assert d["t_final"].values[i] == s["t_final"]
         assert d["min_clearance"].values[i] == pytest.approx(s["min_clearance"], rel=1e-6)
+    # the default single run evaluates the arrays: equal to round-off per step, but the first
+    # law's switching amplifies it (docs/sweeps.md, "Reproducibility")
+    array_run = simulate(load_scenario("fig4_first", sets)).summary()
+    assert array_run["reason"] == s["reason"]
+    np.testing.assert_allclose(
+        np.array([a["final"] for a in array_run["agents"]]), final, rtol=0, atol=1e-2
+    )
 
 
 def test_a_sweep_over_other_values_reuses_the_compiled_code():
-    runner = batched_runner("first", "dipole", "rk4")
+    from dualarm.assemble import assemble_system
+    from dualarm.fields.dipolar import split_structure
+
+    structure = split_structure(assemble_system(load_scenario("fig4_first")))[1]
+    runner = batched_runner("first", "dipole", "rk4", structure)
     sizes = [runner._cache_size()]
     for vary in (["field.Kc=1e-3:1e-2:3"], ["field.k=5,7,9"], ["agents.leader.start.0=0.5:0.9:3"]):
         run_sweep("fig4_first", vary, overrides=CHEAP, chunk_size=3)  # a chunk size of its own
@@ -237,6 +249,6 @@ def test_run_batch_rows_equal_single_runs():
     ]
     rows = run_batch(scs)
     for sc, row in list(zip(scs, rows, strict=True))[::3]:  # the first and the last
-        s = simulate(sc).summary()
+        s = simulate(sc, evaluation="elementwise").summary()
         assert row["reason"] == s["reason"] and row["t_final"] == s["t_final"]
         np.testing.assert_array_equal(row["final"], [a["final"] for a in s["agents"]])

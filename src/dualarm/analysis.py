@@ -3,11 +3,19 @@
 from __future__ import annotations
 
 import functools
+import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from dualarm.fields.dipolar import DipolarSystem, all_navigation_functions, lyapunov
+from dualarm.fields.dipolar import (
+    DipolarSystem,
+    all_navigation_functions,
+    lyapunov,
+    split_structure,
+    with_structure,
+)
 from dualarm.fields.neighbours import candidates, cell_overflow
 from dualarm.laws.feedback import feedback
 
@@ -65,9 +73,28 @@ def _rate_from_inputs(sys: DipolarSystem, P: jax.Array, out) -> jax.Array:
     return jnp.sum(out.u * S + out.omega * T)
 
 
-@functools.partial(jax.jit, static_argnames=("law", "reading"))
-def diagnostics(sys: DipolarSystem, poses: jax.Array, law: str, reading: str) -> dict:
-    """Per recorded pose: φ_i, V, u, ω, branch, θ_nh, goal, clearances and V̇."""
+def diagnostics(sys: DipolarSystem, poses, law: str, reading: str) -> dict[str, np.ndarray]:
+    """Per recorded pose: φ_i, V, u, ω, branch, θ_nh, goal, clearances and V̇.
+
+    The poses are padded to a length of 256 · 2^j so that runs of different lengths share a
+    few compiled executables (kept on disk with the command line's cache).
+    """
+    from dualarm import executables
+
+    poses = np.asarray(poses)
+    n = poses.shape[0]
+    size = 256 * 2 ** max(0, math.ceil(math.log2(max(n, 1) / 256)))
+    padded = np.concatenate([poses, np.repeat(poses[-1:], size - n, axis=0)])
+    numbers, structure = split_structure(sys)
+    kernel = jax.jit(
+        functools.partial(_diagnostics_kernel, law=law, reading=reading, structure=structure)
+    )
+    out = executables.call("diagnostics", kernel, (law, reading, structure), numbers, padded)
+    return {k: np.asarray(v)[:n] for k, v in out.items()}
+
+
+def _diagnostics_kernel(numbers, poses, law: str, reading: str, structure) -> dict:
+    sys = with_structure(numbers, structure)
 
     def one(P):
         out = feedback(sys, P, law, reading)

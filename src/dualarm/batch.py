@@ -13,7 +13,7 @@ import jax
 import numpy as np
 
 from dualarm.assemble import assemble_system, initial_poses, step_control
-from dualarm.fields.dipolar import agent_goals
+from dualarm.fields.dipolar import agent_goals, split_structure
 from dualarm.scenario import Scenario
 from dualarm.solvers import REASONS
 from dualarm.sweep.chunks import batched_runner
@@ -34,12 +34,13 @@ def run_batch(scenarios: list[Scenario], *, law: str | None = None) -> list[dict
     for s in scenarios[1:]:  # these choose the compiled code, so they must agree
         if (s.theta_nh, s.solver.method) != (first.theta_nh, first.solver.method):
             raise ValueError("all scenarios of a batch need the same theta_nh and solver.method")
-    runner = batched_runner(law, first.theta_nh, first.solver.method)
     systems = _stack([assemble_system(s) for s in scenarios])
+    numbers, structure = split_structure(systems, batched=True)
+    runner = batched_runner(law, first.theta_nh, first.solver.method, structure)
     controls = _stack([step_control(s) for s in scenarios])
     t0 = time.perf_counter()
     out = runner(
-        systems,
+        numbers,
         np.stack([initial_poses(s) for s in scenarios]),
         controls,
         np.zeros(len(scenarios)),

@@ -64,6 +64,10 @@ def run(
         str | None, typer.Option(help="rk4 (fixed step) or dopri5 (adaptive)")
     ] = None,
     theta_nh: Annotated[str | None, typer.Option(help="Reading of (4.7): dipole or thesis")] = None,
+    evaluation: Annotated[
+        str,
+        typer.Option(help="array (fastest) or elementwise (a sweep row's arithmetic: replays)"),
+    ] = "array",
     out: Annotated[
         Path | None, typer.Option(help="Write trajectory.nc and summary.json here")
     ] = None,
@@ -103,8 +107,14 @@ def run(
             raise ScenarioError(
                 "DUALARM_CACHE_DIR", f"cannot use it as a directory: {exc}"
             ) from exc
+        choices = {
+            "law": LAW_ALIASES.get(law or ""),
+            "solver": solver,
+            "theta_nh": theta_nh,
+            "evaluation": evaluation,
+        }
         if json_:
-            traj = simulate(sc, law=LAW_ALIASES.get(law or ""), solver=solver, theta_nh=theta_nh)
+            traj = simulate(sc, **choices)
         else:
             with Progress(
                 TextColumn("[bold]{task.description}"),
@@ -116,11 +126,7 @@ def run(
             ) as bar:
                 task = bar.add_task(sc.name, total=sc.solver.t_max)
                 traj = simulate(
-                    sc,
-                    law=LAW_ALIASES.get(law or ""),
-                    solver=solver,
-                    theta_nh=theta_nh,
-                    progress=lambda t, _tmax: bar.update(task, completed=t),
+                    sc, **choices, progress=lambda t, _tmax: bar.update(task, completed=t)
                 )
         if robot is not None:
             traj = robot_plan.drive(traj)

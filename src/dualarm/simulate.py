@@ -19,12 +19,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dualarm import _jax  # noqa: F401  (float64)
+from dualarm import _jax, executables  # noqa: F401  (_jax: float64)
 from dualarm.analysis import diagnostics, min_clearance, neighbour_overflow
 from dualarm.angles import wrap_angle
 from dualarm.assemble import assemble_system, initial_poses, step_control
 from dualarm.dynamics import unicycle
-from dualarm.fields.dipolar import DipolarSystem, agent_goals
+from dualarm.elementwise import batch_minor
+from dualarm.fields.dipolar import (
+    DipolarSystem,
+    Structure,
+    agent_goals,
+    split_structure,
+    with_structure,
+)
 from dualarm.laws.feedback import LAWS, feedback
 from dualarm.laws.heading import THETA_NH_READINGS
 from dualarm.scenario import Scenario, load_scenario
@@ -50,6 +57,18 @@ def closed_loop(sys: DipolarSystem, law: str, reading: str) -> Callable[[jax.Arr
     return lambda P: closed_loop_rate(sys, P, law, reading)
 
 
+@functools.lru_cache(maxsize=64)
+def batchable_rate(law: str, reading: str, structure: Structure):
+    """``(numbers, P) ↦ P'``; under ``vmap`` evaluated entry by entry with the runs on the minor
+    axis (:func:`dualarm.elementwise.batch_minor`): 2.5–3× the throughput of a plain ``vmap``
+    for a few agents, same equations."""
+
+    def rate(numbers, P):
+        return closed_loop_rate(with_structure(numbers, structure), P, law, reading)
+
+    return batch_minor(rate)
+
+
 def goal_reached(sys: DipolarSystem, P: jax.Array, position_tol, heading_tol) -> jax.Array:
     """Every agent within ``position_tol`` (m) and ``heading_tol`` (rad) of its goal."""
     goal = agent_goals(sys, P)
@@ -59,10 +78,18 @@ def goal_reached(sys: DipolarSystem, P: jax.Array, position_tol, heading_tol) ->
 
 
 @functools.lru_cache(maxsize=64)
-def segment_runner(law: str, reading: str, method: str, max_records: int):
-    def run(sys, P0, control, t0, t_end, dt0, position_tol, heading_tol):
+def segment_runner(law: str, reading: str, method: str, max_records: int, structure: Structure):
+    """The compiled segment of a run: ``run(numbers, P0, control, t0, t_end, dt0, tols…)``.
+
+    ``numbers`` is the system of :func:`~dualarm.fields.dipolar.split_structure`; its
+    ``structure`` is compiled in.
+    """
+
+    def run(numbers, P0, control, t0, t_end, dt0, position_tol, heading_tol):
+        sys = with_structure(numbers, structure)
+        rate = batchable_rate(law, reading, structure)
         return integrate(
-            closed_loop(sys, law, reading),
+            lambda P: rate(numbers, P),
             P0,
             control,
             t0=t0,
@@ -80,12 +107,28 @@ def segment_runner(law: str, reading: str, method: str, max_records: int):
     return jax.jit(run)
 
 
+EVALUATIONS = ("array", "elementwise")
+
+
+@functools.lru_cache(maxsize=16)
+def _batch_of_one(runner):
+    """``runner`` as a batch of one run: the arithmetic of a sweep's rows."""
+    batched = jax.jit(jax.vmap(runner))
+
+    def run(*args):
+        out = batched(*jax.tree.map(lambda x: np.asarray(x)[None], args))
+        return jax.tree.map(lambda x: x[0], out)
+
+    return run
+
+
 def simulate(
     scenario: Scenario | str | Path | dict[str, Any],
     *,
     law: str | None = None,
     solver: str | None = None,
     theta_nh: str | None = None,
+    evaluation: str = "array",
     progress: ProgressCallback | None = None,
 ) -> Trajectory:
     """Simulate a scenario until convergence, the time limit or a fault.
@@ -100,6 +143,10 @@ def simulate(
         ``"rk4"`` (fixed step) or ``"dopri5"`` (adaptive); default: the scenario's.
     theta_nh
         Reading of (4.7): ``"dipole"`` or ``"thesis"``; default: the scenario's.
+    evaluation
+        ``"array"`` (default, fastest for one run) or ``"elementwise"``: the run computed as a
+        sweep computes its rows (:mod:`dualarm.elementwise`), so a sweep row replays bit for
+        bit. The two agree to round-off per step; switching laws can amplify it.
     progress
         Called as ``progress(t, t_max)`` after every segment.
     """
@@ -114,7 +161,10 @@ def simulate(
     if not isinstance(scenario, Scenario):  # the fingers of a hand (Chapter 5)
         from dualarm.fingers.run import simulate_fingers
 
-        for option, value in (("law", law), ("solver", solver), ("theta_nh", theta_nh)):
+        chosen = (("law", law), ("solver", solver), ("theta_nh", theta_nh))
+        if evaluation != "array":
+            chosen += (("evaluation", evaluation),)
+        for option, value in chosen:
             if value is not None:
                 _check_choice(option, value, ())
         if getattr(scenario, "kind", None) == "network":  # general neighbour sets (5.2)
@@ -128,6 +178,7 @@ def simulate(
     _check_choice("law", law, LAWS)
     _check_choice("solver", method, SOLVERS)
     _check_choice("theta_nh", reading, THETA_NH_READINGS)
+    _check_choice("evaluation", evaluation, EVALUATIONS)
 
     sys = assemble_system(scenario)
     control = step_control(scenario)
@@ -138,19 +189,28 @@ def simulate(
     seg_ends[-1] = s.t_max
     seg_len = max(b - a for a, b in zip([0.0, *seg_ends[:-1]], seg_ends, strict=True))
     max_records = min(int(math.ceil(seg_len / s.record_dt)), s.max_steps) + 2
-    runner = segment_runner(law, reading, method, max_records)
+    numbers, structure = split_structure(sys)
+    runner = segment_runner(law, reading, method, max_records, structure)
+
+    static = (law, reading, method, max_records, structure, evaluation)
+    if evaluation == "elementwise":
+        runner = _batch_of_one(runner)
 
     wall0 = time.perf_counter()
-    P, t, dt = initial_poses(scenario), 0.0, jnp.array(s.dt)
+    P, t, dt = initial_poses(scenario), 0.0, np.array(s.dt)
     times, states = [], []
     steps = rejected = 0
     lowest = math.inf
     status = RUNNING
-    tol = (jnp.array(scenario.stop.position_tol), jnp.array(scenario.stop.heading_tol))
+    tol = (np.array(scenario.stop.position_tol), np.array(scenario.stop.heading_tol))
     for seg in range(s.segments):
         t_end = seg_ends[seg]
-        budget = control._replace(max_steps=jnp.array(max(s.max_steps - steps, 1)))
-        out = runner(sys, P, budget, jnp.array(t), jnp.array(t_end), dt, *tol)
+        budget = control._replace(max_steps=np.array(max(s.max_steps - steps, 1)))
+        args = (numbers, P, budget, np.array(t), np.array(t_end), dt, *tol)
+        if evaluation == "elementwise":  # replays: no executable kept on disk
+            out = runner(*args)
+        else:
+            out = executables.call("segment", runner, static, *args)
         n = int(out.n_records)
         first = 0 if seg == 0 else 1  # row 0 repeats the previous segment's last state
         times.append(np.asarray(out.times[first:n]))
@@ -168,7 +228,7 @@ def simulate(
 
     time_axis = np.concatenate(times)
     poses = np.concatenate(states)
-    diag = diagnostics(sys, jnp.asarray(poses), law, reading)
+    diag = diagnostics(sys, poses, law, reading)
     return Trajectory.from_run(
         scenario=scenario,
         law=law,
@@ -176,7 +236,7 @@ def simulate(
         theta_nh=reading,
         times=time_axis,
         poses=poses,
-        diag={k: np.asarray(v) for k, v in diag.items()},
+        diag=diag,
         reason=REASONS[status],
         steps=steps,
         rejected=rejected,

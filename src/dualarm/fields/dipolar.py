@@ -24,6 +24,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from dualarm.angles import cos_sin
 from dualarm.fields.logspace import gradient_scale_log, navigation_value
@@ -64,15 +65,67 @@ class DipolarSystem(NamedTuple):
         return self.goal.shape[-2]
 
 
+class Structure(NamedTuple):
+    """The discrete part of a :class:`DipolarSystem`: who knows a goal, and the formation graph.
+
+    Compiled runners take it as a static argument, so gathers by edge index and the
+    leader/follower selections become compile-time constants (half the cost of a step for
+    fig4); changing it recompiles, changing any number does not.
+    """
+
+    has_goal: tuple[bool, ...]
+    edge_source: tuple[int, ...]
+    edge_target: tuple[int, ...]
+
+
+STRUCTURE_FIELDS = Structure._fields
+
+
+def split_structure(sys: DipolarSystem, *, batched: bool = False):
+    """``(numbers, structure)``: the system with its structure fields set to None, and them.
+
+    With ``batched`` the leaves carry a leading run axis, and every run must share one
+    structure.
+    """
+    values = {}
+    for name in STRUCTURE_FIELDS:
+        a = np.asarray(getattr(sys, name))
+        if batched:
+            if not (a == a[:1]).all():
+                raise ValueError(f"the runs of a batch differ in {name}; they cannot share code")
+            a = a[0]
+        values[name] = tuple(a.tolist())
+    return sys._replace(**dict.fromkeys(STRUCTURE_FIELDS)), Structure(**values)
+
+
+def with_structure(numbers: DipolarSystem, structure: Structure) -> DipolarSystem:
+    """The inverse of :func:`split_structure`: the structure as constants (inside ``jit``,
+    compile-time constants that XLA folds)."""
+    return numbers._replace(
+        has_goal=jnp.asarray(np.array(structure.has_goal, dtype=bool)),
+        edge_source=jnp.asarray(np.array(structure.edge_source, dtype=np.int32)),
+        edge_target=jnp.asarray(np.array(structure.edge_target, dtype=np.int32)),
+    )
+
+
 def lambda_norm_sq(d: jax.Array, lam: jax.Array) -> jax.Array:
     """``‖d‖²_λ = dx² + dy² + λ dθ²`` (Section 3.2). The angle is *not* wrapped (SPEC §1.2)."""
     return d[..., 0] ** 2 + d[..., 1] ** 2 + lam * d[..., 2] ** 2
 
 
+def _apply_2x2(A: jax.Array, v: jax.Array) -> jax.Array:
+    """``A_e v_e`` for stacks of 2 × 2 matrices and 2-vectors, written out: an einsum here is a
+    matrix-multiply call per evaluation, ~10× the cost of these four products on a CPU."""
+    return jnp.stack(
+        [A[:, 0, 0] * v[:, 0] + A[:, 0, 1] * v[:, 1], A[:, 1, 0] * v[:, 0] + A[:, 1, 1] * v[:, 1]],
+        axis=1,
+    )
+
+
 def formation_targets(sys: DipolarSystem, P: jax.Array) -> jax.Array:
     """``T_e(p_source)`` for every edge, (E, 3): where each edge wants its target agent."""
     src = P[sys.edge_source]
-    q = jnp.einsum("eij,ej->ei", sys.edge_A, src[:, :2]) + sys.edge_b
+    q = _apply_2x2(sys.edge_A, src[:, :2]) + sys.edge_b
     th = sys.edge_sigma * src[:, 2] + sys.edge_c
     return jnp.concatenate([q, th[:, None]], axis=1)
 
@@ -238,7 +291,7 @@ def goal_terms(sys: DipolarSystem, P: jax.Array) -> tuple[jax.Array, jax.Array]:
         * sys.edge_kf[:, None]
         * jnp.concatenate([err[:, :2], (lam_t * err[:, 2])[:, None]], axis=1)
     )
-    d_s_q = -2.0 * sys.edge_kc[:, None] * jnp.einsum("eji,ej->ei", sys.edge_A, err[:, :2])
+    d_s_q = -2.0 * sys.edge_kc[:, None] * _apply_2x2(jnp.swapaxes(sys.edge_A, 1, 2), err[:, :2])
     d_s_th = -2.0 * sys.edge_kc * sys.edge_sigma * lam_s * err[:, 2]
     d_s = jnp.concatenate([d_s_q, d_s_th[:, None]], axis=1)
     gamma = gamma + _sum_into(g_t, sys.edge_target, n) + _sum_into(g_s, sys.edge_source, n)

@@ -60,11 +60,15 @@ def _pad(items: list, size: int) -> list:
 
 
 @functools.lru_cache(maxsize=32)
-def batched_runner(law: str, reading: str, method: str):
-    """The closed loop of :mod:`dualarm.simulate`, ``vmap``-ped over runs, final state only."""
+def batched_runner(law: str, reading: str, method: str, structure):
+    """The closed loop of :mod:`dualarm.simulate`, ``vmap``-ped over runs, final state only.
+
+    Takes the numbers of :func:`~dualarm.fields.dipolar.split_structure` (stacked); every run
+    shares ``structure``.
+    """
     from dualarm.simulate import segment_runner
 
-    return jax.jit(jax.vmap(segment_runner(law, reading, method, 2)))
+    return jax.jit(jax.vmap(segment_runner(law, reading, method, 2, structure)))
 
 
 @functools.lru_cache(maxsize=8)
@@ -120,7 +124,7 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
 
 def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray]:
     from dualarm.assemble import assemble_system, initial_poses, step_control
-    from dualarm.fields.dipolar import agent_goals
+    from dualarm.fields.dipolar import agent_goals, split_structure
 
     first = next(s for s in scenarios if s is not None)
     shape = (len(first.agents), len(first.obstacles), len(first.formation))
@@ -130,9 +134,13 @@ def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray
     law = task.law or first.law
     padded = _pad(scenarios, task.chunk_size)
     systems = _stack([assemble_system(s) for s in padded])
-    runner = batched_runner(law, first.theta_nh, first.solver.method)
+    try:
+        numbers, structure = split_structure(systems, batched=True)
+    except ValueError as exc:
+        raise ScenarioError("--vary", f"{exc} (leaders, formation edges)") from None
+    runner = batched_runner(law, first.theta_nh, first.solver.method, structure)
     out = runner(
-        systems,
+        numbers,
         np.stack([initial_poses(s) for s in padded]),
         _stack([step_control(s) for s in padded]),
         np.zeros(len(padded)),

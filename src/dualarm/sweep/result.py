@@ -40,6 +40,8 @@ class SweepResult:
             parts += ["--set", item]
         for key, value in self.rows[run].items():
             parts += ["--set", f"{key}={_format(value)}"]
+        if "agent" in self.data.dims:  # end effectors: batches are evaluated entry by entry
+            parts += ["--evaluation", "elementwise"]
         return shlex.join(parts)
 
     def summary(self, worst: int = 5) -> dict[str, Any]:

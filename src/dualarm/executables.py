@@ -1,0 +1,153 @@
+"""Compiled executables kept in memory and on disk, so a warm run neither traces nor lowers.
+
+JAX's persistent compilation cache saves XLA's compile, but every new process still traces
+the Python code and lowers it to StableHLO to find the cache entry: for ``dualarm run fig4``
+that was ~2.5 s of a 4 s run. Here the *compiled executable* itself is serialized
+(``jax.experimental.serialize_executable``) under a key computed without tracing: the
+function's name and static configuration, the tree and the shapes/dtypes of its arguments,
+and everything that could change the code (this package's source, the JAX and jaxlib
+versions, ``XLA_FLAGS``, the device and the CPU's instruction set). A warm call loads the file
+(~0.1 s) and runs.
+
+The disk cache is on exactly when JAX's persistent cache is (the command line turns it on);
+entries live next to JAX's in ``<cache dir>/dualarm-executables``. An unreadable or stale
+entry is recompiled and replaced, never trusted.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import pickle
+import platform
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+_memory: dict[str, Any] = {}
+_FORMAT = 1
+
+
+def _as_arrays(args: tuple) -> tuple:
+    """Python scalars as NumPy arrays: a compiled executable takes exactly the avals it was
+    lowered for, and Python numbers would be weakly typed."""
+    return jax.tree.map(lambda x: np.asarray(x) if isinstance(x, int | float | bool) else x, args)
+
+
+@functools.lru_cache(maxsize=1)
+def _environment_digest() -> str:
+    h = hashlib.sha256()
+    package = Path(__file__).parent
+    for path in sorted(package.rglob("*.py")):
+        h.update(path.relative_to(package).as_posix().encode())
+        h.update(path.read_bytes())
+    import jaxlib
+
+    h.update(f"{_FORMAT}|{jax.__version__}|{jaxlib.__version__}".encode())
+    h.update(os.environ.get("XLA_FLAGS", "").encode())
+    h.update(repr([(d.platform, d.device_kind) for d in jax.devices()]).encode())
+    h.update(platform.machine().encode())
+    try:  # compiled code may use any instruction the CPU has: key on the CPU's flags
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith(("flags", "model name")):
+                h.update(line.encode())
+                if line.startswith("flags"):
+                    break
+    except OSError:
+        h.update(platform.processor().encode())
+    return h.hexdigest()
+
+
+def _key(name: str, static: tuple, args: tuple) -> str:
+    leaves, tree = jax.tree.flatten(args)
+    avals = [
+        (np.shape(x), str(x.dtype) if hasattr(x, "dtype") else type(x).__name__) for x in leaves
+    ]
+    text = repr((name, static, str(tree), avals))
+    return hashlib.sha256((_environment_digest() + text).encode()).hexdigest()[:40]
+
+
+def _disk_dir() -> Path | None:
+    base = jax.config.jax_compilation_cache_dir
+    return Path(base) / "dualarm-executables" if base else None
+
+
+def _load(path: Path):
+    from jax.experimental import serialize_executable
+
+    try:
+        with path.open("rb") as fh:
+            payload, in_tree, out_tree = pickle.load(fh)
+        return serialize_executable.deserialize_and_load(payload, in_tree, out_tree)
+    except Exception:  # stale, truncated or from another build: recompile
+        return None
+
+
+def _store(path: Path, compiled) -> None:
+    from jax.experimental import serialize_executable
+
+    try:
+        blob = pickle.dumps(serialize_executable.serialize(compiled))
+    except Exception:  # an executable that cannot be serialized stays in memory only
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(blob)
+    os.replace(tmp, path)  # atomic: a concurrent reader sees the old file or the new one
+
+
+def compiled(name: str, jitted, static: tuple, *args):
+    """The compiled executable of ``jitted`` for ``args`` (call it with the same ``args``).
+
+    ``name`` and ``static`` must determine the traced code (with the argument shapes): e.g. the
+    runner's name and its static configuration.
+    """
+    args = _as_arrays(args)
+    key = _key(name, static, args)
+    exe = _memory.get(key)
+    if exe is not None:
+        return exe
+    folder = _disk_dir()
+    path = folder / f"{name}-{key}.bin" if folder is not None else None
+    if path is not None and path.exists():
+        exe = _load(path)
+    if exe is None:
+        exe = _compile_fresh(jitted, args)
+        if path is not None:
+            _store(path, exe)
+    _memory[key] = exe
+    return exe
+
+
+def _compile_fresh(jitted, args):
+    """Compile without JAX's persistent cache: an executable JAX loaded from its cache
+    serializes incompletely (measured: the reloaded copy fails with "Function … not found")."""
+    enabled = jax.config.jax_enable_compilation_cache
+    jax.config.update("jax_enable_compilation_cache", False)
+    try:
+        return jitted.lower(*args).compile()
+    finally:
+        jax.config.update("jax_enable_compilation_cache", enabled)
+
+
+def call(name: str, jitted, static: tuple, *args):
+    """``jitted(*args)`` through :func:`compiled`. An executable from disk that fails to run
+    is dropped and compiled afresh (the run is repeated, nothing of the failed one is kept)."""
+    args = _as_arrays(args)
+    exe = compiled(name, jitted, static, *args)
+    try:
+        return exe(*args)
+    except Exception:
+        key = _key(name, static, args)
+        folder = _disk_dir()
+        if folder is None or _memory.get(key) is not exe:
+            raise
+        (folder / f"{name}-{key}.bin").unlink(missing_ok=True)
+        _memory[key] = exe = _compile_fresh(jitted, args)
+        _store(folder / f"{name}-{key}.bin", exe)
+        return exe(*args)
