@@ -1,17 +1,39 @@
-"""A simulated run as an xarray Dataset (time × agent × …), its summary and its exports."""
+"""A simulated run as an xarray Dataset (time × agent × …), its summary and its exports.
+
+xarray (with pandas and dask, ~0.5 s to import) is loaded only when ``.data`` is first used:
+a fresh run keeps its NumPy arrays, and ``summary()`` (``dualarm run --json``) reads them.
+"""
 
 from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
-import xarray as xr
 
 from dualarm.angles import wrap_angle
 from dualarm.scenario import Scenario, scenario_to_toml
+
+if TYPE_CHECKING:
+    import xarray as xr
+
+
+class Columns(NamedTuple):
+    """The pieces of a :class:`Trajectory`'s Dataset, held until ``.data`` is asked for."""
+
+    variables: dict[str, tuple[tuple[str, ...], np.ndarray]]
+    coords: dict[str, Any]
+    attrs: dict[str, Any]
+
+    def to_dataset(self) -> xr.Dataset:
+        import xarray as xr
+
+        data = xr.Dataset(dict(self.variables), coords=dict(self.coords), attrs=dict(self.attrs))
+        data["time"].attrs["units"] = "s"
+        return data
 
 
 class Trajectory:
@@ -23,8 +45,30 @@ class Trajectory:
     Run facts (reason, law, solver, steps, wall time, the scenario as TOML) are attributes.
     """
 
-    def __init__(self, data: xr.Dataset):
-        self.data = data
+    def __init__(self, data: xr.Dataset | Columns):
+        self._data, self._columns = (None, data) if isinstance(data, Columns) else (data, None)
+
+    @property
+    def data(self) -> xr.Dataset:
+        if self._data is None:
+            self._data, self._columns = self._columns.to_dataset(), None
+        return self._data
+
+    @data.setter
+    def data(self, value: xr.Dataset) -> None:
+        self._data, self._columns = value, None
+
+    def _values(self, name: str) -> np.ndarray:
+        """One variable or coordinate as NumPy, without building the Dataset."""
+        if self._columns is None:
+            da = self._data[name]  # in the order summary() indexes, however the file had it
+            return da.transpose(*(d for d in ("time", "agent", "other") if d in da.dims)).values
+        c = self._columns
+        return np.asarray(c.coords[name] if name in c.coords else c.variables[name][1])
+
+    @property
+    def _attrs(self) -> dict[str, Any]:
+        return self._data.attrs if self._columns is None else self._columns.attrs
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -48,7 +92,7 @@ class Trajectory:
         others = agents + [o.name for o in scenario.obstacles]
         ta = ("time", "agent")
         goal = diag["goal"]
-        data = xr.Dataset(
+        columns = Columns(
             {
                 "x": (ta, poses[:, :, 0]),
                 "y": (ta, poses[:, :, 1]),
@@ -66,8 +110,8 @@ class Trajectory:
                 "clearance": (("time", "agent", "other"), diag["clearance"]),
                 "min_clearance": ("time", np.min(diag["clearance"], axis=(1, 2))),
             },
-            coords={"time": times, "agent": agents, "other": others},
-            attrs={
+            {"time": times, "agent": agents, "other": others},
+            {
                 "scenario": scenario.name,
                 "description": scenario.description,
                 "law": law,
@@ -84,14 +128,15 @@ class Trajectory:
                 "branch_codes": "0: w=Kw(theta_nh-theta) (Delta<0); 1: w=-Kw dphi/dtheta; 2: law 1",
             },
         )
-        data["time"].attrs["units"] = "s"
-        return cls(data)
+        return cls(columns)
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:
         """Read what :meth:`save` (``dualarm run --out DIR``) wrote. Called on this base class,
         it returns the kind the file holds: Trajectory, FingerTrajectory, NetworkTrajectory or
         GraspTrajectory."""
+        import xarray as xr
+
         from dualarm.errors import ScenarioError
 
         path = Path(path)
@@ -115,7 +160,7 @@ class Trajectory:
     # ------------------------------------------------------------------ views
     @property
     def reason(self) -> str:
-        return str(self.data.attrs["reason"])
+        return str(self._attrs["reason"])
 
     @property
     def converged(self) -> bool:
@@ -123,66 +168,69 @@ class Trajectory:
 
     @property
     def agents(self) -> list[str]:
-        return [str(a) for a in self.data["agent"].values]
+        return [str(a) for a in self._values("agent")]
 
     def position_error(self) -> xr.DataArray:
         d = self.data
         return np.hypot(d.x - d.goal_x, d.y - d.goal_y).rename("position_error")
 
     def heading_error(self) -> xr.DataArray:
+        import xarray as xr
+
         d = self.data
         return xr.apply_ufunc(lambda a: np.asarray(wrap_angle(a)), d.theta - d.goal_theta)
 
     def summary(self) -> dict[str, Any]:
         """The run's facts as plain JSON-able values (the ``--json`` output of the CLI)."""
-        d = self.data
-        last = d.isel(time=-1)
-        pos_err = self.position_error().isel(time=-1)
-        head_err = np.abs(self.heading_error().isel(time=-1))
-        clear = d.clearance.min("time")
+        v, attrs = self._values, self._attrs
+        x, y, theta = v("x"), v("y"), v("theta")
+        goal_x, goal_y, goal_theta = v("goal_x"), v("goal_y"), v("goal_theta")
+        pos_err = np.hypot(x - goal_x, y - goal_y)[-1]
+        head_err = np.abs(np.asarray(wrap_angle(theta - goal_theta)))[-1]
+        clear = _nanmin(v("clearance"), axis=0)  # (agent, other), NaN skipped as xarray does
+        others = [str(o) for o in v("other")]
+        branch = v("branch")
         agents = []
-        for name in self.agents:
-            sel = last.sel(agent=name)
-            path = d.sel(agent=name)
-            seg = np.hypot(np.diff(path.x.values), np.diff(path.y.values))
-            closest = {
-                str(o): _num(clear.sel(agent=name, other=o)) for o in d.other.values if o != name
-            }
+        for i, name in enumerate(self.agents):
+            seg = np.hypot(np.diff(x[:, i]), np.diff(y[:, i]))
+            closest = {o: _num(clear[i, j]) for j, o in enumerate(others) if o != name}
             agents.append(
                 {
                     "name": name,
-                    "final": [_num(sel.x), _num(sel.y), _num(sel.theta)],
-                    "goal": [_num(sel.goal_x), _num(sel.goal_y), _num(sel.goal_theta)],
-                    "position_error": _num(pos_err.sel(agent=name)),
-                    "heading_error": _num(head_err.sel(agent=name)),
+                    "final": [_num(x[-1, i]), _num(y[-1, i]), _num(theta[-1, i])],
+                    "goal": [_num(goal_x[-1, i]), _num(goal_y[-1, i]), _num(goal_theta[-1, i])],
+                    "position_error": _num(pos_err[i]),
+                    "heading_error": _num(head_err[i]),
                     "path_length": float(np.sum(seg)),
                     "min_clearance": closest,
-                    "branch_share": _branch_share(path.branch.values),
+                    "branch_share": _branch_share(branch[:, i]),
                 }
             )
-        V = d.V.values
+        V = v("V")
         increases = np.diff(V)
         return {
-            "scenario": d.attrs["scenario"],
-            "law": d.attrs["law"],
-            "solver": d.attrs["solver"],
-            "theta_nh": d.attrs["theta_nh"],
+            "scenario": attrs["scenario"],
+            "law": attrs["law"],
+            "solver": attrs["solver"],
+            "theta_nh": attrs["theta_nh"],
             "converged": self.converged,
             "reason": self.reason,
-            "t_final": float(d.time.values[-1]),
-            "steps": int(d.attrs["steps"]),
-            "rejected_steps": int(d.attrs["rejected_steps"]),
-            "wall_s": float(d.attrs["wall_s"]),
-            "V_initial": _num(d.V.isel(time=0)),
-            "V_final": _num(d.V.isel(time=-1)),
+            "t_final": float(v("time")[-1]),
+            "steps": int(attrs["steps"]),
+            "rejected_steps": int(attrs["rejected_steps"]),
+            "wall_s": float(attrs["wall_s"]),
+            "V_initial": _num(V[0]),
+            "V_final": _num(V[-1]),
             "V_max_increase": float(max(0.0, np.max(increases))) if increases.size else 0.0,
             # over every accepted step when the solver tracked it, else over the records
             "min_clearance": _num(
-                min(float(d.min_clearance.min()), d.attrs.get("min_clearance_all_steps", np.inf))
+                min(
+                    float(_nanmin(v("min_clearance"))), attrs.get("min_clearance_all_steps", np.inf)
+                )
             ),
             "tolerances": {
-                "position": float(d.attrs["position_tol"]),
-                "heading": float(d.attrs["heading_tol"]),
+                "position": float(attrs["position_tol"]),
+                "heading": float(attrs["heading_tol"]),
             },
             "agents": agents,
         }
@@ -266,6 +314,12 @@ def _trajectory_class(data: xr.Dataset) -> type[Trajectory]:
 
         return GraspTrajectory
     return Trajectory
+
+
+def _nanmin(a: np.ndarray, axis: int | None = None) -> np.ndarray:
+    with warnings.catch_warnings():  # an all-NaN slice gives NaN (-> null), as in xarray
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmin(a, axis=axis)
 
 
 def _num(value) -> float | None:
