@@ -14,8 +14,6 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from dualarm.errors import ScenarioError
 
@@ -106,6 +104,8 @@ def run(
         if json_:
             traj = simulate(sc, law=LAW_ALIASES.get(law or ""), solver=solver, theta_nh=theta_nh)
         else:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
             with Progress(
                 TextColumn("[bold]{task.description}"),
                 BarColumn(),
@@ -169,6 +169,8 @@ def _g(value: float | None, spec: str = ".4g") -> str:
 
 
 def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
+    from rich.table import Table
+
     console = Console()
     colour = "green" if s["converged"] else "yellow"
     console.print(

@@ -9,8 +9,6 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from dualarm.errors import ScenarioError
 
@@ -59,6 +57,8 @@ def _run(scenario, vary, set_, law, random_starts, seed, chunk_size, workers, sc
     )
     if quiet:
         return run_sweep(scenario, vary or [], **kwargs)
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
     with Progress(
         TextColumn("[bold]sweep"),
         BarColumn(),
@@ -174,6 +174,8 @@ def print_summary(s: dict, out: Path | None) -> None:
         if key in s:
             console.print(f"{key}: {s[key]}")
     if s["worst"]:
+        from rich.table import Table
+
         table = Table(title="worst runs (replay one with its command)", box=None)
         for col in ("run", "reason", "error (m)", "command"):
             table.add_column(col, overflow="fold")

@@ -8,7 +8,6 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from dualarm.errors import ScenarioError
 
@@ -34,6 +33,8 @@ def animate_cmd(
     set_: SetOpt = None,
 ) -> None:
     """Write the run as an animated GIF or MP4."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
     from dualarm.viz.animate import SUFFIXES, animate
     from dualarm.viz.common import check_drawable, check_output, obtain
 
