@@ -7,6 +7,7 @@ status 2 and one line naming the field; a numerical fault is reported in the sum
 
 from __future__ import annotations
 
+import gc
 import json
 import sys
 from pathlib import Path
@@ -218,6 +219,9 @@ _register_viz(app)  # animate, field, view
 
 
 def main() -> None:
+    # what the imports built lives as long as the process: keep the collector from rescanning
+    # it in every collection during the run (~50 ms of garbage collection in `run fig4`)
+    gc.freeze()
     try:
         app()
     except ScenarioError as exc:  # raised outside a command (should not happen)
