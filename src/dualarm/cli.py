@@ -7,23 +7,25 @@ status 2 and one line naming the field; a numerical fault is reported in the sum
 
 from __future__ import annotations
 
+import functools
 import gc
 import json
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.console import Console
 
 from dualarm.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from rich.console import Console
 
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     help="Dual-arm navigation-function control (Vizins, KTH 2011) in JAX.",
 )
-err_console = Console(stderr=True)
 LAW_ALIASES = {
     "1": "first",
     "2": "second",
@@ -34,8 +36,16 @@ LAW_ALIASES = {
 }
 
 
+@functools.cache
+def err_console() -> Console:
+    """rich's console on stderr, made when first needed (`run --json` never loads rich)."""
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
 def _fail(message: str) -> None:
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    err_console().print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
 
 
@@ -112,7 +122,7 @@ def run(
                 BarColumn(),
                 TextColumn("t = {task.completed:.3g} / {task.total:.3g} s"),
                 TimeElapsedColumn(),
-                console=err_console,
+                console=err_console(),
                 transient=True,
             ) as bar:
                 task = bar.add_task(sc.name, total=sc.solver.t_max)
@@ -170,6 +180,7 @@ def _g(value: float | None, spec: str = ".4g") -> str:
 
 
 def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
+    from rich.console import Console
     from rich.table import Table
 
     console = Console()
@@ -225,7 +236,7 @@ def main() -> None:
     try:
         app()
     except ScenarioError as exc:  # raised outside a command (should not happen)
-        err_console.print(f"error: {exc}")
+        err_console().print(f"error: {exc}")
         sys.exit(2)
 
 

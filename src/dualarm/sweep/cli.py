@@ -8,7 +8,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
 from dualarm.errors import ScenarioError
 
@@ -28,6 +27,8 @@ Json = Annotated[bool, typer.Option("--json", help="Print the summary as one JSO
 
 
 def _fail(message: str) -> None:
+    from rich.console import Console
+
     Console(stderr=True).print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
 
@@ -57,6 +58,7 @@ def _run(scenario, vary, set_, law, random_starts, seed, chunk_size, workers, sc
     )
     if quiet:
         return run_sweep(scenario, vary or [], **kwargs)
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     with Progress(
@@ -158,11 +160,15 @@ def map_(
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
+        from rich.console import Console
+
         print_summary(summary, data)
         Console().print(f"map: {out}")
 
 
 def print_summary(s: dict, out: Path | None) -> None:
+    from rich.console import Console
+
     console = Console()
     console.print(
         f"[bold]{s['scenario']}[/]: {s['converged']} of {s['valid']} valid runs converged "

@@ -7,11 +7,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 
 from dualarm.errors import ScenarioError
 
-err_console = Console(stderr=True)
 Source = Annotated[
     str, typer.Argument(help="Built-in name, a scenario TOML file or a saved trajectory.nc")
 ]
@@ -19,7 +17,9 @@ SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a fiel
 
 
 def _fail(message: str) -> None:
-    err_console.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    from rich.console import Console
+
+    Console(stderr=True).print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
 
 
@@ -33,6 +33,7 @@ def animate_cmd(
     set_: SetOpt = None,
 ) -> None:
     """Write the run as an animated GIF or MP4."""
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from dualarm.viz.animate import SUFFIXES, animate
@@ -46,7 +47,7 @@ def animate_cmd(
             BarColumn(),
             MofNCompleteColumn(),
             TimeElapsedColumn(),
-            console=err_console,
+            console=Console(stderr=True),
             transient=True,
         ) as bar:
             task = bar.add_task("frames", total=max_frames)
