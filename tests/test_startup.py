@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm.angles import wrap_angle
+from dualarm.angles import wrap_angle, wrap_angle_np
 from dualarm.scenario import load_scenario
 from dualarm.trajectory import Trajectory
 
@@ -103,3 +103,17 @@ def test_numpy_summary_matches_the_labelled_dataset():
     assert lazy["min_clearance"] == float(d.min_clearance.min())
     assert lazy["V_initial"] == float(d.V[0]) and lazy["V_final"] == float(d.V[-1])
     assert lazy["V_max_increase"] == float(max(0.0, d.V.diff("time").max()))
+
+
+def test_numpy_wrap_angle_is_the_jax_one_bit_for_bit():
+    rng = np.random.default_rng(1)
+    a = np.concatenate(
+        [
+            rng.uniform(-1e3, 1e3, 10_000),
+            rng.normal(size=1000),
+            [np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 2 * np.pi, 0.0, -0.0, 5e-324, -5e-324],
+            [np.nextafter(np.pi, 4), np.nextafter(-np.pi, 0), np.nextafter(-np.pi, -4), 1e17],
+        ]
+    )
+    ours, theirs = wrap_angle_np(a), np.asarray(wrap_angle(a))
+    np.testing.assert_array_equal(ours.view(np.int64), theirs.view(np.int64))  # signed zeros too

@@ -4,12 +4,20 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 def wrap_angle(a: jax.Array) -> jax.Array:
     """Wrap to (−π, π]."""
     w = jnp.pi - jnp.mod(jnp.pi - a, 2.0 * jnp.pi)
     return jnp.where(w <= -jnp.pi, w + 2.0 * jnp.pi, w)  # mod may round up to 2π
+
+
+def wrap_angle_np(a: np.ndarray) -> np.ndarray:
+    """:func:`wrap_angle` in NumPy, bit for bit: for summaries of recorded runs, where JAX's
+    op-by-op dispatch would compile each operation for each new shape (50–300 ms)."""
+    w = np.pi - np.mod(np.pi - a, 2.0 * np.pi)
+    return np.where(w <= -np.pi, w + 2.0 * np.pi, w)
 
 
 def thesis_sign(x: jax.Array) -> jax.Array:

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
-from dualarm.angles import wrap_angle
+from dualarm.angles import wrap_angle_np
 from dualarm.scenario import Scenario, scenario_to_toml
 
 if TYPE_CHECKING:
@@ -178,7 +178,7 @@ class Trajectory:
         import xarray as xr
 
         d = self.data
-        return xr.apply_ufunc(lambda a: np.asarray(wrap_angle(a)), d.theta - d.goal_theta)
+        return xr.apply_ufunc(wrap_angle_np, d.theta - d.goal_theta)
 
     def summary(self) -> dict[str, Any]:
         """The run's facts as plain JSON-able values (the ``--json`` output of the CLI)."""
@@ -186,7 +186,7 @@ class Trajectory:
         x, y, theta = v("x"), v("y"), v("theta")
         goal_x, goal_y, goal_theta = v("goal_x"), v("goal_y"), v("goal_theta")
         pos_err = np.hypot(x - goal_x, y - goal_y)[-1]
-        head_err = np.abs(np.asarray(wrap_angle(theta - goal_theta)))[-1]
+        head_err = np.abs(wrap_angle_np(theta - goal_theta))[-1]
         clear = _nanmin(v("clearance"), axis=0)  # (agent, other), NaN skipped as xarray does
         others = [str(o) for o in v("other")]
         branch = v("branch")
