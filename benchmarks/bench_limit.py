@@ -26,8 +26,10 @@ import numpy as np
 from _common import best_of, lscpu, write
 
 import dualarm as da
+from dualarm._jax import reproducible_isa
 from dualarm.assemble import assemble_system, initial_poses
-from dualarm.simulate import closed_loop_rate
+from dualarm.fields.dipolar import split_structure, with_structure
+from dualarm.simulate import batchable_rate, closed_loop_rate
 from dualarm.solvers import rk4_step
 
 TRANSCENDENTAL_FLOPS = 25
@@ -56,13 +58,18 @@ def main() -> None:
     args = ap.parse_args()
     B, n_steps = args.batch, args.steps
     sc = da.load_scenario("fig4")
-    sys0 = assemble_system(sc)
+    numbers, structure = split_structure(assemble_system(sc))
+    sys0 = with_structure(numbers, structure)
     n = len(sc.agents)
     rng = np.random.default_rng(0)
     P = jnp.asarray(initial_poses(sc)[None] + rng.uniform(-0.05, 0.05, (B, n, 3)))
+    entrywise = batchable_rate("second", "dipole", structure)
 
     def f(y):
         return closed_loop_rate(sys0, y, "second", "dipole")
+
+    def f_entrywise(y):
+        return entrywise(numbers, y)
 
     one_step = jax.jit(jax.vmap(lambda y: rk4_step(f, y, 2e-4)))
     rhs = jax.jit(jax.vmap(f))
@@ -71,21 +78,28 @@ def main() -> None:
     cost_step = cost_step[0] if isinstance(cost_step, list) else cost_step
     cost_rhs = cost_rhs[0] if isinstance(cost_rhs, list) else cost_rhs
 
-    @jax.jit
-    def many(P):
-        return jax.lax.fori_loop(
-            0, n_steps, lambda _, y: jax.vmap(lambda z: rk4_step(f, z, 2e-4))(y), P
-        )
+    def many_of(rate):
+        @jax.jit
+        def many(P):
+            return jax.lax.fori_loop(
+                0, n_steps, lambda _, y: jax.vmap(lambda z: rk4_step(rate, z, 2e-4))(y), P
+            )
 
-    many(P).block_until_ready()
-    timing = best_of(lambda: many(P).block_until_ready(), 5)
+        many(P).block_until_ready()
+        return best_of(lambda: many(P).block_until_ready(), 5)
+
     agent_steps = B * n * n_steps
+    timings = {"array": many_of(f), "elementwise": many_of(f_entrywise)}
+    timing = timings["elementwise"]  # what run_batch and sweeps use
     rate_wall = agent_steps / timing["wall_s"]
     rate_cpu = agent_steps / timing["cpu_s"]
 
     cpu = lscpu()
     ghz = (cpu.get("mhz") or cpu["bogomips"] / 2) / 1000
     peak = cpu["cpus"] * ghz * 1e9 * cpu["f64_lanes"] * (2 if cpu["fma"] else 1) * FMA_UNITS
+    # under dualarm's reproducible ISA cap (AVX: 4 f64 lanes, no FMA; one add and one multiply
+    # port per core) the compiled code cannot use more than this
+    peak_capped = cpu["cpus"] * ghz * 1e9 * 4 * 2 if reproducible_isa() else peak
     per_agent_rhs_xla = cost_rhs["flops"] / (B * n)
     trans_rhs_xla = cost_rhs.get("transcendentals", 0.0) / (B * n)
     per_agent_step_xla = cost_step["flops"] / (B * n)
@@ -113,21 +127,35 @@ def main() -> None:
             "fma_units_assumed": FMA_UNITS,
             "flops_per_s": peak,
         },
+        "peak_under_isa_cap": {"reproducible_isa": reproducible_isa(), "flops_per_s": peak_capped},
         "limit_agent_steps_per_s": {"hand": peak / hand_step, "xla": peak / xla_step},
+        "limit_agent_steps_per_s_isa_cap": {
+            "hand": peak_capped / hand_step,
+            "xla": peak_capped / xla_step,
+        },
         "measured": {
+            "evaluation": "elementwise",
             "timing": timing,
             "agent_steps_per_s": rate_wall,
             "agent_steps_per_cpu_s": rate_cpu,
+            "array_vmap_agent_steps_per_s": agent_steps / timings["array"]["wall_s"],
+            "timings": timings,
         },
         "fraction_of_peak": {
             "hand": rate_wall * hand_step / peak,
             "xla": rate_wall * xla_step / peak,
+            "hand_isa_cap": rate_wall * hand_step / peak_capped,
             "hand_per_cpu_s": rate_cpu * hand_step / (peak / cpu["cpus"]),
         },
     }
     for key in ("xla_cost_per_agent_rhs", "flop_equivalents_per_agent_step", "peak"):
         print(key, result[key])
-    print("limit", result["limit_agent_steps_per_s"], "measured", f"{rate_wall:.3g}/s")
+    print("limit", result["limit_agent_steps_per_s"], result["limit_agent_steps_per_s_isa_cap"])
+    print(
+        "measured",
+        f"{rate_wall:.3g}/s elementwise",
+        result["measured"]["array_vmap_agent_steps_per_s"],
+    )
     print("fraction", result["fraction_of_peak"])
     print(write("limit", result))
 
