@@ -28,7 +28,8 @@ from typing import Any
 import jax
 import numpy as np
 
-_memory: dict[str, Any] = {}
+_memory: dict[tuple, Any] = {}
+_from_disk: set[tuple] = set()  # signatures whose executable was loaded, not compiled
 _FORMAT = 1
 
 
@@ -62,12 +63,15 @@ def _environment_digest() -> str:
     return h.hexdigest()
 
 
-def _key(name: str, static: tuple, args: tuple) -> str:
+def _signature(name: str, static: tuple, args: tuple) -> tuple:
+    """What selects the executable in this process: cheap to build, hashable."""
     leaves, tree = jax.tree.flatten(args)
-    avals = [
-        (np.shape(x), str(x.dtype) if hasattr(x, "dtype") else type(x).__name__) for x in leaves
-    ]
-    text = repr((name, static, str(tree), avals))
+    return (name, static, tree, tuple((np.shape(x), np.dtype(x.dtype)) for x in leaves))
+
+
+def _disk_key(signature: tuple) -> str:
+    name, static, tree, avals = signature
+    text = repr((name, static, str(tree), [(shape, str(dtype)) for shape, dtype in avals]))
     return hashlib.sha256((_environment_digest() + text).encode()).hexdigest()[:40]
 
 
@@ -108,20 +112,26 @@ def compiled(name: str, jitted, static: tuple, *args):
     runner's name and its static configuration.
     """
     args = _as_arrays(args)
-    key = _key(name, static, args)
-    exe = _memory.get(key)
+    signature = _signature(name, static, args)
+    exe = _memory.get(signature)
     if exe is not None:
         return exe
-    folder = _disk_dir()
-    path = folder / f"{name}-{key}.bin" if folder is not None else None
+    path = _path(signature)
     if path is not None and path.exists():
         exe = _load(path)
+        if exe is not None:
+            _from_disk.add(signature)
     if exe is None:
         exe = _compile_fresh(jitted, args)
         if path is not None:
             _store(path, exe)
-    _memory[key] = exe
+    _memory[signature] = exe
     return exe
+
+
+def _path(signature: tuple) -> Path | None:
+    folder = _disk_dir()
+    return folder / f"{signature[0]}-{_disk_key(signature)}.bin" if folder is not None else None
 
 
 def _compile_fresh(jitted, args):
@@ -143,11 +153,14 @@ def call(name: str, jitted, static: tuple, *args):
     try:
         return exe(*args)
     except Exception:
-        key = _key(name, static, args)
-        folder = _disk_dir()
-        if folder is None or _memory.get(key) is not exe:
+        signature = _signature(name, static, args)
+        if signature not in _from_disk:
             raise
-        (folder / f"{name}-{key}.bin").unlink(missing_ok=True)
-        _memory[key] = exe = _compile_fresh(jitted, args)
-        _store(folder / f"{name}-{key}.bin", exe)
+        _from_disk.discard(signature)
+        path = _path(signature)
+        if path is not None:
+            path.unlink(missing_ok=True)
+        _memory[signature] = exe = _compile_fresh(jitted, args)
+        if path is not None:
+            _store(path, exe)
         return exe(*args)

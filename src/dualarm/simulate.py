@@ -88,6 +88,7 @@ def segment_runner(law: str, reading: str, method: str, max_records: int, struct
     def run(numbers, P0, control, t0, t_end, dt0, position_tol, heading_tol):
         sys = with_structure(numbers, structure)
         rate = batchable_rate(law, reading, structure)
+        clearance, reached = batchable_checks(structure)
         return integrate(
             lambda P: rate(numbers, P),
             P0,
@@ -97,14 +98,29 @@ def segment_runner(law: str, reading: str, method: str, max_records: int, struct
             dt0=dt0,
             method=method,
             max_records=max_records,
-            stop=lambda P: goal_reached(sys, P, position_tol, heading_tol),
+            stop=lambda P: reached(numbers, P, position_tol, heading_tol),
             # one clearance computation serves both: feasible ⇔ every clearance > 0 (3.4)
-            feasible=lambda P: min_clearance(sys, P) > 0,
-            monitor=lambda P: min_clearance(sys, P),
+            feasible=lambda P: clearance(numbers, P) > 0,
+            monitor=lambda P: clearance(numbers, P),
             fault=None if sys.sensing is None else lambda P: neighbour_overflow(sys, P),
         )
 
     return jax.jit(run)
+
+
+@functools.lru_cache(maxsize=64)
+def batchable_checks(structure: Structure):
+    """The smallest clearance and the stopping rule as ``(numbers, P, …)`` functions, evaluated
+    entry by entry under ``vmap`` like :func:`batchable_rate` (in a batch they cost as much as
+    the closed loop itself when left to a plain ``vmap``)."""
+
+    def clearance(numbers, P):
+        return min_clearance(with_structure(numbers, structure), P)
+
+    def reached(numbers, P, position_tol, heading_tol):
+        return goal_reached(with_structure(numbers, structure), P, position_tol, heading_tol)
+
+    return batch_minor(clearance), batch_minor(reached)
 
 
 EVALUATIONS = ("array", "elementwise")
@@ -211,10 +227,11 @@ def simulate(
             out = runner(*args)
         else:
             out = executables.call("segment", runner, static, *args)
+        out = jax.device_get(out)  # one transfer; NumPy from here on
         n = int(out.n_records)
         first = 0 if seg == 0 else 1  # row 0 repeats the previous segment's last state
-        times.append(np.asarray(out.times[first:n]))
-        states.append(np.asarray(out.states[first:n]))
+        times.append(out.times[first:n])
+        states.append(out.states[first:n])
         steps += int(out.steps)
         rejected += int(out.rejected)
         lowest = min(lowest, float(out.monitor_min))
