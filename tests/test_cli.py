@@ -109,6 +109,9 @@ def test_run_from_a_toml_file_with_csv(tmp_path):
         (["fig4", "--plot", "figure.txt"], "--plot"),
         (["fig4", "--csv"], "--csv"),
         (["fig4", "--out", "pyproject.toml"], "--out"),
+        (["fig4", "--evaluation", "scalar"], "evaluation"),
+        (["fig8", "--evaluation", "elementwise"], "evaluation"),
+        (["grasp", "--evaluation", "elementwise"], "evaluation"),
     ],
 )
 def test_bad_input_exits_2_with_one_line_naming_the_field(args, field):

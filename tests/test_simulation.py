@@ -160,9 +160,12 @@ def test_segments_do_not_change_the_steps():
     """A run cut into segments (for progress) takes exactly the steps of an uncut run, even
     after subdivided steps have moved it off the dt grid (fig4_first, coarse dt, stalls)."""
     base = ["solver.dt=1e-3", "solver.t_max=3.0", "field.k=4.0"]
-    finals = []
+    finals, reported = [], []
     for segments in (1, 4):
         sc = da.load_scenario("fig4_first", [*base, f"solver.segments={segments}"])
-        s = da.simulate(sc).summary()
+        # with a progress callback the run is cut as asked; without one, as few cuts as fit
+        s = da.simulate(sc, progress=lambda t, _: reported.append(t)).summary()
         finals.append((s["steps"], [a["final"] for a in s["agents"]]))
-    assert finals[0] == finals[1]
+    quiet = da.simulate(sc).summary()
+    assert len(reported) == 1 + 4
+    assert finals[0] == finals[1] == (quiet["steps"], [a["final"] for a in quiet["agents"]])

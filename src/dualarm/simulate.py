@@ -124,6 +124,7 @@ def batchable_checks(structure: Structure):
 
 
 EVALUATIONS = ("array", "elementwise")
+QUIET_SEGMENT_RECORDS = 20_000
 
 
 @functools.lru_cache(maxsize=16)
@@ -168,6 +169,8 @@ def simulate(
     """
     if isinstance(scenario, str | Path | dict):
         scenario = load_scenario(scenario)
+    if evaluation != "array" and not isinstance(scenario, Scenario):
+        _check_choice("evaluation", evaluation, ())  # fingers and grasps have no batched twin
     if getattr(scenario, "kind", None) == "grasp":  # end effectors carrying fingers
         from dualarm.grasp import simulate_grasp
 
@@ -177,10 +180,7 @@ def simulate(
     if not isinstance(scenario, Scenario):  # the fingers of a hand (Chapter 5)
         from dualarm.fingers.run import simulate_fingers
 
-        chosen = (("law", law), ("solver", solver), ("theta_nh", theta_nh))
-        if evaluation != "array":
-            chosen += (("evaluation", evaluation),)
-        for option, value in chosen:
+        for option, value in (("law", law), ("solver", solver), ("theta_nh", theta_nh)):
             if value is not None:
                 _check_choice(option, value, ())
         if getattr(scenario, "kind", None) == "network":  # general neighbour sets (5.2)
@@ -199,9 +199,14 @@ def simulate(
     sys = assemble_system(scenario)
     control = step_control(scenario)
     s = scenario.solver
-    # Segment ends are pauses, not step limits (see integrate), so segments never change the steps.
+    # Segment ends are pauses, not step limits (see integrate), so segments never change the
+    # steps. They exist for the progress callback; without one, only as many as keep each
+    # segment's record buffer at QUIET_SEGMENT_RECORDS rows (each segment costs a call, ~0.4 ms).
+    segments = s.segments
+    if progress is None:
+        segments = min(segments, max(1, math.ceil(s.t_max / s.record_dt / QUIET_SEGMENT_RECORDS)))
     steps_total = s.t_max / s.dt
-    seg_ends = [s.dt * round(steps_total * (j + 1) / s.segments) for j in range(s.segments)]
+    seg_ends = [s.dt * round(steps_total * (j + 1) / segments) for j in range(segments)]
     seg_ends[-1] = s.t_max
     seg_len = max(b - a for a, b in zip([0.0, *seg_ends[:-1]], seg_ends, strict=True))
     max_records = min(int(math.ceil(seg_len / s.record_dt)), s.max_steps) + 2
@@ -219,7 +224,7 @@ def simulate(
     lowest = math.inf
     status = RUNNING
     tol = (np.array(scenario.stop.position_tol), np.array(scenario.stop.heading_tol))
-    for seg in range(s.segments):
+    for seg in range(segments):
         t_end = seg_ends[seg]
         budget = control._replace(max_steps=np.array(max(s.max_steps - steps, 1)))
         args = (numbers, P, budget, np.array(t), np.array(t_end), dt, *tol)
