@@ -89,7 +89,7 @@ class _Unroller:
         self.batch_shape = batch_shape
 
     # -- one entry ------------------------------------------------------------------------
-    def _batch(self, x, dtype) -> jax.Array:
+    def lift(self, x, dtype) -> jax.Array:
         if _is_concrete(x):
             return jnp.broadcast_to(np.asarray(x, dtype), self.batch_shape)
         return x
@@ -158,7 +158,7 @@ class _Unroller:
         rf = [d for d in range(rhs.ndim) if d not in rc and d not in rb]
         lhs_t = np.transpose(lhs, list(lb) + lf + list(lc))
         rhs_t = np.transpose(rhs, list(rb) + rf + list(rc))
-        nb, nl, nr = len(lb), len(lf), len(rf)
+        nb, nl = len(lb), len(lf)
         out = np.empty(out_aval.shape, dtype=object)
         dtype = out_aval.dtype
         for idx in np.ndindex(out_aval.shape):
@@ -171,7 +171,6 @@ class _Unroller:
                 if terms
                 else np.zeros((), dtype)
             )
-        del nr
         return out
 
     def scatter_add(self, operand, indices, updates, params, out_aval) -> np.ndarray:
@@ -323,13 +322,12 @@ def unrolled(fn: Callable, *, batch_ndim: int = 0) -> Callable:
             full = [next(it) if a else x for x, a in zip(leaves, is_array, strict=True)]
             return fn(*jax.tree.unflatten(tree, full))
 
-        closed = jax.make_jaxpr(on_logical)(*logical)
+        closed, out_shapes = jax.make_jaxpr(on_logical, return_shape=True)(*logical)
         unroller = _Unroller(batch_shape)
         entries = [_split(x, batch_ndim) for x in arrays]
         outs = unroller.run(closed.jaxpr, list(closed.consts), entries)
-        out_avals = closed.out_avals
-        results = [_join(o, aval, unroller) for o, aval in zip(outs, out_avals, strict=True)]
-        return jax.tree.unflatten(jax.tree.structure(jax.eval_shape(on_logical, *logical)), results)
+        results = [_join(o, a, unroller) for o, a in zip(outs, closed.out_avals, strict=True)]
+        return jax.tree.unflatten(jax.tree.structure(out_shapes), results)
 
     return wrapped
 
@@ -350,7 +348,7 @@ def _split(x, batch_ndim: int) -> np.ndarray:
 
 def _join(entries: np.ndarray, aval, unroller: _Unroller) -> jax.Array:
     batch = unroller.batch_shape
-    flat = [unroller._batch(e, aval.dtype).astype(aval.dtype) for e in entries.reshape(-1)]
+    flat = [unroller.lift(e, aval.dtype).astype(aval.dtype) for e in entries.reshape(-1)]
     if not flat:
         return jnp.zeros(aval.shape + batch, aval.dtype)
     return jnp.stack(flat).reshape(aval.shape + batch)
