@@ -108,3 +108,12 @@ def test_entries_written_after_a_jax_cache_hit_still_run(tmp_path):
     value, compiled_count = run("store")  # JAX's cache holds the program; dualarm compiles
     assert compiled_count == "1"
     assert run("load") == [value, "0"]  # loaded from disk, ran, no compile
+
+
+def test_an_unwritable_cache_only_costs_the_entry(tmp_path, monkeypatch):
+    blocked = tmp_path / "file-not-dir"
+    blocked.write_text("")
+    monkeypatch.setattr(executables, "_disk_dir", lambda: blocked / "dualarm-executables")
+    monkeypatch.setattr(executables, "_memory", {})
+    out = executables.call("twice", jax.jit(_twice), (), np.ones(2), np.array(1.0))
+    np.testing.assert_allclose(np.asarray(out), 1.0 + np.sin(1.0))

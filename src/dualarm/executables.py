@@ -98,11 +98,14 @@ def _store(path: Path, compiled) -> None:
         blob = pickle.dumps(serialize_executable.serialize(compiled))
     except Exception:  # an executable that cannot be serialized stays in memory only
         return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "wb") as fh:
-        fh.write(blob)
-    os.replace(tmp, path)  # atomic: a concurrent reader sees the old file or the new one
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(blob)
+        os.replace(tmp, path)  # atomic: a concurrent reader sees the old file or the new one
+    except OSError:  # a read-only or full cache: the run goes on without keeping the entry
+        return
 
 
 def compiled(name: str, jitted, static: tuple, *args):
