@@ -52,11 +52,6 @@ def closed_loop_rate(sys: DipolarSystem, P: jax.Array, law: str, reading: str) -
     return unicycle(P, out.u, out.omega)
 
 
-def closed_loop(sys: DipolarSystem, law: str, reading: str) -> Callable[[jax.Array], jax.Array]:
-    """``P ↦ P'`` for one system."""
-    return lambda P: closed_loop_rate(sys, P, law, reading)
-
-
 @functools.lru_cache(maxsize=64)
 def batchable_rate(law: str, reading: str, structure: Structure):
     """``(numbers, P) ↦ P'``; under ``vmap`` evaluated entry by entry with the runs on the minor
