@@ -5,9 +5,11 @@
 Two measurements per batch size B, on fig4 variants (leader start jittered, fixed-step RK4,
 dt = 2e-4, every run still running at ``t_end`` so no lane idles):
 
-* ``run_batch``: the public :func:`dualarm.batch.run_batch` (vmapped closed loop with the
+* ``run_batch``: the public :func:`dualarm.batch.run_batch` (the closed loop with the
   feasibility check, clearance monitor and stopping rule on every step), end to end (assembly,
-  the batched loop, results) and the batched loop alone (``loop``, its ``batch_wall_s``);
+  the batched loop, results) and the batched loop alone (``loop``, its ``batch_wall_s``), for
+  both batch evaluations: ``native`` (generated C, :mod:`dualarm.native`, the default where a
+  C compiler is found) and ``elementwise`` (XLA, entry by entry);
 * ``rk4_only``: the vmapped closed-loop right-hand side under bare RK4 steps
   (``lax.fori_loop``), the upper bound for the integrator's per-step bookkeeping, twice: the
   array code under a plain ``vmap`` (``array``) and entry by entry with the runs on the minor
@@ -75,12 +77,24 @@ def main() -> None:
     rows = []
     for b in map(int, args.sizes.split(",")):
         scs = variants(b, args.t_end)
-        steps = sum(r["steps"] for r in run_batch(scs))  # compile + count the real steps
-        loop_walls: list[float] = []
-        timing = best_of(
-            lambda scs=scs, w=loop_walls: w.append(run_batch(scs)[0]["batch_wall_s"]), args.repeats
-        )
-        agent_steps = steps * len(scs[0].agents)
+        agent_steps, per_evaluation = 0, {}
+        for evaluation in ("native", "elementwise"):
+            rows_out = run_batch(scs, evaluation=evaluation)  # compile + count the real steps
+            agent_steps = sum(r["steps"] for r in rows_out) * len(scs[0].agents)
+            loop_walls: list[float] = []
+            timing = best_of(
+                lambda scs=scs, w=loop_walls, e=evaluation: w.append(
+                    run_batch(scs, evaluation=e)[0]["batch_wall_s"]
+                ),
+                args.repeats,
+            )
+            per_evaluation[evaluation] = {
+                "run_batch": timing,
+                "run_batch_agent_steps_per_s": agent_steps / timing["wall_s"],
+                "run_batch_agent_steps_per_cpu_s": agent_steps / timing["cpu_s"],
+                "loop_wall_s": min(loop_walls),
+                "loop_agent_steps_per_s": agent_steps / min(loop_walls),
+            }
         numbers, structure = split_structure(assemble_system(scs[0]))
         P = jnp.asarray(np.stack([initial_poses(s) for s in scs]))
         n = int(round(args.t_end / scs[0].solver.dt))
@@ -95,14 +109,12 @@ def main() -> None:
                 args.repeats,
             )
         raw_agent_steps = b * n * len(scs[0].agents)
+        native_row = per_evaluation["native"]
         row = {
             "batch": b,
             "agent_steps": agent_steps,
-            "run_batch": timing,
-            "run_batch_agent_steps_per_s": agent_steps / timing["wall_s"],
-            "run_batch_agent_steps_per_cpu_s": agent_steps / timing["cpu_s"],
-            "loop_wall_s": min(loop_walls),
-            "loop_agent_steps_per_s": agent_steps / min(loop_walls),
+            **{f"{k}": v for k, v in native_row.items()},  # the default ("auto") evaluation
+            "elementwise": per_evaluation["elementwise"],
             "rk4_only": raw,
             **{
                 f"rk4_only_{mode}_agent_steps_per_s": raw_agent_steps / t["wall_s"]
@@ -111,9 +123,10 @@ def main() -> None:
         }
         rows.append(row)
         print(
-            f"B={b:5d}  run_batch {row['run_batch_agent_steps_per_s']:.3g}/s "
+            f"B={b:5d}  run_batch native {row['run_batch_agent_steps_per_s']:.3g}/s "
             f"({row['run_batch_agent_steps_per_cpu_s']:.3g}/cpu-s)  "
-            f"loop {row['loop_agent_steps_per_s']:.3g}/s  rk4_only array "
+            f"loop {row['loop_agent_steps_per_s']:.3g}/s  elementwise "
+            f"{row['elementwise']['run_batch_agent_steps_per_s']:.3g}/s  rk4_only array "
             f"{row['rk4_only_array_agent_steps_per_s']:.3g}/s elementwise "
             f"{row['rk4_only_elementwise_agent_steps_per_s']:.3g}/s  load {os.getloadavg()[0]:.1f}",
             flush=True,

@@ -120,3 +120,14 @@ def test_loops_are_not_unrolled_and_batch_minor_falls_back_to_vmap():
         unrolled(loop)(np.ones(2))
     out = jax.vmap(batch_minor(loop))(np.ones((4, 2)))
     np.testing.assert_array_equal(np.asarray(out), np.full((4, 2), 8.0))
+
+
+def test_reductions_over_empty_axes():
+    """A scenario without obstacles reduces over a zero-length axis (the swarm's batches)."""
+
+    def f(x):
+        return jnp.sum(x, axis=1), jnp.prod(x, axis=(1, 2))
+
+    x = np.zeros((3, 0, 2))
+    for got, want in zip(unrolled(f)(x), f(x), strict=True):
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(want))

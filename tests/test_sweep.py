@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 
 from dualarm.cli import app
 from dualarm.errors import ScenarioError
+from dualarm.native import unavailable_reason
 from dualarm.scenario import load_scenario
 from dualarm.simulate import simulate
 from dualarm.sweep import SweepResult, parse_axis, run_sweep
@@ -19,6 +20,8 @@ from dualarm.sweep.chunks import batched_runner
 
 # fig4_first (law 1, k = 6) on a coarse step converges in under a second of model time.
 CHEAP = ["solver.dt=1e-3", "solver.t_max=3.0"]
+# "auto" evaluates batches as generated C wherever it can run (dualarm.native)
+EXPECTED_EVALUATION = "native" if unavailable_reason() is None else "elementwise"
 CHUNK = 4  # one chunk size everywhere: the batched code compiles once for this module
 
 
@@ -82,8 +85,9 @@ def test_each_row_equals_its_single_run(k_sweep):
     for i in (0, 3, 5):  # rows of both chunks, including the padded one
         args = shlex.split(k_sweep.command(i))  # replay exactly what the table says
         sets = [args[j + 1] for j, a in enumerate(args) if a == "--set"]
-        assert args[args.index("--evaluation") + 1] == "elementwise"
-        traj = simulate(load_scenario("fig4_first", sets), evaluation="elementwise")
+        used = args[args.index("--evaluation") + 1]
+        assert used == d["evaluation"].values[i] == EXPECTED_EVALUATION
+        traj = simulate(load_scenario("fig4_first", sets), evaluation=used)
         s = traj.summary()
         assert s["reason"] == d["reason"].values[i]
         final = np.array([a["final"] for a in s["agents"]])
@@ -108,9 +112,29 @@ def test_a_sweep_over_other_values_reuses_the_compiled_code():
     runner = batched_runner("first", "dipole", "rk4", structure)
     sizes = [runner._cache_size()]
     for vary in (["field.Kc=1e-3:1e-2:3"], ["field.k=5,7,9"], ["agents.leader.start.0=0.5:0.9:3"]):
-        run_sweep("fig4_first", vary, overrides=CHEAP, chunk_size=3)  # a chunk size of its own
+        run_sweep("fig4_first", vary, overrides=CHEAP, chunk_size=3, evaluation="elementwise")
         sizes.append(runner._cache_size())
     assert sizes[1] == sizes[0] + 1 and sizes[3] == sizes[2] == sizes[1]  # compiled once
+
+
+@pytest.mark.skipif(unavailable_reason() is not None, reason="no C compiler or AVX2 here")
+def test_a_native_sweep_generates_and_compiles_its_c_once(monkeypatch, tmp_path):
+    from dualarm.native import build
+
+    compiles = []
+    real = build._compile
+    monkeypatch.setattr(build, "_memory", {})
+    monkeypatch.setattr(build, "_cache_dir", lambda: tmp_path)
+    monkeypatch.setattr(build, "_compile", lambda k, t: (compiles.append(t), real(k, t)))
+    for vary in (["field.Kc=1e-3:1e-2:3"], ["field.k=5,7,9"], ["agents.leader.start.0=0.5:0.9:3"]):
+        for chunk_size in (3, 2):  # the C is per run: any batch size
+            run_sweep(
+                "fig4_first", vary, overrides=CHEAP, chunk_size=chunk_size, evaluation="native"
+            )
+    assert len(compiles) == 1 and compiles[0].parent == tmp_path
+    build._memory.clear()  # a new process: loaded from the disk cache, not generated again
+    run_sweep("fig4_first", ["field.k=5,7"], overrides=CHEAP, evaluation="native")
+    assert len(compiles) == 1
 
 
 def test_invalid_rows_are_reported_not_run():
@@ -249,6 +273,7 @@ def test_run_batch_rows_equal_single_runs():
     ]
     rows = run_batch(scs)
     for sc, row in list(zip(scs, rows, strict=True))[::3]:  # the first and the last
-        s = simulate(sc, evaluation="elementwise").summary()
+        assert row["evaluation"] == EXPECTED_EVALUATION
+        s = simulate(sc, evaluation=row["evaluation"]).summary()
         assert row["reason"] == s["reason"] and row["t_final"] == s["t_final"]
         np.testing.assert_array_equal(row["final"], [a["final"] for a in s["agents"]])

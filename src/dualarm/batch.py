@@ -16,7 +16,7 @@ from dualarm.assemble import assemble_system, initial_poses, step_control
 from dualarm.fields.dipolar import agent_goals, split_structure
 from dualarm.scenario import Scenario
 from dualarm.solvers import REASONS
-from dualarm.sweep.chunks import batched_runner
+from dualarm.sweep.chunks import end_effector_runner
 
 
 def _stack(trees):
@@ -24,10 +24,15 @@ def _stack(trees):
     return jax.tree.map(lambda *xs: np.stack([np.asarray(x) for x in xs]), *trees)
 
 
-def run_batch(scenarios: list[Scenario], *, law: str | None = None) -> list[dict[str, Any]]:
+def run_batch(
+    scenarios: list[Scenario], *, law: str | None = None, evaluation: str = "auto"
+) -> list[dict[str, Any]]:
     """Final outcome of each scenario: reason, t_final, steps, per-agent final errors.
 
-    ``batch_wall_s`` is the wall time of the batched computation alone.
+    ``evaluation``: ``"auto"`` (generated C where it can run, else XLA entry by entry),
+    ``"native"`` or ``"elementwise"``; each row says which (``simulate(…, evaluation=…)``
+    with the same replays it bit for bit). ``batch_wall_s`` is the wall time of the batched
+    computation alone.
     """
     first = scenarios[0]
     law = law or first.law
@@ -36,10 +41,8 @@ def run_batch(scenarios: list[Scenario], *, law: str | None = None) -> list[dict
             raise ValueError("all scenarios of a batch need the same theta_nh and solver.method")
     systems = _stack([assemble_system(s) for s in scenarios])
     numbers, structure = split_structure(systems, batched=True)
-    runner = batched_runner(law, first.theta_nh, first.solver.method, structure)
     controls = _stack([step_control(s) for s in scenarios])
-    t0 = time.perf_counter()
-    out = runner(
+    args = (
         numbers,
         np.stack([initial_poses(s) for s in scenarios]),
         controls,
@@ -49,6 +52,11 @@ def run_batch(scenarios: list[Scenario], *, law: str | None = None) -> list[dict
         np.array([s.stop.position_tol for s in scenarios]),
         np.array([s.stop.heading_tol for s in scenarios]),
     )
+    used, runner = end_effector_runner(
+        law, first.theta_nh, first.solver.method, structure, evaluation, args
+    )
+    t0 = time.perf_counter()
+    out = runner(*args)
     jax.block_until_ready(out.y_final)
     wall = time.perf_counter() - t0
     # One batched goal computation and one device-to-host copy per output, not one per run.
@@ -64,6 +72,7 @@ def run_batch(scenarios: list[Scenario], *, law: str | None = None) -> list[dict
             "position_error": errors[j].tolist(),
             "final": final[j].tolist(),
             "batch_wall_s": wall,
+            "evaluation": used,
         }
         for j in range(len(scenarios))
     ]

@@ -75,7 +75,7 @@ def run(
     theta_nh: Annotated[str | None, typer.Option(help="Reading of (4.7): dipole or thesis")] = None,
     evaluation: Annotated[
         str,
-        typer.Option(help="array (fastest) or elementwise (a sweep row's arithmetic: replays)"),
+        typer.Option(help="array, or a sweep row's arithmetic to replay it: elementwise or native"),
     ] = "array",
     out: Annotated[
         Path | None, typer.Option(help="Write trajectory.nc and summary.json here")

@@ -97,6 +97,9 @@ class _Unroller:
     def apply(self, prim, args: list, params: dict):
         """``prim`` on one entry of each operand; folded when every operand is concrete."""
         if all(_is_concrete(a) for a in args):
+            folded = _fold_exactly(prim.name, args)
+            if folded is not None:
+                return folded
             with jax.ensure_compile_time_eval():
                 out = prim.bind(*(jnp.asarray(a) for a in args), **params)
             return np.asarray(out)
@@ -123,6 +126,9 @@ class _Unroller:
 
     def move(self, prim, operands: list[np.ndarray], params, out_aval) -> np.ndarray:
         source = operands[0]
+        moved = _move_with_numpy(prim.name, source, params)
+        if moved is not None:
+            return moved
         ids = np.arange(source.size, dtype=np.int64).reshape(source.shape)
         others = [_concrete_array(o, prim.name) for o in operands[1:]]
         if prim is lax.gather_p:
@@ -142,7 +148,8 @@ class _Unroller:
     def reduce(self, binop, operand: np.ndarray, axes, out_aval) -> np.ndarray:
         kept = [d for d in range(operand.ndim) if d not in axes]
         moved = np.transpose(operand, kept + list(axes))
-        moved = moved.reshape(tuple(operand.shape[d] for d in kept) + (-1,))
+        reduced = int(np.prod([operand.shape[d] for d in axes]))  # explicit: sizes may be 0
+        moved = moved.reshape(tuple(operand.shape[d] for d in kept) + (reduced,))
         out = np.empty(out_aval.shape, dtype=object)
         init = _identity(binop, out_aval.dtype)
         for idx in np.ndindex(out_aval.shape):
@@ -262,6 +269,60 @@ class _Unroller:
             if out[idx] is None:
                 out[idx] = fill
         return out
+
+
+# Folded with NumPy, whose results are exactly XLA's here: IEEE-exact operations only (no
+# transcendentals, whose XLA approximations differ from NumPy's; no integer division).
+_EXACT_FOLDS = {
+    "add": np.add, "sub": np.subtract, "mul": np.multiply, "neg": np.negative,
+    "eq": np.equal, "ne": np.not_equal, "lt": np.less, "le": np.less_equal,
+    "gt": np.greater, "ge": np.greater_equal, "and": np.bitwise_and, "or": np.bitwise_or,
+    "not": np.invert, "sqrt": np.sqrt,
+}  # fmt: skip
+
+
+def _fold_exactly(name: str, args: list) -> np.ndarray | None:
+    fn = _EXACT_FOLDS.get(name)
+    if fn is None and not (name == "div" and np.asarray(args[0]).dtype.kind == "f"):
+        return None
+    arrays = [np.asarray(a) for a in args]
+    if len({a.dtype for a in arrays}) != 1 or arrays[0].dtype.kind not in "biuf":
+        return None
+    if name == "sqrt" and arrays[0].dtype.kind != "f":
+        return None
+    with np.errstate(all="ignore"):
+        out = np.divide(*arrays) if fn is None else fn(*arrays)
+    return np.asarray(out)
+
+
+def _move_with_numpy(name: str, source: np.ndarray, params) -> np.ndarray | None:
+    """The moves whose meaning NumPy states exactly (no eager JAX call, no compile)."""
+    if name == "broadcast_in_dim":
+        shape, dims = tuple(params["shape"]), tuple(params["broadcast_dimensions"])
+        expanded = source.reshape([source.shape[dims.index(d)] if d in dims else 1
+                                   for d in range(len(shape))])  # fmt: skip
+        return np.broadcast_to(expanded, shape).copy()
+    if name == "reshape" and params.get("dimensions") is None:
+        return source.reshape(tuple(params["new_sizes"]))
+    if name == "squeeze":
+        return source.reshape(
+            [n for d, n in enumerate(source.shape) if d not in params["dimensions"]]
+        )
+    if name == "slice":
+        strides = params["strides"] or (1,) * source.ndim
+        return source[
+            tuple(
+                slice(a, b, c)
+                for a, b, c in zip(
+                    params["start_indices"], params["limit_indices"], strides, strict=True
+                )
+            )
+        ]
+    if name == "transpose":
+        return np.transpose(source, params["permutation"])
+    if name == "rev":
+        return np.flip(source, axis=tuple(params["dimensions"]))
+    return None
 
 
 def _identity(binop, dtype) -> np.ndarray:

@@ -118,14 +118,58 @@ def batchable_checks(structure: Structure):
     return batch_minor(clearance), batch_minor(reached)
 
 
-EVALUATIONS = ("array", "elementwise")
+EVALUATIONS = ("array", "elementwise", "native")
 QUIET_SEGMENT_RECORDS = 20_000
+# A native segment writes its records with one select per candidate row (codegen's run-time
+# scatter), so it keeps few rows: a run is then many short segments, each one C call.
+NATIVE_SEGMENT_RECORDS = 16
+
+
+def native_runner(law: str, reading: str, method: str, max_records: int, structure, example):
+    """:func:`segment_runner` as generated C over a batch (:mod:`dualarm.native`).
+
+    ``example`` is one run's arguments (shapes only). Raises
+    :class:`~dualarm.native.NativeUnavailableError` or
+    :class:`~dualarm.elementwise.NotUnrollableError` where it cannot run.
+    """
+    from dualarm.native import native
+
+    static = (law, reading, method, max_records, structure)
+    return native("segment", segment_runner(*static), static, *example)
+
+
+def native_or_error(option: str, build: Callable[[], Any]) -> Any:
+    """``build()``, with why native code cannot run here as a :class:`ScenarioError`."""
+    from dualarm.elementwise import NotUnrollableError
+    from dualarm.errors import ScenarioError
+    from dualarm.native import NativeUnavailableError
+
+    try:
+        return build()
+    except NativeUnavailableError as exc:
+        raise ScenarioError(
+            option, f"native needs a C compiler and AVX2: {exc}; use elementwise"
+        ) from None
+    except NotUnrollableError as exc:
+        raise ScenarioError(
+            option, f"native cannot translate this scenario ({exc}); use elementwise"
+        ) from None
 
 
 @functools.lru_cache(maxsize=16)
 def _batch_of_one(runner):
     """``runner`` as a batch of one run: the arithmetic of a sweep's rows."""
     batched = jax.jit(jax.vmap(runner))
+
+    def run(*args):
+        out = batched(*jax.tree.map(lambda x: np.asarray(x)[None], args))
+        return jax.tree.map(lambda x: x[0], out)
+
+    return run
+
+
+def _one_of_batch(batched):
+    """A batched native function called on one run."""
 
     def run(*args):
         out = batched(*jax.tree.map(lambda x: np.asarray(x)[None], args))
@@ -156,9 +200,10 @@ def simulate(
     theta_nh
         Reading of (4.7): ``"dipole"`` or ``"thesis"``; default: the scenario's.
     evaluation
-        ``"array"`` (default, fastest for one run) or ``"elementwise"``: the run computed as a
-        sweep computes its rows (:mod:`dualarm.elementwise`), so a sweep row replays bit for
-        bit. The two agree to round-off per step; switching laws can amplify it.
+        ``"array"`` (default) or the arithmetic of a sweep's rows, so a sweep row replays bit
+        for bit: ``"elementwise"`` (:mod:`dualarm.elementwise`) or ``"native"`` (generated C,
+        :mod:`dualarm.native`, needs a C compiler and AVX2). They agree to round-off per step;
+        switching laws can amplify it.
     progress
         Called as ``progress(t, t_max)`` after every segment.
     """
@@ -198,7 +243,9 @@ def simulate(
     # steps. They exist for the progress callback; without one, only as many as keep each
     # segment's record buffer at QUIET_SEGMENT_RECORDS rows (each segment costs a call, ~0.4 ms).
     segments = s.segments
-    if progress is None:
+    if evaluation == "native":
+        segments = max(1, math.ceil(s.t_max / s.record_dt / NATIVE_SEGMENT_RECORDS))
+    elif progress is None:
         segments = min(segments, max(1, math.ceil(s.t_max / s.record_dt / QUIET_SEGMENT_RECORDS)))
     steps_total = s.t_max / s.dt
     seg_ends = [s.dt * round(steps_total * (j + 1) / segments) for j in range(segments)]
@@ -209,11 +256,20 @@ def simulate(
     runner = segment_runner(law, reading, method, max_records, structure)
 
     static = (law, reading, method, max_records, structure, evaluation)
+    P0 = initial_poses(scenario)
     if evaluation == "elementwise":
         runner = _batch_of_one(runner)
+    elif evaluation == "native":
+        example = (numbers, P0, control, 0.0, 0.0, np.array(s.dt), 0.0, 0.0)
+        example = jax.tree.map(np.asarray, example)
+        batched = native_or_error(
+            "evaluation",
+            lambda: native_runner(law, reading, method, max_records, structure, example),
+        )
+        runner = _one_of_batch(batched)
 
     wall0 = time.perf_counter()
-    P, t, dt = initial_poses(scenario), 0.0, np.array(s.dt)
+    P, t, dt = P0, 0.0, np.array(s.dt)
     times, states = [], []
     steps = rejected = 0
     lowest = math.inf
@@ -223,7 +279,7 @@ def simulate(
         t_end = seg_ends[seg]
         budget = control._replace(max_steps=np.array(max(s.max_steps - steps, 1)))
         args = (numbers, P, budget, np.array(t), np.array(t_end), dt, *tol)
-        if evaluation == "elementwise":  # replays: no executable kept on disk
+        if evaluation != "array":  # replays: no XLA executable kept on disk
             out = runner(*args)
         else:
             out = executables.call("segment", runner, static, *args)

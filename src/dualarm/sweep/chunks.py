@@ -138,8 +138,7 @@ def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray
         numbers, structure = split_structure(systems, batched=True)
     except ValueError as exc:
         raise ScenarioError("--vary", f"{exc} (leaders, formation edges)") from None
-    runner = batched_runner(law, first.theta_nh, first.solver.method, structure)
-    out = runner(
+    args = (
         numbers,
         np.stack([initial_poses(s) for s in padded]),
         _stack([step_control(s) for s in padded]),
@@ -149,6 +148,10 @@ def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray
         np.array([s.stop.position_tol for s in padded]),
         np.array([s.stop.heading_tol for s in padded]),
     )
+    evaluation, runner = end_effector_runner(
+        law, first.theta_nh, first.solver.method, structure, task.options.get("evaluation"), args
+    )
+    out = runner(*args)
     goals = np.asarray(jax.vmap(agent_goals)(systems, out.y_final))
     final = np.asarray(out.y_final)
     return {
@@ -159,7 +162,42 @@ def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray
         "position_error": np.hypot(*(final[..., :2] - goals[..., :2]).transpose(2, 0, 1)),
         "heading_error": np.abs(np.asarray(wrap_angle(final[..., 2] - goals[..., 2]))),
         "final": final,
+        "evaluation": np.array([evaluation] * len(padded)),
     }
+
+
+BATCH_EVALUATIONS = ("auto", "native", "elementwise")
+
+
+def end_effector_runner(law: str, reading: str, method: str, structure, evaluation, args):
+    """``(evaluation used, batched runner)`` for a chunk's arguments ``args`` (leading run axis).
+
+    ``"native"``: generated C (:mod:`dualarm.native`), 6–10× the throughput of XLA for a few
+    agents; ``"elementwise"``: XLA, entry by entry; ``"auto"`` (``None``): native where it can
+    run here (a C compiler, AVX2, a scenario it translates), else elementwise.
+    """
+    from dualarm.elementwise import NotUnrollableError
+    from dualarm.native import NativeUnavailableError
+    from dualarm.simulate import native_or_error, native_runner
+
+    evaluation = evaluation or "auto"
+    if evaluation not in BATCH_EVALUATIONS:
+        raise ScenarioError(
+            "--evaluation", f"{evaluation!r} is not one of {', '.join(BATCH_EVALUATIONS)}"
+        )
+    if evaluation != "elementwise":
+        one = jax.tree.map(lambda x: np.asarray(x)[0], args)
+
+        def build():
+            return native_runner(law, reading, method, 2, structure, one)
+
+        if evaluation == "native":
+            return "native", native_or_error("--evaluation", build)
+        try:
+            return "native", build()
+        except (NativeUnavailableError, NotUnrollableError):
+            pass
+    return "elementwise", batched_runner(law, reading, method, structure)
 
 
 def _run_fingers(scenarios: list, chunk_size: int) -> dict[str, np.ndarray]:

@@ -24,6 +24,10 @@ Scheduler = Annotated[
 ]
 ChunkSize = Annotated[int, typer.Option(help="Runs per batched computation (bounds memory)")]
 Json = Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object")]
+Evaluation = Annotated[
+    str,
+    typer.Option(help="auto (generated C where it can run, else XLA), native or elementwise"),
+]
 
 
 def _fail(message: str) -> None:
@@ -41,7 +45,10 @@ def _law(law: str | None) -> str | None:
     return LAW_ALIASES.get(law or "")
 
 
-def _run(scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, quiet):
+def _run(
+    scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, quiet,
+    evaluation="auto",
+):  # fmt: skip
     from dualarm._jax import enable_compilation_cache
     from dualarm.sweep.run import run_sweep
 
@@ -55,6 +62,7 @@ def _run(scenario, vary, set_, law, random_starts, seed, chunk_size, workers, sc
         chunk_size=chunk_size,
         workers=workers,
         scheduler=scheduler,
+        evaluation=evaluation,
     )
     if quiet:
         return run_sweep(scenario, vary or [], **kwargs)
@@ -99,6 +107,7 @@ def sweep(
     out: Annotated[
         Path | None, typer.Option(help="Write sweep.nc, sweep.csv and summary.json here")
     ] = None,
+    evaluation: Evaluation = "auto",
     json_: Json = False,
 ) -> None:
     """Run every combination of the varied keys as batched runs; one table row per run."""
@@ -107,8 +116,9 @@ def sweep(
             raise ScenarioError("--vary", "give at least one --vary key=… or --random-starts N")
         _check_dir(out)
         result = _run(
-            scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, json_
-        )
+            scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, json_,
+            evaluation,
+        )  # fmt: skip
     except ScenarioError as exc:
         _fail(str(exc))
         return
@@ -136,6 +146,7 @@ def map_(
     chunk_size: ChunkSize = 64,
     workers: Workers = None,
     scheduler: Scheduler = None,
+    evaluation: Evaluation = "auto",
     json_: Json = False,
 ) -> None:
     """A convergence map: outcome and time to goal over a grid of two keys."""
@@ -145,7 +156,9 @@ def map_(
         if out.suffix.lower() not in FIGURE_SUFFIXES:
             raise ScenarioError("--out", f"file name must end in {', '.join(FIGURE_SUFFIXES)}")
         _check_dir(data, "--data")
-        result = _run(scenario, [x, y], set_, law, None, 0, chunk_size, workers, scheduler, json_)
+        result = _run(
+            scenario, [x, y], set_, law, None, 0, chunk_size, workers, scheduler, json_, evaluation
+        )
         from dualarm.sweep.maps import plot_map
 
         keys = [k for k in result.rows[0]]

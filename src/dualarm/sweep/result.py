@@ -40,8 +40,9 @@ class SweepResult:
             parts += ["--set", item]
         for key, value in self.rows[run].items():
             parts += ["--set", f"{key}={_format(value)}"]
-        if "agent" in self.data.dims:  # end effectors: batches are evaluated entry by entry
-            parts += ["--evaluation", "elementwise"]
+        if "agent" in self.data.dims:  # end effectors: the arithmetic that computed the row
+            used = str(self.data["evaluation"].values[run]) if "evaluation" in self.data else ""
+            parts += ["--evaluation", used or "elementwise"]
         return shlex.join(parts)
 
     def summary(self, worst: int = 5) -> dict[str, Any]:

@@ -35,6 +35,7 @@ def run_sweep(
     client: Any = None,
     progress: Progress | None = None,
     cache_dir: str | None = None,
+    evaluation: str = "auto",
 ) -> SweepResult:
     """Run a scenario for every combination of ``vary`` (× random starts) and tabulate.
 
@@ -42,6 +43,9 @@ def run_sweep(
     ``overrides`` (``key=value``) apply to every row. ``workers`` starts a local Dask cluster,
     ``scheduler`` connects to one, ``client`` uses a given Dask client; by default the chunks run
     in this process. ``cache_dir``: the persistent compilation cache the workers should use.
+    ``evaluation`` (end effectors): ``"auto"`` (generated C where it can run, else XLA entry
+    by entry), ``"native"`` or ``"elementwise"``; the table's ``evaluation`` column says which
+    computed each row, and :meth:`SweepResult.command` replays it with the same.
     Invalid rows (a start inside an obstacle, k ≤ 1, …) are reported in the
     table with their message, not run; if every row is invalid the first error is raised.
     """
@@ -61,6 +65,14 @@ def run_sweep(
         )
     if law is not None and kind == "fingers":
         raise ScenarioError("law", "applies to end-effector scenarios, not to fingers")
+    from dualarm.sweep.chunks import BATCH_EVALUATIONS
+
+    if evaluation not in BATCH_EVALUATIONS:
+        raise ScenarioError(
+            "--evaluation", f"{evaluation!r} is not one of {', '.join(BATCH_EVALUATIONS)}"
+        )
+    if evaluation != "auto" and kind == "fingers":
+        raise ScenarioError("--evaluation", "applies to end-effector scenarios, not to fingers")
     axes = [a if isinstance(a, Axis) else parse_axis(a) for a in vary]
     extra = None
     if random_start_count is not None:
@@ -78,7 +90,7 @@ def run_sweep(
             law=law,
             chunk_size=min(chunk_size, len(rows)),
             index=i,
-            options={"cache_dir": cache_dir} if cache_dir else {},
+            options={"evaluation": evaluation, **({"cache_dir": cache_dir} if cache_dir else {})},
         )
         for i, chunk in chunked(rows, chunk_size)
     ]
@@ -156,6 +168,12 @@ def _table(results: list[dict], rows: list[dict], axes: list[Axis], base, kind: 
             "final": (("run", per, "pose"), cat("final", (len(names), 3))),
         }
         coords = {"agent": names, "pose": ["x", "y", "theta"]}
+        extra["evaluation"] = (  # which arithmetic computed the row (what replays it)
+            ("run",),
+            np.array(
+                [str(e) for r in results for e in r.get("evaluation", [""] * len(r["message"]))]
+            ),
+        )
     pos_err = cat("position_error", (len(names),))
     data_vars: dict[str, Any] = {
         "status": (("run",), status),

@@ -1,0 +1,243 @@
+"""Compile generated C (:mod:`dualarm.native.codegen`) with the system C compiler, keep the
+shared library on disk, and call it on batches from Python threads.
+
+The library is keyed like :mod:`dualarm.executables`: the function's name and static
+configuration, its argument shapes, this package's source, the CPU, the compiler and its
+flags; a warm process loads it without generating or compiling anything. ``ctypes`` releases
+the GIL during the call, so blocks of runs are shared among one thread per core.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from dualarm.native.codegen import LANES, Kernel, c_kernel
+
+# IEEE arithmetic exactly as written: no contraction into FMA, no fast-math reassociation.
+CFLAGS = ("-O2", "-mavx2", "-mno-fma", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared")
+LIBS = ("-lmvec", "-lm")
+
+
+class NativeUnavailableError(RuntimeError):
+    """No C compiler, no AVX2, or no vector math library: the caller uses the XLA code."""
+
+
+def compiler() -> str | None:
+    return os.environ.get("DUALARM_CC") or shutil.which("gcc") or shutil.which("cc")
+
+
+@functools.lru_cache(maxsize=1)
+def _compiler_version(cc: str) -> str:
+    try:
+        return subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def unavailable_reason() -> str | None:
+    """Why compiled C cannot run here (``None`` when it can)."""
+    if platform.system() != "Linux" or platform.machine() not in ("x86_64", "AMD64"):
+        return f"needs Linux on x86-64 (this is {platform.system()} on {platform.machine()})"
+    try:
+        flags = next(
+            line
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("flags")
+        )
+    except (OSError, StopIteration):
+        return "cannot read the CPU's flags from /proc/cpuinfo"
+    if " avx2" not in flags:
+        return "the CPU has no AVX2"
+    cc = compiler()
+    if cc is None:
+        return "no C compiler (install gcc, or point DUALARM_CC at one)"
+    if not _compiler_version(cc):
+        return f"the C compiler {cc!r} does not run"
+    return None
+
+
+def _cache_dir() -> Path:
+    base = jax.config.jax_compilation_cache_dir
+    if base:
+        return Path(base) / "dualarm-native"
+    return Path(_process_dir())
+
+
+@functools.lru_cache(maxsize=1)
+def _process_dir() -> str:  # without the persistent cache: this process only
+    return tempfile.mkdtemp(prefix="dualarm-native-")
+
+
+def _key(name: str, static: tuple, shapes: tuple) -> str:
+    from dualarm.executables import _environment_digest
+
+    cc = compiler() or ""
+    text = repr((name, static, shapes, CFLAGS, LIBS, cc, _compiler_version(cc)))
+    return hashlib.sha256((_environment_digest() + text).encode()).hexdigest()[:40]
+
+
+def _compile(kernel: Kernel, target: Path) -> None:
+    cc = compiler()
+    if cc is None:
+        raise NativeUnavailableError(unavailable_reason() or "no C compiler")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+        src = Path(tmp) / "kernel.c"
+        src.write_text(kernel.source)
+        lib = Path(tmp) / "kernel.so"
+        done = subprocess.run(
+            [cc, *CFLAGS, str(src), "-o", str(lib), *LIBS], capture_output=True, text=True
+        )
+        if done.returncode != 0:
+            raise NativeUnavailableError(f"the C compiler failed: {done.stderr.strip()[:2000]}")
+        os.replace(lib, target)  # atomic: a concurrent process sees no half-written library
+
+
+class NativeFunction:
+    """A compiled kernel called on batches: arguments with a leading run axis."""
+
+    def __init__(self, kernel_meta: dict, library: Path):
+        self.meta = kernel_meta
+        self._lib = ctypes.CDLL(str(library))
+        fn = self._lib.kernel
+        fn.restype = None
+        fn.argtypes = [ctypes.c_longlong] * 3 + [ctypes.c_void_p, ctypes.c_void_p]
+        self._fn = fn
+
+    def __call__(self, *args):
+        leaves, tree = jax.tree.flatten(args)
+        if tree != self.meta["in_tree"]:
+            raise ValueError("arguments do not match the compiled kernel's tree")
+        runs = int(np.shape(leaves[0])[0])
+        padded = -(-runs // LANES) * LANES
+        ins = []
+        for x, (shape, dtype) in zip(leaves, self.meta["inputs"], strict=True):
+            x = np.asarray(x)
+            if x.shape[1:] != shape:
+                raise ValueError(f"an argument has run shape {x.shape[1:]}, the kernel {shape}")
+            flat = x.reshape(runs, -1)
+            if np.dtype(dtype) == np.bool_:
+                flat = np.where(flat, -1, 0)
+            flat = flat.astype(np.float64 if np.dtype(dtype).kind == "f" else np.int64)
+            if padded > runs:  # pad with copies of the last run
+                flat = np.concatenate([flat, np.repeat(flat[-1:], padded - runs, axis=0)])
+            ins.append(np.ascontiguousarray(flat.T))
+        outs = [
+            np.empty(
+                (int(np.prod(shape)), padded), np.float64 if np.dtype(d).kind == "f" else np.int64
+            )
+            for shape, d in self.meta["outputs"]
+        ]
+        in_ptrs = (ctypes.c_void_p * len(ins))(*(a.ctypes.data for a in ins))
+        out_ptrs = (ctypes.c_void_p * len(outs))(*(a.ctypes.data for a in outs))
+        self._run_blocks(padded, in_ptrs, out_ptrs)
+        results = []
+        for a, (shape, dtype) in zip(outs, self.meta["outputs"], strict=True):
+            a = a[:, :runs].T.reshape((runs, *shape))
+            results.append(a.astype(np.dtype(dtype)) if np.dtype(dtype) != a.dtype else a)
+        return jax.tree.unflatten(self.meta["out_tree"], results)
+
+    def _run_blocks(self, padded: int, in_ptrs, out_ptrs) -> None:
+        workers = _threads()
+        # many small pieces pulled by the threads: runs that stop early leave no core idle
+        piece = max(LANES, (padded // (workers * 8)) // LANES * LANES)
+        starts = range(0, padded, piece)
+        if workers == 1 or len(starts) == 1:
+            self._fn(0, padded, padded, in_ptrs, out_ptrs)
+            return
+        list(
+            _pool().map(
+                lambda s: self._fn(s, min(s + piece, padded), padded, in_ptrs, out_ptrs), starts
+            )
+        )
+
+
+def _threads() -> int:
+    return max(1, int(os.environ.get("DUALARM_NATIVE_THREADS", os.cpu_count() or 1)))
+
+
+_pool_lock = threading.Lock()
+_pool_instance: ThreadPoolExecutor | None = None
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _pool_instance
+    with _pool_lock:
+        if _pool_instance is None:
+            _pool_instance = ThreadPoolExecutor(_threads(), thread_name_prefix="dualarm-native")
+        return _pool_instance
+
+
+_memory: dict[tuple, NativeFunction] = {}
+
+
+def native(name: str, fn: Callable, static: tuple, *example_args) -> NativeFunction:
+    """``fn`` (one run) compiled to C, for batches; from memory, from disk, or generated.
+
+    ``name`` and ``static`` must determine ``fn`` completely (they key the disk cache).
+    Raises :class:`NativeUnavailableError` when no C can run here, and
+    :class:`~dualarm.elementwise.NotUnrollableError` when ``fn`` has no C translation.
+    """
+    leaves, in_tree = jax.tree.flatten(example_args)
+    shapes = tuple((np.shape(x), np.dtype(jax.numpy.result_type(x)).str) for x in leaves)
+    signature = (name, static, str(in_tree), shapes)
+    if signature in _memory:
+        return _memory[signature]
+    reason = unavailable_reason()
+    if reason is not None:
+        raise NativeUnavailableError(reason)
+    key = _key(name, static, (str(in_tree), shapes))
+    library = _cache_dir() / f"{key}.so"
+    meta_path = library.with_suffix(".meta")
+    meta = _read_meta(meta_path, in_tree)
+    if meta is None or not library.exists():
+        kernel = c_kernel(fn, *example_args)
+        meta = {
+            "inputs": kernel.inputs,
+            "outputs": kernel.outputs,
+            "in_tree": kernel.in_tree,
+            "out_tree": kernel.out_tree,
+        }
+        try:
+            _compile(kernel, library)
+            _write_meta(meta_path, meta)
+        except OSError:  # an unwritable cache: compile into this process's directory
+            library = Path(_process_dir()) / f"{key}.so"
+            _compile(kernel, library)
+    function = NativeFunction(meta, library)
+    _memory[signature] = function
+    return function
+
+
+def _read_meta(path: Path, in_tree) -> dict | None:
+    import pickle
+
+    try:
+        with path.open("rb") as fh:
+            meta = pickle.load(fh)
+    except Exception:  # missing or stale: regenerate
+        return None
+    return meta if meta.get("in_tree") == in_tree else None
+
+
+def _write_meta(path: Path, meta: dict) -> None:
+    import pickle
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    with os.fdopen(fd, "wb") as fh:
+        pickle.dump(meta, fh)
+    os.replace(tmp, path)

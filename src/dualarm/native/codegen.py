@@ -1,0 +1,573 @@
+"""A jaxpr as straight-line C over a block of runs: one fused loop instead of many XLA kernels.
+
+:mod:`dualarm.elementwise` already evaluates a small-array program entry by entry; here the
+same interpreter runs on *symbolic* entries: every operation that is not known at trace time
+appends one C statement on a vector of ``LANES`` runs (GCC vector extensions, AVX2), so the
+whole program — a closed loop, its integrator, its stopping rule — becomes one C function
+whose values live in registers. The equations are not written twice: the C is generated from
+the jaxpr of the JAX code, the same jaxpr the other evaluations compile.
+
+Beyond the elementwise rules this adds ``while`` (a loop that runs while any lane of the block
+is active and updates only active lanes, exactly the semantics of ``vmap`` of a while loop),
+``cond``, ``argmax``/``argmin``, and gathers, slices and scatters whose indices are only known
+at run time (small arrays: one select per candidate index, as the records of an integration
+need).
+
+Arithmetic (+ − × ÷, √, comparisons, selects) is IEEE and contracted into nothing
+(``-ffp-contract=off``), so it rounds as XLA does under the AVX cap; exp, log, sin, cos, tan,
+atan, atan2, tanh, log1p, expm1 and pow come from glibc's vector math library (libmvec, within
+4 ulp), so results agree with the XLA evaluations to round-off, not bit for bit. Each lane's
+value depends only on its own inputs, so a run's result does not depend on its batch.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from dualarm.elementwise import (
+    NotUnrollableError,
+    _is_concrete,
+    _Unroller,
+)
+
+LANES = 4  # doubles per AVX2 vector
+MAX_INDEX_CASES = 512  # candidate index combinations a run-time gather/scatter may expand to
+
+
+@dataclass(frozen=True, eq=False)
+class Sym:
+    """One entry of the program: a C variable holding ``LANES`` runs' values."""
+
+    name: str
+    kind: str  # "d" double, "l" int64, "b" boolean mask (−1 true, 0 false) stored as int64
+
+    @property
+    def ctype(self) -> str:
+        return "vd" if self.kind == "d" else "vl"
+
+
+def _kind(dtype) -> str:
+    dtype = np.dtype(dtype)
+    if dtype == np.bool_:
+        return "b"
+    if dtype.kind in "iu":
+        return "l"
+    if dtype == np.float64:
+        return "d"
+    raise NotUnrollableError(f"no C type for {dtype} (dualarm runs in float64)")
+
+
+def _literal(value, kind: str) -> str:
+    value = np.asarray(value).item()
+    if kind == "d":
+        value = float(value)
+        if np.isnan(value):
+            return "bd(NAN)"
+        if np.isinf(value):
+            return "bd(INFINITY)" if value > 0 else "bd(-INFINITY)"
+        return f"bd({value.hex()})"
+    if kind == "b":
+        return "bl(-1)" if value else "bl(0)"
+    return f"bl({int(value)}LL)"
+
+
+# Vector functions of glibc's libmvec (AVX2 variants: 4 doubles).
+_MVEC1 = {
+    "exp": "exp", "log": "log", "sin": "sin", "cos": "cos", "tan": "tan", "atan": "atan",
+    "tanh": "tanh", "log1p": "log1p", "expm1": "expm1",
+}  # fmt: skip
+_MVEC2 = {"atan2": "atan2", "pow": "pow"}
+# Lane by lane through libm (rare in the fields; correct, not fast).
+_SCALAR1 = {
+    "acos": "acos", "asin": "asin", "cbrt": "cbrt", "cosh": "cosh", "sinh": "sinh",
+    "erf": "erf", "exp2": "exp2",
+}  # fmt: skip
+_ARITH = {"add": "+", "sub": "-", "mul": "*", "div": "/"}
+_COMPARE = {"eq": "==", "ne": "!=", "lt": "<", "le": "<=", "gt": ">", "ge": ">="}
+_BITWISE = {"and": "&", "or": "|", "xor": "^"}
+
+PRELUDE = r"""
+#include <math.h>
+#include <string.h>
+#include <immintrin.h>
+typedef double vd __attribute__((vector_size(32)));
+typedef long long vl __attribute__((vector_size(32)));
+typedef unsigned long long vu __attribute__((vector_size(32)));
+#define LANES 4
+static inline vd bd(double x) { return (vd){x, x, x, x}; }
+static inline vl bl(long long x) { return (vl){x, x, x, x}; }
+static inline vd seld(vl m, vd a, vd b) { return (vd)((m & (vl)a) | (~m & (vl)b)); }
+static inline vl sell(vl m, vl a, vl b) { return (m & a) | (~m & b); }
+static inline int any(vl m) { return _mm256_movemask_pd((__m256d)m) != 0; }
+static inline vd ldd(const double *p) { vd v; memcpy(&v, p, sizeof v); return v; }
+static inline vl ldl(const long long *p) { vl v; memcpy(&v, p, sizeof v); return v; }
+static inline void std_(double *p, vd v) { memcpy(p, &v, sizeof v); }
+static inline void stl(long long *p, vl v) { memcpy(p, &v, sizeof v); }
+static inline vd vmax(vd a, vd b) { return seld((a > b) | (a != a), a, b); }
+static inline vd vmin(vd a, vd b) { return seld((a < b) | (a != a), a, b); }
+static inline vl lmax(vl a, vl b) { return sell(a > b, a, b); }
+static inline vl lmin(vl a, vl b) { return sell(a < b, a, b); }
+static inline vd vabs(vd a) { return (vd)((vl)a & bl(0x7fffffffffffffffLL)); }
+static inline vd vsqrt(vd a) { return (vd)_mm256_sqrt_pd((__m256d)a); }
+static inline vd vfloor(vd a) { return (vd)_mm256_floor_pd((__m256d)a); }
+static inline vd vceil(vd a) { return (vd)_mm256_ceil_pd((__m256d)a); }
+static inline vd vrint(vd a) {
+  return (vd)_mm256_round_pd((__m256d)a, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+}
+static inline vd vsign(vd a) {
+  return seld(a != a, a, seld(a > 0, bd(1.0), seld(a < 0, bd(-1.0), a)));
+}
+#define LANEWISE1(NAME, F) \
+  static inline vd NAME(vd a) { vd r; for (int i = 0; i < LANES; i++) r[i] = F(a[i]); return r; }
+#define LANEWISE2(NAME, F) \
+  static inline vd NAME(vd a, vd b) { \
+    vd r; for (int i = 0; i < LANES; i++) r[i] = F(a[i], b[i]); return r; }
+LANEWISE1(vround_away, round)
+LANEWISE2(vfmod, fmod)
+LANEWISE2(vnextafter, nextafter)
+"""
+
+
+class Emitter(_Unroller):
+    """The elementwise interpreter with symbolic entries: collects C statements."""
+
+    def __init__(self):
+        super().__init__(batch_shape=(LANES,))
+        self.lines: list[str] = []
+        self.depth = 1
+        self._count = itertools.count()
+        self.mvec: set[tuple[str, int]] = set()
+        self.scalar: set[str] = set()
+
+    # -- statements -----------------------------------------------------------------------
+    def fresh(self, kind: str, expr: str, prefix: str = "v") -> Sym:
+        sym = Sym(f"{prefix}{next(self._count)}", kind)
+        self.line(f"{sym.ctype} {sym.name} = {expr};")
+        return sym
+
+    def line(self, text: str) -> None:
+        self.lines.append("  " * self.depth + text)
+
+    def ref(self, x, kind: str) -> str:
+        """A C expression for an entry (a literal when it is known)."""
+        if isinstance(x, Sym):
+            if x.kind == kind or {x.kind, kind} == {"l", "b"}:
+                return x.name
+            raise NotUnrollableError(f"type mix {x.kind}/{kind}")
+        return _literal(x, kind)
+
+    # -- one entry ------------------------------------------------------------------------
+    def apply(self, prim, args: list, params: dict):
+        if all(_is_concrete(a) for a in args):
+            return super().apply(prim, args, params)  # folded at trace time
+        if prim is lax.select_n_p and _is_concrete(args[0]):
+            return args[1 + int(args[0])]
+        return self.operation(prim.name, args, params)
+
+    def kind_of(self, args: list) -> str:
+        for a in args:
+            if isinstance(a, Sym):
+                return a.kind
+        return _kind(np.asarray(args[0]).dtype)
+
+    def operation(self, name: str, args: list, params: dict) -> Sym:
+        if name == "select_n":
+            return self.select_n(args)
+        if name == "convert_element_type":
+            return self.convert(args[0], _kind(params["new_dtype"]))
+        k = self.kind_of(args)
+        r = [self.ref(a, k) for a in args]
+        if name in _ARITH:
+            if k == "b":
+                raise NotUnrollableError(f"{name} on booleans")
+            return self.fresh(k, f"{r[0]} {_ARITH[name]} {r[1]}")
+        if name in _COMPARE:
+            if k == "b":  # −1/0 masks order the wrong way round: compare as 1/0
+                r = [f"({x} & bl(1))" for x in r]
+            return self.fresh("b", f"{r[0]} {_COMPARE[name]} {r[1]}")
+        if name in _BITWISE:
+            return self.fresh(k, f"{r[0]} {_BITWISE[name]} {r[1]}")
+        if name == "not":
+            return self.fresh(k, f"~{r[0]}")
+        if name == "neg":
+            return self.fresh(k, f"-{r[0]}")
+        if name in ("max", "min"):
+            fn = {"d": "v", "l": "l"}.get(k)
+            if fn is None:
+                return self.fresh(k, f"{r[0]} {'|' if name == 'max' else '&'} {r[1]}")
+            return self.fresh(k, f"{fn}{name}({r[0]}, {r[1]})")
+        if name == "clamp":  # clamp(lo, x, hi)
+            lo = self.operation("max", [args[1], args[0]], {})
+            return self.operation("min", [lo, args[2]], {})
+        if name in ("copy", "stop_gradient", "reduce_precision", "copy_p"):
+            return args[0] if isinstance(args[0], Sym) else self.fresh(k, r[0])
+        if name == "bitcast_convert_type":
+            new = _kind(params["new_dtype"])
+            if {k, new} != {"d", "l"}:
+                raise NotUnrollableError("bitcast other than float64 ↔ int64")
+            return self.fresh(new, f"({'vd' if new == 'd' else 'vl'}){r[0]}")
+        if name in ("shift_left", "shift_right_arithmetic"):
+            return self.fresh(k, f"{r[0]} {'<<' if name == 'shift_left' else '>>'} {r[1]}")
+        if name == "shift_right_logical":
+            return self.fresh(k, f"(vl)((vu){r[0]} >> (vu){r[1]})")
+        if k != "d":
+            if name == "abs":
+                return self.fresh(k, f"sell({r[0]} < 0, -{r[0]}, {r[0]})")
+            if name == "rem":
+                return self.fresh(k, f"{r[0]} % {r[1]}")
+            if name == "sign":
+                return self.fresh(k, f"sell({r[0]} > 0, bl(1), sell({r[0]} < 0, bl(-1), bl(0)))")
+            if name == "integer_pow":
+                return self.integer_pow(args[0], params["y"], k)
+            raise NotUnrollableError(f"{name} on integers")
+        return self.float_operation(name, r, args, params)
+
+    def float_operation(self, name: str, r: list[str], args: list, params: dict) -> Sym:
+        simple = {
+            "abs": "vabs", "sqrt": "vsqrt", "floor": "vfloor", "ceil": "vceil", "sign": "vsign",
+        }  # fmt: skip
+        if name in simple:
+            return self.fresh("d", f"{simple[name]}({r[0]})")
+        if name in _MVEC1:
+            self.mvec.add((_MVEC1[name], 1))
+            return self.fresh("d", f"_ZGVdN4v_{_MVEC1[name]}({r[0]})")
+        if name in _MVEC2:
+            self.mvec.add((_MVEC2[name], 2))
+            return self.fresh("d", f"_ZGVdN4vv_{_MVEC2[name]}({r[0]}, {r[1]})")
+        if name in _SCALAR1:
+            self.scalar.add(_SCALAR1[name])
+            return self.fresh("d", f"lanewise_{_SCALAR1[name]}({r[0]})")
+        if name == "rsqrt":
+            return self.fresh("d", f"bd(1.0) / vsqrt({r[0]})")
+        if name == "square":
+            return self.fresh("d", f"{r[0]} * {r[0]}")
+        if name == "integer_pow":
+            return self.integer_pow(args[0], params["y"], "d")
+        if name == "logistic":
+            self.mvec.add(("exp", 1))
+            return self.fresh("d", f"bd(1.0) / (bd(1.0) + _ZGVdN4v_exp(-{r[0]}))")
+        if name == "is_finite":
+            return self.fresh("b", f"({r[0]} - {r[0]}) == bd(0.0)")
+        if name == "rem":
+            return self.fresh("d", f"vfmod({r[0]}, {r[1]})")
+        if name == "round":
+            even = int(params.get("rounding_method", 0)) == 1
+            return self.fresh("d", f"{'vrint' if even else 'vround_away'}({r[0]})")
+        if name == "nextafter":
+            return self.fresh("d", f"vnextafter({r[0]}, {r[1]})")
+        raise NotUnrollableError(f"no C rule for the primitive {name!r}")
+
+    def integer_pow(self, x, y: int, kind: str) -> Sym:
+        if y == 0:
+            return self.fresh(kind, _literal(1, kind))
+        base, power, result = x, abs(y), None
+        while power:  # square and multiply, as XLA expands integer_pow
+            if power & 1:
+                result = base if result is None else self.operation("mul", [result, base], {})
+            power >>= 1
+            if power:
+                base = self.operation("mul", [base, base], {})
+        if y < 0:
+            result = self.operation("div", [np.asarray(1.0), result], {})
+        return result if isinstance(result, Sym) else self.fresh(kind, self.ref(result, kind))
+
+    def convert(self, x, new: str) -> Sym:
+        old = self.kind_of([x])
+        r = self.ref(x, old)
+        if old == new:
+            return x if isinstance(x, Sym) else self.fresh(new, r)
+        if old == "b":
+            ones = f"({r} & bl(1))"
+            return self.fresh(new, ones if new == "l" else f"__builtin_convertvector({ones}, vd)")
+        if new == "b":
+            zero = "bd(0.0)" if old == "d" else "bl(0)"
+            return self.fresh("b", f"{r} != {zero}")
+        return self.fresh(new, f"__builtin_convertvector({r}, {'vd' if new == 'd' else 'vl'})")
+
+    def select_n(self, args: list) -> Sym:
+        which, cases = args[0], args[1:]
+        kind = self.kind_of(list(cases))
+        sel = "seld" if kind == "d" else "sell"
+        if len(cases) == 1:
+            return (
+                cases[0]
+                if isinstance(cases[0], Sym)
+                else self.fresh(kind, self.ref(cases[0], kind))
+            )
+        if isinstance(which, Sym) and which.kind == "b":
+            masks = [which.name]
+        else:
+            masks = [
+                self.operation("eq", [which, np.asarray(i)], {}).name for i in range(1, len(cases))
+            ]
+        out = self.ref(cases[0], kind)
+        for m, case in zip(masks, cases[1:], strict=True):
+            out = f"{sel}({m}, {self.ref(case, kind)}, {out})"
+        return self.fresh(kind, out)
+
+    # -- whole arrays ---------------------------------------------------------------------
+    def eqn(self, eqn, ins: list[np.ndarray]) -> list[np.ndarray]:
+        name = eqn.primitive.name
+        if name == "while":
+            return self.while_loop(eqn.params, ins)
+        if name == "cond":
+            return self.cond(eqn.params, ins)
+        if name in ("argmax", "argmin"):
+            return [self.arg_extreme(name, ins[0], eqn.params, eqn.outvars[0].aval)]
+        if name == "custom_vmap_call":
+            return self.closed(eqn.params["call"], ins)
+        if name in ("gather", "dynamic_slice") and not _all_concrete(ins[1:]):
+            return [self.dynamic_move(eqn.primitive, ins, eqn.params, eqn.outvars[0].aval)]
+        if name in ("scatter", "dynamic_update_slice"):  # known indices: one case
+            return [self.dynamic_write(eqn.primitive, ins, eqn.params)]
+        return super().eqn(eqn, ins)
+
+    def declare(self, entry, dtype) -> Sym:
+        """A mutable loop variable, initialised with ``entry``."""
+        kind = _kind(dtype)
+        return self.fresh(kind, self.ref(entry, kind), prefix="c")
+
+    def while_loop(self, params, ins: list[np.ndarray]) -> list[np.ndarray]:
+        cj, bj = params["cond_jaxpr"], params["body_jaxpr"]
+        cn, bn = params["cond_nconsts"], params["body_nconsts"]
+        cconsts, bconsts, init = ins[:cn], ins[cn : cn + bn], ins[cn + bn :]
+        carry = []
+        for entries, aval in zip(init, bj.out_avals, strict=True):
+            out = np.empty(entries.shape, dtype=object)
+            for idx in np.ndindex(entries.shape):
+                out[idx] = self.declare(entries[idx], aval.dtype)
+            carry.append(out)
+        active = self.mask(self.closed(cj, cconsts + carry)[0][()])
+        flag = self.fresh("b", active, prefix="a")
+        self.line(f"while (any({flag.name})) {{")
+        self.depth += 1
+        new = self.closed(bj, bconsts + carry)
+        for old_arr, new_arr in zip(carry, new, strict=True):
+            for idx in np.ndindex(old_arr.shape):
+                old, value = old_arr[idx], new_arr[idx]
+                sel = "seld" if old.kind == "d" else "sell"
+                self.line(
+                    f"{old.name} = {sel}({flag.name}, {self.ref(value, old.kind)}, {old.name});"
+                )
+        again = self.mask(self.closed(cj, cconsts + carry)[0][()])
+        self.line(f"{flag.name} = {flag.name} & {again};")
+        self.depth -= 1
+        self.line("}")
+        return carry
+
+    def mask(self, entry) -> str:
+        return entry.name if isinstance(entry, Sym) else _literal(bool(entry), "b")
+
+    def cond(self, params, ins: list[np.ndarray]) -> list[np.ndarray]:
+        branches = params["branches"]
+        index, ops = ins[0][()], ins[1:]
+        if _is_concrete(index):
+            return self.closed(branches[int(np.clip(index, 0, len(branches) - 1))], ops)
+        outs = [self.closed(b, ops) for b in branches]
+        result = []
+        for k, first in enumerate(outs[0]):
+            arr = np.empty(first.shape, dtype=object)
+            for idx in np.ndindex(first.shape):
+                arr[idx] = self.select_n([index] + [o[k][idx] for o in outs])
+            result.append(arr)
+        return result
+
+    def arg_extreme(self, name: str, operand: np.ndarray, params, out_aval) -> np.ndarray:
+        (axis,) = params["axes"]
+        moved = np.moveaxis(operand, axis, -1)
+        out = np.empty(out_aval.shape, dtype=object)
+        better = "gt" if name == "argmax" else "lt"
+        for idx in np.ndindex(out_aval.shape):
+            row = list(moved[idx])
+            if row and self.kind_of(row) == "b":
+                row = [
+                    self.convert(x, "l") if isinstance(x, Sym) else np.asarray(int(x)) for x in row
+                ]
+            best, where = row[0], np.asarray(0, np.int64)
+            floats = self.kind_of(row) == "d"
+            for k, x in enumerate(row[1:], start=1):
+                m = self.apply(getattr(lax, f"{better}_p"), [x, best], {})
+                if floats:  # as XLA: the first NaN wins
+                    nan_x = self.apply(lax.ne_p, [x, x], {})
+                    num_best = self.apply(lax.eq_p, [best, best], {})
+                    m = self.apply(lax.or_p, [m, self.apply(lax.and_p, [nan_x, num_best], {})], {})
+                best = self.apply(lax.select_n_p, [m, best, x], {})
+                where = self.apply(lax.select_n_p, [m, where, np.asarray(k, np.int64)], {})
+            out[idx] = where
+        return out
+
+    # -- indices known only at run time ---------------------------------------------------
+    def _cases(self, index_entries: list[np.ndarray], bound: int):
+        syms = []
+        for arr in index_entries:
+            for e in arr.reshape(-1):
+                if isinstance(e, Sym) and all(e is not s for s in syms):
+                    syms.append(e)
+        combos = list(itertools.product(range(bound + 1), repeat=len(syms)))
+        if len(combos) > MAX_INDEX_CASES:
+            raise NotUnrollableError("a run-time index with too many candidate values")
+        return syms, combos
+
+    def _substitute(self, arrs: list[np.ndarray], syms, values) -> list[np.ndarray]:
+        out = []
+        for arr in arrs:
+            sub = np.empty(arr.shape, dtype=object)
+            for idx in np.ndindex(arr.shape):
+                e = arr[idx]
+                sub[idx] = next(
+                    (np.asarray(v, np.int64) for s, v in zip(syms, values, strict=True) if s is e),
+                    e,
+                )
+            out.append(sub)
+        return out
+
+    def _combine(self, syms, combos, results: list[np.ndarray]) -> np.ndarray:
+        """The entry of ``results[c]`` for the combination ``c`` that holds at run time."""
+        default = results[-1]
+        out = default.copy()
+        masks: dict[int, Sym] = {}
+        for c in range(len(combos) - 1):
+            for idx in np.ndindex(out.shape):
+                value = results[c][idx]
+                if value is default[idx] or (
+                    _is_concrete(value)
+                    and _is_concrete(default[idx])
+                    and np.array_equal(value, default[idx])
+                ):
+                    continue
+                if c not in masks:
+                    terms = [
+                        self.operation("eq", [s, np.asarray(v, np.int64)], {})
+                        for s, v in zip(syms, combos[c], strict=True)
+                    ]
+                    m = terms[0]
+                    for t in terms[1:]:
+                        m = self.operation("and", [m, t], {})
+                    masks[c] = m
+                out[idx] = self.apply(lax.select_n_p, [masks[c], out[idx], value], {})
+        return out
+
+    def dynamic_move(self, prim, ins, params, out_aval) -> np.ndarray:
+        syms, combos = self._cases(ins[1:], max(ins[0].shape, default=1))
+        results = []
+        for values in combos:
+            subs = self._substitute(ins[1:], syms, values)
+            results.append(self.move(prim, [ins[0]] + subs, params, out_aval))
+        return self._combine(syms, combos, results)
+
+    def dynamic_write(self, prim, ins, params) -> np.ndarray:
+        operand = ins[0]
+        if prim.name == "scatter":
+            index_pos, update_pos = [1], 2
+        else:
+            index_pos, update_pos = list(range(2, len(ins))), 1
+        syms, combos = self._cases([ins[i] for i in index_pos], max(operand.shape, default=1))
+        updates = ins[update_pos]
+        n_op = operand.size
+        op_ids = np.arange(n_op, dtype=np.float64).reshape(operand.shape)
+        up_ids = (n_op + np.arange(updates.size, dtype=np.float64)).reshape(updates.shape)
+        flat_op, flat_up = operand.reshape(-1), updates.reshape(-1)
+        results = []
+        for values in combos:
+            subs = self._substitute([ins[i] for i in index_pos], syms, values)
+            concrete = [_concrete(s) for s in subs]
+            if prim.name == "scatter":
+                call = [op_ids, concrete[0], up_ids]
+            else:
+                call = [op_ids, up_ids, *concrete]
+            with jax.ensure_compile_time_eval():
+                picked = np.asarray(prim.bind(*map(jnp.asarray, call), **params))
+            res = np.empty(operand.shape, dtype=object)
+            for idx in np.ndindex(operand.shape):
+                j = int(picked[idx])
+                res[idx] = flat_op[j] if j < n_op else flat_up[j - n_op]
+            results.append(res)
+        return self._combine(syms, combos, results)
+
+
+def _all_concrete(arrs: list[np.ndarray]) -> bool:
+    return all(_is_concrete(e) for a in arrs for e in a.reshape(-1))
+
+
+def _concrete(entries: np.ndarray) -> np.ndarray:
+    if entries.size == 0:
+        return np.zeros(entries.shape, np.int64)
+    dtype = np.asarray(entries.reshape(-1)[0]).dtype
+    return np.array([np.asarray(e) for e in entries.reshape(-1)], dtype=dtype).reshape(
+        entries.shape
+    )
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """The C source of one program and the layout of its arguments and results."""
+
+    source: str
+    inputs: tuple[tuple[tuple[int, ...], str], ...]  # (shape, dtype) per flat input
+    outputs: tuple[tuple[tuple[int, ...], str], ...]
+    in_tree: Any
+    out_tree: Any
+    name: str = "kernel"
+
+
+def c_kernel(fn: Callable, *example_args) -> Kernel:
+    """``fn`` (one run, pytrees of arrays) as a C function over blocks of ``LANES`` runs.
+
+    The C signature is ``void kernel(long long begin, long long end, long long stride,
+    void **in, void **out)``: input/output ``k`` entry ``e`` of run ``b`` is at
+    ``((T *) in[k])[e * stride + b]``, ``T`` being ``double`` or ``long long``; runs
+    ``begin ≤ b < end`` are computed, ``begin`` and ``end`` multiples of ``LANES``.
+    Raises :class:`NotUnrollableError` while tracing when a primitive has no C rule.
+    """
+    leaves, in_tree = jax.tree.flatten(example_args)
+    avals = [jax.ShapeDtypeStruct(np.shape(x), jnp.result_type(x)) for x in leaves]
+    closed, out_shape = jax.make_jaxpr(
+        lambda *xs: fn(*jax.tree.unflatten(in_tree, xs)), return_shape=True
+    )(*avals)
+    em = Emitter()
+    args = []
+    for k, aval in enumerate(avals):
+        kind = _kind(aval.dtype)
+        load = "ldd((const double *)" if kind == "d" else "ldl((const long long *)"
+        arr = np.empty(aval.shape, dtype=object)
+        for e, idx in enumerate(np.ndindex(aval.shape)):
+            arr[idx] = em.fresh(kind, f"{load}in[{k}] + {e} * stride + b)", prefix=f"i{k}_")
+        args.append(arr)
+    outs = em.run(closed.jaxpr, list(closed.consts), args)
+    for k, (arr, aval) in enumerate(zip(outs, closed.out_avals, strict=True)):
+        kind = _kind(aval.dtype)
+        store, ctype = ("std_", "double") if kind == "d" else ("stl", "long long")
+        for e, idx in enumerate(np.ndindex(aval.shape)):
+            value = em.ref(arr[idx], kind)
+            if kind == "b":
+                value = f"({value} & bl(1))"
+            em.line(f"{store}(({ctype} *)out[{k}] + {e} * stride + b, {value});")
+    decls = [f"vd _ZGVdN4{'v' * n}_{f}({', '.join(['vd'] * n)});" for f, n in sorted(em.mvec)]
+    decls += [f"LANEWISE1(lanewise_{f}, {f})" for f in sorted(em.scalar)]
+    body = "\n".join(em.lines)
+    source = (
+        PRELUDE
+        + "\n".join(decls)
+        + "\nvoid kernel(long long begin, long long end, long long stride, void **in, void **out)"
+        + "\n{\n for (long long b = begin; b < end; b += LANES) {\n"
+        + body
+        + "\n }\n}\n"
+    )
+    return Kernel(
+        source=source,
+        inputs=tuple((tuple(a.shape), np.dtype(a.dtype).str) for a in avals),
+        outputs=tuple((tuple(a.shape), np.dtype(a.dtype).str) for a in closed.out_avals),
+        in_tree=in_tree,
+        out_tree=jax.tree.structure(out_shape),
+    )
+
+
+__all__ = ["LANES", "Kernel", "NotUnrollableError", "c_kernel"]

@@ -1,0 +1,188 @@
+"""Generated C (dualarm.native) against the XLA code it is generated from."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from systems import is_feasible, make_system, poses
+from typer.testing import CliRunner
+
+from dualarm.cli import app
+from dualarm.elementwise import NotUnrollableError
+from dualarm.errors import ScenarioError
+from dualarm.fields.dipolar import split_structure, with_structure
+from dualarm.native import LANES, c_kernel, native, unavailable_reason
+from dualarm.native import build as native_build
+from dualarm.simulate import closed_loop_rate, simulate
+
+pytestmark = pytest.mark.skipif(
+    unavailable_reason() is not None, reason=f"native code cannot run: {unavailable_reason()}"
+)
+RNG = np.random.default_rng(7)
+
+
+def _check(name, fn, *batched, rtol=1e-14):
+    """``fn`` compiled to C equals ``vmap(fn)`` on the batch (exactly for integers, booleans
+    and IEEE arithmetic; to libmvec's few ulp for transcendentals)."""
+    one = jax.tree.map(lambda x: np.asarray(x)[0], batched)
+    got = native(name, fn, (), *one)(*batched)
+    want = jax.vmap(fn)(*batched)
+    for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+        w = np.asarray(w)
+        assert g.shape == w.shape and g.dtype == w.dtype
+        if w.dtype.kind == "f":
+            scale = max(1.0, np.max(np.abs(w[np.isfinite(w)]), initial=0.0))
+            np.testing.assert_allclose(g, w, rtol=rtol, atol=rtol * scale)
+        else:
+            np.testing.assert_array_equal(g, w)
+
+
+def test_arithmetic_transcendentals_and_reductions():
+    def f(x, y):
+        return (
+            x + y * 2.0 - x / (1.0 + y * y),
+            jnp.exp(x) + jnp.log1p(jnp.abs(y)) + jnp.sin(x) * jnp.cos(y) + jnp.tanh(y),
+            jnp.arctan2(y, x) + jnp.arctan(x) + jnp.sqrt(jnp.abs(x)) + x**3 + x**-2,
+            jnp.sum(x) + jnp.prod(y) + jnp.max(x) - jnp.min(y),
+            jnp.floor(3 * x) + jnp.ceil(y) + jnp.round(2.5 * x) + jnp.sign(y),
+            jnp.clip(x, -0.5, 0.5) + jnp.mod(x, 0.3),
+            x @ jnp.outer(y, x),
+        )
+
+    x = RNG.normal(size=(9, 3))
+    _check("arith", f, x, RNG.normal(size=(9, 3)), rtol=1e-13)
+
+
+def test_comparisons_booleans_integers_and_non_finite_values():
+    def f(x, i, b):
+        ok = jnp.isfinite(x) & (x > 0) | b
+        return (
+            ok,
+            jnp.where(ok, x, -1.0),
+            jnp.maximum(x, 0.0),  # NaN propagates, as XLA's max
+            i // 3 + i % 3 + (i << 1) + (i >> 1),
+            ok.astype(jnp.int64) + b.astype(jnp.float64).astype(jnp.int64),
+            jnp.argmax(x), jnp.argmin(i),
+            jnp.select([x > 1, x < -1], [x, -x], 0.0),
+            b < ok,  # booleans order False < True
+        )  # fmt: skip
+
+    x = RNG.normal(size=(10, 4)) * 2
+    x[1, 2], x[3, 0] = np.nan, np.inf
+    i = RNG.integers(-20, 20, size=(10, 4))
+    b = RNG.random((10, 4)) < 0.5
+    _check("logic", f, x, i, b)
+
+
+def test_loops_branches_and_run_time_indices():
+    """A while loop whose trip count differs per lane, a branch per lane, and gathers and
+    scatters whose index is only known at run time (what an integration's records need)."""
+
+    def f(x, i):
+        def body(c):
+            n, v = c
+            return n + 1, v * 1.7 + 0.1
+
+        n, v = jax.lax.while_loop(lambda c: c[1] < 5.0, body, (0, jnp.abs(x[0])))
+        picked = x[i] + jnp.take(x, (i + 1) % 3)
+        written = jnp.zeros((3, 2)).at[i].set(jnp.array([x[1], x[2]]))
+        window = jax.lax.dynamic_slice(x, (i // 2,), (2,))
+        updated = jax.lax.dynamic_update_slice(jnp.zeros(4), x[:2], (i,))
+        branch = jax.lax.cond(x[0] > 0, lambda y: jnp.sin(y), lambda y: y * 3.0, x[1])
+        return n, v, picked, written, window, updated, branch
+
+    x = RNG.normal(size=(11, 3))
+    _check("control", f, x, RNG.integers(0, 3, size=11), rtol=1e-13)
+
+
+def test_a_primitive_without_a_rule_is_refused_while_tracing():
+    with pytest.raises(NotUnrollableError, match="sort"):
+        c_kernel(lambda x: jnp.sort(x), np.zeros(4))
+
+
+_RATES = {}
+
+
+def _native_rate(n_agents, law, reading):
+    key = (n_agents, law, reading)
+    if key not in _RATES:
+        numbers, structure = split_structure(make_system(n_agents, k=6.0))
+
+        def rate(numbers, P):
+            return closed_loop_rate(with_structure(numbers, structure), P, law, reading)
+
+        one = jax.tree.map(np.asarray, (numbers, np.zeros((n_agents, 3))))
+        _RATES[key] = (numbers, structure, jax.jit(rate), native(f"rate{key}", rate, key, *one))
+    return _RATES[key]
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    data=st.data(),
+    case=st.sampled_from(
+        [(2, "first", "thesis"), (3, "first-z", "dipole"), (3, "second", "thesis")]
+    ),
+)
+def test_native_closed_loop_equals_the_array_code(data, case):
+    n_agents, law, reading = case
+    numbers, structure, array_rate, c_rate = _native_rate(*case)
+    P = data.draw(poses(n_agents))
+    if not is_feasible(with_structure(numbers, structure), P):
+        return
+    want = np.asarray(array_rate(numbers, P))
+    got = c_rate(*jax.tree.map(lambda x: np.asarray(x)[None], (numbers, P)))[0]
+    np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-11 * np.max(np.abs(want)))
+
+
+def test_a_lane_does_not_depend_on_its_block_or_batch():
+    numbers, _, _, c_rate = _native_rate(3, "second", "thesis")
+    P = np.array([[0.5, 0.5, 0.3], [-0.6, 0.4, 1.0], [0.1, -0.7, -2.0]])
+    runs = P[None] + RNG.uniform(-0.05, 0.05, (3 * LANES + 1, 3, 3))
+    stacked = jax.tree.map(lambda x: np.broadcast_to(x, (len(runs), *np.shape(x))), numbers)
+    full = c_rate(stacked, runs)
+    for start, size in ((0, 1), (5, 3), (2, 2 * LANES)):  # other blocks, other lanes
+        part = jax.tree.map(lambda x, a=start, n=size: x[a : a + n], stacked)
+        got = c_rate(part, runs[start : start + size])
+        np.testing.assert_array_equal(got, full[start : start + size])
+
+
+def test_fig4_native_takes_the_same_steps_as_the_array_code():
+    native_run = simulate("fig4", evaluation="native").summary()
+    array_run = simulate("fig4").summary()
+    assert native_run["reason"] == array_run["reason"] == "converged"
+    assert native_run["steps"] == array_run["steps"]
+    assert native_run["t_final"] == array_run["t_final"]
+    for a, b in zip(native_run["agents"], array_run["agents"], strict=True):
+        np.testing.assert_allclose(a["final"], b["final"], rtol=0, atol=1e-9)
+
+
+def test_without_a_compiler_auto_falls_back_and_native_says_why(monkeypatch):
+    from dualarm.batch import run_batch
+    from dualarm.scenario import load_scenario
+
+    monkeypatch.setenv("DUALARM_CC", "/nonexistent/cc")
+    native_build._compiler_version.cache_clear()
+    monkeypatch.setattr(native_build, "_memory", {})
+    assert "does not run" in unavailable_reason()
+    scs = [load_scenario("fig4_first", {"solver.dt": 1e-3, "solver.t_max": 0.05})] * 2
+    assert {row["evaluation"] for row in run_batch(scs)} == {"elementwise"}
+    with pytest.raises(ScenarioError, match="evaluation.*C compiler"):
+        run_batch(scs, evaluation="native")
+    res = CliRunner().invoke(app, ["run", "fig4", "--evaluation", "native", "--json"])
+    assert res.exit_code == 2 and "evaluation" in res.output and "Traceback" not in res.output
+    native_build._compiler_version.cache_clear()
+
+
+def test_a_scenario_without_a_c_translation_falls_back():
+    from dualarm.batch import run_batch
+    from dualarm.scenario import load_scenario
+
+    # a sensing radius builds cell lists (a sort): no C rule, so auto uses XLA
+    sc = load_scenario("swarm", {"swarm.n": 8, "solver.t_max": 0.02, "solver.segments": 1})
+    assert {row["evaluation"] for row in run_batch([sc, sc])} == {"elementwise"}
+    with pytest.raises(ScenarioError, match="native cannot translate"):
+        run_batch([sc], evaluation="native")
