@@ -10,7 +10,8 @@ achieved.
 * the cores' peak from lscpu: cores × GHz × f64 lanes × 2 (FMA) × FMA units per core (2
   assumed for this AVX-512 Xeon; lscpu does not report it), GHz = BogoMIPS / 2 when lscpu
   has no MHz line;
-* the measured rate of the same step (vmapped, ``lax.fori_loop``, compilation excluded).
+* the measured rate of the same step (vmapped, ``lax.fori_loop``, compilation excluded): the
+  array code, entry by entry (XLA), and as generated C (``native``, where a compiler is found).
 
 A transcendental is priced at TRANSCENDENTAL_FLOPS flop-equivalents (a vectorised f64 log or
 exp polynomial). Results: results/limit.json.
@@ -49,6 +50,29 @@ HAND_COUNT = {
 }
 HAND_TRANSCENDENTALS = 5  # log γ, log(H·G), log(1 + e^−|δ|), e^−|δ|, e^{scale}
 RK4_COMBINE = 3 * 4 * 3  # y + a·k (3 stages) and the weighted sum, 3 coordinates
+
+
+def native_rk4(numbers, structure, P: np.ndarray, n_steps: int) -> dict | None:
+    """The same bare RK4 steps as generated C (dualarm.native), the numbers as inputs."""
+    from dualarm.native import native, unavailable_reason
+
+    if unavailable_reason() is not None:
+        return None
+
+    def steps(numbers, y):
+        def f(z):
+            return closed_loop_rate(with_structure(numbers, structure), z, "second", "dipole")
+
+        def body(c):
+            return c[0] + 1, rk4_step(f, c[1], 2e-4)
+
+        return jax.lax.while_loop(lambda c: c[0] < n_steps, body, (0, y))[1]
+
+    one = jax.tree.map(np.asarray, (numbers, P[0]))
+    kernel = native("bench-limit-rk4", steps, (structure, n_steps), *one)
+    stacked = jax.tree.map(lambda x: np.broadcast_to(x, (len(P), *np.shape(x))), one[0])
+    kernel(stacked, P)
+    return best_of(lambda: kernel(stacked, P), 5)
 
 
 def main() -> None:
@@ -90,7 +114,11 @@ def main() -> None:
 
     agent_steps = B * n * n_steps
     timings = {"array": many_of(f), "elementwise": many_of(f_entrywise)}
-    timing = timings["elementwise"]  # what run_batch and sweeps use
+    native_timing = native_rk4(numbers, structure, np.asarray(P), n_steps)
+    if native_timing is not None:
+        timings["native"] = native_timing
+    best = "native" if "native" in timings else "elementwise"
+    timing = timings[best]  # what run_batch and sweeps use
     rate_wall = agent_steps / timing["wall_s"]
     rate_cpu = agent_steps / timing["cpu_s"]
 
@@ -134,7 +162,8 @@ def main() -> None:
             "xla": peak_capped / xla_step,
         },
         "measured": {
-            "evaluation": "elementwise",
+            "evaluation": best,
+            "elementwise_agent_steps_per_s": agent_steps / timings["elementwise"]["wall_s"],
             "timing": timing,
             "agent_steps_per_s": rate_wall,
             "agent_steps_per_cpu_s": rate_cpu,
@@ -153,7 +182,8 @@ def main() -> None:
     print("limit", result["limit_agent_steps_per_s"], result["limit_agent_steps_per_s_isa_cap"])
     print(
         "measured",
-        f"{rate_wall:.3g}/s elementwise",
+        f"{rate_wall:.3g}/s {best}",
+        f"elementwise {result['measured']['elementwise_agent_steps_per_s']:.3g}/s array",
         result["measured"]["array_vmap_agent_steps_per_s"],
     )
     print("fraction", result["fraction_of_peak"])

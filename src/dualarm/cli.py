@@ -75,8 +75,11 @@ def run(
     theta_nh: Annotated[str | None, typer.Option(help="Reading of (4.7): dipole or thesis")] = None,
     evaluation: Annotated[
         str,
-        typer.Option(help="array, or a sweep row's arithmetic to replay it: elementwise or native"),
-    ] = "array",
+        typer.Option(
+            help="auto (native where a C compiler is found, else array), array, native, or "
+            "elementwise (a sweep row's arithmetic, to replay it)"
+        ),
+    ] = "auto",
     out: Annotated[
         Path | None, typer.Option(help="Write trajectory.nc and summary.json here")
     ] = None,

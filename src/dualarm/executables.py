@@ -153,10 +153,13 @@ def call(name: str, jitted, static: tuple, *args):
     is dropped and compiled afresh (the run is repeated, nothing of the failed one is kept)."""
     args = _as_arrays(args)
     exe = compiled(name, jitted, static, *args)
+    signature = _signature(name, static, args)
     try:
-        return exe(*args)
+        out = exe(*args)
+        if signature in _from_disk:  # a broken entry fails when its result is read: read it
+            jax.block_until_ready(out)
+        return out
     except Exception:
-        signature = _signature(name, static, args)
         if signature not in _from_disk:
             raise
         _from_disk.discard(signature)

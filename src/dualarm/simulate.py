@@ -118,7 +118,7 @@ def batchable_checks(structure: Structure):
     return batch_minor(clearance), batch_minor(reached)
 
 
-EVALUATIONS = ("array", "elementwise", "native")
+EVALUATIONS = ("auto", "array", "elementwise", "native")
 QUIET_SEGMENT_RECORDS = 20_000
 # A native segment writes its records with one select per candidate row (codegen's run-time
 # scatter), so it keeps few rows: a run is then many short segments, each one C call.
@@ -184,7 +184,7 @@ def simulate(
     law: str | None = None,
     solver: str | None = None,
     theta_nh: str | None = None,
-    evaluation: str = "array",
+    evaluation: str = "auto",
     progress: ProgressCallback | None = None,
 ) -> Trajectory:
     """Simulate a scenario until convergence, the time limit or a fault.
@@ -200,16 +200,18 @@ def simulate(
     theta_nh
         Reading of (4.7): ``"dipole"`` or ``"thesis"``; default: the scenario's.
     evaluation
-        ``"array"`` (default) or the arithmetic of a sweep's rows, so a sweep row replays bit
-        for bit: ``"elementwise"`` (:mod:`dualarm.elementwise`) or ``"native"`` (generated C,
-        :mod:`dualarm.native`, needs a C compiler and AVX2). They agree to round-off per step;
-        switching laws can amplify it.
+        ``"auto"`` (default): ``"native"`` where it can run, else ``"array"``. ``"array"``: the
+        JAX code compiled by XLA. ``"native"``: generated C (:mod:`dualarm.native`; needs a C
+        compiler and AVX2), 2–3× faster for fig4, and a sweep's default arithmetic.
+        ``"elementwise"``: a sweep row computed by XLA entry by entry. Run with a row's
+        evaluation, a sweep row replays bit for bit. All agree to round-off per step; switching
+        laws can amplify it. The trajectory's ``evaluation`` attribute says which ran.
     progress
         Called as ``progress(t, t_max)`` after every segment.
     """
     if isinstance(scenario, str | Path | dict):
         scenario = load_scenario(scenario)
-    if evaluation != "array" and not isinstance(scenario, Scenario):
+    if evaluation not in ("auto", "array") and not isinstance(scenario, Scenario):
         _check_choice("evaluation", evaluation, ())  # fingers and grasps have no batched twin
     if getattr(scenario, "kind", None) == "grasp":  # end effectors carrying fingers
         from dualarm.grasp import simulate_grasp
@@ -239,34 +241,32 @@ def simulate(
     sys = assemble_system(scenario)
     control = step_control(scenario)
     s = scenario.solver
-    # Segment ends are pauses, not step limits (see integrate), so segments never change the
-    # steps. They exist for the progress callback; without one, only as many as keep each
-    # segment's record buffer at QUIET_SEGMENT_RECORDS rows (each segment costs a call, ~0.4 ms).
-    segments = s.segments
-    if evaluation == "native":
-        segments = max(1, math.ceil(s.t_max / s.record_dt / NATIVE_SEGMENT_RECORDS))
-    elif progress is None:
-        segments = min(segments, max(1, math.ceil(s.t_max / s.record_dt / QUIET_SEGMENT_RECORDS)))
-    steps_total = s.t_max / s.dt
-    seg_ends = [s.dt * round(steps_total * (j + 1) / segments) for j in range(segments)]
-    seg_ends[-1] = s.t_max
-    seg_len = max(b - a for a, b in zip([0.0, *seg_ends[:-1]], seg_ends, strict=True))
-    max_records = min(int(math.ceil(seg_len / s.record_dt)), s.max_steps) + 2
     numbers, structure = split_structure(sys)
-    runner = segment_runner(law, reading, method, max_records, structure)
-
-    static = (law, reading, method, max_records, structure, evaluation)
     P0 = initial_poses(scenario)
+    native_run = None
+    if evaluation in ("auto", "native"):
+        segments, seg_ends, max_records = _segment_plan(s, "native", progress)
+        example = (numbers, P0, control, 0.0, 0.0, np.array(s.dt), 0.0, 0.0)
+        example = jax.tree.map(np.asarray, example)
+
+        def build():
+            return native_runner(law, reading, method, max_records, structure, example)
+
+        if evaluation == "native":
+            native_run = native_or_error("evaluation", build)
+        else:
+            native_run = _native_if_possible(build)
+        evaluation = "native" if native_run is not None else "array"
+    if evaluation != "native":
+        segments, seg_ends, max_records = _segment_plan(s, evaluation, progress)
+    # native segments are short: report progress about solver.segments times, as asked
+    report_every = max(1, math.ceil(segments / s.segments)) if evaluation == "native" else 1
+    runner = segment_runner(law, reading, method, max_records, structure)
+    static = (law, reading, method, max_records, structure, evaluation)
     if evaluation == "elementwise":
         runner = _batch_of_one(runner)
     elif evaluation == "native":
-        example = (numbers, P0, control, 0.0, 0.0, np.array(s.dt), 0.0, 0.0)
-        example = jax.tree.map(np.asarray, example)
-        batched = native_or_error(
-            "evaluation",
-            lambda: native_runner(law, reading, method, max_records, structure, example),
-        )
-        runner = _one_of_batch(batched)
+        runner = _one_of_batch(native_run)
 
     wall0 = time.perf_counter()
     P, t, dt = P0, 0.0, np.array(s.dt)
@@ -293,9 +293,10 @@ def simulate(
         lowest = min(lowest, float(out.monitor_min))
         P, t, dt = out.y_final, float(out.t_final), out.dt_next
         status = int(out.status)
-        if progress is not None:
+        last = status != TIME_LIMIT or t >= s.t_max or seg == segments - 1
+        if progress is not None and (last or (seg + 1) % report_every == 0):
             progress(t, s.t_max)
-        if status != TIME_LIMIT or t >= s.t_max:
+        if last:
             break
     wall = time.perf_counter() - wall0
 
@@ -315,7 +316,38 @@ def simulate(
         rejected=rejected,
         wall_s=wall,
         min_clearance_all_steps=lowest,
+        evaluation=evaluation,
     )
+
+
+def _segment_plan(s, evaluation: str, progress) -> tuple[int, list[float], int]:
+    """``(segments, segment end times, record rows per segment)`` of a run.
+
+    Segment ends are pauses, not step limits (see integrate), so segments never change the
+    steps. They exist for the progress callback; without one, only as many as keep each
+    segment's record buffer at QUIET_SEGMENT_RECORDS rows (each segment costs a call, ~0.4 ms).
+    Native segments keep NATIVE_SEGMENT_RECORDS rows.
+    """
+    segments = s.segments
+    if evaluation == "native":
+        segments = max(1, math.ceil(s.t_max / s.record_dt / NATIVE_SEGMENT_RECORDS))
+    elif progress is None:
+        segments = min(segments, max(1, math.ceil(s.t_max / s.record_dt / QUIET_SEGMENT_RECORDS)))
+    steps_total = s.t_max / s.dt
+    seg_ends = [s.dt * round(steps_total * (j + 1) / segments) for j in range(segments)]
+    seg_ends[-1] = s.t_max
+    seg_len = max(b - a for a, b in zip([0.0, *seg_ends[:-1]], seg_ends, strict=True))
+    return segments, seg_ends, min(int(math.ceil(seg_len / s.record_dt)), s.max_steps) + 2
+
+
+def _native_if_possible(build):
+    from dualarm.elementwise import NotUnrollableError
+    from dualarm.native import NativeUnavailableError
+
+    try:
+        return build()
+    except (NativeUnavailableError, NotUnrollableError):
+        return None
 
 
 def _check_choice(name: str, value: str, allowed: tuple[str, ...]) -> None:

@@ -87,6 +87,7 @@ class Trajectory:
         rejected: int,
         wall_s: float,
         min_clearance_all_steps: float = math.nan,
+        evaluation: str = "array",
     ) -> Trajectory:
         agents = [a.name for a in scenario.agents]
         others = agents + [o.name for o in scenario.obstacles]
@@ -117,6 +118,7 @@ class Trajectory:
                 "law": law,
                 "solver": solver,
                 "theta_nh": theta_nh,
+                "evaluation": evaluation,
                 "reason": reason,
                 "steps": int(steps),
                 "rejected_steps": int(rejected),
@@ -213,6 +215,7 @@ class Trajectory:
             "law": attrs["law"],
             "solver": attrs["solver"],
             "theta_nh": attrs["theta_nh"],
+            "evaluation": attrs.get("evaluation", "array"),  # older files: the array code
             "converged": self.converged,
             "reason": self.reason,
             "t_final": float(v("time")[-1]),

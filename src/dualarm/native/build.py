@@ -25,6 +25,7 @@ from pathlib import Path
 import jax
 import numpy as np
 
+from dualarm.elementwise import NotUnrollableError
 from dualarm.native.codegen import LANES, Kernel, c_kernel
 
 # IEEE arithmetic exactly as written: no contraction into FMA, no fast-math reassociation.
@@ -183,6 +184,7 @@ def _pool() -> ThreadPoolExecutor:
 
 
 _memory: dict[tuple, NativeFunction] = {}
+_failed: dict[tuple, Exception] = {}
 
 
 def native(name: str, fn: Callable, static: tuple, *example_args) -> NativeFunction:
@@ -197,9 +199,21 @@ def native(name: str, fn: Callable, static: tuple, *example_args) -> NativeFunct
     signature = (name, static, str(in_tree), shapes)
     if signature in _memory:
         return _memory[signature]
+    if signature in _failed:  # tried in this process already: fail fast, the same way
+        raise _failed[signature]
     reason = unavailable_reason()
     if reason is not None:
         raise NativeUnavailableError(reason)
+    try:
+        function = _generate_or_load(name, fn, static, example_args, in_tree, shapes)
+    except (NativeUnavailableError, NotUnrollableError) as exc:
+        _failed[signature] = exc
+        raise
+    _memory[signature] = function
+    return function
+
+
+def _generate_or_load(name, fn, static, example_args, in_tree, shapes) -> NativeFunction:
     key = _key(name, static, (str(in_tree), shapes))
     library = _cache_dir() / f"{key}.so"
     meta_path = library.with_suffix(".meta")
@@ -218,9 +232,7 @@ def native(name: str, fn: Callable, static: tuple, *example_args) -> NativeFunct
         except OSError:  # an unwritable cache: compile into this process's directory
             library = Path(_process_dir()) / f"{key}.so"
             _compile(kernel, library)
-    function = NativeFunction(meta, library)
-    _memory[signature] = function
-    return function
+    return NativeFunction(meta, library)
 
 
 def _read_meta(path: Path, in_tree) -> dict | None:
