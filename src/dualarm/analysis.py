@@ -73,24 +73,45 @@ def _rate_from_inputs(sys: DipolarSystem, P: jax.Array, out) -> jax.Array:
     return jnp.sum(out.u * S + out.omega * T)
 
 
+DIAGNOSTIC_ROWS = 256  # poses per call: one compiled shape for runs of every length
+
+
 def diagnostics(sys: DipolarSystem, poses, law: str, reading: str) -> dict[str, np.ndarray]:
     """Per recorded pose: φ_i, V, u, ω, branch, θ_nh, goal, clearances and V̇.
 
-    The poses are padded to a length of 256 · 2^j so that runs of different lengths share a
-    few compiled executables (kept on disk with the command line's cache).
+    The poses go through in blocks of DIAGNOSTIC_ROWS (the last one padded), so runs of every
+    length share one compiled executable (kept on disk with the command line's cache), which
+    :func:`prepare_diagnostics` can compile before the run ends.
     """
     from dualarm import executables
 
     poses = np.asarray(poses)
     n = poses.shape[0]
-    size = 256 * 2 ** max(0, math.ceil(math.log2(max(n, 1) / 256)))
+    size = DIAGNOSTIC_ROWS * max(1, math.ceil(n / DIAGNOSTIC_ROWS))
     padded = np.concatenate([poses, np.repeat(poses[-1:], size - n, axis=0)])
+    kernel, static, numbers = _diagnostics_call(sys, law, reading)
+    blocks = [
+        executables.call("diagnostics", kernel, static, numbers, padded[a : a + DIAGNOSTIC_ROWS])
+        for a in range(0, size, DIAGNOSTIC_ROWS)
+    ]
+    return {k: np.concatenate([np.asarray(b[k]) for b in blocks])[:n] for k in blocks[0]}
+
+
+def prepare_diagnostics(sys: DipolarSystem, law: str, reading: str) -> None:
+    """Compile (or load) the executable :func:`diagnostics` will use; safe in a thread."""
+    from dualarm import executables
+
+    kernel, static, numbers = _diagnostics_call(sys, law, reading)
+    poses = np.zeros((DIAGNOSTIC_ROWS, *np.shape(sys.goal)))  # (rows, N, 3)
+    executables.compiled("diagnostics", kernel, static, numbers, poses)
+
+
+def _diagnostics_call(sys: DipolarSystem, law: str, reading: str):
     numbers, structure = split_structure(sys)
     kernel = jax.jit(
         functools.partial(_diagnostics_kernel, law=law, reading=reading, structure=structure)
     )
-    out = executables.call("diagnostics", kernel, (law, reading, structure), numbers, padded)
-    return {k: np.asarray(v)[:n] for k, v in out.items()}
+    return kernel, (law, reading, structure), numbers
 
 
 def _diagnostics_kernel(numbers, poses, law: str, reading: str, structure) -> dict:

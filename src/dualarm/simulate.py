@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dualarm import _jax, executables  # noqa: F401  (_jax: float64)
-from dualarm.analysis import diagnostics, min_clearance, neighbour_overflow
+from dualarm.analysis import diagnostics, min_clearance, neighbour_overflow, prepare_diagnostics
 from dualarm.angles import wrap_angle
 from dualarm.assemble import assemble_system, initial_poses, step_control
 from dualarm.dynamics import unicycle
@@ -244,6 +244,8 @@ def simulate(
     numbers, structure = split_structure(sys)
     P0 = initial_poses(scenario)
     native_run = None
+    # the diagnostics' XLA compile (cold: seconds) overlaps generating and compiling the C
+    prepared = _in_background(prepare_diagnostics, sys, law, reading)
     if evaluation in ("auto", "native"):
         segments, seg_ends, max_records = _segment_plan(s, "native", progress)
         example = (numbers, P0, control, 0.0, 0.0, np.array(s.dt), 0.0, 0.0)
@@ -302,6 +304,7 @@ def simulate(
 
     time_axis = np.concatenate(times)
     poses = np.concatenate(states)
+    prepared.result()  # its exceptions, if any, are raised here
     diag = diagnostics(sys, poses, law, reading)
     return Trajectory.from_run(
         scenario=scenario,
@@ -338,6 +341,18 @@ def _segment_plan(s, evaluation: str, progress) -> tuple[int, list[float], int]:
     seg_ends[-1] = s.t_max
     seg_len = max(b - a for a, b in zip([0.0, *seg_ends[:-1]], seg_ends, strict=True))
     return segments, seg_ends, min(int(math.ceil(seg_len / s.record_dt)), s.max_steps) + 2
+
+
+_background = None
+
+
+def _in_background(fn, *args):
+    global _background
+    if _background is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _background = ThreadPoolExecutor(1, thread_name_prefix="dualarm-prepare")
+    return _background.submit(fn, *args)
 
 
 def _native_if_possible(build):
