@@ -78,6 +78,32 @@ def test_comparisons_booleans_integers_and_non_finite_values():
     _check("logic", f, x, i, b)
 
 
+def test_fmod_is_exact():
+    """wrap_angle's remainder: the vector fast path and its fallback equal XLA's exact rem."""
+    x = np.concatenate(
+        [
+            RNG.normal(size=4000) * 10.0 ** RNG.integers(-3, 4, size=4000),
+            np.pi * np.arange(-40, 40) / 2,  # exact and near multiples of the divisor
+            np.nextafter(2 * np.pi * np.arange(-8, 9), np.inf),
+            [0.0, -0.0, np.inf, -np.inf, np.nan, 1e300, -1e-300, 5e-324],
+        ]
+    )
+    y = np.full_like(x, 2 * np.pi)
+    y[:50] = RNG.normal(size=50)
+    y[50:54] = (0.0, np.inf, -np.inf, np.nan)
+    pad = (-len(x)) % LANES
+    x, y = np.concatenate([x, np.ones(pad)]), np.concatenate([y, np.ones(pad)])
+
+    def f(a, b):
+        return jax.lax.rem(a, b), jnp.mod(a, b)
+
+    got = native("fmod", f, (), x[0], y[0])(x, y)
+    want = jax.vmap(f)(x, y)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g, np.asarray(w))
+        np.testing.assert_array_equal(np.signbit(g), np.signbit(np.asarray(w)))
+
+
 def test_loops_branches_and_run_time_indices():
     """A while loop whose trip count differs per lane, a branch per lane, and gathers and
     scatters whose index is only known at run time (what an integration's records need)."""

@@ -184,18 +184,9 @@ class _Unroller:
         idx_c = _concrete_array(indices, "scatter-add")
         out = operand.copy()
         flat_out = out.reshape(-1)
-        for u in np.ndindex(updates.shape):
-            one_hot = np.zeros(updates.shape, np.float64)
-            one_hot[u] = 1.0
-            with jax.ensure_compile_time_eval():
-                hit = lax.scatter_add_p.bind(
-                    jnp.zeros(operand.shape, jnp.float64),
-                    jnp.asarray(idx_c),
-                    jnp.asarray(one_hot),
-                    **params,
-                )
-            for j in np.flatnonzero(np.asarray(hit).reshape(-1)):
-                flat_out[j] = self.apply(lax.add_p, [flat_out[j], updates[u]], {})
+        flat_up = updates.reshape(-1)
+        for j, u in _scatter_add_targets(operand.shape, idx_c, updates.shape, params):
+            flat_out[j] = self.apply(lax.add_p, [flat_out[j], flat_up[u]], {})
         return out
 
     # -- a jaxpr --------------------------------------------------------------------------
@@ -323,6 +314,30 @@ def _move_with_numpy(name: str, source: np.ndarray, params) -> np.ndarray | None
     if name == "rev":
         return np.flip(source, axis=tuple(params["dimensions"]))
     return None
+
+
+def _scatter_add_targets(shape, indices: np.ndarray, update_shape, params) -> list:
+    """``(operand entry, update entry)`` pairs of a scatter-add with known indices, in update
+    order. One eager call: update entry ``u`` adds ``2^u``, and the sums are decoded bit by
+    bit (exact in float64 up to 52 updates; beyond, one call per update)."""
+    n_up = int(np.prod(update_shape))
+    chunks = [range(a, min(a + 52, n_up)) for a in range(0, n_up, 52)]
+    pairs = []
+    for chunk in chunks:
+        weights = np.zeros(n_up)
+        weights[list(chunk)] = 2.0 ** (np.arange(len(chunk)))
+        with jax.ensure_compile_time_eval():
+            sums = lax.scatter_add_p.bind(
+                jnp.zeros(shape, jnp.float64),
+                jnp.asarray(indices),
+                jnp.asarray(weights.reshape(update_shape)),
+                **params,
+            )
+        sums = np.asarray(sums).reshape(-1)
+        for j in np.flatnonzero(sums):
+            bits = int(sums[j])
+            pairs += [(int(j), chunk[b]) for b in range(len(chunk)) if bits >> b & 1]
+    return sorted(pairs, key=lambda p: p[1])
 
 
 def _identity(binop, dtype) -> np.ndarray:
