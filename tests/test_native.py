@@ -194,7 +194,7 @@ def test_without_a_compiler_auto_falls_back_and_native_says_why(monkeypatch):
     native_build._compiler_version.cache_clear()
     monkeypatch.setattr(native_build, "_memory", {})
     monkeypatch.setattr(native_build, "_failed", {})
-    assert "does not run" in unavailable_reason()
+    assert "not an executable file" in unavailable_reason()
     scs = [load_scenario("fig4_first", {"solver.dt": 1e-3, "solver.t_max": 0.05})] * 2
     assert {row["evaluation"] for row in run_batch(scs)} == {"elementwise"}
     with pytest.raises(ScenarioError, match="evaluation.*C compiler"):

@@ -43,10 +43,17 @@ def compiler() -> str | None:
 
 @functools.lru_cache(maxsize=1)
 def _compiler_version(cc: str) -> str:
+    """What identifies the compiler: its resolved file, size and time (a stat, not a process:
+    a warm run must not pay for starting gcc); empty when it is not an executable file."""
+    path = shutil.which(cc) or cc
     try:
-        return subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
-    except (OSError, subprocess.SubprocessError):
+        real = os.path.realpath(path)
+        st = os.stat(real)
+    except OSError:
         return ""
+    if not os.access(real, os.X_OK):
+        return ""
+    return f"{real}|{st.st_size}|{st.st_mtime_ns}"
 
 
 def unavailable_reason() -> str | None:
@@ -67,7 +74,7 @@ def unavailable_reason() -> str | None:
     if cc is None:
         return "no C compiler (install gcc, or point DUALARM_CC at one)"
     if not _compiler_version(cc):
-        return f"the C compiler {cc!r} does not run"
+        return f"the C compiler {cc!r} is not an executable file (DUALARM_CC, PATH)"
     return None
 
 
@@ -118,6 +125,14 @@ class NativeFunction:
         fn.restype = None
         fn.argtypes = [ctypes.c_longlong] * 3 + [ctypes.c_void_p, ctypes.c_void_p]
         self._fn = fn
+        self._inputs = [
+            (shape, np.dtype(d).kind if np.dtype(d) != np.bool_ else "b", int(np.prod(shape)))
+            for shape, d in kernel_meta["inputs"]
+        ]
+        self._out_buffers = [
+            (int(np.prod(shape)), np.float64 if np.dtype(d).kind == "f" else np.int64)
+            for shape, d in kernel_meta["outputs"]
+        ]
 
     def __call__(self, *args):
         leaves, tree = jax.tree.flatten(args)
@@ -126,23 +141,18 @@ class NativeFunction:
         runs = int(np.shape(leaves[0])[0])
         padded = -(-runs // LANES) * LANES
         ins = []
-        for x, (shape, dtype) in zip(leaves, self.meta["inputs"], strict=True):
+        for x, (shape, kind, size) in zip(leaves, self._inputs, strict=True):
             x = np.asarray(x)
             if x.shape[1:] != shape:
                 raise ValueError(f"an argument has run shape {x.shape[1:]}, the kernel {shape}")
-            flat = x.reshape(runs, -1)
-            if np.dtype(dtype) == np.bool_:
+            flat = x.reshape(runs, size)
+            if kind == "b":
                 flat = np.where(flat, -1, 0)
-            flat = flat.astype(np.float64 if np.dtype(dtype).kind == "f" else np.int64)
-            if padded > runs:  # pad with copies of the last run
-                flat = np.concatenate([flat, np.repeat(flat[-1:], padded - runs, axis=0)])
-            ins.append(np.ascontiguousarray(flat.T))
-        outs = [
-            np.empty(
-                (int(np.prod(shape)), padded), np.float64 if np.dtype(d).kind == "f" else np.int64
-            )
-            for shape, d in self.meta["outputs"]
-        ]
+            buf = np.empty((size, padded), np.float64 if kind == "f" else np.int64)
+            buf[:, :runs] = flat.T
+            buf[:, runs:] = flat[-1:].T  # padding: copies of the last run
+            ins.append(buf)
+        outs = [np.empty((size, padded), dtype) for size, dtype in self._out_buffers]
         in_ptrs = (ctypes.c_void_p * len(ins))(*(a.ctypes.data for a in ins))
         out_ptrs = (ctypes.c_void_p * len(outs))(*(a.ctypes.data for a in outs))
         self._run_blocks(padded, in_ptrs, out_ptrs)
@@ -167,6 +177,7 @@ class NativeFunction:
         )
 
 
+@functools.lru_cache(maxsize=1)
 def _threads() -> int:
     return max(1, int(os.environ.get("DUALARM_NATIVE_THREADS", os.cpu_count() or 1)))
 
