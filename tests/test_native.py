@@ -65,6 +65,9 @@ def test_comparisons_booleans_integers_and_non_finite_values():
             jnp.where(ok, x, -1.0),
             jnp.maximum(x, 0.0),  # NaN propagates, as XLA's max
             i // 3 + i % 3 + (i << 1) + (i >> 1),
+            jax.lax.div(i, i - i[0]), jax.lax.rem(i, i - i[0]),
+            jax.lax.shift_left(i, i), jax.lax.shift_right_arithmetic(i, i + 60),
+            jax.lax.shift_right_logical(i, jnp.abs(i) * 4),
             ok.astype(jnp.int64) + b.astype(jnp.float64).astype(jnp.int64),
             jnp.argmax(x), jnp.argmin(i),
             jnp.select([x > 1, x < -1], [x, -x], 0.0),
@@ -74,6 +77,7 @@ def test_comparisons_booleans_integers_and_non_finite_values():
     x = RNG.normal(size=(10, 4)) * 2
     x[1, 2], x[3, 0] = np.nan, np.inf
     i = RNG.integers(-20, 20, size=(10, 4))
+    i[0, :2] = 0  # integer division by zero: XLA's value, no trap
     b = RNG.random((10, 4)) < 0.5
     _check("logic", f, x, i, b)
 

@@ -29,7 +29,11 @@ from dualarm.elementwise import NotUnrollableError
 from dualarm.native.codegen import LANES, Kernel, c_kernel
 
 # IEEE arithmetic exactly as written: no contraction into FMA, no fast-math reassociation.
-CFLAGS = ("-O2", "-mavx2", "-mno-fma", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared")
+# -fwrapv: integer overflow wraps as in XLA (C leaves it undefined).
+CFLAGS = (
+    "-O2", "-mavx2", "-mno-fma", "-ffp-contract=off", "-fno-math-errno", "-fwrapv", "-fPIC",
+    "-shared",
+)  # fmt: skip
 LIBS = ("-lmvec", "-lm")
 
 

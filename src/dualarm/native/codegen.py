@@ -188,6 +188,10 @@ class Emitter(_Unroller):
         if name in _ARITH:
             if k == "b":
                 raise NotUnrollableError(f"{name} on booleans")
+            if k == "l" and name == "div":  # XLA: x / 0 = −1; never trap (inactive lanes too)
+                return self.fresh(
+                    k, f"sell({r[1]} == 0, bl(-1), {r[0]} / sell({r[1]} == 0, bl(1), {r[1]}))"
+                )
             return self.fresh(k, f"{r[0]} {_ARITH[name]} {r[1]}")
         if name in _COMPARE:
             if k == "b":  # −1/0 masks order the wrong way round: compare as 1/0
@@ -214,21 +218,35 @@ class Emitter(_Unroller):
             if {k, new} != {"d", "l"}:
                 raise NotUnrollableError("bitcast other than float64 ↔ int64")
             return self.fresh(new, f"({'vd' if new == 'd' else 'vl'}){r[0]}")
-        if name in ("shift_left", "shift_right_arithmetic"):
-            return self.fresh(k, f"{r[0]} {'<<' if name == 'shift_left' else '>>'} {r[1]}")
-        if name == "shift_right_logical":
-            return self.fresh(k, f"(vl)((vu){r[0]} >> (vu){r[1]})")
+        if name.startswith("shift_"):
+            return self.shift(name, r)
         if k != "d":
             if name == "abs":
                 return self.fresh(k, f"sell({r[0]} < 0, -{r[0]}, {r[0]})")
-            if name == "rem":
-                return self.fresh(k, f"{r[0]} % {r[1]}")
+            if name == "rem":  # XLA: x rem 0 = x
+                return self.fresh(
+                    k, f"sell({r[1]} == 0, {r[0]}, {r[0]} % sell({r[1]} == 0, bl(1), {r[1]}))"
+                )
             if name == "sign":
                 return self.fresh(k, f"sell({r[0]} > 0, bl(1), sell({r[0]} < 0, bl(-1), bl(0)))")
             if name == "integer_pow":
                 return self.integer_pow(args[0], params["y"], k)
             raise NotUnrollableError(f"{name} on integers")
         return self.float_operation(name, r, args, params)
+
+    def shift(self, name: str, r: list[str]) -> Sym:
+        """XLA's shifts: an amount outside [0, 64) gives 0 (the sign for arithmetic right
+        shifts), where C's is undefined."""
+        a, n = r
+        safe = f"sell(({n} < 0) | ({n} > 63), bl(0), {n})"
+        out_of_range = f"({n} < 0) | ({n} > 63)"
+        if name == "shift_left":
+            value, overflow = f"{a} << {safe}", "bl(0)"
+        elif name == "shift_right_arithmetic":
+            value, overflow = f"{a} >> {safe}", f"{a} >> 63"
+        else:
+            value, overflow = f"(vl)((vu){a} >> (vu){safe})", "bl(0)"
+        return self.fresh("l", f"sell({out_of_range}, {overflow}, {value})")
 
     def float_operation(self, name: str, r: list[str], args: list, params: dict) -> Sym:
         simple = {
