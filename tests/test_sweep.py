@@ -122,10 +122,12 @@ def test_a_native_sweep_generates_and_compiles_its_c_once(monkeypatch, tmp_path)
     from dualarm.native import build
 
     compiles = []
-    real = build._compile
+    real = build._start_compile
     monkeypatch.setattr(build, "_memory", {})
     monkeypatch.setattr(build, "_cache_dir", lambda: tmp_path)
-    monkeypatch.setattr(build, "_compile", lambda k, t: (compiles.append(t), real(k, t)))
+    monkeypatch.setattr(
+        build, "_start_compile", lambda k, t, m: (compiles.append(t), real(k, t, m))[1]
+    )
     for vary in (["field.Kc=1e-3:1e-2:3"], ["field.k=5,7,9"], ["agents.leader.start.0=0.5:0.9:3"]):
         for chunk_size in (3, 2):  # the C is per run: any batch size
             run_sweep(

@@ -125,17 +125,20 @@ QUIET_SEGMENT_RECORDS = 20_000
 NATIVE_SEGMENT_RECORDS = 16
 
 
-def native_runner(law: str, reading: str, method: str, max_records: int, structure, example):
+def native_runner(
+    law: str, reading: str, method: str, max_records: int, structure, example, wait: bool = True
+):
     """:func:`segment_runner` as generated C over a batch (:mod:`dualarm.native`).
 
     ``example`` is one run's arguments (shapes only). Raises
     :class:`~dualarm.native.NativeUnavailableError` or
-    :class:`~dualarm.elementwise.NotUnrollableError` where it cannot run.
+    :class:`~dualarm.elementwise.NotUnrollableError` where it cannot run (with ``wait=False``
+    a compiler failure is raised by ``.ready()``).
     """
     from dualarm.native import native
 
     static = (law, reading, method, max_records, structure)
-    return native("segment", segment_runner(*static), static, *example)
+    return native("segment", segment_runner(*static), static, *example, wait=wait)
 
 
 def native_or_error(option: str, build: Callable[[], Any]) -> Any:
@@ -244,20 +247,25 @@ def simulate(
     numbers, structure = split_structure(sys)
     P0 = initial_poses(scenario)
     native_run = None
-    # the diagnostics' XLA compile (cold: seconds) overlaps generating and compiling the C
-    prepared = _in_background(prepare_diagnostics, sys, law, reading)
     if evaluation in ("auto", "native"):
         segments, seg_ends, max_records = _segment_plan(s, "native", progress)
         example = (numbers, P0, control, 0.0, 0.0, np.array(s.dt), 0.0, 0.0)
         example = jax.tree.map(np.asarray, example)
 
-        def build():
-            return native_runner(law, reading, method, max_records, structure, example)
+        def build():  # generates the C; the compiler then runs in its own process
+            return native_runner(law, reading, method, max_records, structure, example, False)
 
         if evaluation == "native":
             native_run = native_or_error("evaluation", build)
-        else:
+        elif native_preferred():
             native_run = _native_if_possible(build)
+    # the diagnostics' XLA compile (cold: seconds) overlaps the C compiler
+    prepared = _in_background(prepare_diagnostics, sys, law, reading)
+    if evaluation in ("auto", "native"):
+        if evaluation == "native":
+            native_or_error("evaluation", native_run.ready)
+        elif native_run is not None:
+            native_run = _native_if_possible(native_run.ready)
         evaluation = "native" if native_run is not None else "array"
     if evaluation != "native":
         segments, seg_ends, max_records = _segment_plan(s, evaluation, progress)
@@ -353,6 +361,12 @@ def _in_background(fn, *args):
 
         _background = ThreadPoolExecutor(1, thread_name_prefix="dualarm-prepare")
     return _background.submit(fn, *args)
+
+
+def native_preferred() -> bool:
+    from dualarm.native import preferred
+
+    return preferred()
 
 
 def _native_if_possible(build):

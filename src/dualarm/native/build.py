@@ -9,6 +9,7 @@ the GIL during the call, so blocks of runs are shared among one thread per core.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
 import hashlib
@@ -82,6 +83,12 @@ def unavailable_reason() -> str | None:
     return None
 
 
+def preferred() -> bool:
+    """Whether ``"auto"`` should pick generated C: where JAX computes on the CPU (on a GPU
+    the XLA code is the fast one)."""
+    return jax.default_backend() == "cpu"
+
+
 def _cache_dir() -> Path:
     base = jax.config.jax_compilation_cache_dir
     if base:
@@ -102,33 +109,57 @@ def _key(name: str, static: tuple, shapes: tuple) -> str:
     return hashlib.sha256((_environment_digest() + text).encode()).hexdigest()[:40]
 
 
-def _compile(kernel: Kernel, target: Path) -> None:
-    cc = compiler()
-    if cc is None:
-        raise NativeUnavailableError(unavailable_reason() or "no C compiler")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-        src = Path(tmp) / "kernel.c"
+class _CompileJob:
+    """The C compiler running in the background (a process: it needs no GIL, so a caller can
+    trace and compile JAX code meanwhile); :meth:`wait` returns the library or raises."""
+
+    def __init__(self, kernel: Kernel, target: Path, meta: dict):
+        cc = compiler()
+        if cc is None:
+            raise NativeUnavailableError(unavailable_reason() or "no C compiler")
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            self._tmp = Path(tempfile.mkdtemp(dir=target.parent))
+            self.meta_path: Path | None = target.with_suffix(".meta")
+        except OSError:  # an unwritable cache: compile into this process's directory
+            target = Path(_process_dir()) / target.name
+            self._tmp = Path(tempfile.mkdtemp(dir=target.parent))
+            self.meta_path = None
+        self.target, self.meta = target, meta
+        src = self._tmp / "kernel.c"
         src.write_text(kernel.source)
-        lib = Path(tmp) / "kernel.so"
-        done = subprocess.run(
-            [cc, *CFLAGS, str(src), "-o", str(lib), *LIBS], capture_output=True, text=True
+        self._lib = self._tmp / "kernel.so"
+        self._proc = subprocess.Popen(
+            [cc, *CFLAGS, str(src), "-o", str(self._lib), *LIBS],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
         )
-        if done.returncode != 0:
-            raise NativeUnavailableError(f"the C compiler failed: {done.stderr.strip()[:2000]}")
-        os.replace(lib, target)  # atomic: a concurrent process sees no half-written library
+
+    def wait(self) -> Path:
+        _, err = self._proc.communicate()
+        try:
+            if self._proc.returncode != 0:
+                raise NativeUnavailableError(f"the C compiler failed: {err.strip()[:2000]}")
+            os.replace(self._lib, self.target)  # atomic: no reader sees half a library
+            if self.meta_path is not None:
+                with contextlib.suppress(OSError):  # the library still serves this process
+                    _write_meta(self.meta_path, self.meta)
+        finally:
+            shutil.rmtree(self._tmp, ignore_errors=True)
+        return self.target
+
+
+def _start_compile(kernel: Kernel, target: Path, meta: dict) -> _CompileJob:
+    return _CompileJob(kernel, target, meta)
 
 
 class NativeFunction:
     """A compiled kernel called on batches: arguments with a leading run axis."""
 
-    def __init__(self, kernel_meta: dict, library: Path):
+    def __init__(self, kernel_meta: dict, library: Path | _CompileJob, signature: tuple = ()):
         self.meta = kernel_meta
-        self._lib = ctypes.CDLL(str(library))
-        fn = self._lib.kernel
-        fn.restype = None
-        fn.argtypes = [ctypes.c_longlong] * 3 + [ctypes.c_void_p, ctypes.c_void_p]
-        self._fn = fn
+        self._library, self._signature, self._fn = library, signature, None
         self._inputs = [
             (shape, np.dtype(d).kind if np.dtype(d) != np.bool_ else "b", int(np.prod(shape)))
             for shape, d in kernel_meta["inputs"]
@@ -138,7 +169,25 @@ class NativeFunction:
             for shape, d in kernel_meta["outputs"]
         ]
 
+    def ready(self) -> NativeFunction:
+        """Wait for the compiler (if it still runs) and load the library; raises
+        :class:`NativeUnavailableError` if the compiler failed."""
+        if self._fn is None:
+            if isinstance(self._library, _CompileJob):
+                try:
+                    self._library = self._library.wait()
+                except NativeUnavailableError as exc:
+                    _memory.pop(self._signature, None)
+                    _failed[self._signature] = exc
+                    raise
+            fn = ctypes.CDLL(str(self._library)).kernel
+            fn.restype = None
+            fn.argtypes = [ctypes.c_longlong] * 3 + [ctypes.c_void_p, ctypes.c_void_p]
+            self._fn = fn
+        return self
+
     def __call__(self, *args):
+        self.ready()
         leaves, tree = jax.tree.flatten(args)
         if tree != self.meta["in_tree"]:
             raise ValueError("arguments do not match the compiled kernel's tree")
@@ -202,12 +251,16 @@ _memory: dict[tuple, NativeFunction] = {}
 _failed: dict[tuple, Exception] = {}
 
 
-def native(name: str, fn: Callable, static: tuple, *example_args) -> NativeFunction:
+def native(
+    name: str, fn: Callable, static: tuple, *example_args, wait: bool = True
+) -> NativeFunction:
     """``fn`` (one run) compiled to C, for batches; from memory, from disk, or generated.
 
     ``name`` and ``static`` must determine ``fn`` completely (they key the disk cache).
     Raises :class:`NativeUnavailableError` when no C can run here, and
     :class:`~dualarm.elementwise.NotUnrollableError` when ``fn`` has no C translation.
+    ``wait=False`` returns while the compiler still runs (its failure is raised by
+    :meth:`NativeFunction.ready` or the first call).
     """
     leaves, in_tree = jax.tree.flatten(example_args)
     shapes = tuple((np.shape(x), np.dtype(jax.numpy.result_type(x)).str) for x in leaves)
@@ -220,34 +273,28 @@ def native(name: str, fn: Callable, static: tuple, *example_args) -> NativeFunct
     if reason is not None:
         raise NativeUnavailableError(reason)
     try:
-        function = _generate_or_load(name, fn, static, example_args, in_tree, shapes)
+        function = _generate_or_load(name, fn, static, example_args, in_tree, shapes, signature)
     except (NativeUnavailableError, NotUnrollableError) as exc:
         _failed[signature] = exc
         raise
     _memory[signature] = function
-    return function
+    return function.ready() if wait else function
 
 
-def _generate_or_load(name, fn, static, example_args, in_tree, shapes) -> NativeFunction:
+def _generate_or_load(name, fn, static, example_args, in_tree, shapes, signature) -> NativeFunction:
     key = _key(name, static, (str(in_tree), shapes))
     library = _cache_dir() / f"{key}.so"
-    meta_path = library.with_suffix(".meta")
-    meta = _read_meta(meta_path, in_tree)
-    if meta is None or not library.exists():
-        kernel = c_kernel(fn, *example_args)
-        meta = {
-            "inputs": kernel.inputs,
-            "outputs": kernel.outputs,
-            "in_tree": kernel.in_tree,
-            "out_tree": kernel.out_tree,
-        }
-        try:
-            _compile(kernel, library)
-            _write_meta(meta_path, meta)
-        except OSError:  # an unwritable cache: compile into this process's directory
-            library = Path(_process_dir()) / f"{key}.so"
-            _compile(kernel, library)
-    return NativeFunction(meta, library)
+    meta = _read_meta(library.with_suffix(".meta"), in_tree)
+    if meta is not None and library.exists():
+        return NativeFunction(meta, library, signature)
+    kernel = c_kernel(fn, *example_args)
+    meta = {
+        "inputs": kernel.inputs,
+        "outputs": kernel.outputs,
+        "in_tree": kernel.in_tree,
+        "out_tree": kernel.out_tree,
+    }
+    return NativeFunction(meta, _start_compile(kernel, library, meta), signature)
 
 
 def _read_meta(path: Path, in_tree) -> dict | None:

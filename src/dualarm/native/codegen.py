@@ -96,8 +96,7 @@ _BITWISE = {"and": "&", "or": "|", "xor": "^"}
 
 PRELUDE = r"""
 #include <math.h>
-#include <string.h>
-#include <immintrin.h>
+/* GCC's x86 builtins, not <immintrin.h>: parsing that header was a third of the compile */
 typedef double vd __attribute__((vector_size(32)));
 typedef long long vl __attribute__((vector_size(32)));
 typedef unsigned long long vu __attribute__((vector_size(32)));
@@ -106,22 +105,20 @@ static inline vd bd(double x) { return (vd){x, x, x, x}; }
 static inline vl bl(long long x) { return (vl){x, x, x, x}; }
 static inline vd seld(vl m, vd a, vd b) { return (vd)((m & (vl)a) | (~m & (vl)b)); }
 static inline vl sell(vl m, vl a, vl b) { return (m & a) | (~m & b); }
-static inline int any(vl m) { return _mm256_movemask_pd((__m256d)m) != 0; }
-static inline vd ldd(const double *p) { vd v; memcpy(&v, p, sizeof v); return v; }
-static inline vl ldl(const long long *p) { vl v; memcpy(&v, p, sizeof v); return v; }
-static inline void std_(double *p, vd v) { memcpy(p, &v, sizeof v); }
-static inline void stl(long long *p, vl v) { memcpy(p, &v, sizeof v); }
+static inline int any(vl m) { return __builtin_ia32_movmskpd256((vd)m) != 0; }
+static inline vd ldd(const double *p) { vd v; __builtin_memcpy(&v, p, sizeof v); return v; }
+static inline vl ldl(const long long *p) { vl v; __builtin_memcpy(&v, p, sizeof v); return v; }
+static inline void std_(double *p, vd v) { __builtin_memcpy(p, &v, sizeof v); }
+static inline void stl(long long *p, vl v) { __builtin_memcpy(p, &v, sizeof v); }
 static inline vd vmax(vd a, vd b) { return seld((a > b) | (a != a), a, b); }
 static inline vd vmin(vd a, vd b) { return seld((a < b) | (a != a), a, b); }
 static inline vl lmax(vl a, vl b) { return sell(a > b, a, b); }
 static inline vl lmin(vl a, vl b) { return sell(a < b, a, b); }
 static inline vd vabs(vd a) { return (vd)((vl)a & bl(0x7fffffffffffffffLL)); }
-static inline vd vsqrt(vd a) { return (vd)_mm256_sqrt_pd((__m256d)a); }
-static inline vd vfloor(vd a) { return (vd)_mm256_floor_pd((__m256d)a); }
-static inline vd vceil(vd a) { return (vd)_mm256_ceil_pd((__m256d)a); }
-static inline vd vrint(vd a) {
-  return (vd)_mm256_round_pd((__m256d)a, _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
-}
+static inline vd vsqrt(vd a) { return __builtin_ia32_sqrtpd256(a); }
+static inline vd vfloor(vd a) { return __builtin_ia32_roundpd256(a, 0x09); } /* down */
+static inline vd vceil(vd a) { return __builtin_ia32_roundpd256(a, 0x0A); } /* up */
+static inline vd vrint(vd a) { return __builtin_ia32_roundpd256(a, 0x08); } /* to even */
 static inline vd vsign(vd a) {
   return seld(a != a, a, seld(a > 0, bd(1.0), seld(a < 0, bd(-1.0), a)));
 }

@@ -193,7 +193,11 @@ def end_effector_runner(law: str, reading: str, method: str, structure, evaluati
 
         if evaluation == "native":
             return "native", native_or_error("--evaluation", build)
+        from dualarm.native import preferred
+
         try:
+            if not preferred():  # JAX is on a GPU: XLA is the fast one
+                raise NativeUnavailableError("JAX computes on an accelerator")
             return "native", build()
         except (NativeUnavailableError, NotUnrollableError):
             pass
