@@ -74,6 +74,9 @@ def _rate_from_inputs(sys: DipolarSystem, P: jax.Array, out) -> jax.Array:
 
 
 DIAGNOSTIC_ROWS = 256  # poses per call: one compiled shape for runs of every length
+# Diagnostics run once per run (≈ 1 ms per block): LLVM's optimisations are not worth their
+# compile time here (cold fig4: 1.05 → 0.64 s of compile, 0.7 → 1.4 ms per block).
+DIAGNOSTIC_COMPILE = {"xla_backend_optimization_level": 0}
 
 
 def diagnostics(sys: DipolarSystem, poses, law: str, reading: str) -> dict[str, np.ndarray]:
@@ -91,7 +94,14 @@ def diagnostics(sys: DipolarSystem, poses, law: str, reading: str) -> dict[str, 
     padded = np.concatenate([poses, np.repeat(poses[-1:], size - n, axis=0)])
     kernel, static, numbers = _diagnostics_call(sys, law, reading)
     blocks = [
-        executables.call("diagnostics", kernel, static, numbers, padded[a : a + DIAGNOSTIC_ROWS])
+        executables.call(
+            "diagnostics",
+            kernel,
+            static,
+            numbers,
+            padded[a : a + DIAGNOSTIC_ROWS],
+            options=DIAGNOSTIC_COMPILE,
+        )
         for a in range(0, size, DIAGNOSTIC_ROWS)
     ]
     return {k: np.concatenate([np.asarray(b[k]) for b in blocks])[:n] for k in blocks[0]}
@@ -103,7 +113,7 @@ def prepare_diagnostics(sys: DipolarSystem, law: str, reading: str) -> None:
 
     kernel, static, numbers = _diagnostics_call(sys, law, reading)
     poses = np.zeros((DIAGNOSTIC_ROWS, *np.shape(sys.goal)))  # (rows, N, 3)
-    executables.compiled("diagnostics", kernel, static, numbers, poses)
+    executables.compiled("diagnostics", kernel, static, numbers, poses, options=DIAGNOSTIC_COMPILE)
 
 
 def _diagnostics_call(sys: DipolarSystem, law: str, reading: str):

@@ -97,7 +97,7 @@ class _Unroller:
     def apply(self, prim, args: list, params: dict):
         """``prim`` on one entry of each operand; folded when every operand is concrete."""
         if all(_is_concrete(a) for a in args):
-            folded = _fold_exactly(prim.name, args)
+            folded = _fold_exactly(prim.name, args, params)
             if folded is not None:
                 return folded
             with jax.ensure_compile_time_eval():
@@ -229,8 +229,11 @@ class _Unroller:
         if name == "pad":
             return [self.pad(ins[0], ins[1], params["padding_config"])]
         if name == "iota":
-            with jax.ensure_compile_time_eval():
-                value = np.asarray(prim.bind(**params))
+            shape, dim = tuple(params["shape"]), params["dimension"]
+            along = np.arange(shape[dim], dtype=params["dtype"])
+            value = np.broadcast_to(
+                along.reshape([-1 if d == dim else 1 for d in range(len(shape))]), shape
+            )
             return [_entries_of_concrete(value)]
         if name == "dot_general":
             return [self.dot(ins[0], ins[1], params, out_aval)]
@@ -272,7 +275,20 @@ _EXACT_FOLDS = {
 }  # fmt: skip
 
 
-def _fold_exactly(name: str, args: list) -> np.ndarray | None:
+def _fold_exactly(name: str, args: list, params: dict | None = None) -> np.ndarray | None:
+    if name == "select_n":
+        which = np.asarray(args[0])
+        cases = [np.asarray(a) for a in args[1:]]
+        if which.dtype == np.bool_ or which.dtype.kind in "iu":
+            return np.asarray(cases[int(which)])
+        return None
+    if name == "convert_element_type" and params is not None:
+        return _convert_exactly(np.asarray(args[0]), np.dtype(params["new_dtype"]))
+    if name in ("max", "min"):
+        a, b = (np.asarray(x) for x in args)
+        if a.dtype != b.dtype or (a.dtype.kind == "f" and a == b):  # ±0 and NaN: XLA's rule
+            return None
+        return np.asarray(np.maximum(a, b) if name == "max" else np.minimum(a, b))
     fn = _EXACT_FOLDS.get(name)
     if fn is None and not (name == "div" and np.asarray(args[0]).dtype.kind == "f"):
         return None
@@ -284,6 +300,32 @@ def _fold_exactly(name: str, args: list) -> np.ndarray | None:
     with np.errstate(all="ignore"):
         out = np.divide(*arrays) if fn is None else fn(*arrays)
     return np.asarray(out)
+
+
+def _convert_exactly(x: np.ndarray, new: np.dtype) -> np.ndarray | None:
+    """A conversion whose value is certain: widening, bool ↔ number, integers to float64
+    within 2^53, finite floats to integers within range (truncated, as XLA)."""
+    old = x.dtype
+    if old == new:
+        return x
+    if old == np.bool_:
+        return np.asarray(x.astype(new))
+    if new == np.bool_:
+        return np.asarray(x != 0)
+    if old.kind in "iu" and new.kind in "iu":
+        info = np.iinfo(new)
+        return np.asarray(x.astype(new)) if info.min <= int(x) <= info.max else None
+    if old.kind in "iu" and new == np.float64:
+        return np.asarray(x.astype(new)) if abs(int(x)) <= 2**53 else None
+    if old.kind == "f" and new.kind in "iu":
+        if not np.isfinite(x):
+            return None
+        info = np.iinfo(new)
+        t = np.trunc(x)
+        return np.asarray(t.astype(new)) if info.min <= t <= info.max else None
+    if old.kind == "f" and new == np.float64:
+        return np.asarray(x.astype(new))  # widening is exact
+    return None
 
 
 def _move_with_numpy(name: str, source: np.ndarray, params) -> np.ndarray | None:

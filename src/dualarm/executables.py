@@ -108,13 +108,15 @@ def _store(path: Path, compiled) -> None:
         return
 
 
-def compiled(name: str, jitted, static: tuple, *args):
+def compiled(name: str, jitted, static: tuple, *args, options: dict | None = None):
     """The compiled executable of ``jitted`` for ``args`` (call it with the same ``args``).
 
     ``name`` and ``static`` must determine the traced code (with the argument shapes): e.g. the
-    runner's name and its static configuration.
+    runner's name and its static configuration. ``options``: XLA compiler options (part of
+    the key).
     """
     args = _as_arrays(args)
+    static = _with_options(static, options)
     signature = _signature(name, static, args)
     exe = _memory.get(signature)
     if exe is not None:
@@ -125,11 +127,17 @@ def compiled(name: str, jitted, static: tuple, *args):
         if exe is not None:
             _from_disk.add(signature)
     if exe is None:
-        exe = _compile_fresh(jitted, args)
+        exe = _compile_fresh(jitted, args, options)
         if path is not None:
             _store(path, exe)
     _memory[signature] = exe
     return exe
+
+
+def _with_options(static: tuple, options: dict | None) -> tuple:
+    return (
+        static if not options else (*static, ("compiler_options", tuple(sorted(options.items()))))
+    )
 
 
 def _path(signature: tuple) -> Path | None:
@@ -137,23 +145,23 @@ def _path(signature: tuple) -> Path | None:
     return folder / f"{signature[0]}-{_disk_key(signature)}.bin" if folder is not None else None
 
 
-def _compile_fresh(jitted, args):
+def _compile_fresh(jitted, args, options: dict | None = None):
     """Compile without JAX's persistent cache: an executable JAX loaded from its cache
     serializes incompletely (measured: the reloaded copy fails with "Function … not found")."""
     enabled = jax.config.jax_enable_compilation_cache
     jax.config.update("jax_enable_compilation_cache", False)
     try:
-        return jitted.lower(*args).compile()
+        return jitted.lower(*args).compile(compiler_options=options)
     finally:
         jax.config.update("jax_enable_compilation_cache", enabled)
 
 
-def call(name: str, jitted, static: tuple, *args):
+def call(name: str, jitted, static: tuple, *args, options: dict | None = None):
     """``jitted(*args)`` through :func:`compiled`. An executable from disk that fails to run
     is dropped and compiled afresh (the run is repeated, nothing of the failed one is kept)."""
     args = _as_arrays(args)
-    exe = compiled(name, jitted, static, *args)
-    signature = _signature(name, static, args)
+    exe = compiled(name, jitted, static, *args, options=options)
+    signature = _signature(name, _with_options(static, options), args)
     try:
         out = exe(*args)
         if signature in _from_disk:  # a broken entry fails when its result is read: read it
@@ -166,7 +174,7 @@ def call(name: str, jitted, static: tuple, *args):
         path = _path(signature)
         if path is not None:
             path.unlink(missing_ok=True)
-        _memory[signature] = exe = _compile_fresh(jitted, args)
+        _memory[signature] = exe = _compile_fresh(jitted, args, options)
         if path is not None:
             _store(path, exe)
         return exe(*args)

@@ -252,7 +252,12 @@ _failed: dict[tuple, Exception] = {}
 
 
 def native(
-    name: str, fn: Callable, static: tuple, *example_args, wait: bool = True
+    name: str,
+    fn: Callable,
+    static: tuple,
+    *example_args,
+    wait: bool = True,
+    functions: bool = False,
 ) -> NativeFunction:
     """``fn`` (one run) compiled to C, for batches; from memory, from disk, or generated.
 
@@ -260,11 +265,12 @@ def native(
     Raises :class:`NativeUnavailableError` when no C can run here, and
     :class:`~dualarm.elementwise.NotUnrollableError` when ``fn`` has no C translation.
     ``wait=False`` returns while the compiler still runs (its failure is raised by
-    :meth:`NativeFunction.ready` or the first call).
+    :meth:`NativeFunction.ready` or the first call). ``functions``: see
+    :func:`~dualarm.native.codegen.c_kernel` (same results, smaller and slower code).
     """
     leaves, in_tree = jax.tree.flatten(example_args)
     shapes = tuple((np.shape(x), np.dtype(jax.numpy.result_type(x)).str) for x in leaves)
-    signature = (name, static, str(in_tree), shapes)
+    signature = (name, static, str(in_tree), shapes, functions)
     if signature in _memory:
         return _memory[signature]
     if signature in _failed:  # tried in this process already: fail fast, the same way
@@ -273,7 +279,9 @@ def native(
     if reason is not None:
         raise NativeUnavailableError(reason)
     try:
-        function = _generate_or_load(name, fn, static, example_args, in_tree, shapes, signature)
+        function = _generate_or_load(
+            name, fn, (*static, functions), example_args, in_tree, shapes, signature
+        )
     except (NativeUnavailableError, NotUnrollableError) as exc:
         _failed[signature] = exc
         raise
@@ -287,7 +295,7 @@ def _generate_or_load(name, fn, static, example_args, in_tree, shapes, signature
     meta = _read_meta(library.with_suffix(".meta"), in_tree)
     if meta is not None and library.exists():
         return NativeFunction(meta, library, signature)
-    kernel = c_kernel(fn, *example_args)
+    kernel = c_kernel(fn, *example_args, functions=static[-1])
     meta = {
         "inputs": kernel.inputs,
         "outputs": kernel.outputs,

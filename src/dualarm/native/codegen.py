@@ -48,6 +48,7 @@ class Sym:
 
     name: str
     kind: str  # "d" double, "l" int64, "b" boolean mask (−1 true, 0 false) stored as int64
+    load: str | None = None  # for the kernel's inputs: the C expression that loads it
 
     @property
     def ctype(self) -> str:
@@ -136,13 +137,17 @@ LANEWISE2(vnextafter, nextafter)
 class Emitter(_Unroller):
     """The elementwise interpreter with symbolic entries: collects C statements."""
 
-    def __init__(self):
+    def __init__(self, parent: Emitter | None = None, functions: bool = True):
         super().__init__(batch_shape=(LANES,))
+        self.use_functions = parent.use_functions if parent else functions
         self.lines: list[str] = []
         self.depth = 1
-        self._count = itertools.count()
-        self.mvec: set[tuple[str, int]] = set()
-        self.scalar: set[str] = set()
+        # shared with the functions this program calls
+        self._count = parent._count if parent else itertools.count()
+        self.mvec: set[tuple[str, int]] = parent.mvec if parent else set()
+        self.scalar: set[str] = parent.scalar if parent else set()
+        self.functions: dict[tuple, tuple] = parent.functions if parent else {}
+        self.definitions: list[str] = parent.definitions if parent else []
 
     # -- statements -----------------------------------------------------------------------
     def fresh(self, kind: str, expr: str, prefix: str = "v") -> Sym:
@@ -337,13 +342,103 @@ class Emitter(_Unroller):
             return self.cond(eqn.params, ins)
         if name in ("argmax", "argmin"):
             return [self.arg_extreme(name, ins[0], eqn.params, eqn.outvars[0].aval)]
-        if name == "custom_vmap_call":
-            return self.closed(eqn.params["call"], ins)
+        if name in ("custom_vmap_call", "jit", "pjit"):
+            sub = eqn.params["call"] if name == "custom_vmap_call" else eqn.params["jaxpr"]
+            if self.use_functions and _size(sub.jaxpr) >= FUNCTION_EQNS:
+                return self.call_function(sub, ins)
+            return self.closed(sub, ins)
         if name in ("gather", "dynamic_slice") and not _all_concrete(ins[1:]):
             return [self.dynamic_move(eqn.primitive, ins, eqn.params, eqn.outvars[0].aval)]
         if name in ("scatter", "dynamic_update_slice"):  # known indices: one case
             return [self.dynamic_write(eqn.primitive, ins, eqn.params)]
         return super().eqn(eqn, ins)
+
+    # -- a sub-program as one C function ---------------------------------------------------
+    def call_function(self, sub, ins: list[np.ndarray]) -> list[np.ndarray]:
+        """A large sub-jaxpr (a right-hand side, a clearance) as a C function, emitted once per
+        distinct program and pattern of known inputs, and called: an RK4 step evaluates its
+        right-hand side four times, and the C compiler's time grows with the code's size."""
+        flat = [e for arr in ins for e in arr.reshape(-1)]
+        pattern = tuple(
+            ("C", np.asarray(e).dtype.str, np.asarray(e).tobytes())
+            if not isinstance(e, Sym)
+            else ("I", e.load)  # a kernel input: the function loads it from memory itself
+            if e.load
+            else ("S", e.kind)
+            for e in flat
+        )
+        key = (_text(sub.jaxpr), _consts_key(sub.consts), pattern)
+        if key not in self.functions:
+            self.functions[key] = self._define_function(sub, ins)
+        fname, outputs = self.functions[key]
+        syms = [e for e in flat if isinstance(e, Sym) and not e.load]
+        call = f"c{next(self._count)}"
+        doubles = [e.name for e in syms if e.kind == "d"]
+        longs = [e.name for e in syms if e.kind != "d"]
+        n_out_d = sum(1 for o in outputs if o[0] == "d")
+        n_out_l = sum(1 for o in outputs if o[0] in "lb")
+        self.line(f"vd {call}_i[{max(1, len(doubles))}] = {{{', '.join(doubles) or 'bd(0.0)'}}};")
+        self.line(f"vl {call}_j[{max(1, len(longs))}] = {{{', '.join(longs) or 'bl(0)'}}};")
+        self.line(f"vd {call}_o[{max(1, n_out_d)}]; vl {call}_p[{max(1, n_out_l)}];")
+        self.line(f"{fname}(in, stride, b, {call}_i, {call}_j, {call}_o, {call}_p);")
+        results, k = [], 0
+        for aval in sub.out_avals:
+            arr = np.empty(aval.shape, dtype=object)
+            for idx in np.ndindex(aval.shape):
+                kind, where = outputs[k]
+                k += 1
+                if kind == "C":
+                    arr[idx] = where
+                else:
+                    buf = f"{call}_o" if kind == "d" else f"{call}_p"
+                    arr[idx] = self.fresh(kind, f"{buf}[{where}]")
+            results.append(arr)
+        return results
+
+    def _define_function(self, sub, ins: list[np.ndarray]) -> tuple[str, list]:
+        body = Emitter(parent=self)
+        n_d = n_l = 0
+        args = []
+        for arr in ins:
+            params = np.empty(arr.shape, dtype=object)
+            for idx in np.ndindex(arr.shape):
+                e = arr[idx]
+                if isinstance(e, Sym) and e.load:
+                    loaded = body.fresh(e.kind, e.load, prefix="p")
+                    params[idx] = Sym(loaded.name, e.kind, e.load)
+                elif isinstance(e, Sym):
+                    if e.kind == "d":
+                        params[idx] = body.fresh("d", f"in_d[{n_d}]", prefix="p")
+                        n_d += 1
+                    else:
+                        params[idx] = body.fresh(e.kind, f"in_l[{n_l}]", prefix="p")
+                        n_l += 1
+                else:
+                    params[idx] = e
+            args.append(params)
+        outs = body.closed(sub, args)
+        layout, o_d, o_l = [], 0, 0
+        for arr in outs:
+            for e in arr.reshape(-1):
+                if not isinstance(e, Sym):
+                    layout.append(("C", e))
+                elif e.kind == "d":
+                    body.line(f"out_d[{o_d}] = {e.name};")
+                    layout.append(("d", o_d))
+                    o_d += 1
+                else:
+                    body.line(f"out_l[{o_l}] = {e.name};")
+                    layout.append((e.kind, o_l))
+                    o_l += 1
+        fname = f"f{next(self._count)}"
+        self.definitions.append(
+            f"static __attribute__((noinline)) void {fname}"
+            "(void **in, long long stride, long long b,"
+            " const vd *in_d, const vl *in_l, vd *out_d, vl *out_l)\n{\n"
+            + "\n".join(body.lines)
+            + "\n}\n"
+        )
+        return fname, layout
 
     def declare(self, entry, dtype) -> Sym:
         """A mutable loop variable, initialised with ``entry``."""
@@ -508,6 +603,47 @@ class Emitter(_Unroller):
         return self._combine(syms, combos, results)
 
 
+FUNCTION_EQNS = 200  # sub-jaxprs at least this large become C functions
+
+
+_SIZES: dict[int, tuple[Any, int]] = {}
+_TEXTS: dict[int, tuple[Any, str]] = {}
+
+
+def _text(jaxpr) -> str:
+    """The printed jaxpr (structurally equal programs print alike), cached per object."""
+    hit = _TEXTS.get(id(jaxpr))
+    if hit is None or hit[0] is not jaxpr:
+        hit = _TEXTS[id(jaxpr)] = (jaxpr, str(jaxpr))
+    return hit[1]
+
+
+def _size(jaxpr) -> int:
+    """Equations of a jaxpr, its sub-jaxprs included (cached per object)."""
+    hit = _SIZES.get(id(jaxpr))
+    if hit is not None and hit[0] is jaxpr:
+        return hit[1]
+    n = _count_eqns(jaxpr)
+    _SIZES[id(jaxpr)] = (jaxpr, n)
+    return n
+
+
+def _count_eqns(jaxpr) -> int:
+    n = 0
+    for eqn in jaxpr.eqns:
+        n += 1
+        for value in eqn.params.values():
+            for sub in value if isinstance(value, tuple | list) else (value,):
+                inner = getattr(sub, "jaxpr", sub)
+                if hasattr(inner, "eqns"):
+                    n += _size(inner)
+    return n
+
+
+def _consts_key(consts) -> tuple:
+    return tuple((np.asarray(c).dtype.str, np.shape(c), np.asarray(c).tobytes()) for c in consts)
+
+
 def _all_concrete(arrs: list[np.ndarray]) -> bool:
     return all(_is_concrete(e) for a in arrs for e in a.reshape(-1))
 
@@ -533,13 +669,16 @@ class Kernel:
     name: str = "kernel"
 
 
-def c_kernel(fn: Callable, *example_args) -> Kernel:
+def c_kernel(fn: Callable, *example_args, functions: bool = True) -> Kernel:
     """``fn`` (one run, pytrees of arrays) as a C function over blocks of ``LANES`` runs.
 
     The C signature is ``void kernel(long long begin, long long end, long long stride,
     void **in, void **out)``: input/output ``k`` entry ``e`` of run ``b`` is at
     ``((T *) in[k])[e * stride + b]``, ``T`` being ``double`` or ``long long``; runs
     ``begin ≤ b < end`` are computed, ``begin`` and ``end`` multiples of ``LANES``.
+    ``functions``: large sub-programs called several times (an RK4 step's four right-hand
+    sides) become one C function each: half the code and half the compile time, ≈ 4 % slower
+    per step; inlined (``False``) for batches, where throughput counts. Both round the same.
     Raises :class:`NotUnrollableError` while tracing when a primitive has no C rule.
     """
     leaves, in_tree = jax.tree.flatten(example_args)
@@ -547,14 +686,23 @@ def c_kernel(fn: Callable, *example_args) -> Kernel:
     closed, out_shape = jax.make_jaxpr(
         lambda *xs: fn(*jax.tree.unflatten(in_tree, xs)), return_shape=True
     )(*avals)
-    em = Emitter()
+    em = Emitter(functions=functions)
+    try:
+        return _emit_kernel(em, closed, out_shape, avals, in_tree)
+    finally:  # the caches hold the traced program: let it go
+        _SIZES.clear()
+        _TEXTS.clear()
+
+
+def _emit_kernel(em: Emitter, closed, out_shape, avals, in_tree) -> Kernel:
     args = []
     for k, aval in enumerate(avals):
         kind = _kind(aval.dtype)
         load = "ldd((const double *)" if kind == "d" else "ldl((const long long *)"
         arr = np.empty(aval.shape, dtype=object)
         for e, idx in enumerate(np.ndindex(aval.shape)):
-            arr[idx] = em.fresh(kind, f"{load}in[{k}] + {e} * stride + b)", prefix=f"i{k}_")
+            expr = f"{load}in[{k}] + {e} * stride + b)"
+            arr[idx] = Sym(em.fresh(kind, expr, prefix=f"i{k}_").name, kind, expr)
         args.append(arr)
     outs = em.run(closed.jaxpr, list(closed.consts), args)
     for k, (arr, aval) in enumerate(zip(outs, closed.out_avals, strict=True)):
@@ -571,6 +719,8 @@ def c_kernel(fn: Callable, *example_args) -> Kernel:
     source = (
         PRELUDE
         + "\n".join(decls)
+        + "\n"
+        + "\n".join(em.definitions)
         + "\nvoid kernel(long long begin, long long end, long long stride, void **in, void **out)"
         + "\n{\n for (long long b = begin; b < end; b += LANES) {\n"
         + body
