@@ -112,6 +112,7 @@ def test_run_from_a_toml_file_with_csv(tmp_path):
         (["fig4", "--evaluation", "scalar"], "evaluation"),
         (["fig8", "--evaluation", "elementwise"], "evaluation"),
         (["grasp", "--evaluation", "elementwise"], "evaluation"),
+        (["fig8", "--evaluation", "native"], "evaluation"),
     ],
 )
 def test_bad_input_exits_2_with_one_line_naming_the_field(args, field):

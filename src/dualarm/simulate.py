@@ -161,8 +161,9 @@ def native_or_error(option: str, build: Callable[[], Any]) -> Any:
     try:
         return build()
     except NativeUnavailableError as exc:
+        why = " ".join(str(exc).split())[:300]  # one line, even with a compiler's error output
         raise ScenarioError(
-            option, f"native needs a C compiler and AVX2: {exc}; use elementwise"
+            option, f"native needs a C compiler and AVX2: {why}; use elementwise"
         ) from None
     except NotUnrollableError as exc:
         raise ScenarioError(
