@@ -217,3 +217,92 @@ def test_a_scenario_without_a_c_translation_falls_back():
     assert {row["evaluation"] for row in run_batch([sc, sc])} == {"elementwise"}
     with pytest.raises(ScenarioError, match="native cannot translate"):
         run_batch([sc], evaluation="native")
+
+
+def _exact(name, fn, *batched, functions=False):
+    """``fn`` as C equals ``vmap(fn)`` bit for bit (signs of zero included)."""
+    one = jax.tree.map(lambda x: np.asarray(x)[0], batched)
+    got = native(name, fn, (), *one, functions=functions)(*batched)
+    want = jax.vmap(fn)(*batched)
+    for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+        w = np.asarray(w)
+        assert g.dtype == w.dtype, (g.dtype, w.dtype)
+        np.testing.assert_array_equal(g, w)
+        if w.dtype.kind == "f":
+            np.testing.assert_array_equal(np.signbit(g), np.signbit(w))
+
+
+def test_xla_semantics_at_the_edges():
+    """Where C differs from XLA: integer overflow and traps, conversions out of range,
+    narrow and unsigned integers, the sign of zero (found in review, each fixed)."""
+    big = np.iinfo(np.int64).min
+
+    def ints(i, j):
+        return (
+            jax.lax.div(i, j), jax.lax.rem(i, j),  # INT_MIN / −1 must not trap
+            (i.astype(jnp.int32) < 0), i.astype(jnp.int32) * 3,  # int32 wraps
+            jax.lax.shift_right_logical(i.astype(jnp.int32), jnp.int32(1)),
+            (i.astype(jnp.uint32) - jnp.uint32(1)) > 5,
+        )  # fmt: skip
+
+    i = np.array([big, 2**31, -1, 7, 0, 2**40 + 5, -(2**33), 3])
+    j = np.array([-1, -1, 0, 2, 5, -1, 3, -3])
+    _exact("edges-int", ints, i, j)
+
+    def floats(x, y):
+        return (
+            x.astype(jnp.int64), x.astype(jnp.int32), x.astype(jnp.uint32),
+            1.0 / jnp.maximum(x * 0.0, y * 0.0), 1.0 / jnp.minimum(x * 0.0, y * 0.0),
+            1.0 / jnp.sum(y[None] * 0.0),  # a one-element sum keeps −0, as XLA
+        )  # fmt: skip
+
+    x = np.array([np.nan, np.inf, -np.inf, 1e30, -1e30, 3e9, -1.0, 2.5])
+    y = np.array([-1.0, 1.0, -2.0, 3.0, -1.0, 1.0, 1.0, -4.0])
+    _exact("edges-float", floats, x, y)
+
+
+def test_run_time_indices_out_of_range_and_of_other_types():
+    def f(x, i, j32):
+        m = x.reshape(3, 3)
+        return (
+            jax.lax.dynamic_slice(x, (i,), (2,)),  # clamped at both ends
+            jax.lax.dynamic_slice(m, (0, i), (1, 1)),  # one index out of range, one not
+            jax.lax.dynamic_update_slice(jnp.zeros(9), x[:3], (i,)),
+            x.at[i].get(mode="fill", fill_value=4.0),
+            jax.lax.dynamic_slice(m, (j32, j32), (1, 2)),  # int32 indices
+            1.0 / (x * 0.0)[jnp.clip(i, 0, 8)],  # −0.0 picked at run time
+        )
+
+    x = RNG.normal(size=(8, 9))
+    x[:, 4] = -x[:, 4]
+    i = np.array([-10, -1, 0, 4, 8, 9, 100, 3])
+    _exact("indices", f, x, i, (np.abs(i) % 3).astype(np.int32))
+
+
+def test_while_updates_its_carries_at_once():
+    def f(x, y):
+        def body(c):
+            return c[1], c[0] + 1.0, c[2] + 1
+
+        return jax.lax.while_loop(lambda c: c[2] < 3, body, (x, y, 0))
+
+    _exact("swap", f, RNG.normal(size=8), RNG.normal(size=8))
+
+
+def test_functions_are_keyed_on_their_constants_too(monkeypatch):
+    from dualarm.native import codegen
+
+    monkeypatch.setattr(codegen, "FUNCTION_EQNS", 1)
+
+    def make(v):
+        return jax.jit(lambda x: jax.jit(lambda y: y * np.array([v, 2.0, 7.0]))(x) * 2.0)
+
+    def f(x):
+        return make(3.0)(x), make(5.0)(x)
+
+    _exact("nested-consts", f, RNG.normal(size=(4, 3)), functions=True)
+
+
+def test_precision_below_float64_is_refused():
+    with pytest.raises(NotUnrollableError, match="reduce_precision"):
+        c_kernel(lambda x: jax.lax.reduce_precision(x, 8, 7), np.zeros(3))

@@ -131,6 +131,7 @@ class _Unroller:
             return moved
         ids = np.arange(source.size, dtype=np.int64).reshape(source.shape)
         others = [_concrete_array(o, prim.name) for o in operands[1:]]
+        params_fill = params.get("fill_value") if prim is lax.gather_p else None
         if prim is lax.gather_p:
             params = dict(params, fill_value=-1)
         with jax.ensure_compile_time_eval():
@@ -142,7 +143,7 @@ class _Unroller:
             if 0 <= j < flat.size:
                 out[idx] = flat[j]
             else:  # a gather out of bounds in "fill" mode
-                out[idx] = np.asarray(np.nan if out_aval.dtype.kind == "f" else 0, out_aval.dtype)
+                out[idx] = _gather_fill(params_fill, out_aval.dtype)
         return out
 
     def reduce(self, binop, operand: np.ndarray, axes, out_aval) -> np.ndarray:
@@ -153,10 +154,12 @@ class _Unroller:
         out = np.empty(out_aval.shape, dtype=object)
         init = _identity(binop, out_aval.dtype)
         for idx in np.ndindex(out_aval.shape):
+            terms = moved[idx]
+            if len(terms) == 1:  # XLA turns a reduction of one element into that element
+                out[idx] = terms[0]
+                continue
             # from the identity, left to right, as XLA does: 0 + (−0) = +0, not −0
-            out[idx] = functools.reduce(
-                lambda a, b: self.apply(binop, [a, b], {}), moved[idx], init
-            )
+            out[idx] = functools.reduce(lambda a, b: self.apply(binop, [a, b], {}), terms, init)
         return out
 
     def dot(self, lhs: np.ndarray, rhs: np.ndarray, params, out_aval) -> np.ndarray:
@@ -185,7 +188,8 @@ class _Unroller:
         out = operand.copy()
         flat_out = out.reshape(-1)
         flat_up = updates.reshape(-1)
-        for j, u in _scatter_add_targets(operand.shape, idx_c, updates.shape, params):
+        targets = _scatter_add_targets(operand.shape, idx_c, updates.shape, params, out_aval.dtype)
+        for j, u in targets:
             flat_out[j] = self.apply(lax.add_p, [flat_out[j], flat_up[u]], {})
         return out
 
@@ -321,8 +325,8 @@ def _convert_exactly(x: np.ndarray, new: np.dtype) -> np.ndarray | None:
         if not np.isfinite(x):
             return None
         info = np.iinfo(new)
-        t = np.trunc(x)
-        return np.asarray(t.astype(new)) if info.min <= t <= info.max else None
+        t = int(np.trunc(x))  # exact: compared as integers, not as floats
+        return np.asarray(t, new) if info.min <= t <= info.max else None
     if old.kind == "f" and new == np.float64:
         return np.asarray(x.astype(new))  # widening is exact
     return None
@@ -358,19 +362,27 @@ def _move_with_numpy(name: str, source: np.ndarray, params) -> np.ndarray | None
     return None
 
 
-def _scatter_add_targets(shape, indices: np.ndarray, update_shape, params) -> list:
+def _scatter_add_targets(shape, indices: np.ndarray, update_shape, params, dtype) -> list:
     """``(operand entry, update entry)`` pairs of a scatter-add with known indices, in update
-    order. One eager call: update entry ``u`` adds ``2^u``, and the sums are decoded bit by
-    bit (exact in float64 up to 52 updates; beyond, one call per update)."""
+    order. One eager call per chunk of updates: update entry ``u`` adds ``2^u`` in the
+    operand's own type, and the sums are decoded bit by bit (52 updates a chunk in float64,
+    bits − 2 in an integer type)."""
+    dtype = np.dtype(dtype)
+    if dtype.kind == "f" and dtype.itemsize == 8:
+        width = 52
+    elif dtype.kind in "iu":
+        width = 8 * dtype.itemsize - 2
+    else:
+        raise NotUnrollableError(f"scatter-add on {dtype}")
     n_up = int(np.prod(update_shape))
-    chunks = [range(a, min(a + 52, n_up)) for a in range(0, n_up, 52)]
+    chunks = [range(a, min(a + width, n_up)) for a in range(0, n_up, width)]
     pairs = []
     for chunk in chunks:
-        weights = np.zeros(n_up)
-        weights[list(chunk)] = 2.0 ** (np.arange(len(chunk)))
+        weights = np.zeros(n_up, dtype)
+        weights[list(chunk)] = (2 ** np.arange(len(chunk), dtype=np.int64)).astype(dtype)
         with jax.ensure_compile_time_eval():
             sums = lax.scatter_add_p.bind(
-                jnp.zeros(shape, jnp.float64),
+                jnp.zeros(shape, dtype),
                 jnp.asarray(indices),
                 jnp.asarray(weights.reshape(update_shape)),
                 **params,
@@ -382,14 +394,30 @@ def _scatter_add_targets(shape, indices: np.ndarray, update_shape, params) -> li
     return sorted(pairs, key=lambda p: p[1])
 
 
+def _gather_fill(fill, dtype) -> np.ndarray:
+    """What a gather in "fill" mode gives out of bounds: its fill_value, or JAX's default
+    (NaN; the most negative signed, the largest unsigned integer; True)."""
+    dtype = np.dtype(dtype)
+    if fill is not None:
+        return np.asarray(fill, dtype)
+    if dtype.kind == "f":
+        return np.asarray(np.nan, dtype)
+    if dtype == np.bool_:
+        return np.asarray(True)
+    info = np.iinfo(dtype)
+    return np.asarray(info.min if dtype.kind == "i" else info.max, dtype)
+
+
 def _identity(binop, dtype) -> np.ndarray:
     dtype = np.dtype(dtype)
     if binop is lax.add_p or binop is lax.or_p:
         return np.zeros((), dtype)
     if binop is lax.mul_p or binop is lax.and_p:
         return np.ones((), dtype)
-    big = np.inf if dtype.kind == "f" else np.iinfo(dtype).max
-    return np.asarray(-big if binop is lax.max_p else big, dtype)
+    if dtype.kind == "f":
+        return np.asarray(-np.inf if binop is lax.max_p else np.inf, dtype)
+    info = np.iinfo(dtype)
+    return np.asarray(info.min if binop is lax.max_p else info.max, dtype)
 
 
 def _entries_of_concrete(value: np.ndarray) -> np.ndarray:

@@ -127,14 +127,18 @@ class _CompileJob:
             self.meta_path = None
         self.target, self.meta = target, meta
         src = self._tmp / "kernel.c"
-        src.write_text(kernel.source)
         self._lib = self._tmp / "kernel.so"
-        self._proc = subprocess.Popen(
-            [cc, *CFLAGS, str(src), "-o", str(self._lib), *LIBS],
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        try:
+            src.write_text(kernel.source)
+            self._proc = subprocess.Popen(
+                [cc, *CFLAGS, str(src), "-o", str(self._lib), *LIBS],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+        except OSError as exc:  # a full disk, a compiler that cannot start
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            raise NativeUnavailableError(f"cannot run the C compiler: {exc}") from None
 
     def wait(self) -> Path:
         _, err = self._proc.communicate()
@@ -160,6 +164,7 @@ class NativeFunction:
     def __init__(self, kernel_meta: dict, library: Path | _CompileJob, signature: tuple = ()):
         self.meta = kernel_meta
         self._library, self._signature, self._fn = library, signature, None
+        self._lock = threading.Lock()
         self._inputs = [
             (shape, np.dtype(d).kind if np.dtype(d) != np.bool_ else "b", int(np.prod(shape)))
             for shape, d in kernel_meta["inputs"]
@@ -172,19 +177,23 @@ class NativeFunction:
     def ready(self) -> NativeFunction:
         """Wait for the compiler (if it still runs) and load the library; raises
         :class:`NativeUnavailableError` if the compiler failed."""
-        if self._fn is None:
-            if isinstance(self._library, _CompileJob):
-                try:
-                    self._library = self._library.wait()
-                except NativeUnavailableError as exc:
-                    _memory.pop(self._signature, None)
-                    _failed[self._signature] = exc
-                    raise
-            fn = ctypes.CDLL(str(self._library)).kernel
-            fn.restype = None
-            fn.argtypes = [ctypes.c_longlong] * 3 + [ctypes.c_void_p, ctypes.c_void_p]
-            self._fn = fn
+        with self._lock:
+            if self._fn is None:
+                self._load()
         return self
+
+    def _load(self) -> None:
+        if isinstance(self._library, _CompileJob):
+            try:
+                self._library = self._library.wait()
+            except NativeUnavailableError as exc:
+                _memory.pop(self._signature, None)
+                _failed[self._signature] = exc
+                raise
+        fn = ctypes.CDLL(str(self._library)).kernel
+        fn.restype = None
+        fn.argtypes = [ctypes.c_longlong] * 3 + [ctypes.c_void_p, ctypes.c_void_p]
+        self._fn = fn
 
     def __call__(self, *args):
         self.ready()

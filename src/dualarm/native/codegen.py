@@ -59,11 +59,18 @@ def _kind(dtype) -> str:
     dtype = np.dtype(dtype)
     if dtype == np.bool_:
         return "b"
+    if dtype == np.uint64:  # its upper half would compare as negative int64
+        raise NotUnrollableError("no C rule for uint64")
     if dtype.kind in "iu":
         return "l"
     if dtype == np.float64:
         return "d"
     raise NotUnrollableError(f"no C type for {dtype} (dualarm runs in float64)")
+
+
+def _int_range(dtype) -> tuple[int, int]:
+    info = np.iinfo(dtype if dtype is not None and np.dtype(dtype).kind in "iu" else np.int64)
+    return int(info.min), int(info.max)
 
 
 def _literal(value, kind: str) -> str:
@@ -111,8 +118,13 @@ static inline vd ldd(const double *p) { vd v; __builtin_memcpy(&v, p, sizeof v);
 static inline vl ldl(const long long *p) { vl v; __builtin_memcpy(&v, p, sizeof v); return v; }
 static inline void std_(double *p, vd v) { __builtin_memcpy(p, &v, sizeof v); }
 static inline void stl(long long *p, vl v) { __builtin_memcpy(p, &v, sizeof v); }
-static inline vd vmax(vd a, vd b) { return seld((a > b) | (a != a), a, b); }
-static inline vd vmin(vd a, vd b) { return seld((a < b) | (a != a), a, b); }
+/* NaN propagates; max(+0, −0) = +0 and min(+0, −0) = −0 (the bits and/or'd), as XLA */
+static inline vd vmax(vd a, vd b) {
+  return seld(a == b, (vd)((vl)a & (vl)b), seld((a > b) | (a != a), a, b));
+}
+static inline vd vmin(vd a, vd b) {
+  return seld(a == b, (vd)((vl)a | (vl)b), seld((a < b) | (a != a), a, b));
+}
 static inline vl lmax(vl a, vl b) { return sell(a > b, a, b); }
 static inline vl lmin(vl a, vl b) { return sell(a < b, a, b); }
 static inline vd vabs(vd a) { return (vd)((vl)a & bl(0x7fffffffffffffffLL)); }
@@ -140,6 +152,7 @@ class Emitter(_Unroller):
     def __init__(self, parent: Emitter | None = None, functions: bool = True):
         super().__init__(batch_shape=(LANES,))
         self.use_functions = parent.use_functions if parent else functions
+        self.dtype: np.dtype | None = None  # of the equation being emitted
         self.lines: list[str] = []
         self.depth = 1
         # shared with the functions this program calls
@@ -191,9 +204,12 @@ class Emitter(_Unroller):
             if k == "b":
                 raise NotUnrollableError(f"{name} on booleans")
             if k == "l" and name == "div":  # XLA: x / 0 = −1; never trap (inactive lanes too)
-                return self.fresh(
-                    k, f"sell({r[1]} == 0, bl(-1), {r[0]} / sell({r[1]} == 0, bl(1), {r[1]}))"
+                safe = f"sell(({r[1]} == 0) | ({r[1]} == -1), bl(1), {r[1]})"
+                return self.wrapped(
+                    f"sell({r[1]} == 0, bl(-1), sell({r[1]} == -1, -{r[0]}, {r[0]} / {safe}))"
                 )
+            if k == "l":
+                return self.wrapped(f"{r[0]} {_ARITH[name]} {r[1]}")
             return self.fresh(k, f"{r[0]} {_ARITH[name]} {r[1]}")
         if name in _COMPARE:
             if k == "b":  # −1/0 masks order the wrong way round: compare as 1/0
@@ -204,7 +220,7 @@ class Emitter(_Unroller):
         if name == "not":
             return self.fresh(k, f"~{r[0]}")
         if name == "neg":
-            return self.fresh(k, f"-{r[0]}")
+            return self.wrapped(f"-{r[0]}") if k == "l" else self.fresh(k, f"-{r[0]}")
         if name in ("max", "min"):
             fn = {"d": "v", "l": "l"}.get(k)
             if fn is None:
@@ -213,6 +229,11 @@ class Emitter(_Unroller):
         if name == "clamp":  # clamp(lo, x, hi)
             lo = self.operation("max", [args[1], args[0]], {})
             return self.operation("min", [lo, args[2]], {})
+        if name == "reduce_precision" and (params["exponent_bits"], params["mantissa_bits"]) != (
+            11,
+            52,
+        ):
+            raise NotUnrollableError("reduce_precision below float64")
         if name in ("copy", "stop_gradient", "reduce_precision", "copy_p"):
             return args[0] if isinstance(args[0], Sym) else self.fresh(k, r[0])
         if name == "bitcast_convert_type":
@@ -225,9 +246,10 @@ class Emitter(_Unroller):
         if k != "d":
             if name == "abs":
                 return self.fresh(k, f"sell({r[0]} < 0, -{r[0]}, {r[0]})")
-            if name == "rem":  # XLA: x rem 0 = x
+            if name == "rem":  # XLA: x rem 0 = x, x rem −1 = 0 (C's INT_MIN % −1 traps)
+                safe = f"sell(({r[1]} == 0) | ({r[1]} == -1), bl(1), {r[1]})"
                 return self.fresh(
-                    k, f"sell({r[1]} == 0, {r[0]}, {r[0]} % sell({r[1]} == 0, bl(1), {r[1]}))"
+                    k, f"sell({r[1]} == 0, {r[0]}, sell({r[1]} == -1, bl(0), {r[0]} % {safe}))"
                 )
             if name == "sign":
                 return self.fresh(k, f"sell({r[0]} > 0, bl(1), sell({r[0]} < 0, bl(-1), bl(0)))")
@@ -236,19 +258,36 @@ class Emitter(_Unroller):
             raise NotUnrollableError(f"{name} on integers")
         return self.float_operation(name, r, args, params)
 
+    def wrapped(self, expr: str) -> Sym:
+        """An integer result in int64 lanes, wrapped to the width of the equation's type
+        (int32 arithmetic overflows as int32 does in XLA)."""
+        value = self.fresh("l", expr)
+        dt = self.dtype
+        if dt is None or dt.kind not in "iu" or dt.itemsize == 8:
+            return value
+        bits = 8 * dt.itemsize
+        if dt.kind == "i":
+            return self.fresh("l", f"({value.name} << {64 - bits}) >> {64 - bits}")
+        return self.fresh("l", f"{value.name} & bl({(1 << bits) - 1}LL)")
+
     def shift(self, name: str, r: list[str]) -> Sym:
-        """XLA's shifts: an amount outside [0, 64) gives 0 (the sign for arithmetic right
-        shifts), where C's is undefined."""
+        """XLA's shifts: an amount outside [0, bits) gives 0 (the sign for arithmetic right
+        shifts), where C's is undefined; a logical shift sees the type's own width."""
+        dt = (
+            self.dtype if self.dtype is not None and self.dtype.kind in "iu" else np.dtype(np.int64)
+        )
+        bits = 8 * dt.itemsize
         a, n = r
-        safe = f"sell(({n} < 0) | ({n} > 63), bl(0), {n})"
-        out_of_range = f"({n} < 0) | ({n} > 63)"
+        out_of_range = f"(({n} < 0) | ({n} > {bits - 1}))"
+        safe = f"sell({out_of_range}, bl(0), {n})"
         if name == "shift_left":
             value, overflow = f"{a} << {safe}", "bl(0)"
         elif name == "shift_right_arithmetic":
             value, overflow = f"{a} >> {safe}", f"{a} >> 63"
         else:
-            value, overflow = f"(vl)((vu){a} >> (vu){safe})", "bl(0)"
-        return self.fresh("l", f"sell({out_of_range}, {overflow}, {value})")
+            unsigned = f"({a} & bl({(1 << bits) - 1}LL))" if bits < 64 else a
+            value, overflow = f"(vl)((vu){unsigned} >> (vu){safe})", "bl(0)"
+        return self.wrapped(f"sell({out_of_range}, {overflow}, {value})")
 
     def float_operation(self, name: str, r: list[str], args: list, params: dict) -> Sym:
         simple = {
@@ -302,6 +341,8 @@ class Emitter(_Unroller):
     def convert(self, x, new: str) -> Sym:
         old = self.kind_of([x])
         r = self.ref(x, old)
+        if old == new == "l" and self.dtype is not None and self.dtype.itemsize < 8:
+            return self.wrapped(r)  # to a narrower integer type: wrap, as XLA
         if old == new:
             return x if isinstance(x, Sym) else self.fresh(new, r)
         if old == "b":
@@ -310,7 +351,18 @@ class Emitter(_Unroller):
         if new == "b":
             zero = "bd(0.0)" if old == "d" else "bl(0)"
             return self.fresh("b", f"{r} != {zero}")
-        return self.fresh(new, f"__builtin_convertvector({r}, {'vd' if new == 'd' else 'vl'})")
+        if new == "d":
+            return self.fresh("d", f"__builtin_convertvector({r}, vd)")
+        if old == "d":  # XLA: NaN → 0, out of range → the type's limits
+            lo, hi = _int_range(self.dtype)
+            inside = f"({r} >= bd({float(lo).hex()})) & ({r} < bd({float(hi + 1).hex()}))"
+            value = f"__builtin_convertvector({r}, vl)"
+            return self.fresh(
+                "l",
+                f"sell({r} != {r}, bl(0), sell({inside}, {value}, "
+                f"sell({r} < bd(0.0), {_literal(lo, 'l')}, {_literal(hi, 'l')})))",
+            )
+        return self.wrapped(r)  # between integer types: wrap to the new width
 
     def select_n(self, args: list) -> Sym:
         which, cases = args[0], args[1:]
@@ -335,6 +387,14 @@ class Emitter(_Unroller):
 
     # -- whole arrays ---------------------------------------------------------------------
     def eqn(self, eqn, ins: list[np.ndarray]) -> list[np.ndarray]:
+        saved = self.dtype
+        self.dtype = np.dtype(eqn.outvars[0].aval.dtype) if eqn.outvars else None
+        try:
+            return self._eqn(eqn, ins)
+        finally:
+            self.dtype = saved
+
+    def _eqn(self, eqn, ins: list[np.ndarray]) -> list[np.ndarray]:
         name = eqn.primitive.name
         if name == "while":
             return self.while_loop(eqn.params, ins)
@@ -348,9 +408,9 @@ class Emitter(_Unroller):
                 return self.call_function(sub, ins)
             return self.closed(sub, ins)
         if name in ("gather", "dynamic_slice") and not _all_concrete(ins[1:]):
-            return [self.dynamic_move(eqn.primitive, ins, eqn.params, eqn.outvars[0].aval)]
+            return [self.dynamic_move(eqn, ins)]
         if name in ("scatter", "dynamic_update_slice"):  # known indices: one case
-            return [self.dynamic_write(eqn.primitive, ins, eqn.params)]
+            return [self.dynamic_write(eqn, ins)]
         return super().eqn(eqn, ins)
 
     # -- a sub-program as one C function ---------------------------------------------------
@@ -367,7 +427,7 @@ class Emitter(_Unroller):
             else ("S", e.kind)
             for e in flat
         )
-        key = (_text(sub.jaxpr), _consts_key(sub.consts), pattern)
+        key = (_text(sub.jaxpr), _consts_key(_all_consts(sub)), pattern)
         if key not in self.functions:
             self.functions[key] = self._define_function(sub, ins)
         fname, outputs = self.functions[key]
@@ -460,13 +520,21 @@ class Emitter(_Unroller):
         self.line(f"while (any({flag.name})) {{")
         self.depth += 1
         new = self.closed(bj, bconsts + carry)
+        updates = []  # every new value first, then the assignments: a body may swap carries
         for old_arr, new_arr in zip(carry, new, strict=True):
             for idx in np.ndindex(old_arr.shape):
                 old, value = old_arr[idx], new_arr[idx]
                 sel = "seld" if old.kind == "d" else "sell"
-                self.line(
-                    f"{old.name} = {sel}({flag.name}, {self.ref(value, old.kind)}, {old.name});"
+                updates.append(
+                    (
+                        old,
+                        self.fresh(
+                            old.kind, f"{sel}({flag.name}, {self.ref(value, old.kind)}, {old.name})"
+                        ),
+                    )
                 )
+        for old, value in updates:
+            self.line(f"{old.name} = {value.name};")
         again = self.mask(self.closed(cj, cconsts + carry)[0][()])
         self.line(f"{flag.name} = {flag.name} & {again};")
         self.depth -= 1
@@ -516,24 +584,28 @@ class Emitter(_Unroller):
 
     # -- indices known only at run time ---------------------------------------------------
     def _cases(self, index_entries: list[np.ndarray], bound: int):
+        """The run-time indices, each clamped to [−1, bound] (every index mode treats all
+        values ≤ −1 alike and all ≥ bound alike), and every combination of their values."""
         syms = []
         for arr in index_entries:
             for e in arr.reshape(-1):
                 if isinstance(e, Sym) and all(e is not s for s in syms):
                     syms.append(e)
-        combos = list(itertools.product(range(bound + 1), repeat=len(syms)))
-        if len(combos) > MAX_INDEX_CASES:
+        n_cases = (bound + 2) ** len(syms)
+        if n_cases > MAX_INDEX_CASES:
             raise NotUnrollableError("a run-time index with too many candidate values")
-        return syms, combos
+        clamped = [self.fresh("l", f"lmax(lmin({s.name}, bl({bound}LL)), bl(-1LL))") for s in syms]
+        combos = list(itertools.product(range(-1, bound + 1), repeat=len(syms)))
+        return syms, clamped, combos
 
-    def _substitute(self, arrs: list[np.ndarray], syms, values) -> list[np.ndarray]:
+    def _substitute(self, arrs: list[np.ndarray], dtypes, syms, values) -> list[np.ndarray]:
         out = []
-        for arr in arrs:
+        for arr, dtype in zip(arrs, dtypes, strict=True):
             sub = np.empty(arr.shape, dtype=object)
             for idx in np.ndindex(arr.shape):
                 e = arr[idx]
                 sub[idx] = next(
-                    (np.asarray(v, np.int64) for s, v in zip(syms, values, strict=True) if s is e),
+                    (np.asarray(v, dtype) for s, v in zip(syms, values, strict=True) if s is e),
                     e,
                 )
             out.append(sub)
@@ -547,11 +619,7 @@ class Emitter(_Unroller):
         for c in range(len(combos) - 1):
             for idx in np.ndindex(out.shape):
                 value = results[c][idx]
-                if value is default[idx] or (
-                    _is_concrete(value)
-                    and _is_concrete(default[idx])
-                    and np.array_equal(value, default[idx])
-                ):
+                if value is default[idx] or _same_constant(value, default[idx]):
                     continue
                 if c not in masks:
                     terms = [
@@ -565,21 +633,27 @@ class Emitter(_Unroller):
                 out[idx] = self.apply(lax.select_n_p, [masks[c], out[idx], value], {})
         return out
 
-    def dynamic_move(self, prim, ins, params, out_aval) -> np.ndarray:
-        syms, combos = self._cases(ins[1:], max(ins[0].shape, default=1))
+    def dynamic_move(self, eqn, ins) -> np.ndarray:
+        prim, params, out_aval = eqn.primitive, eqn.params, eqn.outvars[0].aval
+        syms, clamped, combos = self._cases(ins[1:], max(ins[0].shape, default=1))
+        dtypes = [v.aval.dtype for v in eqn.invars[1:]]
         results = []
         for values in combos:
-            subs = self._substitute(ins[1:], syms, values)
+            subs = self._substitute(ins[1:], dtypes, syms, values)
             results.append(self.move(prim, [ins[0]] + subs, params, out_aval))
-        return self._combine(syms, combos, results)
+        return self._combine(clamped, combos, results)
 
-    def dynamic_write(self, prim, ins, params) -> np.ndarray:
+    def dynamic_write(self, eqn, ins) -> np.ndarray:
+        prim, params = eqn.primitive, eqn.params
         operand = ins[0]
         if prim.name == "scatter":
             index_pos, update_pos = [1], 2
         else:
             index_pos, update_pos = list(range(2, len(ins))), 1
-        syms, combos = self._cases([ins[i] for i in index_pos], max(operand.shape, default=1))
+        dtypes = [eqn.invars[i].aval.dtype for i in index_pos]
+        syms, clamped, combos = self._cases(
+            [ins[i] for i in index_pos], max(operand.shape, default=1)
+        )
         updates = ins[update_pos]
         n_op = operand.size
         op_ids = np.arange(n_op, dtype=np.float64).reshape(operand.shape)
@@ -587,7 +661,7 @@ class Emitter(_Unroller):
         flat_op, flat_up = operand.reshape(-1), updates.reshape(-1)
         results = []
         for values in combos:
-            subs = self._substitute([ins[i] for i in index_pos], syms, values)
+            subs = self._substitute([ins[i] for i in index_pos], dtypes, syms, values)
             concrete = [_concrete(s) for s in subs]
             if prim.name == "scatter":
                 call = [op_ids, concrete[0], up_ids]
@@ -600,7 +674,7 @@ class Emitter(_Unroller):
                 j = int(picked[idx])
                 res[idx] = flat_op[j] if j < n_op else flat_up[j - n_op]
             results.append(res)
-        return self._combine(syms, combos, results)
+        return self._combine(clamped, combos, results)
 
 
 FUNCTION_EQNS = 200  # sub-jaxprs at least this large become C functions
@@ -638,6 +712,26 @@ def _count_eqns(jaxpr) -> int:
                 if hasattr(inner, "eqns"):
                     n += _size(inner)
     return n
+
+
+def _all_consts(closed) -> list:
+    """The constants of a closed jaxpr and of every closed jaxpr inside it (printing a jaxpr
+    shows its constants' names, not their values)."""
+    out = list(closed.consts)
+    for eqn in closed.jaxpr.eqns:
+        for value in eqn.params.values():
+            for sub in value if isinstance(value, tuple | list) else (value,):
+                if hasattr(sub, "consts") and hasattr(sub, "jaxpr"):
+                    out += _all_consts(sub)
+    return out
+
+
+def _same_constant(a, b) -> bool:
+    """Known and bit for bit equal (so −0.0 differs from 0.0)."""
+    if not (_is_concrete(a) and _is_concrete(b)):
+        return False
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.tobytes() == b.tobytes()
 
 
 def _consts_key(consts) -> tuple:
