@@ -64,13 +64,15 @@ def lyapunov_rate(sys: DipolarSystem, P: jax.Array, law: str, reading: str) -> j
 
 
 def _rate_from_inputs(sys: DipolarSystem, P: jax.Array, out) -> jax.Array:
-    # The cross terms ∂φ_j/∂p_i come from the full Jacobian of (φ_1 … φ_N): V̇ = ∇V · f(P).
-    jac = jax.jacfwd(lambda Q: all_navigation_functions(sys, Q))(P)  # (N_j, N_i, 3)
-    dphi_sum = jnp.sum(jac, axis=0)  # Σ_j ∂φ_j/∂p_i, (N, 3)
-    cos_t, sin_t = jnp.cos(P[:, 2]), jnp.sin(P[:, 2])
-    S = dphi_sum[:, 0] * cos_t + dphi_sum[:, 1] * sin_t
-    T = dphi_sum[:, 2]
-    return jnp.sum(out.u * S + out.omega * T)
+    # (4.9) sums u_i S_i + ω_i T_i, where S_i, T_i project Σ_j ∂φ_j/∂p_i (the cross terms
+    # included) on the unicycle's directions (cos θ_i, sin θ_i, 0) and (0, 0, 1): that is
+    # ∇V · f(P) with f the closed-loop velocity (3.1), so one forward-mode derivative of
+    # V = Σ_j φ_j along f gives it, without forming the N × N × 3 Jacobian.
+    velocity = jnp.stack(
+        [out.u * jnp.cos(P[:, 2]), out.u * jnp.sin(P[:, 2]), out.omega], axis=-1
+    )  # (N, 3)
+    _, rate = jax.jvp(lambda Q: jnp.sum(all_navigation_functions(sys, Q)), (P,), (velocity,))
+    return rate
 
 
 DIAGNOSTIC_ROWS = 256  # poses per call: one compiled shape for runs of every length
