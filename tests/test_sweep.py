@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shlex
 
+import jax
 import numpy as np
 import pytest
 from typer.testing import CliRunner
@@ -280,3 +281,22 @@ def test_run_batch_rows_equal_single_runs():
         s = simulate(sc, evaluation=row["evaluation"]).summary()
         assert row["reason"] == s["reason"] and row["t_final"] == s["t_final"]
         np.testing.assert_array_equal(row["final"], [a["final"] for a in s["agents"]])
+
+
+def test_stacked_assembly_equals_assembling_each_run():
+    """Chunks and batches build their arrays in one pass (assemble_systems): the same
+    arrays, dtypes and shapes as stacking every run's own system."""
+    from dualarm.assemble import assemble_system, assemble_systems
+
+    for name, rows in (
+        ("fig4_first", [{"field.k": k, "field.Kc": 1e-3 * k} for k in (4.0, 5.0, 6.0)]),
+        ("fig5", random_starts(load_scenario("fig5"), 3, seed=2)),
+        ("swarm", [{"swarm.n": 4, "field.k": k} for k in (3.0, 4.0)]),  # sensing: per run
+    ):
+        scs = [load_scenario(name, row) for row in rows]
+        got = assemble_systems(scs)
+        want = jax.tree.map(lambda *xs: np.stack(xs), *[assemble_system(s) for s in scs])
+        assert jax.tree.structure(got) == jax.tree.structure(want)
+        for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
+            assert np.asarray(g).dtype == np.asarray(w).dtype
+            np.testing.assert_array_equal(g, w)

@@ -23,42 +23,90 @@ def edge_map(edge: FormationEdge) -> AffinePoseMap:
     return offset_map(edge.offset)
 
 
-def assemble_system(scenario: Scenario) -> DipolarSystem:
+# dtype and per-run shape of every array field of DipolarSystem (N agents, M obstacles,
+# E edges); the values come from _columns
+def _layout(n: int, m: int, e: int) -> dict[str, tuple[type, tuple[int, ...]]]:
+    f8 = np.float64
+    agent = {k: (f8, (n,)) for k in ("k", "lam", "eps_nh", "h", "Ku", "Kw", "Kz", "radius")}
+    edge = {k: (f8, (e,)) for k in ("edge_sigma", "edge_c", "edge_kc", "edge_kf")}
+    return {
+        "has_goal": (np.bool_, (n,)),
+        "goal": (f8, (n, 3)),
+        **agent,
+        "obstacle_center": (f8, (m, 2)),
+        "obstacle_radius": (f8, (m,)),
+        "edge_source": (np.int32, (e,)),
+        "edge_target": (np.int32, (e,)),
+        "edge_A": (f8, (e, 2, 2)),
+        "edge_b": (f8, (e, 2)),
+        **edge,
+    }
+
+
+def _columns(scenario: Scenario) -> dict[str, list]:
+    """Every array field of the system as plain Python values, before any array is made."""
     n = len(scenario.agents)
-    per_agent = lambda v: np.full(n, float(v))  # noqa: E731
     f, g = scenario.field, scenario.gains
     maps = [edge_map(e) for e in scenario.formation]
     index = {a.name: i for i, a in enumerate(scenario.agents)}
-    obstacles = scenario.obstacles
-    radius = np.array([a.radius for a in scenario.agents])
-    obstacle_radius = np.array([o.radius for o in obstacles]).reshape(-1)
-    sensing = None
-    if f.sensing_radius is not None:
-        capacity = f.cell_capacity if f.neighbours == "cells" else None
-        sensing = make_sensing(f.sensing_radius, radius, obstacle_radius, capacity)
-    return DipolarSystem(
-        has_goal=np.array([a.goal is not None for a in scenario.agents]),
-        goal=np.array([a.goal if a.goal is not None else (0.0, 0.0, 0.0) for a in scenario.agents]),
-        k=per_agent(f.k),
-        lam=per_agent(f.lam),
-        eps_nh=per_agent(f.eps_nh),
-        h=per_agent(f.h),
-        Ku=per_agent(g.Ku),
-        Kw=per_agent(g.Kw),
-        Kz=per_agent(g.Kz),
-        radius=radius,
-        obstacle_center=np.array([o.center for o in obstacles]).reshape(-1, 2),
-        obstacle_radius=obstacle_radius,
-        edge_source=np.array([index[e.source] for e in scenario.formation], dtype=np.int32),
-        edge_target=np.array([index[e.target] for e in scenario.formation], dtype=np.int32),
-        edge_A=np.array(np.array([m.A for m in maps]).reshape(-1, 2, 2)),
-        edge_b=np.array(np.array([m.b for m in maps]).reshape(-1, 2)),
-        edge_sigma=np.array([m.sigma for m in maps]).reshape(-1),
-        edge_c=np.array([m.c for m in maps]).reshape(-1),
-        edge_kc=np.array([f.Kc if e.Kc is None else e.Kc for e in scenario.formation]).reshape(-1),
-        edge_kf=np.array([e.weight for e in scenario.formation]).reshape(-1),
-        sensing=sensing,
-    )
+    agents, obstacles, edges = scenario.agents, scenario.obstacles, scenario.formation
+    return {
+        "has_goal": [a.goal is not None for a in agents],
+        "goal": [a.goal if a.goal is not None else (0.0, 0.0, 0.0) for a in agents],
+        **{k: [float(v)] * n for k, v in (("k", f.k), ("lam", f.lam), ("eps_nh", f.eps_nh),
+                                          ("h", f.h), ("Ku", g.Ku), ("Kw", g.Kw), ("Kz", g.Kz))},
+        "radius": [a.radius for a in agents],
+        "obstacle_center": [o.center for o in obstacles],
+        "obstacle_radius": [o.radius for o in obstacles],
+        "edge_source": [index[e.source] for e in edges],
+        "edge_target": [index[e.target] for e in edges],
+        "edge_A": [m.A for m in maps],
+        "edge_b": [m.b for m in maps],
+        "edge_sigma": [m.sigma for m in maps],
+        "edge_c": [m.c for m in maps],
+        "edge_kc": [f.Kc if e.Kc is None else e.Kc for e in edges],
+        "edge_kf": [e.weight for e in edges],
+    }  # fmt: skip
+
+
+def _sensing(scenario: Scenario):
+    f = scenario.field
+    if f.sensing_radius is None:
+        return None
+    capacity = f.cell_capacity if f.neighbours == "cells" else None
+    radius = np.array([a.radius for a in scenario.agents], dtype=np.float64)
+    obstacle_radius = np.array([o.radius for o in scenario.obstacles], dtype=np.float64)
+    return make_sensing(f.sensing_radius, radius, obstacle_radius, capacity)
+
+
+def _sizes(scenario: Scenario) -> tuple[int, int, int]:
+    return len(scenario.agents), len(scenario.obstacles), len(scenario.formation)
+
+
+def assemble_system(scenario: Scenario) -> DipolarSystem:
+    columns = _columns(scenario)
+    arrays = {
+        k: np.array(columns[k], dtype=dtype).reshape(shape)
+        for k, (dtype, shape) in _layout(*_sizes(scenario)).items()
+    }
+    return DipolarSystem(**arrays, sensing=_sensing(scenario))
+
+
+def assemble_systems(scenarios: list[Scenario]) -> DipolarSystem:
+    """The systems of many runs of one shape, stacked on a leading run axis: the same
+    arrays as stacking :func:`assemble_system` of each, one array per field instead of one
+    per field and run (a sweep chunk or a batch spends its set-up here)."""
+    sizes = {_sizes(s) for s in scenarios}
+    if len(sizes) != 1 or any(s.field.sensing_radius is not None for s in scenarios):
+        import jax
+
+        return jax.tree.map(lambda *xs: np.stack(xs), *[assemble_system(s) for s in scenarios])
+    columns = [_columns(s) for s in scenarios]
+    arrays = {
+        k: np.array([c[k] for c in columns], dtype=dtype).reshape((len(scenarios), *shape))
+        for k, (dtype, shape) in _layout(*sizes.pop()).items()
+    }
+    return DipolarSystem(**arrays, sensing=None)
 
 
 def initial_poses(scenario: Scenario) -> np.ndarray:

@@ -12,7 +12,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from dualarm.assemble import assemble_system, initial_poses, step_control
+from dualarm.assemble import assemble_systems, initial_poses, step_control
 from dualarm.fields.dipolar import agent_goals, split_structure
 from dualarm.scenario import Scenario
 from dualarm.solvers import REASONS
@@ -39,7 +39,7 @@ def run_batch(
     for s in scenarios[1:]:  # these choose the compiled code, so they must agree
         if (s.theta_nh, s.solver.method) != (first.theta_nh, first.solver.method):
             raise ValueError("all scenarios of a batch need the same theta_nh and solver.method")
-    systems = _stack([assemble_system(s) for s in scenarios])
+    systems = assemble_systems(scenarios)
     numbers, structure = split_structure(systems, batched=True)
     controls = _stack([step_control(s) for s in scenarios])
     args = (

@@ -123,7 +123,7 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
 
 
 def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray]:
-    from dualarm.assemble import assemble_system, initial_poses, step_control
+    from dualarm.assemble import assemble_systems, initial_poses, step_control
     from dualarm.fields.dipolar import agent_goals, split_structure
 
     first = next(s for s in scenarios if s is not None)
@@ -133,7 +133,7 @@ def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray
             raise ScenarioError("--vary", f"row {i} changes the number of agents/obstacles/edges")
     law = task.law or first.law
     padded = _pad(scenarios, task.chunk_size)
-    systems = _stack([assemble_system(s) for s in padded])
+    systems = assemble_systems(padded)
     try:
         numbers, structure = split_structure(systems, batched=True)
     except ValueError as exc:
