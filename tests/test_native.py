@@ -25,20 +25,23 @@ pytestmark = pytest.mark.skipif(
 RNG = np.random.default_rng(7)
 
 
-def _check(name, fn, *batched, rtol=1e-14):
-    """``fn`` compiled to C equals ``vmap(fn)`` on the batch (exactly for integers, booleans
-    and IEEE arithmetic; to libmvec's few ulp for transcendentals)."""
+def _check(name, fn, *batched, rtol=1e-14, functions=False):
+    """``fn`` compiled to C equals ``vmap(fn)`` on the batch: exactly for integers and
+    booleans, to ``rtol`` for floats (libmvec's few ulp for transcendentals), and bit for bit,
+    signs of zero included, with ``rtol=0``."""
     one = jax.tree.map(lambda x: np.asarray(x)[0], batched)
-    got = native(name, fn, (), *one)(*batched)
+    got = native(name, fn, (), *one, functions=functions)(*batched)
     want = jax.vmap(fn)(*batched)
     for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
         w = np.asarray(w)
-        assert g.shape == w.shape and g.dtype == w.dtype
-        if w.dtype.kind == "f":
+        assert g.shape == w.shape and g.dtype == w.dtype, (g.dtype, w.dtype)
+        if w.dtype.kind == "f" and rtol > 0:
             scale = max(1.0, np.max(np.abs(w[np.isfinite(w)]), initial=0.0))
             np.testing.assert_allclose(g, w, rtol=rtol, atol=rtol * scale)
         else:
             np.testing.assert_array_equal(g, w)
+            if w.dtype.kind == "f":
+                np.testing.assert_array_equal(np.signbit(g), np.signbit(w))
 
 
 def test_arithmetic_transcendentals_and_reductions():
@@ -220,16 +223,7 @@ def test_a_scenario_without_a_c_translation_falls_back():
 
 
 def _exact(name, fn, *batched, functions=False):
-    """``fn`` as C equals ``vmap(fn)`` bit for bit (signs of zero included)."""
-    one = jax.tree.map(lambda x: np.asarray(x)[0], batched)
-    got = native(name, fn, (), *one, functions=functions)(*batched)
-    want = jax.vmap(fn)(*batched)
-    for g, w in zip(jax.tree.leaves(got), jax.tree.leaves(want), strict=True):
-        w = np.asarray(w)
-        assert g.dtype == w.dtype, (g.dtype, w.dtype)
-        np.testing.assert_array_equal(g, w)
-        if w.dtype.kind == "f":
-            np.testing.assert_array_equal(np.signbit(g), np.signbit(w))
+    return _check(name, fn, *batched, rtol=0, functions=functions)
 
 
 def test_xla_semantics_at_the_edges():
