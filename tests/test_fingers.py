@@ -17,6 +17,7 @@ BOUNDARY = {"fig9": "max_distance", "fig10": "angle", "fig12": "max_distance", "
 def test_goals_inside_are_reached_without_violating_any_constraint(name):
     s = da.simulate(name).summary()
     assert s["converged"], s["reason"]
+    assert s["rejected_steps"] == 0  # invariance by the law (5.3), no step refused
     for finger in s["agents"]:
         assert finger["position_error"] <= 1e-5
         assert all(m > 0 for m in finger["min_margin"].values()), finger["min_margin"]
@@ -26,6 +27,7 @@ def test_goals_inside_are_reached_without_violating_any_constraint(name):
 def test_goals_outside_end_on_the_active_boundary(name):
     s = da.simulate(name).summary()
     assert not s["converged"]
+    assert s["rejected_steps"] == 0  # the boundary is kept by the law, not by refused steps
     for finger in s["agents"]:
         assert all(m > 0 for m in finger["min_margin"].values()), finger["min_margin"]
         assert finger["active_constraint"] == BOUNDARY[name]
@@ -45,6 +47,14 @@ def test_fig8_fingers_slide_round_the_forbidden_disc():
     p = traj.data.position.sel(finger="thumb").values
     path = np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1))
     assert path > 1.3 * np.linalg.norm(p[-1] - p[0])
+
+
+def test_refused_steps_are_reported():
+    """K = 1 on fig9 drives the fingers at the boundary faster than one step can follow: the
+    integrator refuses steps that would leave the feasible set, and the summary says so."""
+    s = da.simulate(da.load_scenario("fig9", {"field.K": 1.0})).summary()
+    assert s["rejected_steps"] > 0
+    assert all(m > 0 for m in s["min_margin"].values())
 
 
 def test_cli_summary_reports_margins(tmp_path):
@@ -81,6 +91,7 @@ def test_grasp_hands_enclose_and_fingers_close_without_touching():
     traj = da.simulate("grasp")
     s = traj.summary()
     assert s["converged"] and s["grasp"]["held"], s["grasp"]
+    assert s["finger_steps"] > 0 and s["finger_rejected_steps"] == 0
     for finger in s["fingers"]:
         # avoid_object: the goals lie inside the object, the fingertips rest on its surface
         assert finger["goal_inside_object"] and finger["final_speed"] <= 1e-4

@@ -201,6 +201,7 @@ def test_fingers_stay_in_their_sectors_and_reach_goals_inside(rho, psi, hand):
     out, margins = run_fingers(fs, jnp.asarray(r_h) @ R0.T, R0)
     assert int(out.status) == CONVERGED
     assert margins.min() > 0
+    assert int(out.rejected) == 0  # the law keeps the set invariant, not the integrator
 
 
 def test_goal_beyond_d_max_ends_on_the_connectivity_boundary():
@@ -210,6 +211,7 @@ def test_goal_beyond_d_max_ends_on_the_connectivity_boundary():
     out, margins = run_fingers(fs, jnp.asarray(r_h) @ R0.T, R0, t_max=30.0)
     assert int(out.status) == TIME_LIMIT
     assert margins.min() > 0  # never leaves
+    assert int(out.rejected) == 0  # by the law alone: no step was refused
     final_radius = np.linalg.norm(np.asarray(out.y_final), axis=1)
     # it moves out towards the goal and stops against the active constraint β_1 (with k = 2 the
     # barrier acts over the last ~10 % of the band, so "on the boundary" means within it)
@@ -247,6 +249,7 @@ def test_3d_finger_reaches_random_goals_inside_the_cone_and_never_leaves(start, 
     out, margins = run_fingers(fs, jnp.asarray([_cone_point(*start)]), jnp.eye(3), t_max=30.0)
     assert int(out.status) == CONVERGED
     assert margins.min() > 0
+    assert int(out.rejected) == 0  # the law keeps the set invariant, not the integrator
 
 
 AXES_3D = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, -0.6, 0.8]])
@@ -308,6 +311,7 @@ def test_several_3d_fingers_keep_every_beta_positive_and_reach_goals_inside(
         _fingers_3d(g), jnp.asarray(r_h) @ R0.T, R0, t_max=30.0 if inside else 4.0
     )
     assert margins.min() > 0  # every β > 0 at every recorded time
+    assert int(out.rejected) == 0  # ... by Theorem 5.1, not by refused steps
     assert bool(np.all(np.isfinite(np.asarray(out.y_final))))
     if inside:
         assert int(out.status) == CONVERGED

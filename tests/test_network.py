@@ -173,6 +173,7 @@ def test_neighbour_constraints_are_invariant_and_the_formation_is_reached(turn, 
     s = da.simulate(sc).summary()
     assert s["converged"], s["reason"]
     assert s["max_edge_error"] <= 1e-5
+    assert s["rejected_steps"] == 0  # Theorem 5.1: invariant by the law, no step refused
     assert all(m is None or m > 0 for e in s["edges"] for m in e["min_margin"].values())
 
 
@@ -181,6 +182,7 @@ def test_consensus_meets_while_every_initial_neighbour_stays_within_d():
     s = traj.summary()
     assert s["converged"], s["reason"]
     assert len(s["edges"]) == 8  # the chain of (3.10): N_i = agents within d at t = 0
+    assert s["rejected_steps"] == 0
     assert all(e["min_margin"]["distance"] > 0 for e in s["edges"])
     final = np.array([a["final"] for a in s["agents"]])
     assert np.ptp(final, axis=0).max() < 5e-5  # agreement
@@ -189,6 +191,7 @@ def test_consensus_meets_while_every_initial_neighbour_stays_within_d():
 def test_neighbours_scenario_converges_with_every_edge_margin_positive():
     s = da.simulate("neighbours").summary()
     assert s["converged"] and s["angles"] == "relative"
+    assert s["rejected_steps"] == 0
     assert s["max_edge_error"] <= 1e-5
     for e in s["edges"]:
         assert all(m is None or m > 0 for m in e["min_margin"].values()), e

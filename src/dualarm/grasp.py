@@ -175,6 +175,10 @@ class GraspTrajectory(Trajectory):
         never_inside = bool(float(d.finger_gap.min()) > 0)
         s["kind"] = "grasp"
         s["fingers"] = fingers
+        # the fingers' own integrations (one per hand): steps taken and steps refused for
+        # leaving the feasible set (0 where Theorem 5.1 alone keeps every margin positive)
+        s["finger_steps"] = int(d.attrs.get("finger_steps", 0))
+        s["finger_rejected_steps"] = int(d.attrs.get("finger_rejected_steps", 0))
         s["min_margin"] = {
             str(c): float(d.finger_margin.sel(constraint=c).min()) for c in d.constraint.values
         }
@@ -284,5 +288,7 @@ def simulate_grasp(
         object_y=float(obstacle.center[1]),
         object_radius=float(obstacle.radius),
         grip_distance=float(scenario.grip_distance),
+        finger_steps=sum(int(ft.data.attrs["steps"]) for ft in finger_runs),
+        finger_rejected_steps=sum(int(ft.data.attrs["rejected_steps"]) for ft in finger_runs),
     )
     return GraspTrajectory(data)

@@ -136,6 +136,7 @@ def simulate_network(sc, progress=None) -> NetworkTrajectory:
         REASONS[int(out.status)],
         int(out.steps),
         wall,
+        rejected=int(out.rejected),
     )
 
 
@@ -144,7 +145,9 @@ class NetworkTrajectory(Trajectory):
     (time, edge, constraint) and ``edge_error`` (time, edge)."""
 
     @classmethod
-    def build(cls, sc, net, times, q, phi, marg, err, reason, steps, wall) -> NetworkTrajectory:
+    def build(
+        cls, sc, net, times, q, phi, marg, err, reason, steps, wall, rejected: int = 0
+    ) -> NetworkTrajectory:
         edges = [e for _, e in sc.all_edges()]
         kinds = list(EXTENDED) if sc.constraint == "extended" else ["distance"]
         data = xr.Dataset(
@@ -174,7 +177,7 @@ class NetworkTrajectory(Trajectory):
                 "solver": "rk4",
                 "reason": reason,
                 "steps": steps,
-                "rejected_steps": 0,
+                "rejected_steps": rejected,
                 "wall_s": wall,
                 "position_tol": sc.stop.position_tol,
                 "hand": sc.hand.name if sc.hand else "",

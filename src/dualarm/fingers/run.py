@@ -129,7 +129,7 @@ def margin_run_summary(traj: Trajectory, kind: str) -> dict[str, Any]:
         "reason": traj.reason,
         "t_final": float(d.time.values[-1]),
         "steps": int(d.attrs["steps"]),
-        "rejected_steps": 0,
+        "rejected_steps": int(d.attrs["rejected_steps"]),
         "wall_s": float(d.attrs["wall_s"]),
         "V_initial": _num(d.V.isel(time=0)),
         "V_final": _num(d.V.isel(time=-1)),
@@ -164,6 +164,7 @@ def simulate_fingers(sc: FingerScenario, progress=None) -> FingerTrajectory:
         REASONS[int(out.status)],
         int(out.steps),
         wall,
+        rejected=int(out.rejected),
     )
 
 
@@ -172,7 +173,9 @@ class FingerTrajectory(Trajectory):
     (time, finger, axis), ``phi`` (time, finger), ``margin`` (time, finger, constraint)."""
 
     @classmethod
-    def build(cls, sc, times, offsets, world, phi, marg, reason, steps, wall) -> FingerTrajectory:
+    def build(
+        cls, sc, times, offsets, world, phi, marg, reason, steps, wall, rejected: int = 0
+    ) -> FingerTrajectory:
         dim = offsets.shape[-1]
         axes = ["x", "y", "z"][:dim]
         names = [f.name for f in sc.fingers]
@@ -199,7 +202,7 @@ class FingerTrajectory(Trajectory):
                 "solver": "rk4",
                 "reason": reason,
                 "steps": steps,
-                "rejected_steps": 0,
+                "rejected_steps": rejected,
                 "wall_s": wall,
                 "position_tol": sc.stop.position_tol,
                 "scenario_toml": scenario_to_toml(sc),
