@@ -45,7 +45,9 @@ def err_console() -> Console:
 
 
 def _fail(message: str) -> None:
-    err_console().print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    from rich.markup import escape
+
+    err_console().print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=2)
 
 

@@ -17,6 +17,7 @@ import numpy as np
 
 from dualarm.assemble import edge_map
 from dualarm.errors import ScenarioError
+from dualarm.extras import require
 from dualarm.robot.models import ArmPair, arm_pair
 from dualarm.robot.reach import check_pose
 from dualarm.robot.resolved_rate import Reference, Tracking, retime, track
@@ -79,6 +80,8 @@ def plan_robot(scenario, robot: str) -> RobotPlan:
     sc, prefix = _sources(scenario)
     if robot == "mujoco" and getattr(scenario, "kind", None) != "grasp":
         raise ScenarioError("--robot", "mujoco runs grasp scenarios (kind = 'grasp'): the fingers")
+    if robot == "mujoco":
+        require("mujoco", "--robot mujoco")
     pair = arm_pair("planar" if robot == "mujoco" else robot)
     if len(sc.agents) != 2:
         raise ScenarioError(f"{prefix}agents", "the robot has two arms: give exactly two agents")

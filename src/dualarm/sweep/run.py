@@ -11,6 +11,7 @@ import numpy as np
 import xarray as xr
 
 from dualarm.errors import ScenarioError
+from dualarm.extras import require
 from dualarm.sweep.axes import Axis, grid_rows, parse_axis, random_starts
 from dualarm.sweep.chunks import INVALID, ChunkTask
 from dualarm.sweep.executors import chunked, run_in_process, run_on_dask
@@ -55,6 +56,8 @@ def run_sweep(
         raise ScenarioError("--chunk-size", f"must be ≥ 1, got {chunk_size}")
     if workers is not None and scheduler is not None:
         raise ScenarioError("--workers", "give either --workers or --scheduler, not both")
+    if client is None and (workers is not None or scheduler is not None):
+        require("distributed", "--workers" if workers is not None else "--scheduler")
     base_raw = load_raw(scenario) if not isinstance(scenario, dict) else dict(scenario)
     base_raw = apply_overrides(base_raw, list(overrides)) if overrides else base_raw
     base = build_scenario(base_raw)  # the base itself must be valid

@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dualarm.errors import ScenarioError  # noqa: E402
+from dualarm.extras import require  # noqa: E402
 from dualarm.fingers.plot import draw_hand_arrow  # noqa: E402
 from dualarm.viz.common import (  # noqa: E402
     FINGER_COLOURS,
@@ -118,6 +119,8 @@ def write_frames(
 def check_settings(path: Path, fps: float, size: int, dpi: int, option: str = "--out") -> None:
     """Reject an unusable file name or frame settings before any rendering."""
     check_output(path, SUFFIXES, option)
+    if path.suffix.lower() == ".mp4":
+        require("imageio_ffmpeg", option)
     if not 0 < fps <= 60:
         raise ScenarioError("--fps", "must be in (0, 60]")
     if not 160 <= size <= 1920:
@@ -152,12 +155,9 @@ class _GifWriter:
 
 class _Mp4Writer:
     def __init__(self, path: Path, fps: float):
-        try:
-            import imageio_ffmpeg
-        except ImportError:
-            raise ScenarioError(
-                "--out", "MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg); or write a .gif"
-            ) from None
+        require("imageio_ffmpeg", "--out")
+        import imageio_ffmpeg
+
         self.path, self.fps, self.gen, self.ffmpeg = path, fps, None, imageio_ffmpeg
 
     def add(self, rgb: np.ndarray) -> None:

@@ -9,6 +9,7 @@ from typing import Annotated
 import typer
 
 from dualarm.errors import ScenarioError
+from dualarm.extras import require
 
 Source = Annotated[
     str, typer.Argument(help="Built-in name, a scenario TOML file or a saved trajectory.nc")
@@ -18,8 +19,11 @@ SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a fiel
 
 def _fail(message: str) -> None:
     from rich.console import Console
+    from rich.markup import escape
 
-    Console(stderr=True).print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    Console(stderr=True).print(
+        f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True
+    )
     raise typer.Exit(code=2)
 
 
@@ -41,6 +45,8 @@ def animate_cmd(
 
     try:
         check_output(out, SUFFIXES)
+        if out.suffix.lower() == ".mp4":
+            require("imageio_ffmpeg", "--out")
         traj = obtain(scenario, set_, check=check_drawable)
         with Progress(
             TextColumn("[bold]render"),
@@ -108,6 +114,7 @@ def view_cmd(
 
     try:
         check_output(out, SUFFIXES)
+        require("plotly", "view")
         traj = obtain(scenario, set_, check=check)
         page = write_view(traj, out, agent=agent, frames=frames, field_times=field_times)
     except ScenarioError as exc:

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dualarm.errors import ScenarioError
+from dualarm.extras import require
 from dualarm.viz.common import (
     FINGER_COLOURS,
     agent_colour,
@@ -76,6 +77,7 @@ def write_view(
     field_resolution: int = 50,
 ) -> Page:
     """Write the page for ``traj`` to ``path``; ``agent`` picks whose field is shown."""
+    require("plotly", "view")
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
