@@ -88,8 +88,8 @@ def test_run_from_a_toml_file_with_csv(tmp_path):
         (["fig4", "--set", "field.k=0.5"], "field.k"),
         (["fig4", "--set", "gains.Ku=-1"], "gains.Ku"),
         (["fig4", "--set", "gains.Kz=nan"], "gains.Kz"),
-        (["fig4", "--set", "agents.leader.start=[0.0, 0.05, 0.0]"], "agents.0.start"),
-        (["fig4", "--set", "agents.follower.start=[0.8, 0.8, 0.0]"], "agents.1.start"),
+        (["fig4", "--set", "agents.leader.start=[0.0, 0.05, 0.0]"], "agents.leader.start"),
+        (["fig4", "--set", "agents.follower.start=[0.8, 0.8, 0.0]"], "agents.follower.start"),
         (["fig4", "--set", "agents.nobody.start=[1, 1, 0]"], "agents.nobody"),
         (["fig4", "--set", "novalue"], "--set"),
         (["fig4", "--law", "3"], "--law"),
@@ -101,10 +101,10 @@ def test_run_from_a_toml_file_with_csv(tmp_path):
         (["fig4", "--set", "gains.Ku=true"], "gains.Ku"),
         (["fig4", "--set", "solver.record_dt=1e-300"], "solver"),
         (["fig4", "--set", "obstacles.object.name=leader"], "obstacles"),
-        (["fig4", "--set", "agents.leader.goal=[1e200, 0, 0]"], "agents.0.goal"),
+        (["fig4", "--set", "agents.leader.goal=[1e200, 0, 0]"], "agents.leader.goal"),
         (
             ["fig4", "--set", 'formation.0.source="follower"', "--set", "agents.leader.goal=[]"],
-            "agents.0.goal",
+            "agents.leader.goal",
         ),
         (["fig4", "--plot", "figure.txt"], "--plot"),
         (["fig4", "--csv"], "--csv"),
@@ -158,3 +158,65 @@ def test_set_accepts_an_unquoted_pi_list():
 
     sc = load_scenario("fig4", ["agents.leader.start=[0.6, 0.9, -pi/2]"])
     assert sc.agents[0].start == (0.6, 0.9, -math.pi / 2)
+
+
+def test_help_short_option_and_version():
+    from dualarm import __version__
+
+    for args in (["-h"], ["run", "-h"], ["map", "-h"]):
+        res = CliRunner().invoke(app, args)
+        assert res.exit_code == 0 and "Usage" in res.stdout, args
+    res = CliRunner().invoke(app, ["--version"])
+    assert res.exit_code == 0 and res.stdout.strip() == f"dualarm {__version__}"
+
+
+def test_flags_are_shown_as_flags_and_map_documents_log():
+    out = CliRunner().invoke(app, ["run", "--help"], env={"COLUMNS": "120"}).stdout
+    assert "<bool>" not in out and "--no-csv" not in out
+    assert "--json" in out and "--csv" in out
+    assert ":log" in CliRunner().invoke(app, ["map", "--help"], env={"COLUMNS": "120"}).stdout
+
+
+def test_show_prints_a_builtin_that_loads_back(tmp_path):
+    import dualarm as da
+
+    res = CliRunner().invoke(app, ["show", "fig5"])
+    assert res.exit_code == 0
+    mine = tmp_path / "mine.toml"
+    mine.write_text(res.stdout)
+    a, b = da.load_scenario(mine), da.load_scenario("fig5")
+    assert a.model_dump(exclude={"name"}) == b.model_dump(exclude={"name"})
+    res = CliRunner().invoke(app, ["show", "nope"])
+    assert res.exit_code == 2 and "nope" in res.stderr
+
+
+@pytest.mark.parametrize(
+    ("override", "expected"),
+    [
+        ("obstacles.post_a.radius=-1", "obstacles.post_a.radius: "),
+        ("obstacles.2.radius=-1", "obstacles.post_b.radius: "),
+        ("agents.leader.start=[1, 2]", "agents.leader.start: expected [x, y, θ], got [1, 2]"),
+        ("agents.follower_a.start=[1, 2, 3, 4]", "agents.follower_a.start: expected [x, y, θ]"),
+        ("field.k=nan", "field.k: is NaN"),
+        ("gains.Ku=nan", "gains.Ku: is NaN"),
+    ],
+)
+def test_messages_name_items_by_name_and_say_nan(override, expected):
+    res = CliRunner().invoke(app, ["run", "ring3", "--set", override])
+    assert res.exit_code == 2
+    assert expected in res.stderr, res.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "option"),
+    [
+        (["--x", "field.k=2:8:3", "--y", "field.Kx=1:2:2"], "--y"),
+        (["--x", "field.kk=2:8:3", "--y", "field.Kc=1:2:2"], "--x"),
+        (["--x", "field.k=2:8:3", "--y", "field.Kc=1:2"], "--y"),
+        (["--x", "field.k=2:8", "--y", "field.Kc=1:2:2"], "--x"),
+    ],
+)
+def test_map_errors_name_the_axis_option(args, option, tmp_path):
+    res = CliRunner().invoke(app, ["map", "fig4", *args, "--out", str(tmp_path / "m.png")])
+    assert res.exit_code == 2
+    assert res.stderr.strip().startswith(f"error: {option}: "), res.stderr

@@ -70,13 +70,13 @@ def test_cli_summary_reports_margins(tmp_path):
 @pytest.mark.parametrize(
     ("args", "field"),
     [
-        (["fig8", "--set", "fingers.thumb.start=[0.005, 0.0]"], "fingers.0.start"),
-        (["fig8", "--set", "fingers.thumb.d_min=0.04"], "fingers.0"),
-        (["fig8", "--set", "fingers.thumb.span=3.5"], "fingers.0.span"),
-        (["fig8", "--set", "fingers.thumb.span=0"], "fingers.0.span"),
-        (["fig8", "--set", "fingers.thumb.goal=[0.0, 0.0, 0.02]"], "fingers.0.goal"),
-        (["fig8", "--set", "fingers.thumb.goal=[0.0, -0.02]"], "fingers.0.goal"),
-        (["fig11", "--set", "fingers.finger.one_sided=true"], "fingers.0.one_sided"),
+        (["fig8", "--set", "fingers.thumb.start=[0.005, 0.0]"], "fingers.thumb.start"),
+        (["fig8", "--set", "fingers.thumb.d_min=0.04"], "fingers.thumb"),
+        (["fig8", "--set", "fingers.thumb.span=3.5"], "fingers.thumb.span"),
+        (["fig8", "--set", "fingers.thumb.span=0"], "fingers.thumb.span"),
+        (["fig8", "--set", "fingers.thumb.goal=[0.0, 0.0, 0.02]"], "fingers.thumb.goal"),
+        (["fig8", "--set", "fingers.thumb.goal=[0.0, -0.02]"], "fingers.thumb.goal"),
+        (["fig11", "--set", "fingers.finger.one_sided=true"], "fingers.finger.one_sided"),
         (["fig8", "--law", "1"], "law"),
         (["fig8", "--set", "field.k=1"], "field.k"),
     ],
@@ -166,8 +166,8 @@ def test_obstacle_aware_fingertips_stop_on_the_object_and_never_enter_it():
 @pytest.mark.parametrize(
     ("change", "field"),
     [
-        ({"start": [0.02, 0.03]}, "fingers.0.start"),
-        ({"goal": [0.03, 0.035], "expect": "reach"}, "fingers.0.goal"),
+        ({"start": [0.02, 0.03]}, "fingers.upper.start"),
+        ({"goal": [0.03, 0.035], "expect": "reach"}, "fingers.upper.goal"),
     ],
 )
 def test_object_rejects_starts_inside_and_reachable_goals_inside(change, field):

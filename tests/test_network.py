@@ -216,7 +216,7 @@ def test_network_cli_reports_margins_per_edge(tmp_path):
         (["neighbours", "--set", "edges.3.d=0.02"], "edges.3.d"),
         (["neighbours", "--set", "edges.3.d_min=0.05"], "edges.3.d_min"),
         (["neighbours", "--set", "edges.3.span=3.2"], "edges.3.span"),
-        (["neighbours", "--set", "agents.thumb.start=[0.01, 0.0, 0.0]"], "agents.0.start"),
+        (["neighbours", "--set", "agents.thumb.start=[0.01, 0.0, 0.0]"], "agents.thumb.start"),
         (["consensus", "--set", "agents.e.start=[0.08, -0.01]"], "edges"),
         (["consensus", "--set", "angles=hand"], "angles"),
         (["consensus", "--set", "neighbour_radius=0.001"], "neighbour_radius"),

@@ -170,9 +170,9 @@ def _run(*args: str):
 @pytest.mark.parametrize(
     ("override", "field", "words"),
     [
-        ("arms.agents.0.goal=[1.6, 0.0, 0.0]", "arms.agents.0.goal", "outside"),
-        ("arms.agents.1.start=[-0.35, 1.5, 0.0]", "arms.agents.1.start", "outside"),
-        ("arms.agents.0.start=[0.35, -0.395, '-pi/2']", "arms.agents.0.start", "beyond"),
+        ("arms.agents.0.goal=[1.6, 0.0, 0.0]", "arms.agents.leader.goal", "outside"),
+        ("arms.agents.1.start=[-0.35, 1.5, 0.0]", "arms.agents.follower.start", "outside"),
+        ("arms.agents.0.start=[0.35, -0.395, '-pi/2']", "arms.agents.leader.start", "beyond"),
     ],
 )
 def test_unreachable_poses_exit_2_naming_the_field(override, field, words):

@@ -47,9 +47,9 @@ def test_overrides_by_index_and_by_name_agree():
         ({"agents.follower.name": "leader"}, "unique"),
         ({"solver.dt_min": 1.0}, "dt_min"),
         ({"field.lam": 0.0}, "field.lam"),
-        ({"obstacles.object.radius": -0.1}, "obstacles.0.radius"),
+        ({"obstacles.object.radius": -0.1}, "obstacles.object.radius"),
         ({"law": "third"}, "law"),
-        ({"agents.leader.start": [0.1, 0.0, 0.0]}, "agents.0.start"),
+        ({"agents.leader.start": [0.1, 0.0, 0.0]}, "agents.leader.start"),
         ({"formation.0.angle": 1.0}, "formation.0"),
     ],
 )
@@ -73,5 +73,5 @@ def test_start_feasibility_matches_geometry(x, y):
         accepted = True
     except da.ScenarioError as exc:
         accepted = False
-        assert "agents.0.start" in str(exc)
+        assert "agents.leader.start" in str(exc)
     assert accepted == (not inside and not on_follower)

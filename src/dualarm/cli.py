@@ -24,8 +24,45 @@ if TYPE_CHECKING:
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
+    context_settings={"help_option_names": ["-h", "--help"]},
     help="Dual-arm navigation-function control (Vizins, KTH 2011) in JAX.",
 )
+
+
+def _flags_without_type() -> None:
+    """typer prints a type after every option, ``<bool>`` after flags (``--json``, ``--help``)
+    too; a flag takes no value, so show none."""
+    from typer.core import TyperOption
+
+    shown = TyperOption.display_type_rich
+
+    def display_type_rich(self, ctx):
+        return None if self.is_flag else shown(self, ctx)
+
+    TyperOption.display_type_rich = display_type_rich
+
+
+_flags_without_type()
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        from dualarm import __version__
+
+        print(f"dualarm {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _main(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_print_version, is_eager=True, help="Print the version and exit"
+        ),
+    ] = False,
+) -> None:
+    """Dual-arm navigation-function control (Vizins, KTH 2011) in JAX."""
 LAW_ALIASES = {
     "1": "first",
     "2": "second",
@@ -63,6 +100,18 @@ def list_scenarios() -> None:
 
 
 @app.command()
+def show(
+    scenario: Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`)")],
+) -> None:
+    """Print a built-in scenario's TOML: `dualarm show fig4 > mine.toml` starts your own."""
+    from dualarm.scenario import builtin_names, builtin_path
+
+    if scenario not in builtin_names():
+        _fail(f"scenario: {scenario!r} is not a built-in scenario ({', '.join(builtin_names())})")
+    sys.stdout.write(builtin_path(scenario).read_text(encoding="utf-8"))
+
+
+@app.command()
 def run(
     scenario: Annotated[
         str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")
@@ -86,7 +135,9 @@ def run(
         Path | None, typer.Option(help="Write trajectory.nc and summary.json here")
     ] = None,
     plot: Annotated[Path | None, typer.Option(help="Write the figure to this PNG")] = None,
-    csv: Annotated[bool, typer.Option(help="With --out, also write trajectory.csv")] = False,
+    csv: Annotated[
+        bool, typer.Option("--csv", help="With --out, also write trajectory.csv")
+    ] = False,
     json_: Annotated[
         bool, typer.Option("--json", help="Print the summary as one JSON object")
     ] = False,

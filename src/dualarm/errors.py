@@ -5,5 +5,5 @@ class ScenarioError(ValueError):
     """An invalid or infeasible scenario; the message names the field and what is allowed."""
 
     def __init__(self, field: str, message: str):
-        self.field = field
+        self.field, self.message = field, message
         super().__init__(f"{field}: {message}")

@@ -9,6 +9,7 @@ one-line message instead of a traceback.
 from __future__ import annotations
 
 import copy
+import math
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -336,19 +337,70 @@ def _descend(node: Any, part: str, path: str) -> Any:
     raise ScenarioError(path.rsplit(".", 1)[0], "is a value, not a table")
 
 
+# what a fixed-length list holds, for messages about its length or type
+SHAPES = {
+    "start": "[x, y, θ]",
+    "goal": "[x, y, θ]",
+    "offset": "[x, y, θ]",
+    "center": "[x, y]",
+    "axis": "[x, y, z]",
+    "rotation_vector": "[x, y, z]",
+}
+SHAPE_ERRORS = ("missing", "too_long", "too_short", "tuple_type")
+
+
+def _is_nan(value: Any) -> bool:
+    return isinstance(value, float) and math.isnan(value)
+
+
 def _format_validation_error(exc: ValidationError) -> ScenarioError:
     err = exc.errors()[0]
-    loc = ".".join(str(p) for p in err["loc"])
+    parts = list(err["loc"])
     msg = err["msg"].removeprefix("Value error, ")
+    if parts and isinstance(parts[-1], int) and err["type"] == "missing":
+        parts = parts[:-1]  # a list too short: its first missing item is reported
+    key = parts[-1] if parts else None
+    loc = ".".join(str(p) for p in parts)
     head, sep, rest = msg.partition(": ")
     if sep and " " not in head and not loc:  # a model-level check that names its own field
         loc, msg = head, rest
     loc = loc or "scenario"
     if err["type"] == "extra_forbidden":
         msg = "unknown field (check the spelling; see docs/scenarios.md for the allowed keys)"
+    elif err["type"] in SHAPE_ERRORS and key in SHAPES:
+        msg = f"expected {SHAPES[key]}, got {_show(err.get('input'))}"
     elif err["type"] == "missing":
         msg = "required field is missing"
+    elif _is_nan(err.get("input")):
+        msg = "is NaN (not a number); give a finite value"
     return ScenarioError(loc, msg)
+
+
+def _show(value: Any) -> str:
+    """A user's value as they would write it in TOML (lists with brackets, no Python quotes
+    around numbers)."""
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    return repr(value) if isinstance(value, str) else str(value)
+
+
+def named_path(raw: dict[str, Any], field: str) -> str:
+    """``field`` with list indices replaced by the items' names where they have unique ones
+    (``obstacles.1.radius`` → ``obstacles.post_right.radius``); ``--set`` accepts either."""
+    node: Any = raw
+    out = []
+    for part in field.split("."):
+        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            item = node[int(part)]
+            name = item.get("name") if isinstance(item, dict) else None
+            names = [i.get("name") for i in node if isinstance(i, dict)]
+            ok = isinstance(name, str) and name and "." not in name and not name.isdigit()
+            out.append(name if ok and names.count(name) == 1 else part)
+            node = item
+        else:
+            out.append(part)
+            node = node.get(part) if isinstance(node, dict) else None
+    return ".".join(out)
 
 
 def build_scenario(raw: dict[str, Any]):
@@ -374,6 +426,13 @@ def build_scenario(raw: dict[str, Any]):
         model = NetworkScenario
     else:
         model = Scenario
+    try:
+        return _validate(model, raw)
+    except ScenarioError as exc:
+        raise ScenarioError(named_path(raw, exc.field), exc.message) from None
+
+
+def _validate(model, raw: dict[str, Any]):
     try:
         scenario = model.model_validate(raw)
     except ValidationError as exc:

@@ -93,11 +93,12 @@ def plan_robot(scenario, robot: str) -> RobotPlan:
         )
     q0: dict[str, np.ndarray] = {}
     goals: dict[str, tuple[np.ndarray, str]] = {}
-    for i, a in enumerate(sc.agents):
+    for a in sc.agents:
         side = sides[a.name]
-        q0[side] = check_pose(pair, side, a.start, pair.home[side], f"{prefix}agents.{i}.start")
+        where = f"{prefix}agents.{a.name}.start"
+        q0[side] = check_pose(pair, side, a.start, pair.home[side], where)
         if a.goal is not None:
-            goals[a.name] = (np.asarray(a.goal, float), f"{prefix}agents.{i}.goal")
+            goals[a.name] = (np.asarray(a.goal, float), f"{prefix}agents.{a.name}.goal")
     for k, edge in enumerate(sc.formation):  # a follower's goal is the image of its source's
         if edge.source in goals and edge.target not in goals:
             goals[edge.target] = (

@@ -136,8 +136,17 @@ def sweep(
 
 def map_(
     scenario: Scenario,
-    x: Annotated[str, typer.Option("--x", help="Horizontal axis: key=start:stop:count")],
-    y: Annotated[str, typer.Option("--y", help="Vertical axis: key=start:stop:count")],
+    x: Annotated[
+        str,
+        typer.Option(
+            "--x",
+            help="Horizontal axis: key=start:stop:count, key=start:stop:count:log "
+            "(log-spaced) or key=a,b,c",
+        ),
+    ],
+    y: Annotated[
+        str, typer.Option("--y", help="Vertical axis: the same forms as --x, :log included")
+    ],
     out: Annotated[Path, typer.Option(help="The map figure (.png, .pdf or .svg)")] = Path(
         "map.png"
     ),
@@ -159,9 +168,14 @@ def map_(
         if out.suffix.lower() not in FIGURE_SUFFIXES:
             raise ScenarioError("--out", f"file name must end in {', '.join(FIGURE_SUFFIXES)}")
         _check_dir(data, "--data")
-        result = _run(
-            scenario, [x, y], set_, law, None, 0, chunk_size, workers, scheduler, json_, evaluation
-        )
+        axes = {"--x": _map_axis(x, "--x"), "--y": _map_axis(y, "--y")}
+        try:
+            result = _run(
+                scenario, list(axes.values()), set_, law, None, 0, chunk_size, workers,
+                scheduler, json_, evaluation,
+            )  # fmt: skip
+        except ScenarioError as exc:
+            raise _axis_error(exc, axes) from None
         from dualarm.sweep.maps import plot_map
 
         keys = [k for k in result.rows[0]]
@@ -180,6 +194,27 @@ def map_(
 
         print_summary(summary, data)
         Console().print(f"map: {out}")
+
+
+def _map_axis(spec: str, option: str):
+    """``spec`` parsed as an axis; its errors name ``option`` (``--x`` / ``--y``)."""
+    from dualarm.sweep.axes import parse_axis
+
+    try:
+        return parse_axis(spec)
+    except ScenarioError as exc:
+        raise ScenarioError(option, exc.message) from None
+
+
+def _axis_error(exc: ScenarioError, axes: dict) -> ScenarioError:
+    """A sweep's ``--vary`` error re-labelled with the map option whose key it is about."""
+    if exc.field != "--vary":
+        return exc
+    detail = exc.message.removeprefix("every row is invalid; the first: ")
+    for option, axis in axes.items():
+        if detail.startswith(axis.key + ":") or detail.startswith(axis.key + "."):
+            return ScenarioError(option, detail)
+    return exc
 
 
 def print_summary(s: dict, out: Path | None) -> None:
