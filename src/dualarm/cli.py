@@ -63,6 +63,8 @@ def _main(
     ] = False,
 ) -> None:
     """Dual-arm navigation-function control (Vizins, KTH 2011) in JAX."""
+
+
 LAW_ALIASES = {
     "1": "first",
     "2": "second",
