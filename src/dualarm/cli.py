@@ -216,7 +216,8 @@ def run(
     else:
         _print_summary(summary, out, plot)
         if animate is not None:
-            print(f"animation: {anim!r}")
+            w, h = anim.size
+            print(f"animation: {anim.path}: {anim.frames} frames, {w}×{h} px, {anim.fps:g} fps")
 
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
@@ -243,41 +244,47 @@ def _g(value: float | None, spec: str = ".4g") -> str:
     return "n/a" if value is None else format(value, spec)
 
 
+def _coords(values: list) -> str:
+    return "(" + ", ".join(_g(x, ".3f") for x in values) + ")"
+
+
+def agent_rows(agents: list[dict]) -> list[str]:
+    """One aligned plain line per agent (header first): columns as wide as their widest
+    entry, so nothing is cut off at any terminal width. Points (fingers) have no heading."""
+    poses = any(a["heading_error"] is not None for a in agents)
+    dim = len(agents[0]["final"]) if agents else 3
+    axes = "(x, y, θ)" if poses else ("(x, y, z)" if dim == 3 else "(x, y)")
+    rows = [["agent", f"final {axes}", f"goal {axes}", "|Δq| (m)"] + (["|Δθ| (rad)"] * poses)]
+    for a in agents:
+        row = [a["name"], _coords(a["final"]), _coords(a["goal"]), _g(a["position_error"], ".2e")]
+        rows.append(row + [_g(a["heading_error"], ".2e")] * poses)
+    widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
+    return ["  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)).rstrip() for r in rows]
+
+
 def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
     from rich.console import Console
-    from rich.table import Table
+    from rich.markup import escape
 
     console = Console()
     colour = "green" if s["converged"] else "yellow"
     console.print(
-        f"[bold]{s['scenario']}[/] law={s['law']} solver={s['solver']}: "
+        f"[bold]{escape(s['scenario'])}[/] law={escape(s['law'])} solver={s['solver']}: "
         f"[{colour}]{s['reason']}[/] at t = {s['t_final']:.4g} s "
-        f"({s['steps']} steps, {s['wall_s']:.2f} s wall)"
+        f"({s['steps']} steps, {s['rejected_steps']} refused, {s['wall_s']:.2f} s wall)",
+        soft_wrap=True,
     )
-    table = Table(box=None)
-    for col in ("agent", "final (x, y, θ)", "goal (x, y, θ)", "|Δq|", "|Δθ|"):
-        table.add_column(col, no_wrap=True)
-    for a in s["agents"]:
-        fmt = lambda v: "(" + ", ".join(_g(x, ".3f") for x in v) + ")"  # noqa: E731
-        table.add_row(
-            a["name"],
-            fmt(a["final"]),
-            fmt(a["goal"]),
-            _g(a["position_error"], ".2e"),
-            _g(a["heading_error"], ".2e"),
-        )
-    console.print(table)
-    console.print(
-        f"V: {_g(s['V_initial'])} → {_g(s['V_final'])}; min clearance {_g(s['min_clearance'])}"
-    )
+    for line in agent_rows(s["agents"]):
+        print(line)
+    print(f"V: {_g(s['V_initial'])} → {_g(s['V_final'])}; min clearance {_g(s['min_clearance'])} m")
     if "robot" in s:
         from dualarm.robot.run import summary_lines
 
         for line in summary_lines(s["robot"]):
-            console.print(line, highlight=False)
+            print(line)
     for label, path in (("outputs", out), ("figure", plot)):
         if path is not None:
-            console.print(f"{label}: {path}")
+            print(f"{label}: {path}")
 
 
 def _register_sweeps() -> None:

@@ -217,34 +217,47 @@ def _axis_error(exc: ScenarioError, axes: dict) -> ScenarioError:
     return exc
 
 
+def _stats(s: dict) -> list[str]:
+    """The sweep's extremes as sentences (no Python dicts)."""
+    lines = []
+    if "min_clearance" in s:
+        lines.append(f"min clearance over every run: {s['min_clearance']:.4g} m")
+    if "min_margin" in s:
+        margins = ", ".join(f"{k} {v:.4g}" for k, v in s["min_margin"].items())
+        lines.append(f"min margins over every run: {margins}")
+    if "t_final_converged" in s:
+        t = s["t_final_converged"]
+        lines.append(
+            f"time to converge: min {t['min']:.4g} s, median {t['median']:.4g} s, "
+            f"max {t['max']:.4g} s"
+        )
+    return lines
+
+
 def print_summary(s: dict, out: Path | None) -> None:
+    """The sweep's summary; replay commands each on one unwrapped line, ready to paste."""
     from rich.console import Console
+    from rich.markup import escape
 
     console = Console()
     console.print(
-        f"[bold]{s['scenario']}[/]: {s['converged']} of {s['valid']} valid runs converged "
+        f"[bold]{escape(s['scenario'])}[/]: {s['converged']} of {s['valid']} valid runs converged "
         f"({100 * s['success_rate']:.1f} %), {s['runs'] - s['valid']} invalid; "
-        f"{s['wall_s']:.1f} s wall"
+        f"{s['wall_s']:.1f} s wall",
+        soft_wrap=True,
     )
-    console.print("reasons: " + ", ".join(f"{k} {v}" for k, v in s["reasons"].items()))
-    for key in ("min_clearance", "min_margin", "t_final_converged"):
-        if key in s:
-            console.print(f"{key}: {s[key]}")
+    print("reasons: " + ", ".join(f"{k} {v}" for k, v in s["reasons"].items()))
+    for line in _stats(s):
+        print(line)
     if s["worst"]:
-        from rich.table import Table
-
-        table = Table(title="worst runs (replay one with its command)", box=None)
-        for col in ("run", "reason", "error (m)", "command"):
-            table.add_column(col, overflow="fold")
+        print("worst runs (replay one with its command):")
         for w in s["worst"]:
-            table.add_row(
-                str(w["run"]), w["reason"], f"{w.get('max_position_error', 0):.3g}", w["command"]
-            )
-        console.print(table)
+            print(f"  run {w['run']}: {w['reason']}, error {w.get('max_position_error', 0):.3g} m")
+            print(f"    {w['command']}")
     if "invalid_example" in s:
-        console.print(
+        print(
             f"invalid, e.g. run {s['invalid_example']['run']}: "
             f"{s['invalid_example'].get('message', '')}"
         )
     if out is not None:
-        console.print(f"table: {out}")
+        print(f"table: {out}")

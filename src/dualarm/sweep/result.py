@@ -57,7 +57,7 @@ class SweepResult:
             "valid": n_valid,
             "converged": int(ok.sum()),
             "success_rate": float(ok.sum() / n_valid) if n_valid else 0.0,
-            "reasons": {r: int((reasons == r).sum()) for r in sorted(set(reasons))},
+            "reasons": {str(r): int((reasons == r).sum()) for r in sorted(set(reasons))},
             "wall_s": float(d.attrs.get("wall_s", float("nan"))),
         }
         if "min_clearance" in d and n_valid:
