@@ -20,6 +20,25 @@ if TYPE_CHECKING:
     from dualarm.trajectory import Trajectory
 
 AGENT_COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta", "olive", "teal"]
+MAX_NAMED = 8  # beyond this many agents (a swarm) the legends name no agent individually
+LAW_TITLES = {
+    "second": "second law (4.4)",
+    "first": "first law (4.1)",
+    "first-z": "first law (4.1) with the speed Z of (4.6)",
+}
+
+
+def law_title(law: str) -> str:
+    """The law's name in words, as a title says it ("second law (4.4)")."""
+    return LAW_TITLES.get(law, law)
+
+
+def error_curve(err: np.ndarray, floor: float = 1e-9) -> tuple[np.ndarray, bool]:
+    """An error for a log axis: samples at exactly 0 (a follower whose formation holds at
+    t = 0) are left out instead of drawn as a spike down to the axis floor. Also says whether
+    the error started at 0."""
+    started_met = bool(err.size and err[0] <= floor)
+    return np.where(err > floor, err, np.nan), started_met
 
 
 def _arrow_indices(path: np.ndarray, count: int) -> np.ndarray:
@@ -54,8 +73,9 @@ def plot_paths(traj: Trajectory, ax, arrows: int = 14):
         (o["center"][0], o["center"][1], o["radius"], o["name"]) for o in raw.get("obstacles", [])
     ]
     leaders = {a["name"] for a in raw["agents"] if "goal" in a}
-    for cx, cy, r, _name in scenario_obstacles:
-        ax.add_patch(plt.Circle((cx, cy), r, fill=False, color="blue", lw=1.5))
+    for k, (cx, cy, r, _name) in enumerate(scenario_obstacles):
+        label = "obstacle" if k == 0 else None
+        ax.add_patch(plt.Circle((cx, cy), r, fill=False, color="blue", lw=1.5, label=label))
     for i, name in enumerate(traj.agents):
         colour = AGENT_COLOURS[i % len(AGENT_COLOURS)]
         a = d.sel(agent=name)
@@ -73,26 +93,53 @@ def plot_paths(traj: Trajectory, ax, arrows: int = 14):
             scale_units="xy",
             scale=1,
             width=0.004,
-            label=f"Agent {i + 1} − {name}" + ("" if name == role else f" ({role})"),
+            label=_agent_label(i, name, role, len(traj.agents)),
         )
-        for j in (0, -1):
+        for j, label in ((0, "start pose"), (-1, "final pose")):
             ax.quiver(
                 x[j],
                 y[j],
                 length * np.cos(th[j]),
                 length * np.sin(th[j]),
-                color="blue",
+                color="blue" if j == 0 else "navy",
+                alpha=1.0 if j == 0 else 0.55,
                 angles="xy",
                 scale_units="xy",
                 scale=1,
                 width=0.006,
+                zorder=3,
+                label=label if i == 0 else None,
             )
-        ax.plot(a.goal_x.values[-1], a.goal_y.values[-1], "x", color="blue", ms=6)
+        # the goal on top of everything, so the final arrow does not hide it
+        ax.plot(
+            a.goal_x.values[-1],
+            a.goal_y.values[-1],
+            "x",
+            color="black",
+            ms=8,
+            mew=1.8,
+            zorder=6,
+            label="goal" if i == 0 else None,
+        )
     ax.set_aspect("equal")
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
-    ax.legend(loc="upper center", fontsize=8)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    handles, labels = ax.get_legend_handles_labels()
+    order = sorted(range(len(labels)), key=lambda k: not labels[k].startswith("Agent"))
+    ax.legend(
+        [handles[k] for k in order],
+        [labels[k] for k in order],
+        loc="best",
+        fontsize=8,
+        framealpha=0.85,
+    )
     ax.grid(alpha=0.2)
+
+
+def _agent_label(i: int, name: str, role: str, count: int) -> str | None:
+    if count > MAX_NAMED:
+        return f"{count} agents, one colour each" if i == 0 else None
+    return f"Agent {i + 1} − {name}" + ("" if name == role else f" ({role})")
 
 
 def _scenario_table(traj: Trajectory) -> dict:
@@ -110,7 +157,8 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
     plot_paths(traj, ax)
     s = traj.summary()
     ax.set_title(
-        title or f"{s['scenario']}: law {s['law']}, {s['reason']} at t = {s['t_final']:.3g} s",
+        title
+        or f"{s['scenario']}: {law_title(s['law'])}, {s['reason']} at t = {s['t_final']:.3g} s",
         fontsize=10,
     )
     t = d.time.values
@@ -123,23 +171,31 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
         axv.set_ylabel(f"V − V(0),  V(0) = {V[0]:.6g}")
     else:
         axv.semilogy(t, np.maximum(V, 1e-300), color="black")
-        axv.set_ylabel("V = Σ φ_i")
+        axv.set_ylabel("V = Σ φ_i (4.8)")
+    axv.set_title("Lyapunov function", fontsize=9)
     axv.grid(alpha=0.3)
     axe = fig.add_subplot(grid[1, 1], sharex=axv)
-    err = traj.position_error()
-    for i, name in enumerate(traj.agents):
-        axe.semilogy(
-            t,
-            np.maximum(err.sel(agent=name).values, 1e-6),
-            color=AGENT_COLOURS[i % len(AGENT_COLOURS)],
-            label=f"{name}",
-        )
+    plot_errors(axe, traj)
     axe.axhline(float(d.attrs["position_tol"]), color="grey", ls="--", lw=0.8, label="tolerance")
-    axe.set_ylabel("‖q_i − q_di‖")
-    axe.set_xlabel("t [s]")
+    axe.set_xlabel("t (s)")
     axe.legend(fontsize=8)
     axe.grid(alpha=0.3)
     return finish_figure(fig, path)
+
+
+def plot_errors(ax, traj) -> None:
+    """Each agent's distance to its goal on a log axis; an agent whose goal is met at t = 0 (a
+    follower in formation from the start) says so in the legend instead of a spike."""
+    t = traj.data.time.values
+    err = traj.position_error()
+    many = len(traj.agents) > MAX_NAMED
+    for i, name in enumerate(traj.agents):
+        values, met = error_curve(err.sel(agent=name).values)
+        label = f"{name} (formation met at t = 0)" if met else name
+        if many:
+            label = f"{len(traj.agents)} agents" if i == 0 else None
+        ax.semilogy(t, values, color=AGENT_COLOURS[i % len(AGENT_COLOURS)], label=label, lw=1)
+    ax.set_ylabel("distance to goal ‖q_i − q_di‖ (m)", fontsize=8)
 
 
 def plot_grasp(traj, path: str | Path | None = None, title: str | None = None):
@@ -187,17 +243,8 @@ def plot_grasp(traj, path: str | Path | None = None, title: str | None = None):
     inset.set_xlabel("")
     inset.set_ylabel("")
     inset.tick_params(labelsize=6)
-    t = d.time.values
     axe = fig.add_subplot(grid[0, 1])
-    err = traj.position_error()
-    for i, name in enumerate(traj.agents):
-        axe.semilogy(
-            t,
-            np.maximum(err.sel(agent=name).values, 1e-6),
-            color=AGENT_COLOURS[i % len(AGENT_COLOURS)],
-            label=name,
-        )
-    axe.set_ylabel("‖q_i − q_di‖")
+    plot_errors(axe, traj)
     axe.legend(fontsize=7)
     axe.grid(alpha=0.3)
     plot_finger_margins(fig.add_subplot(grid[1, 1], sharex=axe), d)
@@ -214,8 +261,8 @@ def plot_finger_margins(ax, d) -> None:
             label=str(name),
         )
     ax.axhline(0, color="grey", lw=0.8)
-    ax.set_ylabel("smallest finger margin")
-    ax.set_xlabel("t [s]")
+    ax.set_ylabel("smallest finger margin (m or rad)", fontsize=8)
+    ax.set_xlabel("t (s)")
     ax.legend(fontsize=6, ncol=2)
     ax.grid(alpha=0.3)
 

@@ -42,23 +42,20 @@ def _scenario(traj) -> FingerScenario:
     return FingerScenario.model_validate(tomllib.loads(traj.data.attrs["scenario_toml"]))
 
 
-def _sector_2d(ax, q0, theta0, f):
+def sector_2d(ax, q0, theta0, f, colour: str = "blue", label: str | None = None, **style):
+    """Finger ``f``'s allowed region (5.1) about the hand at ``q0``, heading ``theta0``: the
+    arcs at d_min and d_max and the span's edges, as one closed outline."""
     lo, hi = (
         (f.center, f.center + f.span) if f.one_sided else (f.center - f.span, f.center + f.span)
     )
     angles = theta0 + np.linspace(lo, hi, 60)
-    for rad in (f.d_min, f.d_max):
-        ax.plot(q0[0] + rad * np.cos(angles), q0[1] + rad * np.sin(angles), "b-", lw=1)
-    for a in (angles[0], angles[-1]):
-        ax.plot(
-            q0[0] + np.array([f.d_min, f.d_max]) * np.cos(a),
-            q0[1] + np.array([f.d_min, f.d_max]) * np.sin(a),
-            "b-",
-            lw=1,
-        )
+    inner = q0[:, None] + f.d_min * np.stack([np.cos(angles), np.sin(angles)])
+    outer = q0[:, None] + f.d_max * np.stack([np.cos(angles), np.sin(angles)])
+    outline = np.concatenate([inner, outer[:, ::-1], inner[:, :1]], axis=1)
+    ax.plot(outline[0], outline[1], "-", color=colour, lw=style.pop("lw", 1), label=label, **style)
 
 
-def _cone_3d(ax, q0, R0, f):
+def cone_3d(ax, q0, R0, f):
     a = np.asarray(f.axis) / np.linalg.norm(f.axis)
     u = np.cross(a, [1.0, 0, 0] if abs(a[0]) < 0.9 else [0, 1.0, 0])
     u /= np.linalg.norm(u)
@@ -91,37 +88,52 @@ def plot_fingers(traj, path: str | Path | None = None, title: str | None = None)
         colour = COLOURS[i % len(COLOURS)] if dim == 2 else "red"
         p = d.position.sel(finger=f.name).values
         goal_w = q0 + R0 @ np.asarray(f.goal)
+        first = i == 0
         if dim == 2:
-            _sector_2d(ax, q0, sc.hand.heading, f)
+            sector_2d(
+                ax, q0, sc.hand.heading, f, colour=colour, label=f"{f.name}'s allowed region",
+                ls="--", alpha=0.7,
+            )  # fmt: skip
             ax.plot(p[:, 0], p[:, 1], "-", color=colour, lw=1)
             idx = np.linspace(0, len(p) - 1, 8).astype(int)
-            ax.plot(p[idx, 0], p[idx, 1], "o", color=colour, ms=4, label=f.name)
-            ax.plot(p[0, 0], p[0, 1], "o", mfc="none", mec="blue", ms=8)
-            ax.plot(goal_w[0], goal_w[1], "x", color="blue", ms=8, mew=2)
+            ax.plot(p[idx, 0], p[idx, 1], "o", color=colour, ms=4, label=f"{f.name}'s path")
+            ax.plot(
+                p[0, 0], p[0, 1], "o", mfc="none", mec="blue", ms=9, zorder=4,
+                label="start" if first else None,
+            )  # fmt: skip
+            ax.plot(
+                goal_w[0], goal_w[1], "x", color="blue", ms=9, mew=2, zorder=5,
+                label="goal" if first else None,
+            )  # fmt: skip
         else:
-            _cone_3d(ax, q0, R0, f)
+            cone_3d(ax, q0, R0, f)
             ax.plot(p[:, 0], p[:, 1], p[:, 2], "-", color="red", lw=1.5, label=f.name)
             ax.scatter(*p[0], color="blue", s=25)
             ax.scatter(*goal_w, color="blue", marker="x", s=60)
     if dim == 2:
         scale = max(f.d_max for f in sc.fingers)
         draw_hand_arrow(ax, q0, sc.hand.heading, 0.6 * scale)
+        ax.plot([], [], color="blue", lw=2, label="hand (heading)")
         ax.set_aspect("equal")
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0), framealpha=0.9)
     else:
         ax.set_box_aspect((1, 1, 1))
-        ax.set_zlabel("z")
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
-    ax.legend(fontsize=8, loc="upper left")
+        ax.set_zlabel("z (m)")
+        ax.scatter([], [], color="blue", s=25, label="start")
+        ax.scatter([], [], color="blue", marker="x", s=60, label="goal")
+        ax.legend(fontsize=8, loc="upper left")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
     s = traj.summary()
     ax.set_title(
-        title or f"{s['scenario']}: {s['reason']} at t = {s['t_final']:.3g} s", fontsize=10
+        title or f"{s['scenario']}: gradient law (5.3), {s['reason']} at t = {s['t_final']:.3g} s",
+        fontsize=10,
     )
     t = d.time.values
     labels = {
-        "max_distance": "d_max − ρ",
-        "min_distance": "ρ − d_min",
-        "angle": "angle margin [rad]",
+        "max_distance": "d_max − ρ (m)",
+        "min_distance": "ρ − d_min (m)",
+        "angle": "angle margin (rad)",
     }
     for row, c in enumerate(("max_distance", "min_distance", "angle")):
         axm = fig.add_subplot(grid[row, 1])
@@ -135,5 +147,5 @@ def plot_fingers(traj, path: str | Path | None = None, title: str | None = None)
         axm.axhline(0, color="grey", lw=0.8)
         axm.set_ylabel(labels[c], fontsize=8)
         axm.grid(alpha=0.3)
-    axm.set_xlabel("t [s]")
+    axm.set_xlabel("t (s)")
     return finish_figure(fig, path)

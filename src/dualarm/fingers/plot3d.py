@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dualarm.fingers.model import Finger  # noqa: E402
-from dualarm.fingers.plot import _cone_3d  # noqa: E402
+from dualarm.fingers.plot import cone_3d  # noqa: E402
 from dualarm.plot import finish_figure, plot_finger_margins  # noqa: E402
 
 HAND_COLOURS = ["black", "darkgreen", "purple", "brown"]  # red is the fingers' colour
@@ -65,7 +65,7 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
         for k in np.linspace(0, end, 4).astype(int):  # the cone segment travels with the hand
             R = hand_rotation(np.asarray(th[k]), hand.pitch, 3)
             for f in hand.fingers:
-                _cone_3d(world, np.array([x[k], y[k], z[k]]), R, f)
+                cone_3d(world, np.array([x[k], y[k], z[k]]), R, f)
         for f in hand.fingers:
             p = d.finger_position.sel(finger=f"{hand.agent}.{f.name}").values
             world.plot(p[:, 0], p[:, 1], p[:, 2], color="red", lw=1)
@@ -93,7 +93,7 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
     _sphere(local, R.T @ (centre - q), obstacle.radius, n=24)
     for f in hand.fingers:
         f = Finger.model_validate(f.model_dump())
-        _cone_3d(local, np.zeros(3), np.eye(3), f)
+        cone_3d(local, np.zeros(3), np.eye(3), f)
         off = d.finger_offset.sel(finger=f"{hand.agent}.{f.name}").values
         local.plot(off[:, 0], off[:, 1], off[:, 2], color="red", lw=1.5)
         local.scatter(*off[0], color="blue", s=25)

@@ -375,7 +375,7 @@ def _strip(traj, ax, blit: bool = True) -> Updater:
 
 
 def _finger_scene(traj, size: int, dpi: int):
-    from dualarm.fingers.plot import _cone_3d, _sector_2d
+    from dualarm.fingers.plot import cone_3d, sector_2d
 
     sc = scenario_of(traj)
     d = traj.data
@@ -391,14 +391,14 @@ def _finger_scene(traj, size: int, dpi: int):
         c = FINGER_COLOURS[j % len(FINGER_COLOURS)] if dim == 2 else "red"
         goal = q0 + R0 @ np.asarray(f.goal, float)
         if dim == 2:
-            _sector_2d(ax, q0, sc.hand.heading, f)
+            sector_2d(ax, q0, sc.hand.heading, f)
             ax.plot(*pos[0, j], "o", mfc="none", mec="blue", ms=8)
             ax.plot(*goal, "x", color="blue", ms=8, mew=2)
             trails.append(_dyn(ax.plot([], [], "-", color=c, lw=1.2)[0]))
             tips.append(_dyn(ax.plot([], [], "o", color=c, ms=6, label=f.name)[0]))
             links.append(_dyn(ax.plot([], [], "-", color=c, lw=0.6, alpha=0.6)[0]))
         else:
-            _cone_3d(ax, q0, R0, f)
+            cone_3d(ax, q0, R0, f)
             ax.scatter(*pos[0, j], color="blue", s=25)
             ax.scatter(*goal, color="blue", marker="x", s=60)
             trails.append(ax.plot([], [], [], "-", color=c, lw=1.8)[0])

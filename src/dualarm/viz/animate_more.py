@@ -180,11 +180,11 @@ def grasp3d_scene(traj, size: int, dpi: int):
     world.set_title("the world: hands carried by the end effectors", fontsize=8)
     # the first hand's frame: its cone segment stands still, the object comes towards it
     from dualarm.fingers.model import Finger
-    from dualarm.fingers.plot import _cone_3d
+    from dualarm.fingers.plot import cone_3d
 
     hand0, base0, R0, *_ = hands[0]
     for f in hand0.fingers:
-        _cone_3d(local, np.zeros(3), np.eye(3), Finger.model_validate(f.model_dump()))
+        cone_3d(local, np.zeros(3), np.eye(3), Finger.model_validate(f.model_dump()))
         local.scatter(*f.goal, color="blue", marker="x", s=50)
     local.quiver(0, 0, 0, 0.03, 0, 0, color="blue", lw=2)
     sphere_local = local.plot([], [], [], color="grey", lw=0.5)[0]
