@@ -50,7 +50,7 @@ class FieldSlice:
     v: np.ndarray  # (nv,)
     psi: np.ndarray  # (nv, nu) log10(−ln φ); NaN where φ is undefined
     descent: np.ndarray  # (nv, nu, 2) unit direction of −∇φ in the plane
-    labels: tuple[str, str] = ("x", "y")
+    labels: tuple[str, str] = ("x (m)", "y (m)")
     position: np.ndarray | None = None  # the agent (u, v)
     heading: float | None = None
     goal: np.ndarray | None = None  # (u, v, θ) or (u, v)
@@ -239,7 +239,8 @@ def finger_slice(
         lo, hi = sector_bounds(f)
         outline = sector_outline((0.0, 0.0), 0.0, lo, hi, f.d_min, f.d_max)
         goal = np.asarray(f.goal, float)
-        pos_uv, labels = R0.T @ (position - q0), ("x in the hand frame (forward)", "y (hand)")
+        labels = ("x in the hand frame, forward (m)", "y in the hand frame (m)")
+        pos_uv = R0.T @ (position - q0)
         note = "in the hand frame; grey: outside the allowed region"
         heading = 0.0
     elif q0.shape[0] == 2:
@@ -249,7 +250,7 @@ def finger_slice(
         lo, hi = sector_bounds(f)
         outline = sector_outline(q0, heading, lo, hi, f.d_min, f.d_max)
         goal = q0 + R0 @ np.asarray(f.goal, float)
-        pos_uv, labels = position, ("x", "y")
+        pos_uv, labels = position, ("x (m)", "y (m)")
         note = "grey: outside the allowed region, where φ is undefined"
     else:  # the plane through the hand holding the cone's axis and the fingertip
         e1 = R0 @ (np.asarray(f.axis, float) / np.linalg.norm(f.axis))
@@ -263,7 +264,7 @@ def finger_slice(
         outline = sector_outline((0.0, 0.0), 0.0, -f.span, f.span, f.d_min, f.d_max)
         g = R0 @ np.asarray(f.goal, float)
         goal, pos_uv = np.array([g @ e1, g @ e2]), np.array([r @ e1, r @ e2])
-        labels = ("along the cone axis", "across, towards the fingertip")
+        labels = ("along the cone axis (m)", "across, towards the fingertip (m)")
         note = "plane through the hand holding the cone axis and the fingertip; goal projected"
     pos_hand = q0 if q0.shape[0] == 2 and not hand_frame else np.zeros(2)
     vals, bracket = _finger_grid(
@@ -397,8 +398,9 @@ def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | Non
         bar.set_ticks(qs)
         bar.set_ticklabels([_phi_label(ok[int(q * (ok.size - 1))]) for q in qs])
     bar.set_label(f"φ_{fsl.agent} (colour = its rank over the picture)", fontsize=8)
-    for cx, cy, r in fsl.circles:
-        ax.add_patch(plt.Circle((cx, cy), r, fill=False, color="blue", lw=1.5))
+    for k, (cx, cy, r) in enumerate(fsl.circles):
+        label = "obstacle (inside: φ undefined)" if k == 0 else None
+        ax.add_patch(plt.Circle((cx, cy), r, fc="0.86", ec="blue", lw=1.5, label=label, zorder=2))
     for x, y, th, name in fsl.others:
         ax.plot(x, y, "o", color="darkorange", ms=6)
         if np.isfinite(th):
@@ -474,7 +476,10 @@ def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | Non
     ax.set_aspect("equal")
     ax.set_xlabel(fsl.labels[0])
     ax.set_ylabel(fsl.labels[1])
-    ax.legend(loc="lower left", fontsize=7, framealpha=0.85)
+    if not fsl.circles:  # grey where φ is undefined: outside the allowed region
+        ax.add_patch(plt.Rectangle((0, 0), 0, 0, fc="0.86", ec="none", label="φ undefined"))
+    # the legend beside the picture, so it hides no label or region
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.13), fontsize=7, ncol=3, frameon=False)
     ax.set_title(
         (title or f"φ of {fsl.agent} at t = {fsl.time:.3g} s, with −∇φ streamlines")
         + f"\n{fsl.note}",
