@@ -129,3 +129,22 @@ def test_without_offscreen_gl_a_physics_run_falls_back_to_stick_figures(
     frames = _frames(tmp_path / "fallback.gif")
     assert anim.frames == len(frames) == len(idx) and frames[0].shape[1] == 480
     assert (_links(frames[0]) ^ _links(frames[-1])).sum() > 50
+
+
+def test_agent_markers_sit_on_the_hands_in_every_frame(planar_run):
+    """The agents' panel shows each agent where the arms' reference has it at that frame (the
+    hand tracks it to < 1 mm), not at the next record, which early on lies centimetres ahead."""
+    from dualarm.robot.animate import _Steps
+
+    run, _ = planar_run
+    steps = _Steps(run)
+    idx = steps.frames(120)
+    shown = steps.agents_at_frames(idx).data
+    worst = 0.0
+    for k in idx:
+        i = steps.agent_record(int(k))
+        for side, track in run.tracks.items():
+            name = run.traj.agents[run._agent_index(side)]
+            marker = [float(shown[v].isel(time=i).sel(agent=name)) for v in ("x", "y")]
+            worst = max(worst, float(np.linalg.norm(np.asarray(marker) - track.T[k, :2, 3])))
+    assert worst < 2e-3, worst

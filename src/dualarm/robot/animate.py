@@ -76,9 +76,10 @@ def animate_robot(
         arms = _image_layer(left, frames, idx, how)
     else:
         arms = _arms_layer(left, run, steps, idx, spatial, how)
-    agents = [_arm_layer(run.traj, right)]
+    shown = steps.agents_at_frames(idx)  # the agents where the arms' reference has them
+    agents = [_arm_layer(shown, right)]
     if kind_of(run.traj) == "grasp":
-        agents.append(_grasp_layer(run.traj, right, dots=False))
+        agents.append(_grasp_layer(shown, right, dots=False))
     right.set_title("the agents (end effectors)", fontsize=8)
     clock = _dyn(fig.text(0.5, 0.01, "", ha="center", va="bottom", fontsize=8))
     name = f"{run.traj.data.attrs.get('scenario', '')}, {run.plan.robot} arms"
@@ -112,6 +113,7 @@ class _Steps:
         self.t = run.ref.t[0] + dt * np.arange(n)
         self.t[: self.n_ref] = run.ref.t
         self.times = run.traj.data.time.values
+        self.shown_times = self.times
 
     def frames(self, max_frames: int) -> np.ndarray:
         """At most ``max_frames`` steps, first and last included, spaced 70 % by the hands' path
@@ -145,8 +147,28 @@ class _Steps:
         return float(self.run.ref.t_agent[self.ref_step(k)])
 
     def agent_record(self, k: int) -> int:
-        i = int(np.searchsorted(self.times, self.t_agent(k)))
-        return min(i, len(self.times) - 1)
+        """The record of :meth:`agents_at_frames`'s trajectory at step ``k``'s agent time."""
+        i = int(np.searchsorted(self.shown_times, self.t_agent(k)))
+        return min(i, len(self.shown_times) - 1)
+
+    def agents_at_frames(self, idx: np.ndarray):
+        """The agents' trajectory with the frames' agent times added to its records, the poses
+        there interpolated as the arms' reference interpolates them (:func:`retime`). A frame
+        between two records then shows the agents where the hands are asked to be, not at the
+        next record (which, where the agents move fast, lies centimetres ahead)."""
+        d = self.run.traj.data
+        extra = np.array([self.t_agent(int(k)) for k in idx])
+        self.shown_times = np.union1d(self.times, extra)
+        names = ["x", "y", "theta", "goal_x", "goal_y", "finger_position"]
+        import xarray as xr
+
+        shown = xr.Dataset(
+            {n: _interp_time(d[n], self.shown_times) for n in names if n in d},
+            attrs=d.attrs,
+        )
+        if "finger_hand" in d:
+            shown["finger_hand"] = d["finger_hand"]
+        return type(self.run.traj)(shown)
 
     def phase(self, k: int) -> str:
         if k < self.n_ref:
@@ -163,6 +185,18 @@ class _Steps:
 
         model, _ = self.run.mujoco  # type: ignore[attr-defined]
         return render_frames(model, self.history["qpos"][idx])
+
+
+def _interp_time(da, times: np.ndarray):
+    """``da`` (time first) linearly interpolated at ``times`` (NumPy only, no SciPy)."""
+    da = da.transpose("time", ...)
+    flat = da.values.reshape(len(da.time), -1)
+    out = np.stack([np.interp(times, da.time.values, col) for col in flat.T], axis=1)
+    import xarray as xr
+
+    coords = {k: v for k, v in da.coords.items() if "time" not in v.dims}
+    data = out.reshape((len(times),) + da.shape[1:])
+    return xr.DataArray(data, dims=da.dims, coords={**coords, "time": times})
 
 
 def _image_layer(ax, frames: list[np.ndarray], idx: np.ndarray, how: str):
