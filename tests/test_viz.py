@@ -282,3 +282,20 @@ def test_notebook_display_of_plot_animation_and_page(fig11_nc, tmp_path):
         assert html_data["text/html"].startswith("<iframe srcdoc=")
     finally:
         InteractiveShell.clear_instance()
+
+
+def test_animation_frames_follow_the_motion():
+    """A grasp's hands arrive in the first tenth of the run: frames evenly spaced in time would
+    leave them still in all but a few; spaced by motion they move in a good share of them."""
+    import numpy as np
+
+    import dualarm as da
+    from dualarm.viz.common import frame_indices, motion_progress
+
+    traj = da.simulate("grasp")
+    d = traj.data
+    idx = frame_indices(d.time.values, 120, motion_progress(traj))
+    hands = np.stack([d.x.values, d.y.values], -1)[idx]
+    moving = np.linalg.norm(np.diff(hands, axis=0), axis=-1).max(axis=1) > 1e-3
+    assert moving.sum() >= 0.4 * len(idx), (moving.sum(), len(idx))
+    assert idx[0] == 0 and idx[-1] == d.sizes["time"] - 1  # start and end both shown

@@ -85,5 +85,5 @@ def plot_network(traj, path: str | Path | None = None, title: str | None = None)
         axm.grid(alpha=0.3)
         if row == 0 and d.sizes["edge"] <= 10:
             axm.legend(fontsize=6, ncol=2)
-    axm.set_xlabel("t [s]")
+    axm.set_xlabel("t (s)")
     return finish_figure(fig, path)

@@ -33,6 +33,7 @@ from dualarm.viz.common import (  # noqa: E402
     grasp_finger_colour,
     kind_of,
     leaders,
+    motion_progress,
     obstacles,
     scenario_of,
     sector_bounds,
@@ -70,12 +71,13 @@ def animate(
     dpi: int = 100,
     progress: Callable[[int, int], None] | None = None,
 ) -> Animation:
-    """Write ``traj`` as ``path`` (``.gif`` or ``.mp4``), at most ``max_frames`` frames evenly
-    spaced in time, ``size`` pixels wide. ``progress(done, total)`` is called per frame."""
+    """Write ``traj`` as ``path`` (``.gif`` or ``.mp4``), at most ``max_frames`` frames spaced
+    70 % by motion and 30 % by time (:func:`motion_progress`), ``size`` pixels wide.
+    ``progress(done, total)`` is called per frame."""
     path = Path(path)
     check_settings(path, fps, size, dpi)
     times = traj.data.time.values
-    idx = frame_indices(times, max_frames)
+    idx = frame_indices(times, max_frames, motion_progress(traj))
     fig, update = build_scene(traj, size=size, dpi=dpi)
     return write_frames(fig, update, idx, path, fps, progress)
 
@@ -351,7 +353,7 @@ def _strip(traj, ax, blit: bool = True) -> Updater:
     ax.set_xlim(t[0], t[-1])
     ax.tick_params(labelsize=6)
     ax.grid(alpha=0.3)
-    ax.set_xlabel("t [s]", fontsize=7, labelpad=1)
+    ax.set_xlabel("t (s)", fontsize=7, labelpad=1)
     cursor = _dyn(ax.axvline(t[0], color="red", lw=1), blit)
     clock = _dyn(
         ax.text(

@@ -126,14 +126,43 @@ def obtain(
     return simulate_with_progress(sc, quiet=quiet)
 
 
-def frame_indices(times: np.ndarray, max_frames: int) -> np.ndarray:
-    """At most ``max_frames`` record indices, evenly spaced in time, first and last included."""
+def frame_indices(
+    times: np.ndarray, max_frames: int, progress: np.ndarray | None = None
+) -> np.ndarray:
+    """At most ``max_frames`` record indices, first and last included, evenly spaced in time
+    or, given a nondecreasing ``progress`` per record, evenly spaced in it."""
     if max_frames < 2:
         raise ScenarioError("--max-frames", "must be at least 2")
+    axis = times if progress is None else progress
     n = min(max_frames, len(times))
-    targets = np.linspace(times[0], times[-1], n)
-    idx = np.clip(np.searchsorted(times, targets), 0, len(times) - 1)
+    targets = np.linspace(axis[0], axis[-1], n)
+    idx = np.clip(np.searchsorted(axis, targets), 0, len(times) - 1)
     return np.unique(idx)
+
+
+MOTION_SHARE = 0.7  # frames spaced 70 % by how far things moved, 30 % by time
+
+
+def motion_progress(traj: Trajectory) -> np.ndarray:
+    """Per record: 70 % the path length travelled so far by every agent and fingertip, 30 %
+    the time, each as a fraction of its total. Frames evenly spaced in it follow the motion
+    (a grasp's hands arrive in a tenth of the run; evenly in time, most frames would be still)
+    and still advance where nothing moves."""
+    d = traj.data
+    t = d.time.values
+    paths = []
+    if "x" in d and "y" in d:
+        paths.append(np.stack([d.x.values, d.y.values], axis=-1))
+    for name in ("finger_position", "position"):
+        if name in d and d[name].dims[0] == "time":
+            paths.append(d[name].values)
+    arc = np.zeros(len(t))
+    for p in paths:
+        step = np.linalg.norm(np.diff(p, axis=0), axis=-1).reshape(len(t) - 1, -1).sum(axis=1)
+        arc[1:] += np.cumsum(np.nan_to_num(step))
+    span = max(float(t[-1] - t[0]), 1e-300)
+    moved = arc / arc[-1] if arc[-1] > 0 else np.zeros_like(arc)
+    return MOTION_SHARE * moved + (1 - MOTION_SHARE) * (t - t[0]) / span
 
 
 def sector_bounds(f) -> tuple[float, float]:

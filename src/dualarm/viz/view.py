@@ -354,7 +354,7 @@ def write_view(
         2,
         frame_data=lambda n, k: {"x": [t[k], t[k]], "y": [lo_m if lo_m > 0 else 0.0, hi_m]},
     )
-    fig.update_xaxes(title_text="t [s]", row=3, col=2)
+    fig.update_xaxes(title_text="t (s)", row=3, col=2)
     if lo_m > 0:  # clearances span decades
         fig.update_yaxes(type="log", row=3, col=2)
 
