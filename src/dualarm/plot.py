@@ -124,16 +124,16 @@ def plot_paths(traj: Trajectory, ax, arrows: int = 14):
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    handles, labels = ax.get_legend_handles_labels()
-    order = sorted(range(len(labels)), key=lambda k: not labels[k].startswith("Agent"))
-    ax.legend(
-        [handles[k] for k in order],
-        [labels[k] for k in order],
-        loc="best",
-        fontsize=8,
-        framealpha=0.85,
-    )
+    agents_first_legend(ax, loc="best", fontsize=8, framealpha=0.85)
     ax.grid(alpha=0.2)
+
+
+def agents_first_legend(ax, **kwargs) -> None:
+    """``ax``'s legend with the agents first, then the markers (start, goal, obstacle)."""
+    handles, labels = ax.get_legend_handles_labels()
+    agent = [lab.startswith("Agent") or "agents" in lab for lab in labels]
+    order = sorted(range(len(labels)), key=lambda k: not agent[k])
+    ax.legend([handles[k] for k in order], [labels[k] for k in order], **kwargs)
 
 
 def _agent_label(i: int, name: str, role: str, count: int) -> str | None:
@@ -229,6 +229,10 @@ def plot_grasp(traj, path: str | Path | None = None, title: str | None = None):
     ax.set_title(
         title or f"{s['scenario']}: hands {s['reason']} at t = {s['t_final']:.3g} s; object {held}",
         fontsize=10,
+    )
+    # the legend below the axes: the inset takes the top
+    agents_first_legend(
+        ax, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=4, fontsize=8, frameon=False
     )
     inset = ax.inset_axes([0.36, 0.52, 0.28, 0.4])
     plot_paths(traj, inset, arrows=0)

@@ -68,12 +68,13 @@ def plot_network(traj, path: str | Path | None = None, title: str | None = None)
         span = float(np.ptp(d.position.values[..., 0]))
         draw_hand_arrow(ax, q0, heading, 0.25 * span)
     ax.set_aspect("equal")
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
     ax.legend(fontsize=8, loc="best")
     s = traj.summary()
     ax.set_title(
-        title or f"{s['scenario']}: {s['reason']} at t = {s['t_final']:.3g} s", fontsize=10
+        title or f"{s['scenario']}: law {s['law']}, {s['reason']} at t = {s['t_final']:.3g} s",
+        fontsize=10,
     )
     t = d.time.values
     for row, c in enumerate(kinds):

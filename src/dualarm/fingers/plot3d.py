@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 
 from dualarm.fingers.model import Finger  # noqa: E402
 from dualarm.fingers.plot import cone_3d  # noqa: E402
-from dualarm.plot import finish_figure, plot_finger_margins  # noqa: E402
+from dualarm.plot import error_curve, finish_figure, plot_finger_margins  # noqa: E402
 
 HAND_COLOURS = ["black", "darkgreen", "purple", "brown"]  # red is the fingers' colour
 
@@ -76,9 +76,9 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
     _equal(world, lo, hi)
     world.view_init(elev=35, azim=-70)
     world.set_zticks([-0.2, 0.0, 0.2])
-    world.set_xlabel("x")
-    world.set_ylabel("y")
-    world.set_zlabel("z")
+    world.set_xlabel("x (m)")
+    world.set_ylabel("y (m)")
+    world.set_zlabel("z (m)")
     s = traj.summary()
     held = "held" if s["grasp"]["held"] else "not held"
     fig.suptitle(
@@ -102,20 +102,21 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
     reach = max(f.d_max for f in hand.fingers)
     _equal(local, -reach * np.ones(3), reach * np.ones(3))
     local.view_init(elev=12, azim=-75)
-    local.set_xlabel("x (hand axis)")
-    local.set_ylabel("y")
-    local.set_zlabel("z")
+    local.set_xlabel("x, hand axis (m)")
+    local.set_ylabel("y (m)")
+    local.set_zlabel("z (m)")
     local.set_title(f"{hand.agent}'s hand frame: fingers converge as it moves", fontsize=10)
     axe = fig.add_subplot(grid[0, 2])
     err = traj.position_error()
     for i, name in enumerate(traj.agents):
+        values, met = error_curve(err.sel(agent=name).values)
         axe.semilogy(
             t,
-            np.maximum(err.sel(agent=name).values, 1e-6),
-            label=name,
+            values,
+            label=f"{name} (formation met at t = 0)" if met else name,
             color=HAND_COLOURS[i % len(HAND_COLOURS)],
         )
-    axe.set_ylabel("‖q_i − q_di‖ (hands)")
+    axe.set_ylabel("hands' distance to goal (m)", fontsize=8)
     axe.legend(fontsize=7)
     axe.grid(alpha=0.3)
     plot_finger_margins(fig.add_subplot(grid[1, 2], sharex=axe), d)
