@@ -14,3 +14,9 @@ for robot in planar spatial mujoco; do
   dualarm run grasp --robot "$robot" --plot "docs/figures/robot_grasp_$robot.png" --json \
     > "docs/figures/robot_grasp_$robot.json"
 done
+# the animations and field pictures shown in README.md, docs/visualization.md and docs/robot.md
+dualarm animate grasp --out docs/figures/grasp.gif --size 720 --max-frames 100
+dualarm run grasp --robot planar --animate docs/figures/robot_grasp_planar.gif --json > /dev/null
+dualarm field fig4 --agent leader --time 3 --out docs/figures/field_fig4_leader.png
+dualarm field fig8 --agent thumb --out docs/figures/field_fig8_thumb.png
+dualarm field fig11 --agent finger --out docs/figures/field_fig11_finger.png

@@ -52,7 +52,8 @@ def sector_2d(ax, q0, theta0, f, colour: str = "blue", label: str | None = None,
     inner = q0[:, None] + f.d_min * np.stack([np.cos(angles), np.sin(angles)])
     outer = q0[:, None] + f.d_max * np.stack([np.cos(angles), np.sin(angles)])
     outline = np.concatenate([inner, outer[:, ::-1], inner[:, :1]], axis=1)
-    ax.plot(outline[0], outline[1], "-", color=colour, lw=style.pop("lw", 1), label=label, **style)
+    style = {"lw": 1, "ls": "-", **style}
+    ax.plot(outline[0], outline[1], color=colour, label=label, **style)
 
 
 def cone_3d(ax, q0, R0, f):
