@@ -123,7 +123,11 @@ def run(
         list[str] | None, typer.Option("--set", help="Override a field: key=value")
     ] = None,
     solver: Annotated[
-        str | None, typer.Option(help="rk4 (fixed step) or dopri5 (adaptive)")
+        str | None,
+        typer.Option(
+            help="rk4 (fixed step, the default) or dopri5 (adaptive: fewer steps on smooth "
+            "runs, far more where an agent rests on a switch; docs/reproduction.md)"
+        ),
     ] = None,
     theta_nh: Annotated[str | None, typer.Option(help="Reading of (4.7): dipole or thesis")] = None,
     evaluation: Annotated[
