@@ -18,9 +18,11 @@ Vary = Annotated[
 ]
 Set = Annotated[list[str] | None, typer.Option("--set", help="Override a field in every run")]
 Law = Annotated[str | None, typer.Option(help="1 (4.1), 2 (4.4) or first-z")]
-Workers = Annotated[int | None, typer.Option(help="Run on a local Dask cluster of N processes")]
+Workers = Annotated[
+    int | None, typer.Option(help="Run on a local Dask cluster of N processes (extra: cluster)")
+]
 Scheduler = Annotated[
-    str | None, typer.Option(help="Run on a Dask scheduler, e.g. tcp://host:8786")
+    str | None, typer.Option(help="Run on a Dask scheduler, e.g. tcp://host:8786 (extra: cluster)")
 ]
 ChunkSize = Annotated[int, typer.Option(help="Runs per batched computation (bounds memory)")]
 Json = Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object")]
