@@ -73,6 +73,11 @@ def make_system(
         edge_c=jnp.asarray([m.c for m in maps], dtype=jnp.float64),
         edge_kc=jnp.full((e,), kc, dtype=jnp.float64),
         edge_kf=jnp.ones((e,), dtype=jnp.float64),
+        u_max=full(jnp.inf),
+        omega_max=full(jnp.inf),
+        Kv=full(8.0),
+        dipole=full(0.1),
+        arrive_radius=full(5e-4),
     )
 
 

@@ -180,6 +180,11 @@ def run_fingers(fs, r0, R0, t_max=20.0):
         dt_min=jnp.array(1e-6),
         dt_max=jnp.array(1e-2),
         max_steps=jnp.array(10**6),
+        state_bound=jnp.array(1e4),
+        stall_window=jnp.array(jnp.inf),
+        stall_progress=jnp.array(0.0),
+        mark_t=jnp.array(0.0),
+        mark_m=jnp.array(jnp.inf),
     )
     out = _runner(int(30.0 / 0.05) + 3)(fs, jnp.asarray(r0), jnp.asarray(R0), ctrl)
     margins = np.asarray(_all_factors(fs, jnp.asarray(R0), out.states))[: int(out.n_records)]

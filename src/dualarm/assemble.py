@@ -6,11 +6,14 @@ tiny XLA computation per operation; ``jit`` converts them on the way in.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from dualarm.fields.dipolar import DipolarSystem
 from dualarm.fields.neighbours import make_sensing
 from dualarm.formation import AffinePoseMap, mirror_map, offset_map, rotation_map
+from dualarm.laws.hybrid import HYBRID_LIMITS
 from dualarm.scenario import FormationEdge, Scenario
 from dualarm.solvers import StepControl
 
@@ -23,11 +26,25 @@ def edge_map(edge: FormationEdge) -> AffinePoseMap:
     return offset_map(edge.offset)
 
 
+AGENT_COLUMNS = ("k", "lam", "eps_nh", "h", "Ku", "Kw", "Kz", "radius", "u_max", "omega_max",
+                 "Kv", "dipole", "arrive_radius")  # fmt: skip
+
+
+def command_limits(scenario: Scenario, law: str) -> tuple[list[float], list[float]]:
+    """Every agent's ``(u_max, ω_max)``: its own, else ``[limits]``, else the law's default
+    (unbounded for the thesis's laws, :data:`HYBRID_LIMITS` for the hybrid law)."""
+    default = HYBRID_LIMITS if law == "hybrid" else (math.inf, math.inf)
+    lim = scenario.limits
+    u = [a.u_max or lim.u_max or default[0] for a in scenario.agents]
+    w = [a.omega_max or lim.omega_max or default[1] for a in scenario.agents]
+    return u, w
+
+
 # dtype and per-run shape of every array field of DipolarSystem (N agents, M obstacles,
 # E edges); the values come from _columns
 def _layout(n: int, m: int, e: int) -> dict[str, tuple[type, tuple[int, ...]]]:
     f8 = np.float64
-    agent = {k: (f8, (n,)) for k in ("k", "lam", "eps_nh", "h", "Ku", "Kw", "Kz", "radius")}
+    agent = {k: (f8, (n,)) for k in AGENT_COLUMNS}
     edge = {k: (f8, (e,)) for k in ("edge_sigma", "edge_c", "edge_kc", "edge_kf")}
     return {
         "has_goal": (np.bool_, (n,)),
@@ -43,10 +60,11 @@ def _layout(n: int, m: int, e: int) -> dict[str, tuple[type, tuple[int, ...]]]:
     }
 
 
-def _columns(scenario: Scenario) -> dict[str, list]:
+def _columns(scenario: Scenario, law: str | None = None) -> dict[str, list]:
     """Every array field of the system as plain Python values, before any array is made."""
     n = len(scenario.agents)
-    f, g = scenario.field, scenario.gains
+    f, g, hy = scenario.field, scenario.gains, scenario.hybrid
+    u_max, omega_max = command_limits(scenario, law or scenario.law)
     maps = [edge_map(e) for e in scenario.formation]
     index = {a.name: i for i, a in enumerate(scenario.agents)}
     agents, obstacles, edges = scenario.agents, scenario.obstacles, scenario.formation
@@ -56,6 +74,10 @@ def _columns(scenario: Scenario) -> dict[str, list]:
         **{k: [float(v)] * n for k, v in (("k", f.k), ("lam", f.lam), ("eps_nh", f.eps_nh),
                                           ("h", f.h), ("Ku", g.Ku), ("Kw", g.Kw), ("Kz", g.Kz))},
         "radius": [a.radius for a in agents],
+        "u_max": u_max,
+        "omega_max": omega_max,
+        **{k: [float(v)] * n for k, v in (("Kv", hy.Kv), ("dipole", hy.dipole),
+                                          ("arrive_radius", hy.arrive_radius))},
         "obstacle_center": [o.center for o in obstacles],
         "obstacle_radius": [o.radius for o in obstacles],
         "edge_source": [index[e.source] for e in edges],
@@ -83,8 +105,9 @@ def _sizes(scenario: Scenario) -> tuple[int, int, int]:
     return len(scenario.agents), len(scenario.obstacles), len(scenario.formation)
 
 
-def assemble_system(scenario: Scenario) -> DipolarSystem:
-    columns = _columns(scenario)
+def assemble_system(scenario: Scenario, law: str | None = None) -> DipolarSystem:
+    """The arrays of one run; ``law`` (default: the scenario's) picks the default limits."""
+    columns = _columns(scenario, law)
     arrays = {
         k: np.array(columns[k], dtype=dtype).reshape(shape)
         for k, (dtype, shape) in _layout(*_sizes(scenario)).items()
@@ -92,7 +115,7 @@ def assemble_system(scenario: Scenario) -> DipolarSystem:
     return DipolarSystem(**arrays, sensing=_sensing(scenario))
 
 
-def assemble_systems(scenarios: list[Scenario]) -> DipolarSystem:
+def assemble_systems(scenarios: list[Scenario], law: str | None = None) -> DipolarSystem:
     """The systems of many runs of one shape, stacked on a leading run axis: the same
     arrays as stacking :func:`assemble_system` of each, one array per field instead of one
     per field and run (a sweep chunk or a batch spends its set-up here)."""
@@ -100,8 +123,10 @@ def assemble_systems(scenarios: list[Scenario]) -> DipolarSystem:
     if len(sizes) != 1 or any(s.field.sensing_radius is not None for s in scenarios):
         import jax
 
-        return jax.tree.map(lambda *xs: np.stack(xs), *[assemble_system(s) for s in scenarios])
-    columns = [_columns(s) for s in scenarios]
+        return jax.tree.map(
+            lambda *xs: np.stack(xs), *[assemble_system(s, law) for s in scenarios]
+        )
+    columns = [_columns(s, law) for s in scenarios]
     arrays = {
         k: np.array([c[k] for c in columns], dtype=dtype).reshape((len(scenarios), *shape))
         for k, (dtype, shape) in _layout(*sizes.pop()).items()
@@ -114,4 +139,4 @@ def initial_poses(scenario: Scenario) -> np.ndarray:
 
 
 def step_control(scenario: Scenario) -> StepControl:
-    return StepControl.from_settings(scenario.solver)
+    return StepControl.from_settings(scenario.solver, scenario.stop)

@@ -39,7 +39,7 @@ def run_batch(
     for s in scenarios[1:]:  # these choose the compiled code, so they must agree
         if (s.theta_nh, s.solver.method) != (first.theta_nh, first.solver.method):
             raise ValueError("all scenarios of a batch need the same theta_nh and solver.method")
-    systems = assemble_systems(scenarios)
+    systems = assemble_systems(scenarios, law)
     numbers, structure = split_structure(systems, batched=True)
     controls = _stack([step_control(s) for s in scenarios])
     args = (
@@ -64,12 +64,14 @@ def run_batch(
     final = np.asarray(out.y_final)
     errors = np.hypot(final[..., 0] - goals[..., 0], final[..., 1] - goals[..., 1])
     status, t_final, steps = (np.asarray(x) for x in (out.status, out.t_final, out.steps))
+    lowest = np.asarray(out.monitor_min)
     return [
         {
             "reason": REASONS[int(status[j])],
             "t_final": float(t_final[j]),
             "steps": int(steps[j]),
             "position_error": errors[j].tolist(),
+            "min_clearance": float(lowest[j]),
             "final": final[j].tolist(),
             "batch_wall_s": wall,
             "evaluation": used,

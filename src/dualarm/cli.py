@@ -33,7 +33,10 @@ LAW_ALIASES = {
     "second": "second",
     "first-z": "first-z",
     "1z": "first-z",
+    "hybrid": "hybrid",
 }
+# `dualarm run` exit status when the run did not arrive (see --allow-unconverged)
+EXIT_NOT_ARRIVED = 3
 
 
 @functools.cache
@@ -65,10 +68,19 @@ def run(
     scenario: Annotated[
         str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")
     ],
-    law: Annotated[str | None, typer.Option(help="1 (4.1), 2 (4.4) or first-z")] = None,
+    law: Annotated[
+        str | None, typer.Option(help="1 (4.1), 2 (4.4), first-z or hybrid (from anywhere)")
+    ] = None,
     set_: Annotated[
         list[str] | None, typer.Option("--set", help="Override a field: key=value")
     ] = None,
+    allow_unconverged: Annotated[
+        bool,
+        typer.Option(
+            "--allow-unconverged",
+            help=f"Exit 0 even when the run did not arrive (default: exit {EXIT_NOT_ARRIVED})",
+        ),
+    ] = False,
     solver: Annotated[
         str | None, typer.Option(help="rk4 (fixed step) or dopri5 (adaptive)")
     ] = None,
@@ -95,7 +107,12 @@ def run(
         Path | None, typer.Option(help="With --robot: the arms moving, FILE.gif or FILE.mp4")
     ] = None,
 ) -> None:
-    """Simulate a scenario and report whether it converged."""
+    """Simulate a scenario and report whether it converged.
+
+    Exit status: 0 when the run arrived (converged, or stopped where the scenario declares its
+    goal blocked), 3 when it did not (stalled, time or step limit, a numerical fault; 0 with
+    --allow-unconverged), 2 on bad input.
+    """
     from dualarm._jax import enable_compilation_cache
     from dualarm.scenario import load_scenario
     from dualarm.simulate import simulate
@@ -162,6 +179,8 @@ def run(
         _print_summary(summary, out, plot)
         if animate is not None:
             print(f"animation: {anim!r}")
+    if not summary.get("arrived", summary["converged"]) and not allow_unconverged:
+        raise typer.Exit(code=EXIT_NOT_ARRIVED)
 
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
@@ -199,6 +218,10 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
         f"[{colour}]{s['reason']}[/] at t = {s['t_final']:.4g} s "
         f"({s['steps']} steps, {s['wall_s']:.2f} s wall)"
     )
+    if s.get("stalled_agents"):
+        stalled = ", ".join(f"{k}: {v}" for k, v in s["stalled_agents"].items())
+        verdict = "arrived as declared" if s.get("arrived") else "did not arrive"
+        console.print(f"stalled agents ({verdict}): {stalled}", highlight=False)
     table = Table(box=None)
     for col in ("agent", "final (x, y, θ)", "goal (x, y, θ)", "|Δq|", "|Δθ|"):
         table.add_column(col, no_wrap=True)

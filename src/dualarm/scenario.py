@@ -85,11 +85,33 @@ class Gains(_Strict):
     Kz: NonNegative = 50.0
 
 
+class Limits(_Strict):
+    """Bounds on the commands ``|u| ≤ u_max`` (m/s), ``|ω| ≤ omega_max`` (rad/s), for every
+    agent (an agent's own ``u_max``/``omega_max`` override them). Unset: the thesis's laws run
+    unbounded, as printed; the hybrid law uses its defaults (``HYBRID_LIMITS``)."""
+
+    u_max: Positive | None = None
+    omega_max: Positive | None = None
+
+
+class HybridParams(_Strict):
+    """Parameters of the hybrid law (:mod:`dualarm.laws.hybrid`, docs/convergence.md)."""
+
+    Kv: Positive = 8.0  # 1/s: speed gain, u ≈ Kv · distance to the goal below saturation
+    dipole: NonNegative = 0.1  # fraction of the field's h (3.3) the law steers on
+    arrive_radius: Positive = 5e-4  # m: inside it the heading turns to the goal heading
+
+
 class Agent(_Strict):
     name: str = Field(min_length=1)
     start: Pose
     goal: Pose | None = None
     radius: NonNegative = 0.0
+    u_max: Positive | None = None
+    omega_max: Positive | None = None
+    # the goal lies inside or on an obstacle on purpose (the robustness case of Section 4.3):
+    # the agent is expected to rest at that obstacle's boundary, which counts as its outcome
+    goal_in_obstacle: bool = False
 
 
 class Obstacle(_Strict):
@@ -138,6 +160,9 @@ class SolverSettings(_Strict):
     dt_max: Positive = 1e-2
     max_steps: Annotated[int, Field(gt=0, le=10**12)] = 20_000_000
     segments: Annotated[int, Field(gt=0, le=10_000)] = 20
+    # a state component beyond this (m, or rad for an unwrapped heading) is a blow-up: the run
+    # stops with `numerical_fault` at the first such step, keeping the last good state
+    state_bound: Annotated[float, BeforeValidator(_number), Field(gt=0, le=1e8)] = 1e4
 
     @model_validator(mode="after")
     def _steps_are_ordered(self) -> SolverSettings:
@@ -160,16 +185,23 @@ class StopRule(_Strict):
 
     position_tol: Positive = 1e-3
     heading_tol: Positive = 1e-2
+    # Stall detector: every `stall_window` simulated seconds the run's distance to its goals
+    # (Σ_i pos_err_i/position_tol + head_err_i/heading_tol) must have shrunk by the fraction
+    # `stall_progress`, or the run ends as `stalled`. None switches it off.
+    stall_window: Positive | None = 3.0
+    stall_progress: Annotated[float, BeforeValidator(_number), Field(ge=0, lt=1)] = 0.01
 
 
 class Scenario(_Strict):
     kind: Literal["end_effectors"] = "end_effectors"
     name: str = "scenario"
     description: str = ""
-    law: LawName = "second"
+    law: LawName = "hybrid"
     theta_nh: ThetaNhReading = "dipole"
     field: FieldParams = FieldParams()
     gains: Gains = Gains()
+    limits: Limits = Limits()
+    hybrid: HybridParams = HybridParams()
     agents: list[Agent] = Field(min_length=1)
     obstacles: list[Obstacle] = []
     formation: list[FormationEdge] = []
@@ -229,7 +261,32 @@ class Scenario(_Strict):
             raise ValueError(
                 f"obstacles: names must be unique and differ from agent names: {clash}"
             )
+        self._goals_are_free()
         return self
+
+    def _goals_are_free(self) -> None:
+        """A leader's goal inside or on an obstacle cannot be reached: rejected unless the
+        agent declares ``goal_in_obstacle = true`` (and then it must be inside one)."""
+        for agent in self.agents:
+            if agent.goal is None:
+                continue
+            inside = [
+                o.name
+                for o in self.obstacles
+                if np.hypot(agent.goal[0] - o.center[0], agent.goal[1] - o.center[1])
+                <= o.radius + agent.radius
+            ]
+            if inside and not agent.goal_in_obstacle:
+                raise ValueError(
+                    f"agents.{agent.name}.goal lies inside or on obstacle {inside[0]!r}, so it "
+                    "cannot be reached: move the goal out of it, or set "
+                    f"agents.{agent.name}.goal_in_obstacle = true if that is meant"
+                )
+            if agent.goal_in_obstacle and not inside:
+                raise ValueError(
+                    f"agents.{agent.name}.goal_in_obstacle is true but its goal lies in no "
+                    "obstacle: drop the flag"
+                )
 
 
 # --------------------------------------------------------------------------------------------

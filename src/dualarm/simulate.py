@@ -34,8 +34,9 @@ from dualarm.fields.dipolar import (
 )
 from dualarm.laws.feedback import LAWS, feedback
 from dualarm.laws.heading import THETA_NH_READINGS
+from dualarm.outcome import stall_causes
 from dualarm.scenario import Scenario, load_scenario
-from dualarm.solvers import REASONS, RUNNING, SOLVERS, TIME_LIMIT, integrate
+from dualarm.solvers import REASONS, RUNNING, SOLVERS, STALLED, TIME_LIMIT, integrate
 from dualarm.trajectory import Trajectory
 
 ProgressCallback = Callable[[float, float], None]
@@ -72,6 +73,15 @@ def goal_reached(sys: DipolarSystem, P: jax.Array, position_tol, heading_tol) ->
     return jnp.all((pos_err <= position_tol) & (head_err <= heading_tol))
 
 
+def goal_distance(sys: DipolarSystem, P: jax.Array, position_tol, heading_tol) -> jax.Array:
+    """The stall detector's progress measure: ``Σ_i pos_err_i/position_tol +
+    head_err_i/heading_tol`` (in tolerances; below 1 per term where the stopping rule holds)."""
+    goal = agent_goals(sys, P)
+    pos_err = jnp.hypot(P[:, 0] - goal[:, 0], P[:, 1] - goal[:, 1])
+    head_err = jnp.abs(wrap_angle(P[:, 2] - goal[:, 2]))
+    return jnp.sum(pos_err / position_tol + head_err / heading_tol)
+
+
 @functools.lru_cache(maxsize=64)
 def segment_runner(law: str, reading: str, method: str, max_records: int, structure: Structure):
     """The compiled segment of a run: ``run(numbers, P0, control, t0, t_end, dt0, tols…)``.
@@ -83,7 +93,7 @@ def segment_runner(law: str, reading: str, method: str, max_records: int, struct
     def run(numbers, P0, control, t0, t_end, dt0, position_tol, heading_tol):
         sys = with_structure(numbers, structure)
         rate = batchable_rate(law, reading, structure)
-        clearance, reached = batchable_checks(structure)
+        clearance, reached, distance = batchable_checks(structure)
         return integrate(
             lambda P: rate(numbers, P),
             P0,
@@ -98,6 +108,7 @@ def segment_runner(law: str, reading: str, method: str, max_records: int, struct
             feasible=lambda P: clearance(numbers, P) > 0,
             monitor=lambda P: clearance(numbers, P),
             fault=None if sys.sensing is None else lambda P: neighbour_overflow(sys, P),
+            progress=lambda P: distance(numbers, P, position_tol, heading_tol),
         )
 
     return jax.jit(run)
@@ -115,7 +126,10 @@ def batchable_checks(structure: Structure):
     def reached(numbers, P, position_tol, heading_tol):
         return goal_reached(with_structure(numbers, structure), P, position_tol, heading_tol)
 
-    return batch_minor(clearance), batch_minor(reached)
+    def distance(numbers, P, position_tol, heading_tol):
+        return goal_distance(with_structure(numbers, structure), P, position_tol, heading_tol)
+
+    return batch_minor(clearance), batch_minor(reached), batch_minor(distance)
 
 
 EVALUATIONS = ("auto", "array", "elementwise", "native")
@@ -253,7 +267,7 @@ def simulate(
     _check_choice("theta_nh", reading, THETA_NH_READINGS)
     _check_choice("evaluation", evaluation, EVALUATIONS)
 
-    sys = assemble_system(scenario)
+    sys = assemble_system(scenario, law)
     control = step_control(scenario)
     s = scenario.solver
     numbers, structure = split_structure(sys)
@@ -298,10 +312,13 @@ def simulate(
     steps = rejected = 0
     lowest = math.inf
     status = RUNNING
+    out = None
     tol = (np.array(scenario.stop.position_tol), np.array(scenario.stop.heading_tol))
     for seg in range(segments):
         t_end = seg_ends[seg]
         budget = control._replace(max_steps=np.array(max(s.max_steps - steps, 1)))
+        if out is not None:  # the stall detector's mark continues across segments
+            budget = budget.carried(out)
         args = (numbers, P, budget, np.array(t), np.array(t_end), dt, *tol)
         if evaluation != "array":  # replays: no XLA executable kept on disk
             out = runner(*args)
@@ -328,6 +345,17 @@ def simulate(
     poses = np.concatenate(states)
     prepared.result()  # its exceptions, if any, are raised here
     diag = diagnostics(sys, poses, law, reading)
+    causes: list = [None] * len(scenario.agents)
+    if status == STALLED:
+        causes = stall_causes(
+            jax.tree.map(lambda a: np.asarray(a)[None], numbers),
+            structure,
+            P[None],
+            law,
+            reading,
+            *(np.array([v]) for v in tol),
+            np.array([[a.goal_in_obstacle for a in scenario.agents]]),
+        )[0]
     return Trajectory.from_run(
         scenario=scenario,
         law=law,
@@ -342,6 +370,7 @@ def simulate(
         wall_s=wall,
         min_clearance_all_steps=lowest,
         evaluation=evaluation,
+        stall_causes=causes,
     )
 
 

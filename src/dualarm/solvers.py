@@ -19,8 +19,7 @@ import jax.numpy as jnp
 SolverName = Literal["rk4", "dopri5"]
 SOLVERS: tuple[str, ...] = get_args(SolverName)
 
-RUNNING, CONVERGED, TIME_LIMIT, NON_FINITE, INFEASIBLE, STEP_LIMIT, OVERFLOW = range(7)
-DIVERGED = 1e8  # |state| above this is reported as a numerical fault
+RUNNING, CONVERGED, TIME_LIMIT, NON_FINITE, INFEASIBLE, STEP_LIMIT, OVERFLOW, STALLED = range(8)
 REASONS = {
     RUNNING: "running",
     CONVERGED: "converged",
@@ -29,6 +28,7 @@ REASONS = {
     INFEASIBLE: "left_feasible_set",
     STEP_LIMIT: "step_limit",
     OVERFLOW: "neighbour_overflow",  # a cell list could not hold every sensed neighbour
+    STALLED: "stalled",  # no progress towards the goals over a whole stall window
 }
 
 
@@ -43,27 +43,27 @@ class StepControl(NamedTuple):
     dt_min: jax.Array
     dt_max: jax.Array
     max_steps: jax.Array
+    state_bound: jax.Array  # |state| beyond this is a blow-up: the step is not taken
+    stall_window: jax.Array  # simulated seconds between progress checks (inf: never)
+    stall_progress: jax.Array  # the fraction the progress measure must shrink per window
+    mark_t: jax.Array  # time of the last progress check (carried from segment to segment)
+    mark_m: jax.Array  # the progress measure there (inf before the first check)
 
     @classmethod
-    def from_settings(cls, s) -> StepControl:
-        """From a scenario's ``[solver]`` table (NumPy arrays; ``jit`` converts them)."""
+    def from_settings(cls, s, stop=None) -> StepControl:
+        """From a scenario's ``[solver]`` and ``[stop]`` tables (NumPy arrays; ``jit`` converts
+        them). Without ``stop`` no stall is detected."""
         import numpy as np
 
-        return cls(
-            *(
-                np.array(v)
-                for v in (
-                    s.dt,
-                    s.t_max,
-                    s.record_dt,
-                    s.rtol,
-                    s.atol,
-                    s.dt_min,
-                    s.dt_max,
-                    s.max_steps,
-                )
-            )
-        )
+        window = np.inf if stop is None or stop.stall_window is None else stop.stall_window
+        fraction = 0.0 if stop is None else stop.stall_progress
+        values = (s.dt, s.t_max, s.record_dt, s.rtol, s.atol, s.dt_min, s.dt_max, s.max_steps)
+        values += (s.state_bound, window, fraction, 0.0, np.inf)
+        return cls(*(np.array(v) for v in values))
+
+    def carried(self, out: Integration) -> StepControl:
+        """The control of the next segment: the progress mark continues from ``out``."""
+        return self._replace(mark_t=out.mark_t, mark_m=out.mark_m)
 
 
 class Integration(NamedTuple):
@@ -77,6 +77,8 @@ class Integration(NamedTuple):
     rejected: jax.Array
     status: jax.Array
     monitor_min: jax.Array  # smallest monitor(y) over every accepted state (inf without one)
+    mark_t: jax.Array  # the stall detector's last check (pass on with StepControl.carried)
+    mark_m: jax.Array
 
 
 def rk4_step(f, y, dt):
@@ -130,6 +132,7 @@ def integrate(
     feasible: Callable[[jax.Array], jax.Array],
     monitor: Callable[[jax.Array], jax.Array] | None = None,
     fault: Callable[[jax.Array], jax.Array] | None = None,
+    progress: Callable[[jax.Array], jax.Array] | None = None,
 ) -> Integration:
     """Integrate ``y' = f(y)`` from ``y0`` at ``t0`` to at most ``t_end`` (default t_max).
 
@@ -141,6 +144,14 @@ def integrate(
     ``monitor(y)``, if given, is minimised over every accepted state (not only the recorded
     ones): the run's true minimum clearance, say. ``fault(y)``, if given, is checked on every
     new state: True stops the run with OVERFLOW, keeping the last good state.
+
+    ``progress(y)`` (≥ 0, 0 at the goal), if given, is the stall detector's measure: every
+    ``control.stall_window`` seconds of simulated time it is compared with its value at the
+    previous check, and a run whose measure did not shrink by the fraction
+    ``control.stall_progress`` ends with STALLED. The check times depend only on ``t``, and the
+    mark travels in and out (``mark_t``, ``mark_m``), so segments never change where a run stops.
+    A state with a component beyond ``control.state_bound`` (a blow-up) is never taken: the
+    step is retried smaller and, at ``dt_min``, reported as NON_FINITE with the last good state.
     """
     t_end = control.t_max if t_end is None else t_end
     dt0 = control.dt if dt0 is None else dt0
@@ -165,8 +176,16 @@ def integrate(
     def cond(c):
         return c[6] == RUNNING
 
+    def check_progress(took, t_new, y_next, mark_t, mark_m):
+        if progress is None:
+            return jnp.array(False), mark_t, mark_m
+        due = took & (t_new - mark_t >= control.stall_window)
+        m = progress(y_next)
+        stalled = due & (m > (1.0 - control.stall_progress) * mark_m)
+        return stalled, jnp.where(due, t_new, mark_t), jnp.where(due, m, mark_m)
+
     def body(c):
-        t, y, dt, steps, rejected, n, status, times, states, lowest = c
+        t, y, dt, steps, rejected, n, status, times, states, lowest, mark_t, mark_m = c
         # Only t_max clips a step: a segment end (t_end < t_max) is a pause after the step that
         # crosses it, so cutting a run into segments never changes the steps it takes.
         h = jnp.minimum(dt, control.t_max - t)
@@ -185,7 +204,7 @@ def integrate(
             factor = jnp.where(err_norm == 0, 5.0, factor)
             dt_next = jnp.clip(h * factor, control.dt_min, control.dt_max)
         # a state this large has diverged (an unstable step) even while still finite
-        finite = jnp.all(jnp.isfinite(y_new) & (jnp.abs(y_new) < DIVERGED))
+        finite = jnp.all(jnp.isfinite(y_new) & (jnp.abs(y_new) < control.state_bound))
         ok = finite & feasible(y_new)
         # A step that lands outside the feasible set (or a stage that did, giving NaN) is
         # retried with a quarter of the step; only below dt_min is it reported as a fault.
@@ -197,26 +216,34 @@ def integrate(
         t_new = jnp.where(take, t + h, t)
         y_next = jnp.where(take, y_new, y)
         steps_new = steps + take.astype(steps.dtype)
+        stalled, mark_t, mark_m = check_progress(take, t_new, y_next, mark_t, mark_m)
         new_status = jnp.select(
             [
                 faulty,
                 accept & ~finite & ~can_shrink,
                 accept & finite & ~ok & ~can_shrink,
                 take & stop(y_next),
+                stalled,
                 take & (t_new >= t_end - 1e-12 * jnp.maximum(1.0, jnp.abs(t_end))),
                 steps_new >= control.max_steps,
             ],
-            [OVERFLOW, NON_FINITE, INFEASIBLE, CONVERGED, TIME_LIMIT, STEP_LIMIT],
+            [OVERFLOW, NON_FINITE, INFEASIBLE, CONVERGED, STALLED, TIME_LIMIT, STEP_LIMIT],
             default=RUNNING,
         )
         times, states, n = record(t_new, y_next, n, times, states, take, new_status != RUNNING)
         rejected = rejected + (~take).astype(rejected.dtype)
         lowest = jnp.where(take, jnp.minimum(lowest, watch(y_new)), lowest)
-        return (t_new, y_next, dt_next, steps_new, rejected, n, new_status, times, states, lowest)
+        return (
+            t_new, y_next, dt_next, steps_new, rejected, n, new_status, times, states, lowest,
+            mark_t, mark_m,
+        )  # fmt: skip
 
     zero = jnp.array(0, dtype=jnp.int64)
-    carry = (t0, y0, dt0, zero, zero, jnp.array(1), status0, times, states, watch(y0))
-    t, y, dt, steps, rejected, n, status, times, states, lowest = jax.lax.while_loop(
-        cond, body, carry
+    marks = (jnp.asarray(control.mark_t, jnp.float64), jnp.asarray(control.mark_m, jnp.float64))
+    carry = (t0, y0, dt0, zero, zero, jnp.array(1), status0, times, states, watch(y0), *marks)
+    t, y, dt, steps, rejected, n, status, times, states, lowest, mark_t, mark_m = (
+        jax.lax.while_loop(cond, body, carry)
     )
-    return Integration(times[:-1], states[:-1], n, t, y, dt, steps, rejected, status, lowest)
+    return Integration(
+        times[:-1], states[:-1], n, t, y, dt, steps, rejected, status, lowest, mark_t, mark_m
+    )

@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from dualarm.angles import wrap_angle_np
+from dualarm.laws.feedback import BRANCH_NAMES
+from dualarm.outcome import cause_summary
 from dualarm.scenario import Scenario, scenario_to_toml
 
 if TYPE_CHECKING:
@@ -88,6 +90,7 @@ class Trajectory:
         wall_s: float,
         min_clearance_all_steps: float = math.nan,
         evaluation: str = "array",
+        stall_causes: list | None = None,
     ) -> Trajectory:
         agents = [a.name for a in scenario.agents]
         others = agents + [o.name for o in scenario.obstacles]
@@ -120,6 +123,7 @@ class Trajectory:
                 "theta_nh": theta_nh,
                 "evaluation": evaluation,
                 "reason": reason,
+                "stall_causes": json.dumps(stall_causes or [None] * len(agents)),
                 "steps": int(steps),
                 "rejected_steps": int(rejected),
                 "wall_s": float(wall_s),
@@ -127,7 +131,9 @@ class Trajectory:
                 "position_tol": scenario.stop.position_tol,
                 "heading_tol": scenario.stop.heading_tol,
                 "scenario_toml": scenario_to_toml(scenario),
-                "branch_codes": "0: w=Kw(theta_nh-theta) (Delta<0); 1: w=-Kw dphi/dtheta; 2: law 1",
+                "branch_codes": "0: w=Kw(theta_nh-theta) (Delta<0); 1: w=-Kw dphi/dtheta; "
+                "2: law 1; "
+                "3: hybrid drive; 4: hybrid arrive",
             },
         )
         return cls(columns)
@@ -160,6 +166,12 @@ class Trajectory:
         return cls(data)
 
     # ------------------------------------------------------------------ views
+    def _stall_report(self) -> dict[str, Any]:
+        """``arrived`` and ``stalled_agents`` (name → cause) of :mod:`dualarm.outcome`."""
+        text = self._attrs.get("stall_causes")  # older files: none recorded
+        causes = json.loads(text) if text else [None] * len(self.agents)
+        return cause_summary(self.reason, self.agents, causes)
+
     @property
     def reason(self) -> str:
         return str(self._attrs["reason"])
@@ -217,6 +229,7 @@ class Trajectory:
             "theta_nh": attrs["theta_nh"],
             "evaluation": attrs.get("evaluation", "array"),  # older files: the array code
             "converged": self.converged,
+            **self._stall_report(),
             "reason": self.reason,
             "t_final": float(v("time")[-1]),
             "steps": int(attrs["steps"]),
@@ -331,5 +344,4 @@ def _num(value) -> float | None:
 
 
 def _branch_share(branch: np.ndarray) -> dict[str, float]:
-    names = {0: "turn_to_heading", 1: "descend_theta", 2: "first_law"}
-    return {names[c]: float(np.mean(branch == c)) for c in np.unique(branch)}
+    return {BRANCH_NAMES[int(c)]: float(np.mean(branch == c)) for c in np.unique(branch)}

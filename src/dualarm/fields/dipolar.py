@@ -58,6 +58,11 @@ class DipolarSystem(NamedTuple):
     edge_c: jax.Array  # (E,)
     edge_kc: jax.Array  # (E,) K_c: weight of the edge in the source's γ (3.5)
     edge_kf: jax.Array  # (E,) weight of the edge in the target's γ (3.6; 1 in the thesis)
+    u_max: jax.Array  # (N,) bound on |u| (inf: unbounded)
+    omega_max: jax.Array  # (N,) bound on |ω| (inf: unbounded)
+    Kv: jax.Array  # (N,) hybrid law: speed gain (1/s)
+    dipole: jax.Array  # (N,) hybrid law: fraction of h it steers on
+    arrive_radius: jax.Array  # (N,) hybrid law: where the heading turns to the goal's
     sensing: Sensing | None = None  # sensing radius of (3.4) (None: every pair, as the thesis)
 
     @property

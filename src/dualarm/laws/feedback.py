@@ -8,6 +8,7 @@ Branch codes (recorded in trajectories):
     0 — (4.4b) first branch, ``ω = K_ω (θ_nh − θ)`` (Δ < 0)
     1 — (4.4b) second branch, ``ω = −K_ω ∂φ/∂θ`` (Δ ≥ 0)
     2 — first law (4.1), which has no branch
+    3, 4 — the hybrid law (:mod:`dualarm.laws.hybrid`): drive along the field, arrive (turn to θ_d)
 """
 
 from __future__ import annotations
@@ -20,10 +21,18 @@ import jax.numpy as jnp
 from dualarm.angles import cos_sin, thesis_sign, wrap_angle
 from dualarm.fields.dipolar import DipolarSystem, OwnGradient, own_gradients
 from dualarm.laws.heading import ThetaNhReading, desired_heading
+from dualarm.laws.hybrid import BRANCH_ARRIVE, BRANCH_DRIVE, hybrid_law
 
-LawName = Literal["first", "first-z", "second"]
+LawName = Literal["first", "first-z", "second", "hybrid"]
 LAWS: tuple[str, ...] = get_args(LawName)
 BRANCH_TURN_TO_HEADING, BRANCH_DESCEND_THETA, BRANCH_NONE = 0, 1, 2
+BRANCH_NAMES = {
+    BRANCH_TURN_TO_HEADING: "turn_to_heading",
+    BRANCH_DESCEND_THETA: "descend_theta",
+    BRANCH_NONE: "first_law",
+    BRANCH_DRIVE: "drive",
+    BRANCH_ARRIVE: "arrive",
+}
 
 
 class LawOutput(NamedTuple):
@@ -83,7 +92,15 @@ def second_law(sys: DipolarSystem, f: OwnGradient, P: jax.Array, theta_nh):
 def feedback(
     sys: DipolarSystem, P: jax.Array, law: LawName = "second", reading: ThetaNhReading = "dipole"
 ) -> LawOutput:
-    """Inputs of every agent under ``law`` ("first", "first-z" or "second")."""
+    """Inputs of every agent under ``law`` ("first", "first-z", "second" or "hybrid").
+
+    The thesis's laws are clipped to ``|u| ≤ u_max``, ``|ω| ≤ ω_max`` (a no-op at the default
+    inf, so the reproduction is unchanged); the hybrid law saturates smoothly itself. For the
+    hybrid law ``field`` is the field it steers on (:func:`~dualarm.laws.hybrid.steering_system`).
+    """
+    if law == "hybrid":
+        u, omega, branch, theta_nh, f = hybrid_law(sys, P)
+        return LawOutput(u=u, omega=omega, branch=branch, theta_nh=theta_nh, field=f)
     f = own_gradients(sys, P)
     theta_nh = desired_heading(f.bracket, P, f.goal, reading)
     if law == "second":
@@ -92,4 +109,6 @@ def feedback(
         u, omega, branch = first_law(sys, f, P, theta_nh, with_z=law == "first-z")
     else:
         raise ValueError(f"law must be one of {LAWS}, got {law!r}")
+    u = jnp.clip(u, -sys.u_max, sys.u_max)
+    omega = jnp.clip(omega, -sys.omega_max, sys.omega_max)
     return LawOutput(u=u, omega=omega, branch=branch, theta_nh=theta_nh, field=f)

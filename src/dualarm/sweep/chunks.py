@@ -19,7 +19,8 @@ import numpy as np
 from dualarm import _jax  # noqa: F401  (float64)
 from dualarm.angles import wrap_angle
 from dualarm.errors import ScenarioError
-from dualarm.solvers import StepControl, integrate
+from dualarm.outcome import arrived, stall_causes
+from dualarm.solvers import REASONS, STALLED, StepControl, integrate
 
 INVALID = -1  # status of a row whose scenario failed validation (it is not run)
 
@@ -118,8 +119,42 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
             value = np.where(valid, value, INVALID)
         elif np.issubdtype(value.dtype, np.floating):
             value = np.where(valid.reshape((-1,) + (1,) * (value.ndim - 1)), value, np.nan)
+        elif value.dtype == bool:
+            value = value & valid
+        elif value.dtype == object:
+            value = np.where(valid, value, "")
         result[key] = value
     return result
+
+
+def row_outcomes(scenarios, numbers, structure, final, status, law: str):
+    """Per run: the stall causes as one string (``agent: cause`` pairs, "" if none) and whether
+    it arrived (:func:`dualarm.outcome.arrived`)."""
+    first = next(s for s in scenarios if s is not None)
+    names = [a.name for a in first.agents]
+    causes: list[list] = [[None] * len(names) for _ in scenarios]
+    stalled = np.flatnonzero(status == STALLED)
+    if stalled.size:
+        pick = jax.tree.map(lambda a: np.asarray(a)[stalled], numbers)
+        chosen = [scenarios[j] or first for j in stalled]
+        found = stall_causes(
+            pick,
+            structure,
+            final[stalled],
+            law,
+            first.theta_nh,
+            np.array([s.stop.position_tol for s in chosen]),
+            np.array([s.stop.heading_tol for s in chosen]),
+            np.array([[a.goal_in_obstacle for a in s.agents] for s in chosen]),
+        )
+        for j, c in zip(stalled, found, strict=True):
+            causes[j] = c
+    text = [
+        ", ".join(f"{n}: {c}" for n, c in zip(names, row, strict=True) if c is not None)
+        for row in causes
+    ]
+    done = [arrived(REASONS[int(st)], row) for st, row in zip(status, causes, strict=True)]
+    return np.array(text, dtype=object), np.array(done)
 
 
 def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray]:
@@ -133,7 +168,7 @@ def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray
             raise ScenarioError("--vary", f"row {i} changes the number of agents/obstacles/edges")
     law = task.law or first.law
     padded = _pad(scenarios, task.chunk_size)
-    systems = assemble_systems(padded)
+    systems = assemble_systems(padded, law)
     try:
         numbers, structure = split_structure(systems, batched=True)
     except ValueError as exc:
@@ -154,7 +189,10 @@ def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray
     out = runner(*args)
     goals = np.asarray(jax.vmap(agent_goals)(systems, out.y_final))
     final = np.asarray(out.y_final)
+    cause, arrived = row_outcomes(padded, numbers, structure, final, np.asarray(out.status), law)
     return {
+        "cause": cause,
+        "arrived": arrived,
         "status": np.asarray(out.status),
         "t_final": np.asarray(out.t_final),
         "steps": np.asarray(out.steps),

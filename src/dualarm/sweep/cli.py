@@ -17,7 +17,7 @@ Vary = Annotated[
     typer.Option("--vary", help="key=start:stop:count[:log] or key=a,b,c (repeatable)"),
 ]
 Set = Annotated[list[str] | None, typer.Option("--set", help="Override a field in every run")]
-Law = Annotated[str | None, typer.Option(help="1 (4.1), 2 (4.4) or first-z")]
+Law = Annotated[str | None, typer.Option(help="1 (4.1), 2 (4.4), first-z or hybrid")]
 Workers = Annotated[int | None, typer.Option(help="Run on a local Dask cluster of N processes")]
 Scheduler = Annotated[
     str | None, typer.Option(help="Run on a Dask scheduler, e.g. tcp://host:8786")
@@ -184,12 +184,13 @@ def print_summary(s: dict, out: Path | None) -> None:
 
     console = Console()
     console.print(
-        f"[bold]{s['scenario']}[/]: {s['converged']} of {s['valid']} valid runs converged "
-        f"({100 * s['success_rate']:.1f} %), {s['runs'] - s['valid']} invalid; "
+        f"[bold]{s['scenario']}[/]: {s.get('arrived', s['converged'])} of {s['valid']} valid runs "
+        f"arrived ({100 * s['success_rate']:.1f} %; {s['converged']} converged), "
+        f"{s['runs'] - s['valid']} invalid; "
         f"{s['wall_s']:.1f} s wall"
     )
     console.print("reasons: " + ", ".join(f"{k} {v}" for k, v in s["reasons"].items()))
-    for key in ("min_clearance", "min_margin", "t_final_converged"):
+    for key in ("stall_causes", "min_clearance", "min_margin", "t_final_converged"):
         if key in s:
             console.print(f"{key}: {s[key]}")
     if s["worst"]:
@@ -199,8 +200,9 @@ def print_summary(s: dict, out: Path | None) -> None:
         for col in ("run", "reason", "error (m)", "command"):
             table.add_column(col, overflow="fold")
         for w in s["worst"]:
+            reason = w["reason"] + (f" ({w['cause']})" if w.get("cause") else "")
             table.add_row(
-                str(w["run"]), w["reason"], f"{w.get('max_position_error', 0):.3g}", w["command"]
+                str(w["run"]), reason, f"{w.get('max_position_error', 0):.3g}", w["command"]
             )
         console.print(table)
     if "invalid_example" in s:

@@ -51,15 +51,22 @@ class SweepResult:
         valid = reasons != "invalid"
         n_valid = int(valid.sum())
         ok = d["converged"].values
+        if "arrived" in d:  # converged, or stopped where the scenario declared it must
+            ok = d["arrived"].values
         out: dict[str, Any] = {
             "scenario": self.source,
             "runs": int(d.sizes["run"]),
             "valid": n_valid,
-            "converged": int(ok.sum()),
+            "converged": int(d["converged"].values.sum()),
+            "arrived": int(ok.sum()),
             "success_rate": float(ok.sum() / n_valid) if n_valid else 0.0,
             "reasons": {r: int((reasons == r).sum()) for r in sorted(set(reasons))},
             "wall_s": float(d.attrs.get("wall_s", float("nan"))),
         }
+        if "cause" in d:
+            causes = [c.split(": ", 1)[1] for row in d["cause"].values.astype(str)
+                      for c in row.split(", ") if c]  # fmt: skip
+            out["stall_causes"] = {c: causes.count(c) for c in sorted(set(causes))}
         if "min_clearance" in d and n_valid:
             out["min_clearance"] = float(np.nanmin(d["min_clearance"].values))
         if "min_margin" in d and n_valid:
@@ -103,6 +110,8 @@ class SweepResult:
         for key in ("t_final", "max_position_error", "min_clearance"):
             if key in d:
                 report[key] = float(d[key].values)
+        if "cause" in d and str(d["cause"].values):
+            report["cause"] = str(d["cause"].values)
         if str(d["message"].values):
             report["message"] = str(d["message"].values)
         return report

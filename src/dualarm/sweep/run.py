@@ -136,14 +136,14 @@ def _check_key(base_raw: dict, key: str, value: Any) -> None:
 
 
 def _table(results: list[dict], rows: list[dict], axes: list[Axis], base, kind: str) -> xr.Dataset:
-    def cat(key: str, fill_shape: tuple[int, ...] = ()) -> np.ndarray:
+    def cat(key: str, fill_shape: tuple[int, ...] = (), fill: Any = np.nan) -> np.ndarray:
         parts = []
         for r in results:
             n = len(r["message"])
             if key in r:
                 parts.append(np.asarray(r[key]))
             else:  # a chunk where every row was invalid
-                parts.append(np.full((n, *fill_shape), INVALID if key == "status" else np.nan))
+                parts.append(np.full((n, *fill_shape), INVALID if key == "status" else fill))
         return np.concatenate(parts)
 
     status = cat("status").astype(int)
@@ -164,6 +164,8 @@ def _table(results: list[dict], rows: list[dict], axes: list[Axis], base, kind: 
         per = "agent"
         extra = {
             "min_clearance": (("run",), cat("min_clearance")),
+            "cause": (("run",), cat("cause", fill="").astype(str)),
+            "arrived": (("run",), cat("arrived", fill=False).astype(bool)),
             "heading_error": (("run", per), cat("heading_error", (len(names),))),
             "final": (("run", per, "pose"), cat("final", (len(names), 3))),
         }
