@@ -7,7 +7,6 @@ status 2 and one line naming the field; a numerical fault is reported in the sum
 
 from __future__ import annotations
 
-import functools
 import gc
 import json
 import sys
@@ -16,10 +15,12 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from dualarm.console import err_console, fail, plain
 from dualarm.errors import ScenarioError
+from dualarm.outputs import check_dir, check_file
 
 if TYPE_CHECKING:
-    from rich.console import Console
+    pass
 
 app = typer.Typer(
     add_completion=False,
@@ -36,17 +37,8 @@ LAW_ALIASES = {
 }
 
 
-@functools.cache
-def err_console() -> Console:
-    """rich's console on stderr, made when first needed (`run --json` never loads rich)."""
-    from rich.console import Console
-
-    return Console(stderr=True)
-
-
 def _fail(message: str) -> None:
-    err_console().print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code=2)
+    fail(message)
 
 
 @app.command("list")
@@ -108,6 +100,7 @@ def run(
             from dualarm.robot.animate import check_animate_option
 
             check_animate_option(animate, robot)
+            check_file(animate, "--animate")
         sc = load_scenario(scenario, set_ or [])
         if robot is not None:  # reachability is checked here, before any simulation
             from dualarm.robot.run import plan_robot
@@ -138,7 +131,7 @@ def run(
                 console=err_console(),
                 transient=True,
             ) as bar:
-                task = bar.add_task(sc.name, total=sc.solver.t_max)
+                task = bar.add_task(plain(sc.name), total=sc.solver.t_max)
                 traj = simulate(
                     sc, **choices, progress=lambda t, _tmax: bar.update(task, completed=t)
                 )
@@ -165,23 +158,18 @@ def run(
 
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+RUN_FILES = ("trajectory.nc", "trajectory.csv", "summary.json", "robot.nc")
 
 
 def _check_outputs(out: Path | None, plot: Path | None, csv: bool) -> None:
     """Reject unusable output paths before any simulation time is spent."""
     if csv and out is None:
         raise ScenarioError("--csv", "needs --out DIR to write trajectory.csv into")
-    if out is not None and out.exists() and not out.is_dir():
-        raise ScenarioError("--out", f"{out} exists and is not a directory")
-    if out is not None:
-        parent = next((p for p in (out, *out.parents) if p.exists()), Path("."))
-        if not parent.is_dir():
-            raise ScenarioError("--out", f"{parent} is not a directory")
+    check_dir(out, "--out", files=RUN_FILES)
     if plot is not None:
         if plot.suffix.lower() not in FIGURE_SUFFIXES:
             raise ScenarioError("--plot", f"file name must end in {', '.join(FIGURE_SUFFIXES)}")
-        if plot.is_dir():
-            raise ScenarioError("--plot", f"{plot} is a directory")
+        check_file(plot, "--plot")
 
 
 def _g(value: float | None, spec: str = ".4g") -> str:
@@ -195,8 +183,8 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
     console = Console()
     colour = "green" if s["converged"] else "yellow"
     console.print(
-        f"[bold]{s['scenario']}[/] law={s['law']} solver={s['solver']}: "
-        f"[{colour}]{s['reason']}[/] at t = {s['t_final']:.4g} s "
+        f"[bold]{plain(s['scenario'])}[/] law={s['law']} solver={s['solver']}: "
+        f"[{colour}]{plain(s['reason'])}[/] at t = {s['t_final']:.4g} s "
         f"({s['steps']} steps, {s['wall_s']:.2f} s wall)"
     )
     table = Table(box=None)
@@ -205,7 +193,7 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
     for a in s["agents"]:
         fmt = lambda v: "(" + ", ".join(_g(x, ".3f") for x in v) + ")"  # noqa: E731
         table.add_row(
-            a["name"],
+            plain(a["name"]),
             fmt(a["final"]),
             fmt(a["goal"]),
             _g(a["position_error"], ".2e"),
@@ -219,10 +207,10 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
         from dualarm.robot.run import summary_lines
 
         for line in summary_lines(s["robot"]):
-            console.print(line, highlight=False)
+            console.print(plain(line), highlight=False)
     for label, path in (("outputs", out), ("figure", plot)):
         if path is not None:
-            console.print(f"{label}: {path}")
+            console.print(f"{label}: {plain(path)}", highlight=False)
 
 
 def _register_sweeps() -> None:
@@ -245,7 +233,7 @@ def main() -> None:
     try:
         app()
     except ScenarioError as exc:  # raised outside a command (should not happen)
-        err_console().print(f"error: {exc}")
+        err_console().print(f"error: {plain(exc)}")
         sys.exit(2)
 
 

@@ -16,6 +16,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from dualarm.outputs import atomic_file  # noqa: E402
+
 if TYPE_CHECKING:
     from dualarm.trajectory import Trajectory
 
@@ -35,8 +37,8 @@ def finish_figure(fig, path: str | Path | None):
     """Lay out ``fig``; if ``path`` is given, write it there (creating folders) and close it."""
     fig.tight_layout()
     if path is not None:
-        Path(path).parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=110)
+        with atomic_file(path) as tmp:  # a failed write leaves no half figure
+            fig.savefig(tmp, dpi=110)
         plt.close(fig)
     else:  # returned to the caller: in Jupyter, show it inline
         from dualarm.viz.notebook import register_figure_display

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from dualarm.angles import wrap_angle_np
+from dualarm.outputs import atomic_file, output_dir, write_text_atomic
 from dualarm.scenario import Scenario, scenario_to_toml
 
 if TYPE_CHECKING:
@@ -242,8 +243,12 @@ class Trajectory:
     def save(self, path: str | Path) -> Path:
         """NetCDF (``.nc``) or CSV (``.csv``, one row per time × agent)."""
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if path.suffix == ".csv":
+        with atomic_file(path) as tmp:
+            self._write(tmp, path.suffix)
+        return path
+
+    def _write(self, path: Path, suffix: str) -> None:
+        if suffix == ".csv":
             cols = [
                 "x",
                 "y",
@@ -262,17 +267,15 @@ class Trajectory:
             frame.to_csv(path, index=False)
         else:
             self.data.to_netcdf(path, engine="h5netcdf")
-        return path
 
     def write_outputs(self, out_dir: str | Path, csv: bool = False) -> dict[str, Path]:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        written = {"trajectory": self.save(out / "trajectory.nc")}
-        if csv:
-            written["csv"] = self.save(out / "trajectory.csv")
-        summary_path = out / "summary.json"
-        summary_path.write_text(json.dumps(self.summary(), indent=2) + "\n")
-        written["summary"] = summary_path
+        with output_dir(out_dir) as out:  # a folder made here is removed if nothing is written
+            written = {"trajectory": self.save(out / "trajectory.nc")}
+            if csv:
+                written["csv"] = self.save(out / "trajectory.csv")
+            summary_path = out / "summary.json"
+            write_text_atomic(summary_path, json.dumps(self.summary(), indent=2) + "\n")
+            written["summary"] = summary_path
         return written
 
     def plot(self, path: str | Path | None = None, **kwargs):

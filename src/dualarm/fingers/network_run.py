@@ -21,6 +21,7 @@ from dualarm.fields.network import (
     network_velocities,
 )
 from dualarm.fingers.run import margin_run_summary
+from dualarm.outputs import atomic_file
 from dualarm.scenario import scenario_to_toml
 from dualarm.solvers import REASONS, StepControl, integrate
 from dualarm.trajectory import Trajectory, _num
@@ -237,11 +238,11 @@ class NetworkTrajectory(Trajectory):
 
     def save(self, path: str | Path) -> Path:
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        if path.suffix == ".csv":
-            self.data[["position"]].to_dataframe().reset_index().to_csv(path, index=False)
-        else:
-            self.data.to_netcdf(path, engine="h5netcdf")
+        with atomic_file(path) as tmp:
+            if path.suffix == ".csv":
+                self.data[["position"]].to_dataframe().reset_index().to_csv(tmp, index=False)
+            else:
+                self.data.to_netcdf(tmp, engine="h5netcdf")
         return path
 
     def plot(self, path: str | Path | None = None, **kwargs):

@@ -17,6 +17,7 @@ import numpy as np
 
 from dualarm.assemble import edge_map
 from dualarm.errors import ScenarioError
+from dualarm.outputs import atomic_file, write_text_atomic
 from dualarm.robot.models import ArmPair, arm_pair
 from dualarm.robot.reach import check_pose
 from dualarm.robot.resolved_rate import Reference, Tracking, retime, track
@@ -174,7 +175,7 @@ class RobotRun:
         import xarray as xr
 
         written = self.traj.write_outputs(out, csv=csv)
-        written["summary"].write_text(json.dumps(self.summary(), indent=2) + "\n")
+        write_text_atomic(written["summary"], json.dumps(self.summary(), indent=2) + "\n")
         ds = xr.Dataset(coords={"time": self.ref.t})
         for side, tr in self.tracks.items():
             ds[f"{side}_q"] = (("time", f"{side}_joint"), tr.q)
@@ -184,7 +185,8 @@ class RobotRun:
             ds[f"{side}_manipulability"] = ("time", tr.manipulability)
         ds = ds.assign_coords(pose=["x", "y", "theta"])
         path = Path(out) / "robot.nc"
-        ds.to_netcdf(path, engine="h5netcdf")
+        with atomic_file(path) as tmp:
+            ds.to_netcdf(tmp, engine="h5netcdf")
         written["robot"] = path
         return written
 

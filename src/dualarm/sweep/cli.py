@@ -9,7 +9,9 @@ from typing import Annotated
 
 import typer
 
+from dualarm.console import fail, plain
 from dualarm.errors import ScenarioError
+from dualarm.outputs import check_dir, check_file
 
 Scenario = Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")]
 Vary = Annotated[
@@ -31,10 +33,7 @@ Evaluation = Annotated[
 
 
 def _fail(message: str) -> None:
-    from rich.console import Console
-
-    Console(stderr=True).print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code=2)
+    fail(message)
 
 
 def _law(law: str | None) -> str | None:
@@ -87,9 +86,11 @@ def _run(
         )
 
 
+SWEEP_FILES = ("sweep.nc", "sweep.csv", "summary.json")
+
+
 def _check_dir(out: Path | None, option: str = "--out") -> None:
-    if out is not None and out.exists() and not out.is_dir():
-        raise ScenarioError(option, f"{out} exists and is not a directory")
+    check_dir(out, option, files=SWEEP_FILES)
 
 
 def sweep(
@@ -155,6 +156,7 @@ def map_(
     try:
         if out.suffix.lower() not in FIGURE_SUFFIXES:
             raise ScenarioError("--out", f"file name must end in {', '.join(FIGURE_SUFFIXES)}")
+        check_file(out, "--out")
         _check_dir(data, "--data")
         result = _run(
             scenario, [x, y], set_, law, None, 0, chunk_size, workers, scheduler, json_, evaluation
@@ -176,7 +178,7 @@ def map_(
         from rich.console import Console
 
         print_summary(summary, data)
-        Console().print(f"map: {out}")
+        Console().print(f"map: {plain(out)}", highlight=False)
 
 
 def print_summary(s: dict, out: Path | None) -> None:
@@ -184,14 +186,14 @@ def print_summary(s: dict, out: Path | None) -> None:
 
     console = Console()
     console.print(
-        f"[bold]{s['scenario']}[/]: {s['converged']} of {s['valid']} valid runs converged "
+        f"[bold]{plain(s['scenario'])}[/]: {s['converged']} of {s['valid']} valid runs converged "
         f"({100 * s['success_rate']:.1f} %), {s['runs'] - s['valid']} invalid; "
         f"{s['wall_s']:.1f} s wall"
     )
-    console.print("reasons: " + ", ".join(f"{k} {v}" for k, v in s["reasons"].items()))
+    console.print(plain("reasons: " + ", ".join(f"{k} {v}" for k, v in s["reasons"].items())))
     for key in ("min_clearance", "min_margin", "t_final_converged"):
         if key in s:
-            console.print(f"{key}: {s[key]}")
+            console.print(plain(f"{key}: {s[key]}"))
     if s["worst"]:
         from rich.table import Table
 
@@ -200,13 +202,16 @@ def print_summary(s: dict, out: Path | None) -> None:
             table.add_column(col, overflow="fold")
         for w in s["worst"]:
             table.add_row(
-                str(w["run"]), w["reason"], f"{w.get('max_position_error', 0):.3g}", w["command"]
+                str(w["run"]),
+                plain(w["reason"]),
+                f"{w.get('max_position_error', 0):.3g}",
+                plain(w["command"]),
             )
         console.print(table)
     if "invalid_example" in s:
         console.print(
             f"invalid, e.g. run {s['invalid_example']['run']}: "
-            f"{s['invalid_example'].get('message', '')}"
+            f"{plain(s['invalid_example'].get('message', ''))}"
         )
     if out is not None:
-        console.print(f"table: {out}")
+        console.print(f"table: {plain(out)}", highlight=False)

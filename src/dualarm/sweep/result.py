@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from dualarm.outputs import atomic_file, output_dir, write_text_atomic
 from dualarm.solvers import REASONS
 from dualarm.sweep.chunks import INVALID
 
@@ -121,8 +122,10 @@ class SweepResult:
 
     def save(self, out_dir: str | Path) -> dict[str, Path]:
         """``sweep.nc`` (the whole table), ``sweep.csv`` (scalar columns), ``summary.json``."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
+        with output_dir(out_dir) as out:  # a folder made here is removed if nothing is written
+            return self._write(out)
+
+    def _write(self, out: Path) -> dict[str, Path]:
         paths = {
             "netcdf": out / "sweep.nc",
             "csv": out / "sweep.csv",
@@ -135,10 +138,12 @@ class SweepResult:
         for name in ds.data_vars:  # NetCDF-4 has no boolean type
             if ds[name].dtype == bool:
                 ds[name] = ds[name].astype(np.int8)
-        ds.to_netcdf(paths["netcdf"], engine="h5netcdf")
+        with atomic_file(paths["netcdf"]) as tmp:
+            ds.to_netcdf(tmp, engine="h5netcdf")
         scalar = [v for v in ds.data_vars if ds[v].dims == ("run",)]
-        ds[scalar].to_dataframe().to_csv(paths["csv"])
-        paths["summary"].write_text(json.dumps(self.summary(), indent=2))
+        with atomic_file(paths["csv"]) as tmp:
+            ds[scalar].to_dataframe().to_csv(tmp)
+        write_text_atomic(paths["summary"], json.dumps(self.summary(), indent=2))
         return paths
 
 

@@ -12,6 +12,7 @@ cursor; a clock in the corner.
 from __future__ import annotations
 
 import base64
+import contextlib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -24,6 +25,7 @@ import numpy as np  # noqa: E402
 
 from dualarm.errors import ScenarioError  # noqa: E402
 from dualarm.fingers.plot import draw_hand_arrow  # noqa: E402
+from dualarm.outputs import atomic_file  # noqa: E402
 from dualarm.viz.common import (  # noqa: E402
     FINGER_COLOURS,
     agent_colour,
@@ -139,15 +141,15 @@ class _GifWriter:
         )
 
     def close(self) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.frames[0].save(
-            self.path,
-            save_all=True,
-            append_images=self.frames[1:],
-            duration=round(1000 / self.fps),
-            loop=0,
-            optimize=True,
-        )
+        with atomic_file(self.path) as tmp:
+            self.frames[0].save(
+                tmp,
+                save_all=True,
+                append_images=self.frames[1:],
+                duration=round(1000 / self.fps),
+                loop=0,
+                optimize=True,
+            )
 
 
 class _Mp4Writer:
@@ -159,12 +161,13 @@ class _Mp4Writer:
                 "--out", "MP4 needs imageio-ffmpeg (pip install imageio-ffmpeg); or write a .gif"
             ) from None
         self.path, self.fps, self.gen, self.ffmpeg = path, fps, None, imageio_ffmpeg
+        self.enter = contextlib.ExitStack()  # the temporary file, renamed on close
 
     def add(self, rgb: np.ndarray) -> None:
         if self.gen is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.tmp = self.enter.enter_context(atomic_file(self.path))
             self.gen = self.ffmpeg.write_frames(
-                str(self.path),
+                str(self.tmp),
                 (rgb.shape[1], rgb.shape[0]),
                 fps=self.fps,
                 codec="libx264",
@@ -178,6 +181,7 @@ class _Mp4Writer:
     def close(self) -> None:
         if self.gen is not None:
             self.gen.close()
+            self.enter.close()
 
 
 def _writer(path: Path, fps: float):

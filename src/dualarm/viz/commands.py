@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from dualarm.console import fail
 from dualarm.errors import ScenarioError
 
 Source = Annotated[
@@ -17,10 +18,7 @@ SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a fiel
 
 
 def _fail(message: str) -> None:
-    from rich.console import Console
-
-    Console(stderr=True).print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code=2)
+    fail(message)
 
 
 def animate_cmd(

@@ -11,7 +11,9 @@ from typing import Any
 
 import numpy as np
 
+from dualarm.console import plain
 from dualarm.errors import ScenarioError
+from dualarm.outputs import check_file
 from dualarm.plot import AGENT_COLOURS
 from dualarm.trajectory import Trajectory
 
@@ -69,11 +71,7 @@ def check_output(path: Path, suffixes: tuple[str, ...], option: str = "--out") -
     """Reject an output path before any simulation time is spent."""
     if path.suffix.lower() not in suffixes:
         raise ScenarioError(option, f"file name must end in {', '.join(suffixes)}, not {path.name}")
-    if path.is_dir():
-        raise ScenarioError(option, f"{path} is a directory")
-    parent = next((p for p in path.parents if p.exists()), Path("."))
-    if not parent.is_dir():
-        raise ScenarioError(option, f"{parent} is not a directory")
+    check_file(path, option)
 
 
 def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
@@ -99,7 +97,7 @@ def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
         console=Console(stderr=True),
         transient=True,
     ) as bar:
-        task = bar.add_task(sc.name, total=t_max)
+        task = bar.add_task(plain(sc.name), total=t_max)
         return simulate(sc, progress=lambda t, _tmax: bar.update(task, completed=t))
 
 

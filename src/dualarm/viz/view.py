@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dualarm.errors import ScenarioError
+from dualarm.outputs import write_text_atomic
 from dualarm.viz.common import (
     FINGER_COLOURS,
     agent_colour,
@@ -426,8 +427,7 @@ def write_view(
         auto_play=False,
         config={"responsive": True},
     )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(_page(traj, body), encoding="utf-8")
+    write_text_atomic(path, _page(traj, body))
     return Page(path, len(idx), agent)
 
 

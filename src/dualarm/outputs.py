@@ -1,0 +1,116 @@
+"""Output paths: checked before any simulation starts, written atomically.
+
+``check_file`` / ``check_dir`` refuse, with the option's name, an output that could not be
+written (a parent that is a file, a folder with no write permission, ``/proc`` or ``/sys``, a
+file name taken by a directory), so no run is lost to its output. ``atomic_file`` yields a
+temporary name in the same folder (same suffix: writers choose the format by it) and renames it
+over the target only when the writer succeeded; ``output_dir`` creates a folder for a run's
+files and removes it again if nothing could be written into it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+from dualarm.errors import ScenarioError
+
+# pseudo file systems: writable-looking, but not a place for results
+FORBIDDEN_ROOTS = (Path("/proc"), Path("/sys"), Path("/dev"))
+
+
+def nearest_existing(path: Path) -> Path:
+    """``path`` itself or its closest ancestor that exists."""
+    path = Path(os.path.abspath(path))
+    return next((p for p in (path, *path.parents) if p.exists()), Path("/"))
+
+
+def _forbidden(path: Path) -> bool:
+    absolute = Path(os.path.abspath(path))
+    return any(absolute == root or root in absolute.parents for root in FORBIDDEN_ROOTS)
+
+
+def _probe(folder: Path, option: str) -> None:
+    """Create and remove a file in ``folder``: the only check that every file system answers."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=".dualarm-probe-", dir=folder)
+    except OSError as exc:
+        raise ScenarioError(option, f"cannot write in {folder}: {exc.strerror}") from None
+    os.close(fd)
+    os.unlink(name)
+
+
+def check_dir(path: Path | None, option: str = "--out", files: tuple[str, ...] = ()) -> None:
+    """An output folder that can be created (or exists) and written; ``files`` inside it must
+    not be directories."""
+    if path is None:
+        return
+    if _forbidden(path):
+        raise ScenarioError(option, f"{path} is on a system file system; choose another folder")
+    existing = nearest_existing(path)
+    if not existing.is_dir():
+        raise ScenarioError(option, f"{existing} exists and is not a directory")
+    for name in files:
+        if (Path(path) / name).is_dir():
+            raise ScenarioError(option, f"{Path(path) / name} is a directory; remove or rename it")
+    _probe(existing, option)
+
+
+def check_file(path: Path | None, option: str = "--out") -> None:
+    """An output file whose folder can be created (or exists) and written."""
+    if path is None:
+        return
+    if _forbidden(path):
+        raise ScenarioError(option, f"{path} is on a system file system; choose another folder")
+    if Path(path).is_dir():
+        raise ScenarioError(option, f"{path} is a directory")
+    existing = nearest_existing(Path(path).parent)
+    if not existing.is_dir():
+        raise ScenarioError(option, f"{existing} exists and is not a directory")
+    if Path(path).exists() and not os.access(path, os.W_OK):
+        raise ScenarioError(option, f"{path} exists and is not writable")
+    _probe(existing, option)
+
+
+@contextlib.contextmanager
+def atomic_file(path: str | Path) -> Iterator[Path]:
+    """A temporary path next to ``path`` (same suffix); renamed to ``path`` if the block
+    succeeds, removed if it fails. The folder is created if needed."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(
+        prefix=f".{path.stem}.", suffix=f".part{path.suffix}", dir=path.parent
+    )
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+@contextlib.contextmanager
+def output_dir(path: str | Path) -> Iterator[Path]:
+    """``path`` created for a run's files; if the block fails and the folder did not exist
+    before, it is removed again (no empty output folder is left behind)."""
+    path = Path(path)
+    created = [p for p in (path, *path.parents) if not p.exists()]
+    path.mkdir(parents=True, exist_ok=True)
+    try:
+        yield path
+    except BaseException:
+        if created:
+            shutil.rmtree(created[-1], ignore_errors=True)
+        raise
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """``Path(path).write_text(text)`` (UTF-8) through :func:`atomic_file`."""
+    with atomic_file(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return Path(path)
