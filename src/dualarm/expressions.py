@@ -16,13 +16,18 @@ _BINARY = {
 _UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
 
 
+def _is_real(value: object) -> bool:
+    """An int or float literal; ``True`` / ``False`` are not numbers here."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
 def evaluate_number(text: str) -> float:
     """Evaluate a tiny arithmetic expression over numbers and ``pi`` (no names, no calls)."""
 
     def walk(node: ast.AST) -> float:
         if isinstance(node, ast.Expression):
             return walk(node.body)
-        if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+        if isinstance(node, ast.Constant) and _is_real(node.value):
             return float(node.value)
         if isinstance(node, ast.Name) and node.id == "pi":
             return math.pi
@@ -38,7 +43,7 @@ def evaluate_number(text: str) -> float:
         value = walk(ast.parse(text.strip(), mode="eval"))
     except (SyntaxError, RecursionError, MemoryError) as exc:
         raise ValueError(f"not a number or an expression in pi: {text!r}") from exc
-    except (ArithmeticError, TypeError) as exc:  # 1/0, 10**10**10, (-1)**0.5 (complex)
+    except (ArithmeticError, TypeError, ValueError) as exc:  # 1/0, 10**10**10, (-1)**0.5 (complex)
         raise ValueError(f"cannot evaluate {text!r}: {exc}") from exc
     if not isinstance(value, float):
         raise ValueError(f"{text!r} is not a real number")

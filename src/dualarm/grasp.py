@@ -21,6 +21,7 @@ from dualarm.errors import ScenarioError
 from dualarm.fingers.model import Finger, FingerField, FingerScenario
 from dualarm.fingers.run import simulate_fingers
 from dualarm.scenario import (
+    Flag,
     Number,
     Positive,
     Scenario,
@@ -73,7 +74,7 @@ class GraspScenario(_Strict):
     object: str = "object"  # the obstacle the fingers close around
     # fingertip fields include the object (as it lies in each hand's frame at the hand's final
     # pose) as an obstacle factor, so a goal may lie inside it: the fingertip stops on it
-    avoid_object: bool = False
+    avoid_object: Flag = False
     grip_distance: Positive = 0.015
     finger_solver: SolverSettings = SolverSettings(dt=1e-2, t_max=20.0, record_dt=0.02)
 

@@ -20,6 +20,7 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    Strict,
     ValidationError,
     field_validator,
     model_validator,
@@ -32,11 +33,23 @@ from dualarm.laws.heading import ThetaNhReading
 from dualarm.solvers import SolverName
 
 
-def _number(value: Any) -> Any:
+def as_number(value: Any) -> Any:
+    """The one number rule of every scenario field: a TOML number or a string in ``pi``
+    (``"-pi/2"``), never a boolean."""
     if isinstance(value, bool):
         raise ValueError("expected a number, got a boolean")
     if isinstance(value, str):
         return evaluate_number(value)
+    return value
+
+
+_number = as_number
+
+
+def as_integer(value: Any) -> Any:
+    """Counts (``swarm.n``, ``cell_capacity``, ``max_steps``): integers, never booleans."""
+    if isinstance(value, bool):
+        raise ValueError("expected an integer, got a boolean")
     return value
 
 
@@ -54,6 +67,14 @@ Number = Annotated[float, BeforeValidator(_number), Field(allow_inf_nan=False)]
 Positive = Annotated[float, BeforeValidator(_number), Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0, allow_inf_nan=False)]
 Coordinate = Annotated[float, BeforeValidator(_coordinate), Field(allow_inf_nan=False)]
+# lengths bounded like coordinates: their squares stay finite in the validation's arithmetic
+Distance = Annotated[float, BeforeValidator(_coordinate), Field(gt=0, allow_inf_nan=False)]
+NonNegativeDistance = Annotated[
+    float, BeforeValidator(_coordinate), Field(ge=0, allow_inf_nan=False)
+]
+Exponent = Annotated[float, BeforeValidator(_number), Field(gt=1, allow_inf_nan=False)]
+Count = Annotated[int, BeforeValidator(as_integer)]
+Flag = Annotated[bool, Strict()]  # true / false only, not 1 or "yes"
 Pose = tuple[Coordinate, Coordinate, Coordinate]
 Point = tuple[Coordinate, Coordinate]
 
@@ -65,7 +86,7 @@ class _Strict(BaseModel):
 class FieldParams(_Strict):
     """Parameters of the dipolar navigation function (3.2)–(3.6)."""
 
-    k: Annotated[float, BeforeValidator(_number), Field(gt=1, allow_inf_nan=False)] = 80.0
+    k: Exponent = 80.0
     lam: Positive = 0.01
     eps_nh: Positive = 0.1
     h: Positive = 1.0
@@ -74,7 +95,7 @@ class FieldParams(_Strict):
     # See dualarm.fields.neighbours and docs/scale.md.
     sensing_radius: Positive | None = None
     neighbours: Literal["cells", "dense"] = "cells"  # how the cut-off sum is evaluated
-    cell_capacity: Annotated[int, Field(gt=0, le=4096)] = 16  # agents per cell (cells only)
+    cell_capacity: Annotated[Count, Field(gt=0, le=4096)] = 16  # agents per cell (cells only)
 
 
 class Gains(_Strict):
@@ -125,6 +146,7 @@ class FormationEdge(_Strict):
 
 
 MAX_RECORDS_PER_SEGMENT = 1e6
+MAX_STEPS_PER_RUN = 1e15  # far beyond any run; keeps step counts finite integers
 
 
 class SolverSettings(_Strict):
@@ -136,8 +158,8 @@ class SolverSettings(_Strict):
     atol: Positive = 1e-9
     dt_min: Positive = 1e-6
     dt_max: Positive = 1e-2
-    max_steps: Annotated[int, Field(gt=0, le=10**12)] = 20_000_000
-    segments: Annotated[int, Field(gt=0, le=10_000)] = 20
+    max_steps: Annotated[Count, Field(gt=0, le=10**12)] = 20_000_000
+    segments: Annotated[Count, Field(gt=0, le=10_000)] = 20
 
     @model_validator(mode="after")
     def _steps_are_ordered(self) -> SolverSettings:
@@ -145,6 +167,8 @@ class SolverSettings(_Strict):
             raise ValueError("dt_min must not exceed dt_max")
         if self.dt_min > self.dt:
             raise ValueError("dt_min must not exceed dt")
+        if self.t_max / self.dt > MAX_STEPS_PER_RUN:
+            raise ValueError(f"t_max / dt must be at most {MAX_STEPS_PER_RUN:g} steps")
         if self.dt > self.t_max / self.segments:
             raise ValueError("dt must not exceed t_max / segments")
         if self.t_max / (self.segments * self.record_dt) > MAX_RECORDS_PER_SEGMENT:
@@ -258,9 +282,10 @@ def load_raw(source: str | Path) -> dict[str, Any]:
             "nor a TOML file",
         )
     try:
-        with path.open("rb") as fh:
-            raw = tomllib.load(fh)
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        if path.stat().st_size > MAX_TOML_BYTES:
+            raise ScenarioError("scenario", f"{path} is larger than {MAX_TOML_BYTES} bytes")
+        raw = parse_toml(path.read_bytes().decode("utf-8"), str(path))
+    except UnicodeDecodeError as exc:
         raise ScenarioError("scenario", f"{path} is not valid TOML: {exc}") from exc
     except OSError as exc:
         raise ScenarioError("scenario", f"cannot read {path}: {exc.strerror}") from exc
@@ -268,13 +293,55 @@ def load_raw(source: str | Path) -> dict[str, Any]:
     return raw
 
 
+MAX_TOML_BYTES = 16 * 2**20
+MAX_DEPTH = 16  # tables and arrays inside each other; the deepest scenario format uses 5
+MAX_INTEGER = 2**63  # integers beyond this are typos (and Python refuses > 4300 digits)
+
+
+def parse_toml(text: str, where: str = "scenario") -> dict[str, Any]:
+    """``tomllib.loads`` whose every failure (syntax, nesting too deep for the parser, an
+    integer of thousands of digits) is a :class:`ScenarioError`; the result passes
+    :func:`check_nesting`."""
+    try:
+        raw = tomllib.loads(text)
+    except RecursionError:
+        raise ScenarioError(where, f"nested more than {MAX_DEPTH} levels deep") from None
+    except ValueError as exc:  # TOMLDecodeError, and int()'s digit limit
+        raise ScenarioError(where, f"is not valid TOML: {exc}") from None
+    check_nesting(raw, "")
+    return raw
+
+
+def check_nesting(value: Any, where: str) -> None:
+    """Refuse values nested deeper than :data:`MAX_DEPTH` or integers beyond ±2⁶³, naming
+    the dotted path (iterative: no recursion limit to hit)."""
+    stack: list[tuple[Any, str, int]] = [(value, where, 0)]
+    while stack:
+        node, path, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ScenarioError(path or "scenario", f"nested more than {MAX_DEPTH} levels deep")
+        if isinstance(node, dict):
+            stack.extend((v, f"{path}.{k}" if path else str(k), depth + 1) for k, v in node.items())
+        elif isinstance(node, list | tuple):
+            stack.extend(
+                (v, f"{path}.{i}" if path else str(i), depth + 1) for i, v in enumerate(node)
+            )
+        elif isinstance(node, int) and not isinstance(node, bool) and abs(node) >= MAX_INTEGER:
+            raise ScenarioError(path or "scenario", "integer too large (at most 2^63)")
+
+
 def _parse_value(text: str) -> Any:
     """A TOML value; failing that, a list of numbers in ``pi`` (``[0.6, 0.9, -pi/2]``); failing
-    that, the bare string (``dopri5``, ``-pi/2``)."""
+    that, the bare string (``dopri5``, ``-pi/2``). Nesting too deep for the parser and
+    integers of thousands of digits raise ValueError."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         pass
+    except RecursionError:
+        raise ValueError(f"nested more than {MAX_DEPTH} levels deep") from None
+    except ValueError as exc:  # int()'s limit of 4300 digits
+        raise ValueError(f"not a usable value: {exc}") from None
     inner = text.strip()
     if inner.startswith("[") and inner.endswith("]"):
         items = [item.strip().strip('"').strip("'") for item in inner[1:-1].split(",")]
@@ -292,7 +359,11 @@ def apply_overrides(raw: dict[str, Any], overrides: list[str] | dict[str, Any]) 
     items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
     for key, value in items:
         if isinstance(value, str) and not isinstance(overrides, dict):
-            value = _parse_value(value)
+            try:
+                value = _parse_value(value)
+            except ValueError as exc:
+                raise ScenarioError(key, str(exc)) from None
+        check_nesting(value, key)
         parts = key.split(".")
         node: Any = raw
         for depth, part in enumerate(parts[:-1]):
@@ -389,6 +460,8 @@ def load_scenario(
     source: str | Path | dict[str, Any], overrides: list[str] | dict[str, Any] | None = None
 ) -> Scenario:
     """Load, override and validate a scenario (a built-in name, a TOML path or a dict)."""
+    if isinstance(source, dict):
+        check_nesting(source, "")
     raw = copy.deepcopy(source) if isinstance(source, dict) else load_raw(source)
     if overrides:
         raw = apply_overrides(raw, overrides)

@@ -25,26 +25,21 @@ import numpy as np
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
 
 from dualarm.errors import ScenarioError
-from dualarm.expressions import evaluate_number
+from dualarm.scenario import Count, as_number
 
-
-def _number(value: Any) -> Any:
-    return evaluate_number(value) if isinstance(value, str) else value
-
-
-Num = Annotated[float, BeforeValidator(_number), Field(allow_inf_nan=False)]
+Num = Annotated[float, BeforeValidator(as_number), Field(allow_inf_nan=False)]
 
 
 class SwarmSpec(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    n: Annotated[int, Field(gt=0, le=65536)] = 64
-    spacing: Annotated[float, BeforeValidator(_number), Field(gt=0, allow_inf_nan=False)] = 0.5
-    radius: Annotated[float, BeforeValidator(_number), Field(ge=0, allow_inf_nan=False)] = 0.05
+    n: Annotated[Count, Field(gt=0, le=65536)] = 64
+    spacing: Annotated[float, BeforeValidator(as_number), Field(gt=0, allow_inf_nan=False)] = 0.5
+    radius: Annotated[float, BeforeValidator(as_number), Field(ge=0, allow_inf_nan=False)] = 0.05
     shift: tuple[Num, Num, Num] = (1.0, 0.5, 0.0)
     start_heading: Num = math.pi / 2
-    jitter: Annotated[float, BeforeValidator(_number), Field(ge=0, allow_inf_nan=False)] = 0.05
-    seed: int = 0
+    jitter: Annotated[float, BeforeValidator(as_number), Field(ge=0, allow_inf_nan=False)] = 0.05
+    seed: Count = 0
 
 
 def swarm_agents(spec: SwarmSpec) -> list[dict[str, Any]]:

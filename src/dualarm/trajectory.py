@@ -151,11 +151,13 @@ class Trajectory:
             with xr.open_dataset(path, engine="h5netcdf") as ds:
                 data = ds.load()
         except Exception as exc:  # h5py/h5netcdf raise OSError, ValueError, KeyError …
+            _collect_quietly()  # a half-opened h5netcdf File complains when collected
             raise ScenarioError(
                 "trajectory", f"{path} is not a readable NetCDF file ({type(exc).__name__})"
             ) from None
         if "scenario_toml" not in data.attrs or "time" not in data.dims:
             raise ScenarioError("trajectory", f"{path} was not written by dualarm run --out")
+        check_loaded(data, path)
         if cls is Trajectory:
             cls = _trajectory_class(data)
         return cls(data)
@@ -266,7 +268,7 @@ class Trajectory:
             frame = frame.merge(self.data[["V", "min_clearance"]].to_dataframe().reset_index())
             frame.to_csv(path, index=False)
         else:
-            self.data.to_netcdf(path, engine="h5netcdf")
+            with_checksum(self.data).to_netcdf(path, engine="h5netcdf")
 
     def write_outputs(self, out_dir: str | Path, csv: bool = False) -> dict[str, Path]:
         with output_dir(out_dir) as out:  # a folder made here is removed if nothing is written
@@ -304,6 +306,79 @@ class Trajectory:
             f"<Trajectory {s['scenario']} law={s['law']} {s['reason']} t={s['t_final']:.3g}s "
             f"steps={s['steps']} agents={[a['name'] for a in s['agents']]}>"
         )
+
+
+def _collect_quietly() -> None:
+    """Collect garbage with the unraisable-exception hook silenced (one error line, not two)."""
+    import gc
+    import sys
+
+    hook, sys.unraisablehook = sys.unraisablehook, lambda _: None
+    try:
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
+
+
+CHECKSUM_ATTR = "content_sha256"
+# what every kind of saved run needs to be drawn (end effectors, grasps / fingers, networks)
+REQUIRED_VARIABLES = {"end_effectors": ("x", "y", "theta", "V"), "fingers": ("position", "V")}
+
+
+def content_digest(data: xr.Dataset) -> str:
+    """SHA-256 over every variable's and coordinate's values and the text attributes: a saved
+    file's bytes flipped anywhere that matters change it."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for name in sorted(map(str, data.variables)):
+        values = np.asarray(data[name].values)
+        digest.update(f"{name}|{values.dtype.kind}|{values.shape}|".encode())
+        if values.dtype.kind in "biufc":
+            digest.update(np.ascontiguousarray(values.astype(values.dtype.newbyteorder("<"))))
+        else:
+            digest.update("\x00".join(map(str, values.ravel())).encode(errors="surrogatepass"))
+    for key in sorted(k for k, v in data.attrs.items() if isinstance(v, str)):
+        if key != CHECKSUM_ATTR:
+            digest.update(f"{key}={data.attrs[key]}".encode(errors="surrogatepass"))
+    return digest.hexdigest()
+
+
+def with_checksum(data: xr.Dataset) -> xr.Dataset:
+    """``data`` (a shallow copy) with its :func:`content_digest` as an attribute."""
+    stamped = data.copy()
+    stamped.attrs[CHECKSUM_ATTR] = content_digest(data)
+    return stamped
+
+
+def check_loaded(data: xr.Dataset, path: Path) -> None:
+    """Refuse a saved run that cannot be drawn: no samples, a missing variable, a checksum that
+    does not match (flipped bytes), a stored scenario that does not load."""
+    from dualarm.errors import ScenarioError
+    from dualarm.scenario import build_scenario, parse_toml
+
+    def damaged(why: str) -> ScenarioError:
+        return ScenarioError("trajectory", f"{path} is damaged: {why}; rerun with --out")
+
+    if data.sizes.get("time", 0) == 0:
+        raise damaged("it holds no samples")
+    kind = "fingers" if data.attrs.get("kind") in ("fingers", "network") else "end_effectors"
+    missing = [v for v in REQUIRED_VARIABLES[kind] if v not in data.variables]
+    if "grasp_toml" in data.attrs:
+        missing += [v for v in REQUIRED_VARIABLES["fingers"] if v not in data.variables]
+    if missing:
+        raise damaged(f"variables {sorted(set(missing))} are missing")
+    stored = data.attrs.get(CHECKSUM_ATTR)
+    if stored is not None and stored != content_digest(data):
+        raise damaged("its contents do not match the checksum written with it")
+    key = "grasp_toml" if "grasp_toml" in data.attrs else "scenario_toml"
+    text = data.attrs.get(key)
+    if not isinstance(text, str):
+        raise damaged(f"its {key} attribute is not text")
+    try:
+        build_scenario(parse_toml(text, key))
+    except ScenarioError as exc:
+        raise damaged(f"its stored scenario does not load ({exc})") from None
 
 
 def _trajectory_class(data: xr.Dataset) -> type[Trajectory]:

@@ -10,12 +10,23 @@ region where `expect = "reach"` says it must be reached.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Literal
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from dualarm.scenario import Coordinate, Number, Positive, SolverSettings, StopRule, _Strict
+from dualarm.scenario import (
+    Coordinate,
+    Distance,
+    Exponent,
+    Flag,
+    NonNegativeDistance,
+    Number,
+    Positive,
+    SolverSettings,
+    StopRule,
+    _Strict,
+)
 
 Vector = list[Coordinate]
 
@@ -23,7 +34,7 @@ Vector = list[Coordinate]
 class Hand(_Strict):
     position: Vector = Field(min_length=2, max_length=3)
     heading: Number = 0.0  # 2D: θ_0
-    rotation_vector: tuple[Number, Number, Number] = (0.0, 0.0, 0.0)  # 3D: axis · angle
+    rotation_vector: tuple[Coordinate, Coordinate, Coordinate] = (0.0, 0.0, 0.0)  # 3D: axis · angle
 
     @property
     def dim(self) -> int:
@@ -46,12 +57,12 @@ class Finger(_Strict):
     name: str = Field(min_length=1)
     start: Vector  # in the hand frame
     goal: Vector  # c_i0, in the hand frame
-    d_min: Annotated[float, Field(ge=0, allow_inf_nan=False)]
-    d_max: Positive
+    d_min: NonNegativeDistance
+    d_max: Distance
     span: Positive  # dθ: half-aperture (two-sided, cone) or sector width (one-sided)
     center: Number = 0.0  # θ_n (2D)
-    axis: tuple[Number, Number, Number] = (0.0, 0.0, 1.0)  # cone axis (3D)
-    one_sided: bool = False
+    axis: tuple[Coordinate, Coordinate, Coordinate] = (0.0, 0.0, 1.0)  # cone axis (3D)
+    one_sided: Flag = False
     expect: Literal["reach", "boundary"] = "reach"
 
     @field_validator("span")
@@ -87,14 +98,14 @@ class FingerObject(_Strict):
     fingertip's G_i gets the obstacle factor ``‖r_h − o‖² − R_o²`` and cannot enter it."""
 
     center: Vector = Field(min_length=2, max_length=3)
-    radius: Positive
+    radius: Distance
 
     def gap(self, r_h: np.ndarray) -> float:
         return float(np.linalg.norm(np.asarray(r_h) - np.asarray(self.center)) - self.radius)
 
 
 class FingerField(_Strict):
-    k: Annotated[float, Field(gt=1, allow_inf_nan=False)] = 2.0
+    k: Exponent = 2.0
     K: Positive = 1e-4
 
 

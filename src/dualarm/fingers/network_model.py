@@ -15,13 +15,23 @@ start outside any edge's constraint, and a disconnected graph where ``connected 
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Literal
 
 import numpy as np
 from pydantic import Field, model_validator
 
 from dualarm.fingers.model import FingerField, Hand, Vector
-from dualarm.scenario import Number, Positive, SolverSettings, StopRule, _Strict
+from dualarm.scenario import (
+    Coordinate,
+    Distance,
+    Flag,
+    NonNegativeDistance,
+    Number,
+    Positive,
+    SolverSettings,
+    StopRule,
+    _Strict,
+)
 
 KINDS = ("max distance", "min distance", "angle")
 
@@ -40,14 +50,14 @@ class NetworkEdge(_Strict):
     agent: str
     neighbour: str
     offset: Vector | None = None  # c_ij, hand frame (world without a hand); default zero
-    d: Positive | None = None  # (3.10)
-    d_min: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0  # (5.1)
-    d_max: Positive | None = None  # (5.1)
+    d: Distance | None = None  # (3.10)
+    d_min: NonNegativeDistance = 0.0  # (5.1)
+    d_max: Distance | None = None  # (5.1)
     span: Positive | None = None  # (5.1) angle factor; none: no angle constraint
     center: Number = 0.0  # θ_e: the span's centre (2D)
-    axis: tuple[Number, Number, Number] = (1.0, 0.0, 0.0)  # 3D, neighbour = hand: cone axis
-    one_sided: bool = False
-    mutual: bool = False  # also the edge neighbour → agent, with −offset
+    axis: tuple[Coordinate, Coordinate, Coordinate] = (1.0, 0.0, 0.0)  # 3D: cone axis
+    one_sided: Flag = False
+    mutual: Flag = False  # also the edge neighbour → agent, with −offset
 
     def reverse(self) -> NetworkEdge:
         """The edge neighbour → agent bounding the same relative position and angle."""
@@ -67,7 +77,7 @@ class NetworkScenario(_Strict):
     law: Literal["gradient"] = "gradient"
     constraint: Literal["distance", "extended"] = "extended"
     angles: Literal["sector", "relative"] = "sector"
-    connected: bool = False
+    connected: Flag = False
     neighbour_radius: Positive | None = None
     hand: NetworkHand | None = None
     field: FingerField = FingerField()

@@ -24,7 +24,7 @@ from dualarm.fingers.run import margin_run_summary
 from dualarm.outputs import atomic_file
 from dualarm.scenario import scenario_to_toml
 from dualarm.solvers import REASONS, StepControl, integrate
-from dualarm.trajectory import Trajectory, _num
+from dualarm.trajectory import Trajectory, _num, with_checksum
 
 EXTENDED = ("max_distance", "min_distance", "angle")
 
@@ -242,7 +242,7 @@ class NetworkTrajectory(Trajectory):
             if path.suffix == ".csv":
                 self.data[["position"]].to_dataframe().reset_index().to_csv(tmp, index=False)
             else:
-                self.data.to_netcdf(tmp, engine="h5netcdf")
+                with_checksum(self.data).to_netcdf(tmp, engine="h5netcdf")
         return path
 
     def plot(self, path: str | Path | None = None, **kwargs):

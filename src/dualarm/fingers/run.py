@@ -24,7 +24,7 @@ from dualarm.fingers.model import FingerScenario
 from dualarm.outputs import atomic_file
 from dualarm.scenario import scenario_to_toml
 from dualarm.solvers import REASONS, StepControl, integrate
-from dualarm.trajectory import Trajectory, _num
+from dualarm.trajectory import Trajectory, _num, with_checksum
 
 CONSTRAINTS = ("max_distance", "min_distance", "angle")
 OBJECT = "object"  # the margin to the grasped object's surface, where there is one
@@ -271,7 +271,7 @@ class FingerTrajectory(Trajectory):
                     tmp, index=False
                 )
             else:
-                self.data.to_netcdf(tmp, engine="h5netcdf")
+                with_checksum(self.data).to_netcdf(tmp, engine="h5netcdf")
         return path
 
     def plot(self, path: str | Path | None = None, **kwargs):
