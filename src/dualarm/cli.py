@@ -135,6 +135,8 @@ def run(
                 traj = simulate(
                     sc, **choices, progress=lambda t, _tmax: bar.update(task, completed=t)
                 )
+        if traj.reason == "interrupted":
+            _report_interrupt(traj, out, csv)
         if robot is not None:
             traj = robot_plan.drive(traj)
         if animate is not None:
@@ -145,16 +147,29 @@ def run(
         _fail(str(exc))
         return
     summary = traj.summary()
-    if out is not None:
-        traj.write_outputs(out, csv=csv)
-    if plot is not None:
-        traj.plot(plot)
+    try:
+        if out is not None:
+            traj.write_outputs(out, csv=csv)
+        if plot is not None:
+            traj.plot(plot)
+    except OSError as exc:
+        _fail(f"cannot write {exc.filename or out or plot}: {exc.strerror or exc}")
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
         _print_summary(summary, out, plot)
         if animate is not None:
             print(f"animation: {anim!r}")
+
+
+def _report_interrupt(traj, out: Path | None, csv: bool) -> None:
+    """Ctrl-C during the simulation: the partial run written (with --out), its path said,
+    exit status 130 as a shell reports SIGINT."""
+    t = float(traj.summary()["t_final"])
+    if out is None:
+        fail(f"at t = {t:.4g} s; nothing written (give --out DIR to keep it)", 130, "interrupted")
+    written = traj.write_outputs(out, csv=csv)
+    fail(f"at t = {t:.4g} s; the run so far is in {written['trajectory']}", 130, "interrupted")
 
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")

@@ -31,8 +31,8 @@ def plain(text: object) -> str:
     return escape(str(text))
 
 
-def fail(message: str, code: int = 2) -> NoReturn:
-    """Print ``error: message`` as one line on stderr and exit with ``code``."""
+def fail(message: str, code: int = 2, label: str = "error") -> NoReturn:
+    """Print ``label: message`` as one line on stderr and exit with ``code``."""
     one_line = " ".join(str(message).split())
-    err_console().print(f"[bold red]error:[/] {plain(one_line)}", highlight=False, soft_wrap=True)
+    err_console().print(f"[bold red]{label}:[/] {plain(one_line)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=code)

@@ -76,6 +76,15 @@ def check_file(path: Path | None, option: str = "--out") -> None:
     _probe(existing, option)
 
 
+def _file_mode(path: Path) -> int:
+    """The target's mode if it exists, else what ``open(path, "w")`` would give (umask)."""
+    with contextlib.suppress(OSError):
+        return path.stat().st_mode & 0o777
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 @contextlib.contextmanager
 def atomic_file(path: str | Path) -> Iterator[Path]:
     """A temporary path next to ``path`` (same suffix); renamed to ``path`` if the block
@@ -88,6 +97,7 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
     os.close(fd)
     tmp = Path(name)
     try:
+        os.chmod(tmp, _file_mode(path))  # mkstemp's 0600 is for secrets, not results
         yield tmp
         os.replace(tmp, path)
     finally:

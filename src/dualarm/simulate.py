@@ -299,15 +299,22 @@ def simulate(
     lowest = math.inf
     status = RUNNING
     tol = (np.array(scenario.stop.position_tol), np.array(scenario.stop.heading_tol))
+    interrupted = False
     for seg in range(segments):
         t_end = seg_ends[seg]
         budget = control._replace(max_steps=np.array(max(s.max_steps - steps, 1)))
         args = (numbers, P, budget, np.array(t), np.array(t_end), dt, *tol)
-        if evaluation != "array":  # replays: no XLA executable kept on disk
-            out = runner(*args)
-        else:
-            out = executables.call("segment", runner, static, *args)
-        out = jax.device_get(out)  # one transfer; NumPy from here on
+        try:
+            if evaluation != "array":  # replays: no XLA executable kept on disk
+                out = runner(*args)
+            else:
+                out = executables.call("segment", runner, static, *args)
+            out = jax.device_get(out)  # one transfer; NumPy from here on
+        except KeyboardInterrupt:  # Ctrl-C: keep the segments integrated so far
+            if not times:
+                raise
+            interrupted = True
+            break
         n = int(out.n_records)
         first = 0 if seg == 0 else 1  # row 0 repeats the previous segment's last state
         times.append(out.times[first:n])
@@ -336,7 +343,7 @@ def simulate(
         times=time_axis,
         poses=poses,
         diag=diag,
-        reason=REASONS[status],
+        reason="interrupted" if interrupted else REASONS[status],
         steps=steps,
         rejected=rejected,
         wall_s=wall,

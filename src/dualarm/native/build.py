@@ -19,6 +19,8 @@ import shutil
 import subprocess
 import tempfile
 import threading
+import time
+import weakref
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -119,11 +121,12 @@ class _CompileJob:
             raise NativeUnavailableError(unavailable_reason() or "no C compiler")
         try:
             target.parent.mkdir(parents=True, exist_ok=True)
-            self._tmp = Path(tempfile.mkdtemp(dir=target.parent))
+            remove_stale_builds(target.parent)
+            self._tmp = Path(tempfile.mkdtemp(prefix=BUILD_PREFIX, dir=target.parent))
             self.meta_path: Path | None = target.with_suffix(".meta")
         except OSError:  # an unwritable cache: compile into this process's directory
             target = Path(_process_dir()) / target.name
-            self._tmp = Path(tempfile.mkdtemp(dir=target.parent))
+            self._tmp = Path(tempfile.mkdtemp(prefix=BUILD_PREFIX, dir=target.parent))
             self.meta_path = None
         self.target, self.meta = target, meta
         src = self._tmp / "kernel.c"
@@ -139,6 +142,9 @@ class _CompileJob:
         except OSError as exc:  # a full disk, a compiler that cannot start
             shutil.rmtree(self._tmp, ignore_errors=True)
             raise NativeUnavailableError(f"cannot run the C compiler: {exc}") from None
+        # an interrupted or abandoned job (Ctrl-C, an exception before wait): compiler
+        # stopped and its folder removed when the job is collected or the process exits
+        self._abandon = weakref.finalize(self, _abandon, self._proc, self._tmp)
 
     def wait(self) -> Path:
         _, err = self._proc.communicate()
@@ -150,8 +156,28 @@ class _CompileJob:
                 with contextlib.suppress(OSError):  # the library still serves this process
                     _write_meta(self.meta_path, self.meta)
         finally:
-            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._abandon()  # the folder, whatever happened (KeyboardInterrupt included)
         return self.target
+
+
+BUILD_PREFIX = "build-"
+STALE_BUILD_S = 3600.0  # a build folder this old belongs to a process that was killed
+
+
+def _abandon(proc: subprocess.Popen, folder: Path) -> None:
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait()
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+def remove_stale_builds(cache: Path) -> None:
+    """Remove build folders left by processes killed mid-compile (SIGKILL runs no cleanup)."""
+    now = time.time()
+    for folder in cache.glob(f"{BUILD_PREFIX}*"):
+        with contextlib.suppress(OSError):
+            if folder.is_dir() and now - folder.stat().st_mtime > STALE_BUILD_S:
+                shutil.rmtree(folder, ignore_errors=True)
 
 
 def _start_compile(kernel: Kernel, target: Path, meta: dict) -> _CompileJob:
