@@ -18,6 +18,7 @@ import typer
 from dualarm.console import err_console, fail, plain
 from dualarm.errors import ScenarioError
 from dualarm.outputs import check_dir, check_file
+from dualarm.work import Work, check_size, choose_evaluation, estimate
 
 if TYPE_CHECKING:
     pass
@@ -86,6 +87,9 @@ def run(
     animate: Annotated[
         Path | None, typer.Option(help="With --robot: the arms moving, FILE.gif or FILE.mp4")
     ] = None,
+    yes: Annotated[
+        bool, typer.Option("--yes", help="Run even past the work limits (docs/scenarios.md)")
+    ] = False,
 ) -> None:
     """Simulate a scenario and report whether it converged."""
     from dualarm._jax import enable_compilation_cache
@@ -102,6 +106,8 @@ def run(
             check_animate_option(animate, robot)
             check_file(animate, "--animate")
         sc = load_scenario(scenario, set_ or [])
+        evaluation = choose_evaluation(sc, evaluation)
+        _announce(estimate(sc), yes, quiet=json_)
         if robot is not None:  # reachability is checked here, before any simulation
             from dualarm.robot.run import plan_robot
 
@@ -160,6 +166,16 @@ def run(
         _print_summary(summary, out, plot)
         if animate is not None:
             print(f"animation: {anim!r}")
+
+
+ANNOUNCE_BODY_STEPS = 1e8  # runs longer than about a minute say how big they are
+
+
+def _announce(work: Work, yes: bool, quiet: bool) -> None:
+    """Refuse work past the limits without --yes; say the size of a long run on stderr."""
+    check_size(work, yes)
+    if not quiet and work.body_steps > ANNOUNCE_BODY_STEPS:
+        err_console().print(f"work: {plain(work.describe())}", highlight=False)
 
 
 def _report_interrupt(traj, out: Path | None, csv: bool) -> None:

@@ -43,7 +43,7 @@ def evaluate_number(text: str) -> float:
         value = walk(ast.parse(text.strip(), mode="eval"))
     except (SyntaxError, RecursionError, MemoryError) as exc:
         raise ValueError(f"not a number or an expression in pi: {text!r}") from exc
-    except (ArithmeticError, TypeError, ValueError) as exc:  # 1/0, 10**10**10, (-1)**0.5 (complex)
+    except (ArithmeticError, TypeError) as exc:  # 1/0, 10**10**10, (-1)**0.5 (complex)
         raise ValueError(f"cannot evaluate {text!r}: {exc}") from exc
     if not isinstance(value, float):
         raise ValueError(f"{text!r} is not a real number")

@@ -59,7 +59,7 @@ COORDINATE_LIMIT = 1e6  # poses beyond this are typos, and the solver's divergen
 def _coordinate(value: Any) -> Any:
     value = _number(value)
     if isinstance(value, int | float) and abs(value) > COORDINATE_LIMIT:
-        raise ValueError(f"coordinates must lie within ±{COORDINATE_LIMIT:g}")
+        raise ValueError(f"coordinates and lengths must lie within ±{COORDINATE_LIMIT:g}")
     return value
 
 
@@ -306,8 +306,10 @@ def parse_toml(text: str, where: str = "scenario") -> dict[str, Any]:
         raw = tomllib.loads(text)
     except RecursionError:
         raise ScenarioError(where, f"nested more than {MAX_DEPTH} levels deep") from None
-    except ValueError as exc:  # TOMLDecodeError, and int()'s digit limit
+    except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(where, f"is not valid TOML: {exc}") from None
+    except ValueError:  # int()'s limit of 4300 digits
+        raise ScenarioError(where, "holds an integer of more than 4300 digits") from None
     check_nesting(raw, "")
     return raw
 
@@ -340,8 +342,8 @@ def _parse_value(text: str) -> Any:
         pass
     except RecursionError:
         raise ValueError(f"nested more than {MAX_DEPTH} levels deep") from None
-    except ValueError as exc:  # int()'s limit of 4300 digits
-        raise ValueError(f"not a usable value: {exc}") from None
+    except ValueError:  # int()'s limit of 4300 digits
+        raise ValueError("an integer of more than 4300 digits is not a usable value") from None
     inner = text.strip()
     if inner.startswith("[") and inner.endswith("]"):
         items = [item.strip().strip('"').strip("'") for item in inner[1:-1].split(",")]

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from dualarm.console import fail, plain
+from dualarm.console import err_console, fail, plain
 from dualarm.errors import ScenarioError
 from dualarm.outputs import check_dir, check_file
 
@@ -26,6 +26,7 @@ Scheduler = Annotated[
 ]
 ChunkSize = Annotated[int, typer.Option(help="Runs per batched computation (bounds memory)")]
 Json = Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object")]
+Yes = Annotated[bool, typer.Option("--yes", help="Run even past the work limits (docs/sweeps.md)")]
 Evaluation = Annotated[
     str,
     typer.Option(help="auto (generated C where it can run, else XLA), native or elementwise"),
@@ -46,7 +47,7 @@ def _law(law: str | None) -> str | None:
 
 def _run(
     scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, quiet,
-    evaluation="auto",
+    evaluation="auto", yes=False,
 ):  # fmt: skip
     from dualarm._jax import enable_compilation_cache
     from dualarm.sweep.run import run_sweep
@@ -62,6 +63,8 @@ def _run(
         workers=workers,
         scheduler=scheduler,
         evaluation=evaluation,
+        yes=yes,
+        on_estimate=None if quiet else _say_work,
     )
     if quiet:
         return run_sweep(scenario, vary or [], **kwargs)
@@ -84,6 +87,17 @@ def _run(
             progress=lambda done, total: bar.update(task, completed=done, total=total),
             **kwargs,
         )
+
+
+def _say_work(work) -> None:
+    err_console().print(f"work: {plain(work.describe())}", highlight=False)
+
+
+def _save(result, out: Path) -> None:
+    try:
+        result.save(out)
+    except OSError as exc:
+        _fail(f"cannot write {exc.filename or out}: {exc.strerror or exc}")
 
 
 SWEEP_FILES = ("sweep.nc", "sweep.csv", "summary.json")
@@ -110,6 +124,7 @@ def sweep(
     ] = None,
     evaluation: Evaluation = "auto",
     json_: Json = False,
+    yes: Yes = False,
 ) -> None:
     """Run every combination of the varied keys as batched runs; one table row per run."""
     try:
@@ -118,14 +133,14 @@ def sweep(
         _check_dir(out)
         result = _run(
             scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, json_,
-            evaluation,
+            evaluation, yes,
         )  # fmt: skip
     except ScenarioError as exc:
         _fail(str(exc))
         return
     summary = result.summary()
     if out is not None:
-        result.save(out)
+        _save(result, out)
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
@@ -149,6 +164,7 @@ def map_(
     scheduler: Scheduler = None,
     evaluation: Evaluation = "auto",
     json_: Json = False,
+    yes: Yes = False,
 ) -> None:
     """A convergence map: outcome and time to goal over a grid of two keys."""
     from dualarm.cli import FIGURE_SUFFIXES
@@ -159,8 +175,9 @@ def map_(
         check_file(out, "--out")
         _check_dir(data, "--data")
         result = _run(
-            scenario, [x, y], set_, law, None, 0, chunk_size, workers, scheduler, json_, evaluation
-        )
+            scenario, [x, y], set_, law, None, 0, chunk_size, workers, scheduler, json_, evaluation,
+            yes,
+        )  # fmt: skip
         from dualarm.sweep.maps import plot_map
 
         keys = [k for k in result.rows[0]]
@@ -171,7 +188,7 @@ def map_(
     summary = result.summary()
     summary["figure"] = str(out)
     if data is not None:
-        result.save(data)
+        _save(result, data)
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -15,6 +16,7 @@ from dualarm.sweep.axes import Axis, grid_rows, parse_axis, random_starts
 from dualarm.sweep.chunks import INVALID, ChunkTask
 from dualarm.sweep.executors import chunked, run_in_process, run_on_dask
 from dualarm.sweep.result import REASON_NAMES, SweepResult
+from dualarm.work import Work, check_size, estimate
 
 CONSTRAINTS = ("max_distance", "min_distance", "angle")
 SWEEPABLE = ("end_effectors", "fingers")
@@ -36,6 +38,8 @@ def run_sweep(
     progress: Progress | None = None,
     cache_dir: str | None = None,
     evaluation: str = "auto",
+    yes: bool = False,
+    on_estimate: Callable[[Work], None] | None = None,
 ) -> SweepResult:
     """Run a scenario for every combination of ``vary`` (× random starts) and tabulate.
 
@@ -48,6 +52,8 @@ def run_sweep(
     computed each row, and :meth:`SweepResult.command` replays it with the same.
     Invalid rows (a start inside an obstacle, k ≤ 1, …) are reported in the
     table with their message, not run; if every row is invalid the first error is raised.
+    The work (runs × steps × bodies, :mod:`dualarm.work`) is estimated before any row is
+    built and refused past its limits unless ``yes``; ``on_estimate(work)`` is told it.
     """
     from dualarm.scenario import apply_overrides, build_scenario, load_raw
 
@@ -74,6 +80,11 @@ def run_sweep(
     if evaluation != "auto" and kind == "fingers":
         raise ScenarioError("--evaluation", "applies to end-effector scenarios, not to fingers")
     axes = [a if isinstance(a, Axis) else parse_axis(a) for a in vary]
+    runs = math.prod(len(a.values) for a in axes) * max(random_start_count or 1, 1)
+    work = estimate(base, runs)
+    check_size(work, yes)
+    if on_estimate is not None:
+        on_estimate(work)
     extra = None
     if random_start_count is not None:
         if kind == "fingers":

@@ -16,6 +16,7 @@ from dualarm.errors import ScenarioError
 from dualarm.outputs import check_file
 from dualarm.plot import AGENT_COLOURS
 from dualarm.trajectory import Trajectory
+from dualarm.work import choose_evaluation
 
 FINGER_COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta"]
 
@@ -86,8 +87,9 @@ def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
         enable_compilation_cache()
     except OSError as exc:
         raise ScenarioError("DUALARM_CACHE_DIR", f"cannot use it as a directory: {exc}") from exc
+    evaluation = choose_evaluation(sc, "auto")  # large systems: the array code
     if quiet:
-        return simulate(sc)
+        return simulate(sc, evaluation=evaluation)
     t_max = sc.arms.solver.t_max if is_grasp(scenario_kind(sc)) else sc.solver.t_max
     with Progress(
         TextColumn("[bold]simulate {task.description}"),
@@ -98,7 +100,9 @@ def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
         transient=True,
     ) as bar:
         task = bar.add_task(plain(sc.name), total=t_max)
-        return simulate(sc, progress=lambda t, _tmax: bar.update(task, completed=t))
+        return simulate(
+            sc, evaluation=evaluation, progress=lambda t, _tmax: bar.update(task, completed=t)
+        )
 
 
 def obtain(
