@@ -452,10 +452,64 @@ def build_scenario(raw: dict[str, Any]):
     except ValidationError as exc:
         raise _format_validation_error(exc) from None
     if model is Scenario:
+        check_well_posed(scenario)
         check_feasible_start(scenario)
     elif raw.get("kind") == "grasp":
+        check_well_posed(scenario.arms)
         check_feasible_start(scenario.arms)
     return scenario
+
+
+def check_well_posed(scenario: Scenario) -> None:
+    """Refuse what validation accepts but the laws do not define: a formation cycle (a goal
+    that depends on itself) and overlapping obstacles (the sphere world of (3.4) needs
+    disjoint obstacles; two that overlap leave a pocket where φ has a spurious minimum)."""
+    cycle = formation_cycle(scenario.formation)
+    if cycle:
+        raise ScenarioError(
+            "formation",
+            f"edges form a cycle {' → '.join(cycle)}; a follower's goal must come from agents "
+            "nearer a leader, so edges may not lead back (drop one of them)",
+        )
+    obs = scenario.obstacles
+    if len(obs) < 2 or len(obs) > 2000:  # beyond 2000: O(M²) memory; the field still runs
+        return
+    centers = np.array([o.center for o in obs], dtype=float)
+    radii = np.array([o.radius for o in obs], dtype=float)
+    gaps = np.linalg.norm(centers[:, None] - centers[None], axis=-1) - (radii[:, None] + radii)
+    bad = np.argwhere(np.triu(gaps < 0, k=1))
+    if len(bad):
+        i, j = bad[0]
+        raise ScenarioError(
+            f"obstacles.{obs[j].name}",
+            f"overlaps obstacle {obs[i].name!r} (by {-gaps[i, j]:.3g} m); the navigation "
+            "function needs disjoint obstacles: move them apart or use one enclosing circle",
+        )
+
+
+def formation_cycle(edges: list[FormationEdge]) -> list[str]:
+    """One cycle of the formation graph (source → target) as agent names, ``[]`` if none."""
+    succ: dict[str, list[str]] = {}
+    for e in edges:
+        succ.setdefault(e.source, []).append(e.target)
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    for root in succ:
+        if state.get(root):
+            continue
+        path, stack = [root], [iter(succ.get(root, []))]
+        state[root] = 1
+        while stack:
+            nxt = next(stack[-1], None)
+            if nxt is None:
+                state[path.pop()] = 2
+                stack.pop()
+            elif state.get(nxt) == 1:
+                return path[path.index(nxt) :] + [nxt]
+            elif not state.get(nxt):
+                state[nxt] = 1
+                path.append(nxt)
+                stack.append(iter(succ.get(nxt, [])))
+    return []
 
 
 def load_scenario(

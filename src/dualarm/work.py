@@ -25,7 +25,7 @@ WORK_LIMIT = 1e10  # body-steps: ≈ 17 min at the ≈ 1e7 body-steps/s of a nat
 RECORD_LIMIT = 2e8  # recorded agent-samples of one run: ≈ 30 variables × 8 B → ≈ 50 GB
 RUN_LIMIT = 1_000_000  # rows of one sweep or map
 AUTO_ARRAY_AGENTS = 20
-AUTO_ARRAY_OBSTACLES = 50
+AUTO_ARRAY_OBSTACLES = 100
 
 
 @dataclass(frozen=True)
