@@ -83,8 +83,6 @@ def run_sweep(
     runs = math.prod(len(a.values) for a in axes) * max(random_start_count or 1, 1)
     work = estimate(base, runs)
     check_size(work, yes)
-    if on_estimate is not None:
-        on_estimate(work)
     extra = None
     if random_start_count is not None:
         if kind == "fingers":
@@ -93,6 +91,8 @@ def run_sweep(
     rows = grid_rows(axes, extra)
     for key in rows[0]:  # an unknown key fails the same way in every row: say so once
         _check_key(base_raw, key, rows[0][key])
+    if on_estimate is not None:
+        on_estimate(work)
 
     tasks = [
         ChunkTask(

@@ -1,0 +1,401 @@
+"""Hostile and careless input (issue 16): every case ends in exit 2 and one line naming the
+field or file (130 and the partial run for an interrupt), never a traceback, never lost work.
+
+Root causes covered: rich markup in user text, nesting depth, huge integers, unwritable
+outputs, damaged trajectory files, booleans as numbers, overflow of finite values, runaway
+sizes, an interrupt (a subprocess sent SIGINT). Most cases stop at validation, before any
+simulation, so the file runs in seconds.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from typer.testing import CliRunner
+
+from dualarm.cli import app
+from dualarm.errors import ScenarioError
+from dualarm.outputs import atomic_file, check_dir, check_file, output_dir
+from dualarm.scenario import load_scenario, parse_toml
+from dualarm.work import check_size, choose_evaluation, estimate
+
+runner = CliRunner()
+SHORT = ["--set", "solver.t_max=0.2", "--set", "solver.record_dt=0.02"]
+
+
+def one_line_error(result, code: int = 2) -> str:
+    """The command failed with ``code`` and printed exactly one non-empty line, no traceback."""
+    assert result.exit_code == code, (result.exit_code, result.output, result.exception)
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1, lines
+    assert "Traceback" not in result.output
+    return lines[0]
+
+
+def cli(*args: str):
+    return runner.invoke(app, list(args))
+
+
+# ------------------------------------------------------------------------------- markup
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", "[/x]"],
+        ["run", "fig4", "--set", "agents.[/x].start=1"],
+        ["run", "fig4", "--set", "[/x]=1"],
+        ["sweep", "fig4", "--vary", "[/x]=1:2:3"],
+        ["run", "fig4", "--law", "[/bold]"],
+    ],
+)
+def test_markup_in_user_text_is_shown_not_interpreted(args):
+    line = one_line_error(cli(*args))
+    assert "[/" in line  # the user's text survives
+
+
+def test_a_message_keeps_its_brackets():
+    raw = "[[agents]]\nname = 'a'\nstart = [0, 0, 0]\n"
+    line = one_line_error(cli("run", _write(raw)))
+    assert "[x, y, theta]" in line
+
+
+def test_markup_in_a_finished_runs_name(tmp_path):
+    result = cli("run", "fig4", *SHORT, "--set", "name=x[/b]y", "--json")
+    assert result.exit_code == 0
+    assert '"x[/b]y"' in result.output
+
+
+# ---------------------------------------------------------------------- depth and digits
+@pytest.mark.parametrize(
+    "text",
+    [
+        "x = " + "[" * 1000 + "]" * 1000,
+        "[" + ".".join(["t"] * 5000) + "]\n",
+        "x = " + "{a = " * 500 + "1" + "}" * 500,
+        "k = " + "9" * 5000,
+        "k = " + "9" * 30,
+    ],
+)
+def test_deep_or_huge_toml_is_one_line(text):
+    line = one_line_error(cli("run", _write(text)))
+    assert "deep" in line or "digits" in line or "too large" in line
+
+
+@pytest.mark.parametrize(
+    ("value", "word"),
+    [("[" * 1000 + "]" * 1000, "deep"), ("9" * 5000, "digits"), ("[" * 20 + "]" * 20, "deep")],
+)
+def test_deep_or_huge_set_values_name_the_field(value, word):
+    line = one_line_error(cli("run", "fig4", "--set", f"field.k={value}"))
+    assert "field.k" in line and word in line
+
+
+def test_deep_dict_from_python():
+    raw: dict = {}
+    node = raw
+    for _ in range(5000):
+        node["a"] = {}
+        node = node["a"]
+    with pytest.raises(ScenarioError, match="deep"):
+        load_scenario(raw)
+
+
+# ------------------------------------------------------------------ booleans and numbers
+@pytest.mark.parametrize(
+    ("key", "value", "scenario"),
+    [
+        ("field.Kc", "True", "fig4"),
+        ("field.Kc", "true", "fig4"),
+        ("field.cell_capacity", "true", "fig4"),
+        ("solver.max_steps", "true", "fig4"),
+        ("swarm.n", "true", "swarm"),
+        ("fingers.0.d_min", "true", "fig8"),
+        ("fingers.0.one_sided", "1", "fig8"),
+    ],
+)
+def test_booleans_are_not_numbers(key, value, scenario):
+    line = one_line_error(cli("run", scenario, "--set", f"{key}={value}"))
+    assert key in line
+
+
+def test_one_number_rule_for_finger_distances():
+    sc = load_scenario("fig8", {"fingers.0.d_min": "pi/1000"})
+    assert sc.fingers[0].d_min == pytest.approx(np.pi / 1000)
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("fingers.0.d_max", "1e308"),
+        ("hand.rotation_vector", "[1e308, 0, 0]"),
+        ("fingers.0.axis", "[1e308, 1e308, 1e308]"),
+    ],
+)
+def test_huge_finite_finger_values(key, value):
+    scenario = "fig12" if "rotation" in key or "axis" in key else "fig8"
+    line = one_line_error(cli("run", scenario, "--set", f"{key}={value}"))
+    assert key.split(".")[0] in line and "1e+06" in line
+
+
+# ---------------------------------------------------------------------- output paths
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["run", "fig4", "--out", "/proc/dualarm-x"],
+        ["run", "fig4", "--plot", "/sys/x.png"],
+        ["run", "fig4", "--out", "{file}/sub"],
+        ["run", "fig4", "--out", "{nc_dir}"],
+        ["sweep", "fig4", "--vary", "field.k=4,6", "--out", "/proc/x"],
+        ["map", "fig4", "--x", "field.k=4:6:2", "--y", "field.Kc=0:1:2", "--out", "/proc/m.png"],
+        ["field", "fig4", "--agent", "leader", "--out", "{file}/f.png"],
+        ["animate", "fig4", "--out", "/sys/a.gif"],
+        ["view", "fig4", "--out", "{file}/v.html"],
+    ],
+)
+def test_unwritable_outputs_refused_before_any_run(args, tmp_path):
+    file = tmp_path / "afile"
+    file.write_text("x")
+    (tmp_path / "out" / "trajectory.nc").mkdir(parents=True)
+    args = [a.format(file=file, nc_dir=tmp_path / "out") for a in args]
+    t0 = time.perf_counter()
+    one_line_error(cli(*args))
+    assert time.perf_counter() - t0 < 20  # refused at once, not after a simulation
+
+
+def test_check_helpers(tmp_path):
+    check_dir(tmp_path / "new" / "deeper")
+    check_file(tmp_path / "new" / "x.png")
+    assert not (tmp_path / "new").exists()  # checking creates nothing
+    with pytest.raises(ScenarioError, match="--out"):
+        check_file(tmp_path)
+
+
+def test_atomic_file_leaves_nothing_on_failure(tmp_path):
+    target = tmp_path / "result.txt"
+    target.write_text("old")
+    with pytest.raises(RuntimeError), atomic_file(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError
+    assert target.read_text() == "old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["result.txt"]
+
+
+def test_output_dir_removed_when_nothing_is_written(tmp_path):
+    with pytest.raises(OSError), output_dir(tmp_path / "a" / "b"):
+        raise OSError("disk full")
+    assert not (tmp_path / "a").exists()
+
+
+# -------------------------------------------------------------------- damaged files
+@pytest.fixture(scope="module")
+def saved_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("run")
+    result = cli("run", "fig4", *SHORT, "--out", str(out), "--json")
+    assert result.exit_code == 0, result.output
+    return out / "trajectory.nc"
+
+
+def _damaged(saved: Path, tmp: Path, how: str) -> Path:
+    import xarray as xr
+
+    target = tmp / f"{how}.nc"
+    if how == "flipped":
+        data = bytearray(saved.read_bytes())
+        for i in range(len(data) // 3, len(data) // 3 + 4096, 97):  # inside the arrays
+            data[i] ^= 0xFF
+        target.write_bytes(bytes(data))
+        return target
+    ds = xr.open_dataset(saved, engine="h5netcdf").load()
+    ds.attrs.pop("content_sha256")
+    if how == "no_samples":
+        ds = ds.isel(time=slice(0, 0))
+    elif how == "missing_variable":
+        ds = ds.drop_vars("x")
+    elif how == "bad_scenario":
+        ds.attrs["scenario_toml"] = "agents = [[[["
+    elif how == "invalid_scenario":
+        ds.attrs["scenario_toml"] = "name = 'x'"
+    elif how == "not_netcdf":
+        target.write_bytes(b"\x89HDF\r\n" + os.urandom(2000))
+        return target
+    ds.to_netcdf(target, engine="h5netcdf")
+    return target
+
+
+@pytest.mark.parametrize(
+    "how",
+    ["flipped", "no_samples", "missing_variable", "bad_scenario", "invalid_scenario", "not_netcdf"],
+)
+@pytest.mark.parametrize("command", ["view", "field", "animate"])
+def test_damaged_trajectories(saved_run, tmp_path, how, command):
+    bad = _damaged(saved_run, tmp_path, how)
+    suffix = {"view": "html", "field": "png", "animate": "gif"}[command]
+    extra = ["--agent", "leader"] if command == "field" else []
+    line = one_line_error(cli(command, str(bad), *extra, "--out", str(tmp_path / f"o.{suffix}")))
+    assert bad.name in line
+    assert not (tmp_path / f"o.{suffix}").exists()
+
+
+# --------------------------------------------------------------------- runaway sizes
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["sweep", "fig4", "--vary", "field.k=2:80:1000000"],
+        ["map", "fig4", "--x", "field.k=2:80:10000", "--y", "field.Kc=0:1:1000"],
+        ["sweep", "fig5", "--random-starts", "1000000"],
+        [
+            "run", "fig4", "--set", "solver.t_max=1e9", "--set", "solver.dt=1e-5",
+            "--set", "solver.max_steps=1000000000000", "--set", "solver.record_dt=1e4",
+        ],
+    ],
+)  # fmt: skip
+def test_runaway_sizes_refused_without_yes(args):
+    t0 = time.perf_counter()
+    line = one_line_error(cli(*args))
+    assert "--yes" in line
+    assert time.perf_counter() - t0 < 20  # estimated, not built
+
+
+def test_estimates():
+    fig4 = load_scenario("fig4")
+    work = estimate(fig4, runs=10)
+    assert work.steps == pytest.approx(fig4.solver.t_max / fig4.solver.dt)
+    assert work.bodies == len(fig4.agents) + len(fig4.obstacles)
+    check_size(work, yes=False)
+    with pytest.raises(ScenarioError, match="--yes"):
+        check_size(estimate(fig4, runs=10**9), yes=False)
+    check_size(estimate(fig4, runs=10**9), yes=True)
+
+
+def test_large_systems_choose_the_array_code():
+    swarm = load_scenario("swarm", {"swarm.n": 25})
+    assert choose_evaluation(swarm, "auto") == "array"
+    assert choose_evaluation(swarm, "native") == "native"
+    assert choose_evaluation(load_scenario("fig4"), "auto") == "auto"
+
+
+# ---------------------------------------------------------------- accepted but doubtful
+def test_formation_cycle_rejected():
+    raw = {
+        "agents": [
+            {"name": "a", "start": [0, 0, 0], "goal": [1, 0, 0]},
+            {"name": "b", "start": [0, 1, 0]},
+            {"name": "c", "start": [0, 2, 0]},
+        ],
+        "formation": [
+            {"source": "a", "target": "b", "kind": "offset", "offset": [0, 1, 0]},
+            {"source": "b", "target": "c", "kind": "offset", "offset": [0, 1, 0]},
+            {"source": "c", "target": "b", "kind": "offset", "offset": [0, -1, 0]},
+        ],
+    }
+    with pytest.raises(ScenarioError, match="cycle b → c → b"):
+        load_scenario(raw)
+
+
+def test_overlapping_obstacles_rejected():
+    raw = {
+        "agents": [{"name": "a", "start": [0, 0, 0], "goal": [1, 0, 0]}],
+        "obstacles": [
+            {"name": "p", "center": [3, 0], "radius": 0.5},
+            {"name": "q", "center": [3.6, 0], "radius": 0.2},
+        ],
+    }
+    with pytest.raises(ScenarioError, match="obstacles.q: overlaps obstacle 'p'"):
+        load_scenario(raw)
+
+
+# ------------------------------------------------------------ TOML documents (Hypothesis)
+toml_scalars = st.one_of(
+    st.booleans(),
+    st.integers(min_value=-(10**30), max_value=10**30),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(alphabet="[]/=.\"'\\ab pi", max_size=12),
+)
+keys = st.sampled_from(["k", "Kc", "name", "start", "goal", "radius", "dt", "[/x]", "agents"])
+
+
+def _toml(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return {"nan": "nan", "inf": "inf", "-inf": "-inf"}.get(repr(value), repr(value))
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return "[" + ", ".join(_toml(v) for v in value) + "]"
+
+
+documents = st.lists(
+    st.tuples(
+        st.sampled_from(["", "[field]", "[solver]", "[[agents]]", "[[obstacles]]"]),
+        st.lists(st.tuples(keys, st.one_of(toml_scalars, st.lists(toml_scalars, max_size=3)))),
+    ),
+    max_size=4,
+)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(documents)
+def test_random_toml_documents_fail_cleanly(doc):
+    lines = []
+    for header, pairs in doc:
+        lines.append(header)
+        seen = set()
+        for key, value in pairs:
+            if key not in seen:
+                seen.add(key)
+                lines.append(f'"{key}" = {_toml(value)}')
+    try:
+        load_scenario(parse_toml("\n".join(lines)))
+    except ScenarioError as exc:  # anything else is a failure of this test
+        assert "\n" not in str(exc).strip()
+
+
+# ------------------------------------------------------------------------- interrupt
+def test_sigint_keeps_the_partial_run(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [
+            sys.executable, "-m", "dualarm", "run", "fig4", "--out", str(out),
+            "--set", "solver.t_max=2000", "--set", "stop.position_tol=1e-14",
+            "--set", "solver.record_dt=0.05",
+        ],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    started = time.monotonic()
+    while time.monotonic() - started < INTERRUPT_AFTER_S and proc.poll() is None:
+        time.sleep(0.2)  # compile (cached after the first time) and integrate a few segments
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("interrupted: at t = ") and "trajectory.nc" in lines[0], err
+    from dualarm.trajectory import Trajectory
+
+    traj = Trajectory.load(out / "trajectory.nc")
+    assert traj.reason == "interrupted"
+    assert 0 < traj.summary()["t_final"] < 2000
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary files
+
+
+INTERRUPT_AFTER_S = 12.0
+
+
+def _write(text: str) -> str:
+    import tempfile
+
+    fd, name = tempfile.mkstemp(suffix=".toml")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    return name
