@@ -142,7 +142,8 @@ def _check_key(base_raw: dict, key: str, value: Any) -> None:
     try:
         load_scenario(base_raw, {key: value})
     except ScenarioError as exc:
-        if "extra" in str(exc).lower() or "no item named" in str(exc) or "out of range" in str(exc):
+        text = str(exc)
+        if any(word in text for word in ("unknown field", "no item named", "out of range")):
             raise ScenarioError("--vary", f"{key}: {exc}") from None
 
 
