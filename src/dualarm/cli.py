@@ -266,6 +266,9 @@ def main() -> None:
     except ScenarioError as exc:  # raised outside a command (should not happen)
         err_console().print(f"error: {plain(exc)}")
         sys.exit(2)
+    except OSError as exc:  # a disk that fills or fails mid-write: one line, not a traceback
+        err_console().print(f"error: {plain(exc.filename or '')}: {plain(exc.strerror or exc)}")
+        sys.exit(2)
 
 
 if __name__ == "__main__":
