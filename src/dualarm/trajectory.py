@@ -364,8 +364,6 @@ def check_loaded(data: xr.Dataset, path: Path) -> None:
         raise damaged("it holds no samples")
     kind = "fingers" if data.attrs.get("kind") in ("fingers", "network") else "end_effectors"
     missing = [v for v in REQUIRED_VARIABLES[kind] if v not in data.variables]
-    if "grasp_toml" in data.attrs:
-        missing += [v for v in REQUIRED_VARIABLES["fingers"] if v not in data.variables]
     if missing:
         raise damaged(f"variables {sorted(set(missing))} are missing")
     stored = data.attrs.get(CHECKSUM_ATTR)
