@@ -7,7 +7,6 @@ status 2 and one line naming the field; a numerical fault is reported in the sum
 
 from __future__ import annotations
 
-import functools
 import gc
 import json
 import sys
@@ -16,10 +15,13 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from dualarm.console import err_console, fail, plain
 from dualarm.errors import ScenarioError
+from dualarm.outputs import check_dir, check_file
+from dualarm.work import Work, check_size, choose_evaluation, estimate
 
 if TYPE_CHECKING:
-    from rich.console import Console
+    pass
 
 app = typer.Typer(
     add_completion=False,
@@ -39,17 +41,8 @@ LAW_ALIASES = {
 EXIT_NOT_ARRIVED = 3
 
 
-@functools.cache
-def err_console() -> Console:
-    """rich's console on stderr, made when first needed (`run --json` never loads rich)."""
-    from rich.console import Console
-
-    return Console(stderr=True)
-
-
 def _fail(message: str) -> None:
-    err_console().print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code=2)
+    fail(message)
 
 
 @app.command("list")
@@ -106,6 +99,9 @@ def run(
     animate: Annotated[
         Path | None, typer.Option(help="With --robot: the arms moving, FILE.gif or FILE.mp4")
     ] = None,
+    yes: Annotated[
+        bool, typer.Option("--yes", help="Run even past the work limits (docs/scenarios.md)")
+    ] = False,
 ) -> None:
     """Simulate a scenario and report whether it converged.
 
@@ -125,7 +121,10 @@ def run(
             from dualarm.robot.animate import check_animate_option
 
             check_animate_option(animate, robot)
+            check_file(animate, "--animate")
         sc = load_scenario(scenario, set_ or [])
+        evaluation = choose_evaluation(sc, evaluation)
+        _announce(estimate(sc), yes, quiet=json_)
         if robot is not None:  # reachability is checked here, before any simulation
             from dualarm.robot.run import plan_robot
 
@@ -155,10 +154,12 @@ def run(
                 console=err_console(),
                 transient=True,
             ) as bar:
-                task = bar.add_task(sc.name, total=sc.solver.t_max)
+                task = bar.add_task(plain(sc.name), total=sc.solver.t_max)
                 traj = simulate(
                     sc, **choices, progress=lambda t, _tmax: bar.update(task, completed=t)
                 )
+        if traj.reason == "interrupted":
+            _report_interrupt(traj, out, csv)
         if robot is not None:
             traj = robot_plan.drive(traj)
         if animate is not None:
@@ -169,10 +170,13 @@ def run(
         _fail(str(exc))
         return
     summary = traj.summary()
-    if out is not None:
-        traj.write_outputs(out, csv=csv)
-    if plot is not None:
-        traj.plot(plot)
+    try:
+        if out is not None:
+            traj.write_outputs(out, csv=csv)
+        if plot is not None:
+            traj.plot(plot)
+    except OSError as exc:
+        _fail(f"cannot write {exc.filename or out or plot}: {exc.strerror or exc}")
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
@@ -183,24 +187,39 @@ def run(
         raise typer.Exit(code=EXIT_NOT_ARRIVED)
 
 
+ANNOUNCE_BODY_STEPS = 1e8  # runs longer than about a minute say how big they are
+
+
+def _announce(work: Work, yes: bool, quiet: bool) -> None:
+    """Refuse work past the limits without --yes; say the size of a long run on stderr."""
+    check_size(work, yes)
+    if not quiet and work.body_steps > ANNOUNCE_BODY_STEPS:
+        err_console().print(f"work: {plain(work.describe())}", highlight=False)
+
+
+def _report_interrupt(traj, out: Path | None, csv: bool) -> None:
+    """Ctrl-C during the simulation: the partial run written (with --out), its path said,
+    exit status 130 as a shell reports SIGINT."""
+    t = float(traj.summary()["t_final"])
+    if out is None:
+        fail(f"at t = {t:.4g} s; nothing written (give --out DIR to keep it)", 130, "interrupted")
+    written = traj.write_outputs(out, csv=csv)
+    fail(f"at t = {t:.4g} s; the run so far is in {written['trajectory']}", 130, "interrupted")
+
+
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+RUN_FILES = ("trajectory.nc", "trajectory.csv", "summary.json", "robot.nc")
 
 
 def _check_outputs(out: Path | None, plot: Path | None, csv: bool) -> None:
     """Reject unusable output paths before any simulation time is spent."""
     if csv and out is None:
         raise ScenarioError("--csv", "needs --out DIR to write trajectory.csv into")
-    if out is not None and out.exists() and not out.is_dir():
-        raise ScenarioError("--out", f"{out} exists and is not a directory")
-    if out is not None:
-        parent = next((p for p in (out, *out.parents) if p.exists()), Path("."))
-        if not parent.is_dir():
-            raise ScenarioError("--out", f"{parent} is not a directory")
+    check_dir(out, "--out", files=RUN_FILES)
     if plot is not None:
         if plot.suffix.lower() not in FIGURE_SUFFIXES:
             raise ScenarioError("--plot", f"file name must end in {', '.join(FIGURE_SUFFIXES)}")
-        if plot.is_dir():
-            raise ScenarioError("--plot", f"{plot} is a directory")
+        check_file(plot, "--plot")
 
 
 def _g(value: float | None, spec: str = ".4g") -> str:
@@ -214,8 +233,8 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
     console = Console()
     colour = "green" if s["converged"] else "yellow"
     console.print(
-        f"[bold]{s['scenario']}[/] law={s['law']} solver={s['solver']}: "
-        f"[{colour}]{s['reason']}[/] at t = {s['t_final']:.4g} s "
+        f"[bold]{plain(s['scenario'])}[/] law={s['law']} solver={s['solver']}: "
+        f"[{colour}]{plain(s['reason'])}[/] at t = {s['t_final']:.4g} s "
         f"({s['steps']} steps, {s['wall_s']:.2f} s wall)"
     )
     if s.get("stalled_agents"):
@@ -228,7 +247,7 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
     for a in s["agents"]:
         fmt = lambda v: "(" + ", ".join(_g(x, ".3f") for x in v) + ")"  # noqa: E731
         table.add_row(
-            a["name"],
+            plain(a["name"]),
             fmt(a["final"]),
             fmt(a["goal"]),
             _g(a["position_error"], ".2e"),
@@ -242,10 +261,10 @@ def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
         from dualarm.robot.run import summary_lines
 
         for line in summary_lines(s["robot"]):
-            console.print(line, highlight=False)
+            console.print(plain(line), highlight=False)
     for label, path in (("outputs", out), ("figure", plot)):
         if path is not None:
-            console.print(f"{label}: {path}")
+            console.print(f"{label}: {plain(path)}", highlight=False)
 
 
 def _register_sweeps() -> None:
@@ -268,7 +287,10 @@ def main() -> None:
     try:
         app()
     except ScenarioError as exc:  # raised outside a command (should not happen)
-        err_console().print(f"error: {exc}")
+        err_console().print(f"error: {plain(exc)}")
+        sys.exit(2)
+    except OSError as exc:  # a disk that fills or fails mid-write: one line, not a traceback
+        err_console().print(f"error: {plain(exc.filename or '')}: {plain(exc.strerror or exc)}")
         sys.exit(2)
 
 

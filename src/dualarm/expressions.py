@@ -16,13 +16,18 @@ _BINARY = {
 _UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos}
 
 
+def _is_real(value: object) -> bool:
+    """An int or float literal; ``True`` / ``False`` are not numbers here."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
 def evaluate_number(text: str) -> float:
     """Evaluate a tiny arithmetic expression over numbers and ``pi`` (no names, no calls)."""
 
     def walk(node: ast.AST) -> float:
         if isinstance(node, ast.Expression):
             return walk(node.body)
-        if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+        if isinstance(node, ast.Constant) and _is_real(node.value):
             return float(node.value)
         if isinstance(node, ast.Name) and node.id == "pi":
             return math.pi

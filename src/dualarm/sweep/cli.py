@@ -9,7 +9,9 @@ from typing import Annotated
 
 import typer
 
+from dualarm.console import err_console, fail, plain
 from dualarm.errors import ScenarioError
+from dualarm.outputs import check_dir, check_file
 
 Scenario = Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")]
 Vary = Annotated[
@@ -24,6 +26,7 @@ Scheduler = Annotated[
 ]
 ChunkSize = Annotated[int, typer.Option(help="Runs per batched computation (bounds memory)")]
 Json = Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object")]
+Yes = Annotated[bool, typer.Option("--yes", help="Run even past the work limits (docs/sweeps.md)")]
 Evaluation = Annotated[
     str,
     typer.Option(help="auto (generated C where it can run, else XLA), native or elementwise"),
@@ -31,10 +34,7 @@ Evaluation = Annotated[
 
 
 def _fail(message: str) -> None:
-    from rich.console import Console
-
-    Console(stderr=True).print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code=2)
+    fail(message)
 
 
 def _law(law: str | None) -> str | None:
@@ -47,7 +47,7 @@ def _law(law: str | None) -> str | None:
 
 def _run(
     scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, quiet,
-    evaluation="auto",
+    evaluation="auto", yes=False,
 ):  # fmt: skip
     from dualarm._jax import enable_compilation_cache
     from dualarm.sweep.run import run_sweep
@@ -63,6 +63,8 @@ def _run(
         workers=workers,
         scheduler=scheduler,
         evaluation=evaluation,
+        yes=yes,
+        on_estimate=None if quiet else _say_work,
     )
     if quiet:
         return run_sweep(scenario, vary or [], **kwargs)
@@ -87,9 +89,22 @@ def _run(
         )
 
 
+def _say_work(work) -> None:
+    err_console().print(f"work: {plain(work.describe())}", highlight=False)
+
+
+def _save(result, out: Path) -> None:
+    try:
+        result.save(out)
+    except OSError as exc:
+        _fail(f"cannot write {exc.filename or out}: {exc.strerror or exc}")
+
+
+SWEEP_FILES = ("sweep.nc", "sweep.csv", "summary.json")
+
+
 def _check_dir(out: Path | None, option: str = "--out") -> None:
-    if out is not None and out.exists() and not out.is_dir():
-        raise ScenarioError(option, f"{out} exists and is not a directory")
+    check_dir(out, option, files=SWEEP_FILES)
 
 
 def sweep(
@@ -109,6 +124,7 @@ def sweep(
     ] = None,
     evaluation: Evaluation = "auto",
     json_: Json = False,
+    yes: Yes = False,
 ) -> None:
     """Run every combination of the varied keys as batched runs; one table row per run."""
     try:
@@ -117,14 +133,14 @@ def sweep(
         _check_dir(out)
         result = _run(
             scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, json_,
-            evaluation,
+            evaluation, yes,
         )  # fmt: skip
     except ScenarioError as exc:
         _fail(str(exc))
         return
     summary = result.summary()
     if out is not None:
-        result.save(out)
+        _save(result, out)
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
@@ -148,6 +164,7 @@ def map_(
     scheduler: Scheduler = None,
     evaluation: Evaluation = "auto",
     json_: Json = False,
+    yes: Yes = False,
 ) -> None:
     """A convergence map: outcome and time to goal over a grid of two keys."""
     from dualarm.cli import FIGURE_SUFFIXES
@@ -155,10 +172,12 @@ def map_(
     try:
         if out.suffix.lower() not in FIGURE_SUFFIXES:
             raise ScenarioError("--out", f"file name must end in {', '.join(FIGURE_SUFFIXES)}")
+        check_file(out, "--out")
         _check_dir(data, "--data")
         result = _run(
-            scenario, [x, y], set_, law, None, 0, chunk_size, workers, scheduler, json_, evaluation
-        )
+            scenario, [x, y], set_, law, None, 0, chunk_size, workers, scheduler, json_, evaluation,
+            yes,
+        )  # fmt: skip
         from dualarm.sweep.maps import plot_map
 
         keys = [k for k in result.rows[0]]
@@ -169,14 +188,14 @@ def map_(
     summary = result.summary()
     summary["figure"] = str(out)
     if data is not None:
-        result.save(data)
+        _save(result, data)
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
         from rich.console import Console
 
         print_summary(summary, data)
-        Console().print(f"map: {out}")
+        Console().print(f"map: {plain(out)}", highlight=False)
 
 
 def print_summary(s: dict, out: Path | None) -> None:
@@ -184,15 +203,15 @@ def print_summary(s: dict, out: Path | None) -> None:
 
     console = Console()
     console.print(
-        f"[bold]{s['scenario']}[/]: {s.get('arrived', s['converged'])} of {s['valid']} valid runs "
-        f"arrived ({100 * s['success_rate']:.1f} %; {s['converged']} converged), "
+        f"[bold]{plain(s['scenario'])}[/]: {s.get('arrived', s['converged'])} of {s['valid']} "
+        f"valid runs arrived ({100 * s['success_rate']:.1f} %; {s['converged']} converged), "
         f"{s['runs'] - s['valid']} invalid; "
         f"{s['wall_s']:.1f} s wall"
     )
-    console.print("reasons: " + ", ".join(f"{k} {v}" for k, v in s["reasons"].items()))
+    console.print(plain("reasons: " + ", ".join(f"{k} {v}" for k, v in s["reasons"].items())))
     for key in ("stall_causes", "min_clearance", "min_margin", "t_final_converged"):
         if key in s:
-            console.print(f"{key}: {s[key]}")
+            console.print(plain(f"{key}: {s[key]}"))
     if s["worst"]:
         from rich.table import Table
 
@@ -202,13 +221,16 @@ def print_summary(s: dict, out: Path | None) -> None:
         for w in s["worst"]:
             reason = w["reason"] + (f" ({w['cause']})" if w.get("cause") else "")
             table.add_row(
-                str(w["run"]), reason, f"{w.get('max_position_error', 0):.3g}", w["command"]
+                str(w["run"]),
+                plain(reason),
+                f"{w.get('max_position_error', 0):.3g}",
+                plain(w["command"]),
             )
         console.print(table)
     if "invalid_example" in s:
         console.print(
             f"invalid, e.g. run {s['invalid_example']['run']}: "
-            f"{s['invalid_example'].get('message', '')}"
+            f"{plain(s['invalid_example'].get('message', ''))}"
         )
     if out is not None:
-        console.print(f"table: {out}")
+        console.print(f"table: {plain(out)}", highlight=False)

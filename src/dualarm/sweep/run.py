@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -15,6 +16,7 @@ from dualarm.sweep.axes import Axis, grid_rows, parse_axis, random_starts
 from dualarm.sweep.chunks import INVALID, ChunkTask
 from dualarm.sweep.executors import chunked, run_in_process, run_on_dask
 from dualarm.sweep.result import REASON_NAMES, SweepResult
+from dualarm.work import Work, check_size, estimate
 
 CONSTRAINTS = ("max_distance", "min_distance", "angle")
 SWEEPABLE = ("end_effectors", "fingers")
@@ -36,6 +38,8 @@ def run_sweep(
     progress: Progress | None = None,
     cache_dir: str | None = None,
     evaluation: str = "auto",
+    yes: bool = False,
+    on_estimate: Callable[[Work], None] | None = None,
 ) -> SweepResult:
     """Run a scenario for every combination of ``vary`` (× random starts) and tabulate.
 
@@ -48,6 +52,8 @@ def run_sweep(
     computed each row, and :meth:`SweepResult.command` replays it with the same.
     Invalid rows (a start inside an obstacle, k ≤ 1, …) are reported in the
     table with their message, not run; if every row is invalid the first error is raised.
+    The work (runs × steps × bodies, :mod:`dualarm.work`) is estimated before any row is
+    built and refused past its limits unless ``yes``; ``on_estimate(work)`` is told it.
     """
     from dualarm.scenario import apply_overrides, build_scenario, load_raw
 
@@ -74,6 +80,9 @@ def run_sweep(
     if evaluation != "auto" and kind == "fingers":
         raise ScenarioError("--evaluation", "applies to end-effector scenarios, not to fingers")
     axes = [a if isinstance(a, Axis) else parse_axis(a) for a in vary]
+    runs = math.prod(len(a.values) for a in axes) * max(random_start_count or 1, 1)
+    work = estimate(base, runs)
+    check_size(work, yes)
     extra = None
     if random_start_count is not None:
         if kind == "fingers":
@@ -82,6 +91,8 @@ def run_sweep(
     rows = grid_rows(axes, extra)
     for key in rows[0]:  # an unknown key fails the same way in every row: say so once
         _check_key(base_raw, key, rows[0][key])
+    if on_estimate is not None:
+        on_estimate(work)
 
     tasks = [
         ChunkTask(
@@ -131,7 +142,8 @@ def _check_key(base_raw: dict, key: str, value: Any) -> None:
     try:
         load_scenario(base_raw, {key: value})
     except ScenarioError as exc:
-        if "extra" in str(exc).lower() or "no item named" in str(exc) or "out of range" in str(exc):
+        text = str(exc)
+        if any(word in text for word in ("unknown field", "no item named", "out of range")):
             raise ScenarioError("--vary", f"{key}: {exc}") from None
 
 
