@@ -4,13 +4,13 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 mkdir -p docs/figures
 for name in fig4 fig5 fig6 fig7 fig4_first robust ring3 fig8 fig9 fig10 fig11 fig12 fig13 grasp grasp3d consensus neighbours; do
-  dualarm run "$name" --plot "docs/figures/$name.png" --json > "docs/figures/$name.json"
+  dualarm run --allow-unconverged "$name" --plot "docs/figures/$name.png" --json > "docs/figures/$name.json"
 done
-dualarm run fig4 --law 1 --set solver.t_max=5 --plot docs/figures/fig4_first_law_k80.png --json \
+dualarm run --allow-unconverged fig4 --law 1 --set solver.t_max=5 --plot docs/figures/fig4_first_law_k80.png --json \
   > docs/figures/fig4_first_law_k80.json
-dualarm run fig7 --set field.k=72 --set field.eps_nh=0.1 --set solver.t_max=20 \
+dualarm run --allow-unconverged fig7 --set field.k=72 --set field.eps_nh=0.1 --set solver.t_max=20 \
   --plot docs/figures/fig7_k72.png --json > docs/figures/fig7_k72.json
 for robot in planar spatial mujoco; do
-  dualarm run grasp --robot "$robot" --plot "docs/figures/robot_grasp_$robot.png" --json \
+  dualarm run --allow-unconverged grasp --robot "$robot" --plot "docs/figures/robot_grasp_$robot.png" --json \
     > "docs/figures/robot_grasp_$robot.json"
 done

@@ -35,7 +35,9 @@ def test_list_names_every_builtin_with_a_description():
 
 
 def test_run_json_summary_has_the_contract_keys(tmp_path):
-    res = dualarm("run", "fig4", *SHORT, "--json", "--out", str(tmp_path / "o"))
+    res = dualarm(
+        "run", "--allow-unconverged", "fig4", *SHORT, "--json", "--out", str(tmp_path / "o")
+    )
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout)
     for key in (
@@ -62,7 +64,7 @@ def test_run_json_summary_has_the_contract_keys(tmp_path):
 
 def test_run_law_one_and_plot(tmp_path):
     png = tmp_path / "f.png"
-    res = dualarm("run", "fig4", "--law", "1", *SHORT, "--plot", str(png))
+    res = dualarm("run", "--allow-unconverged", "fig4", "--law", "1", *SHORT, "--plot", str(png))
     assert res.returncode == 0, res.stderr
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -72,7 +74,16 @@ def test_run_from_a_toml_file_with_csv(tmp_path):
 
     scenario = tmp_path / "mine.toml"
     scenario.write_text(builtin_path("fig4").read_text())
-    res = dualarm("run", str(scenario), *SHORT, "--out", str(tmp_path / "o"), "--csv", "--json")
+    res = dualarm(
+        "run",
+        "--allow-unconverged",
+        str(scenario),
+        *SHORT,
+        "--out",
+        str(tmp_path / "o"),
+        "--csv",
+        "--json",
+    )
     assert res.returncode == 0, res.stderr
     assert json.loads(res.stdout)["scenario"] == "mine"
     header = (tmp_path / "o" / "trajectory.csv").read_text().splitlines()[0]
@@ -116,7 +127,7 @@ def test_run_from_a_toml_file_with_csv(tmp_path):
     ],
 )
 def test_bad_input_exits_2_with_one_line_naming_the_field(args, field):
-    res = CliRunner().invoke(app, ["run", *args])
+    res = CliRunner().invoke(app, ["run", "--allow-unconverged", *args])
     assert res.exit_code == 2, (res.stdout, res.stderr)
     message = res.stderr.strip()
     assert "Traceback" not in res.stderr
@@ -127,7 +138,9 @@ def test_bad_input_exits_2_with_one_line_naming_the_field(args, field):
 def test_malformed_toml_file_exits_2(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("[field\nk = 3")
-    res = dualarm("run", str(bad))  # through a real process: the exit status the shell sees
+    res = dualarm(
+        "run", "--allow-unconverged", str(bad)
+    )  # through a real process: the exit status the shell sees
     assert res.returncode == 2 and "not valid TOML" in res.stderr
 
 
@@ -139,7 +152,7 @@ def test_followers_must_hang_from_a_leader(tmp_path):
     text += '\n[[formation]]\nsource = "follower"\ntarget = "leader"\nkind = "mirror"\n'
     path = tmp_path / "noleader.toml"
     path.write_text(text)
-    res = CliRunner().invoke(app, ["run", str(path)])
+    res = CliRunner().invoke(app, ["run", "--allow-unconverged", str(path)])
     assert res.exit_code == 2 and "agents" in res.stderr and "goal" in res.stderr
 
 

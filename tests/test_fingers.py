@@ -48,7 +48,9 @@ def test_fig8_fingers_slide_round_the_forbidden_disc():
 
 
 def test_cli_summary_reports_margins(tmp_path):
-    res = CliRunner().invoke(app, ["run", "fig9", "--json", "--set", "solver.t_max=1"])
+    res = CliRunner().invoke(
+        app, ["run", "--allow-unconverged", "fig9", "--json", "--set", "solver.t_max=1"]
+    )
     assert res.exit_code == 0, res.stderr
     import json
 
@@ -72,7 +74,7 @@ def test_cli_summary_reports_margins(tmp_path):
     ],
 )
 def test_bad_finger_input_exits_2(args, field):
-    res = CliRunner().invoke(app, ["run", *args])
+    res = CliRunner().invoke(app, ["run", "--allow-unconverged", *args])
     assert res.exit_code == 2, res.stdout
     assert field in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
 
@@ -93,7 +95,17 @@ def test_grasp_hands_enclose_and_fingers_close_without_touching():
 def test_grasp_through_the_cli(tmp_path):
     png = tmp_path / "grasp.png"
     res = CliRunner().invoke(
-        app, ["run", "grasp", "--json", "--plot", str(png), "--out", str(tmp_path / "o")]
+        app,
+        [
+            "run",
+            "--allow-unconverged",
+            "grasp",
+            "--json",
+            "--plot",
+            str(png),
+            "--out",
+            str(tmp_path / "o"),
+        ],
     )
     assert res.exit_code == 0, res.stderr
     import json
@@ -105,7 +117,9 @@ def test_grasp_through_the_cli(tmp_path):
 
 
 def test_grasp_rejects_a_hand_on_an_unknown_agent():
-    res = CliRunner().invoke(app, ["run", "grasp", "--set", "hands.0.agent=nobody"])
+    res = CliRunner().invoke(
+        app, ["run", "--allow-unconverged", "grasp", "--set", "hands.0.agent=nobody"]
+    )
     assert res.exit_code == 2 and "hands.0.agent" in res.stderr
 
 

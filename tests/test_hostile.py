@@ -50,11 +50,11 @@ def cli(*args: str):
 @pytest.mark.parametrize(
     "args",
     [
-        ["run", "[/x]"],
-        ["run", "fig4", "--set", "agents.[/x].start=1"],
-        ["run", "fig4", "--set", "[/x]=1"],
+        ["run", "--allow-unconverged", "[/x]"],
+        ["run", "--allow-unconverged", "fig4", "--set", "agents.[/x].start=1"],
+        ["run", "--allow-unconverged", "fig4", "--set", "[/x]=1"],
         ["sweep", "fig4", "--vary", "[/x]=1:2:3"],
-        ["run", "fig4", "--law", "[/bold]"],
+        ["run", "--allow-unconverged", "fig4", "--law", "[/bold]"],
     ],
 )
 def test_markup_in_user_text_is_shown_not_interpreted(args):
@@ -64,12 +64,12 @@ def test_markup_in_user_text_is_shown_not_interpreted(args):
 
 def test_a_message_keeps_its_brackets():
     raw = "[[agents]]\nname = 'a'\nstart = [0, 0, 0]\n"
-    line = one_line_error(cli("run", _write(raw)))
+    line = one_line_error(cli("run", "--allow-unconverged", _write(raw)))
     assert "[x, y, theta]" in line
 
 
 def test_markup_in_a_finished_runs_name(tmp_path):
-    result = cli("run", "fig4", *SHORT, "--set", "name=x[/b]y", "--json")
+    result = cli("run", "--allow-unconverged", "fig4", *SHORT, "--set", "name=x[/b]y", "--json")
     assert result.exit_code == 0
     assert '"x[/b]y"' in result.output
 
@@ -86,7 +86,7 @@ def test_markup_in_a_finished_runs_name(tmp_path):
     ],
 )
 def test_deep_or_huge_toml_is_one_line(text):
-    line = one_line_error(cli("run", _write(text)))
+    line = one_line_error(cli("run", "--allow-unconverged", _write(text)))
     assert "deep" in line or "digits" in line or "too large" in line
 
 
@@ -95,7 +95,7 @@ def test_deep_or_huge_toml_is_one_line(text):
     [("[" * 1000 + "]" * 1000, "deep"), ("9" * 5000, "digits"), ("[" * 20 + "]" * 20, "deep")],
 )
 def test_deep_or_huge_set_values_name_the_field(value, word):
-    line = one_line_error(cli("run", "fig4", "--set", f"field.k={value}"))
+    line = one_line_error(cli("run", "--allow-unconverged", "fig4", "--set", f"field.k={value}"))
     assert "field.k" in line and word in line
 
 
@@ -123,7 +123,7 @@ def test_deep_dict_from_python():
     ],
 )
 def test_booleans_are_not_numbers(key, value, scenario):
-    line = one_line_error(cli("run", scenario, "--set", f"{key}={value}"))
+    line = one_line_error(cli("run", "--allow-unconverged", scenario, "--set", f"{key}={value}"))
     assert key in line
 
 
@@ -142,7 +142,7 @@ def test_one_number_rule_for_finger_distances():
 )
 def test_huge_finite_finger_values(key, value):
     scenario = "fig12" if "rotation" in key or "axis" in key else "fig8"
-    line = one_line_error(cli("run", scenario, "--set", f"{key}={value}"))
+    line = one_line_error(cli("run", "--allow-unconverged", scenario, "--set", f"{key}={value}"))
     assert key.split(".")[0] in line and "1e+06" in line
 
 
@@ -150,10 +150,10 @@ def test_huge_finite_finger_values(key, value):
 @pytest.mark.parametrize(
     "args",
     [
-        ["run", "fig4", "--out", "/proc/dualarm-x"],
-        ["run", "fig4", "--plot", "/sys/x.png"],
-        ["run", "fig4", "--out", "{file}/sub"],
-        ["run", "fig4", "--out", "{nc_dir}"],
+        ["run", "--allow-unconverged", "fig4", "--out", "/proc/dualarm-x"],
+        ["run", "--allow-unconverged", "fig4", "--plot", "/sys/x.png"],
+        ["run", "--allow-unconverged", "fig4", "--out", "{file}/sub"],
+        ["run", "--allow-unconverged", "fig4", "--out", "{nc_dir}"],
         ["sweep", "fig4", "--vary", "field.k=4,6", "--out", "/proc/x"],
         ["map", "fig4", "--x", "field.k=4:6:2", "--y", "field.Kc=0:1:2", "--out", "/proc/m.png"],
         ["field", "fig4", "--agent", "leader", "--out", "{file}/f.png"],
@@ -199,7 +199,7 @@ def test_output_dir_removed_when_nothing_is_written(tmp_path):
 @pytest.fixture(scope="module")
 def saved_run(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("run")
-    result = cli("run", "fig4", *SHORT, "--out", str(out), "--json")
+    result = cli("run", "--allow-unconverged", "fig4", *SHORT, "--out", str(out), "--json")
     assert result.exit_code == 0, result.output
     return out / "trajectory.nc"
 
@@ -254,6 +254,7 @@ def test_damaged_trajectories(saved_run, tmp_path, how, command):
         ["sweep", "fig5", "--random-starts", "1000000"],
         [
             "run", "fig4", "--set", "solver.t_max=1e9", "--set", "solver.dt=1e-5",
+            "--allow-unconverged",
             "--set", "solver.max_steps=1000000000000", "--set", "solver.record_dt=1e4",
         ],
     ],
@@ -367,6 +368,7 @@ def test_sigint_keeps_the_partial_run(tmp_path):
     proc = subprocess.Popen(
         [
             sys.executable, "-m", "dualarm", "run", "fig4", "--out", str(out),
+            "--allow-unconverged",
             "--set", "solver.t_max=2000", "--set", "stop.position_tol=1e-14",
             "--set", "solver.record_dt=0.05",
         ],

@@ -206,7 +206,9 @@ def test_without_a_compiler_auto_falls_back_and_native_says_why(monkeypatch):
     assert {row["evaluation"] for row in run_batch(scs)} == {"elementwise"}
     with pytest.raises(ScenarioError, match="evaluation.*C compiler"):
         run_batch(scs, evaluation="native")
-    res = CliRunner().invoke(app, ["run", "fig4", "--evaluation", "native", "--json"])
+    res = CliRunner().invoke(
+        app, ["run", "--allow-unconverged", "fig4", "--evaluation", "native", "--json"]
+    )
     assert res.exit_code == 2 and "evaluation" in res.output and "Traceback" not in res.output
     native_build._compiler_version.cache_clear()
 

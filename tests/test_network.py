@@ -196,7 +196,9 @@ def test_neighbours_scenario_converges_with_every_edge_margin_positive():
 
 def test_network_cli_reports_margins_per_edge(tmp_path):
     png = tmp_path / "n.png"
-    res = CliRunner().invoke(app, ["run", "consensus", "--json", "--plot", str(png)])
+    res = CliRunner().invoke(
+        app, ["run", "--allow-unconverged", "consensus", "--json", "--plot", str(png)]
+    )
     assert res.exit_code == 0, res.stderr
     s = json.loads(res.stdout)
     assert {"agent", "neighbour", "min_margin"} <= set(s["edges"][0])
@@ -220,7 +222,7 @@ def test_network_cli_reports_margins_per_edge(tmp_path):
     ],
 )
 def test_bad_network_input_exits_2(args, field):
-    res = CliRunner().invoke(app, ["run", *args])
+    res = CliRunner().invoke(app, ["run", "--allow-unconverged", *args])
     assert res.exit_code == 2, res.stdout
     line = res.stderr.strip()
     assert field in line and len(line.splitlines()) == 1, line

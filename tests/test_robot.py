@@ -164,7 +164,7 @@ def test_damping_switches_on_near_a_singularity():
 
 
 def _run(*args: str):
-    return CliRunner().invoke(app, ["run", *args])
+    return CliRunner().invoke(app, ["run", "--allow-unconverged", *args])
 
 
 @pytest.mark.parametrize(

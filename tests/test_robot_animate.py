@@ -70,7 +70,9 @@ def test_cli_writes_an_mp4_of_the_arms(planar_run, tmp_path, monkeypatch):
     _, traj = planar_run
     monkeypatch.setattr(SIMULATE, "simulate", lambda sc, **kw: traj)  # simulated above
     out = tmp_path / "arms.mp4"
-    res = CliRunner().invoke(app, ["run", "grasp", "--robot", "planar", "--animate", str(out)])
+    res = CliRunner().invoke(
+        app, ["run", "--allow-unconverged", "grasp", "--robot", "planar", "--animate", str(out)]
+    )
     assert res.exit_code == 0, res.output
     assert "animation:" in res.output and "120 frames" in res.output
     reader = imageio_ffmpeg.read_frames(str(out))
@@ -94,7 +96,7 @@ def test_bad_animate_options_exit_2_before_simulating(args, words, tmp_path, mon
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(SIMULATE, "simulate", no_simulation)
-    res = CliRunner().invoke(app, ["run", *args])
+    res = CliRunner().invoke(app, ["run", "--allow-unconverged", *args])
     assert res.exit_code == 2, res.output
     assert "--animate" in res.output and words in res.output
     assert "Traceback" not in res.output

@@ -32,6 +32,7 @@ def fig4_nc(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("fig4")
     res = cli(
         "run",
+        "--allow-unconverged",
         "fig4",
         "--set",
         "solver.t_max=0.4",
@@ -48,7 +49,9 @@ def fig4_nc(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def fig11_nc(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("fig11")
-    res = cli("run", "fig11", "--set", "solver.t_max=0.6", "--json", "--out", out)
+    res = cli(
+        "run", "--allow-unconverged", "fig11", "--set", "solver.t_max=0.6", "--json", "--out", out
+    )
     assert res.exit_code == 0, res.output
     return out / "trajectory.nc"
 
