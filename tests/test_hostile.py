@@ -370,6 +370,7 @@ def test_sigint_keeps_the_partial_run(tmp_path):
             sys.executable, "-m", "dualarm", "run", "fig4", "--out", str(out),
             "--allow-unconverged",
             "--set", "solver.t_max=2000", "--set", "stop.position_tol=1e-14",
+            "--set", "stop.stall_window=1e6",
             "--set", "solver.record_dt=0.05",
         ],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -22,8 +22,16 @@ def assert_reached(traj: Trajectory, pos_tol=1e-3, head_tol=1e-2):
 
 @pytest.mark.parametrize("name", ["fig4", "fig5", "fig6", "fig7", "ring3"])
 def test_thesis_scenario_converges_with_the_second_law(name):
-    traj = da.simulate(name, law="second")
+    # ring3 runs the hybrid law at dt = 1e-3; the second law needs the step it was tuned at
+    overrides = {"solver.dt": 1e-4} if name == "ring3" else {}
+    traj = da.simulate(da.load_scenario(name, overrides), law="second")
     assert_reached(traj)
+
+
+@pytest.mark.parametrize("name", ["ring3", "ring4"])
+def test_hybrid_scenario_converges_at_the_coarse_step(name):
+    assert da.load_scenario(name).law == "hybrid"
+    assert_reached(da.simulate(name))
 
 
 def test_v_dot_identity_integrates_to_the_change_of_v():

@@ -224,15 +224,14 @@ def simulate_grasp(
             detail = str(err).partition(": ")[2]
             raise ScenarioError(f"hands.{i}.{err.field}", f"{detail} (object avoidance)") from None
         finger_runs.append(simulate_fingers(fsc))
-    # if the fingers are still closing when the hands arrive, hold the hands at their last pose
+    # the fingers close once the hands have arrived (a hand turning in place near the object
+    # must not sweep closed fingers through it); the hands hold their last pose meanwhile
     arm_data = arms.data
     t_arms = arm_data.time.values
-    t_fingers = max(float(ft.data.time.values[-1]) for ft in finger_runs)
-    if t_fingers > t_arms[-1]:
-        extra = np.arange(t_arms[-1], t_fingers, scenario.finger_solver.record_dt)[1:]
-        arm_data = arm_data.reindex(
-            time=np.concatenate([t_arms, extra, [t_fingers]]), method="ffill"
-        )
+    t_close = float(t_arms[-1])
+    t_fingers = t_close + max(float(ft.data.time.values[-1]) for ft in finger_runs)
+    extra = np.arange(t_close, t_fingers, scenario.finger_solver.record_dt)[1:]
+    arm_data = arm_data.reindex(time=np.concatenate([t_arms, extra, [t_fingers]]), method="ffill")
     t = arm_data.time.values
     dim = scenario.hands[0].dim
     offsets, worlds, margins, goals, hands, names = [], [], [], [], [], []
@@ -242,9 +241,11 @@ def simulate_grasp(
         pose = arm_data.sel(agent=hand.agent)
         for f in hand.fingers:
             off = ft.data.offset.sel(finger=f.name).values  # (Tf, d)
-            off_t = np.stack([np.interp(t, tf, off[:, k]) for k in range(dim)], axis=1)
+            off_t = np.stack([np.interp(t - t_close, tf, off[:, k]) for k in range(dim)], axis=1)
             mar = ft.data.margin.sel(finger=f.name).values
-            mar_t = np.stack([np.interp(t, tf, mar[:, k]) for k in range(mar.shape[1])], axis=1)
+            mar_t = np.stack(
+                [np.interp(t - t_close, tf, mar[:, k]) for k in range(mar.shape[1])], axis=1
+            )
             base = np.stack([pose.x.values, pose.y.values, np.full(len(t), hand.height)], 1)
             R = hand_rotation(pose.theta.values, hand.pitch, dim)
             world = base[:, :dim] + np.einsum("tij,tj->ti", R, off_t)

@@ -3,14 +3,18 @@
 A stalled agent (away from its goal when the stall detector stopped the run) is given the
 first cause that fits:
 
-* ``goal_blocked`` — its goal lies inside an obstacle and it rests within
-  ``BOUNDARY_TOLERANCE × position_tol`` of that obstacle's boundary (the robustness case of
-  Section 4.3); *declared* when the scenario says ``goal_in_obstacle = true``;
+* ``goal_blocked`` — its goal lies inside an obstacle or within ``BOUNDARY_TOLERANCE ×
+  position_tol`` of its boundary, and the agent rests within that distance of the boundary (the
+  robustness case of Section 4.3: the leader's goal inside the object, and the follower's, its
+  mirror image, on its boundary); *declared* when an agent of the scenario says
+  ``goal_in_obstacle = true``;
 * ``mutual_deadlock`` — another agent is nearer to it than its own goal is, within
   ``DEADLOCK_DISTANCE``: they block each other (the crossing of fig7);
 * ``sliding_set`` — the second law's Δ ≥ 0 branch holds its heading while its heading is
-  nearly perpendicular to ∇_q φ_i (``|S_ii| < SLIDING_ALIGNMENT |∇_q φ_i|``): the chattering on
-  S = 0 of docs/convergence.md;
+  nearly perpendicular to ∇_q φ_i (``|S_ii| < SLIDING_ALIGNMENT |∇_q φ_i|``), or its
+  ``u = ±Z`` is large without net motion: the chattering on S = 0 of docs/convergence.md;
+* ``drifting`` — it still moves (``|u_i| > DRIFT_SPEED``) without getting nearer: circling its
+  goal, or a formation running away together (k below the number of factors of H·G);
 * ``local_minimum`` — none of these: the field's descent is balanced where it stands.
 
 A run *arrives* when it converged, or when it stalled with every stalled agent ``goal_blocked``
@@ -30,9 +34,10 @@ from dualarm.angles import wrap_angle_np
 from dualarm.fields.dipolar import DipolarSystem, Structure, with_structure
 from dualarm.laws.feedback import BRANCH_DESCEND_THETA, feedback
 
-BOUNDARY_TOLERANCE = 10.0  # × position_tol: "resting at the boundary"
+BOUNDARY_TOLERANCE = 3.0  # × position_tol: "at the boundary" (the thesis goals stand off 5 mm)
 DEADLOCK_DISTANCE = 0.1  # m
 SLIDING_ALIGNMENT = 0.1
+DRIFT_SPEED = 0.05  # m/s
 
 
 @functools.lru_cache(maxsize=16)
@@ -44,7 +49,7 @@ def _facts_kernel(law: str, reading: str, structure: Structure):
         heading = jnp.stack([jnp.cos(P[:, 2]), jnp.sin(P[:, 2])], axis=1)
         along = jnp.abs(jnp.sum(g * heading, axis=1))
         norm = jnp.sqrt(jnp.sum(g**2, axis=1))
-        return out.field.goal, out.branch, along <= SLIDING_ALIGNMENT * norm
+        return out.field.goal, out.branch, along <= SLIDING_ALIGNMENT * norm, jnp.abs(out.u)
 
     return jax.jit(jax.vmap(facts))
 
@@ -65,9 +70,9 @@ def stall_causes(
     with ``batched=True``), ``finals`` is (runs, N, 3), the tolerances are (runs,) and
     ``declared`` (runs, N) says which agents declare ``goal_in_obstacle``.
     """
-    goals, branch, sliding = (np.asarray(a) for a in _facts_kernel(law, reading, structure)(
-        numbers, finals
-    ))
+    goals, branch, sliding, speed = (
+        np.asarray(a) for a in _facts_kernel(law, reading, structure)(numbers, finals)
+    )
     q = finals[..., :2]
     pos_err = np.hypot(*(q - goals[..., :2]).transpose(2, 0, 1))
     head_err = np.abs(wrap_angle_np(finals[..., 2] - goals[..., 2]))
@@ -87,13 +92,19 @@ def stall_causes(
             goal_gap = np.hypot(*(goals[run, i, :2] - centers[run]).T) - radii[run]
             goal_gap = goal_gap - agent_r[run, i]
             own_gap = np.hypot(*(q[run, i] - centers[run]).T) - radii[run] - agent_r[run, i]
-            holding = (goal_gap <= 0) & (own_gap <= BOUNDARY_TOLERANCE * position_tol[run])
+            near = BOUNDARY_TOLERANCE * position_tol[run]
+            holding = (goal_gap <= near) & (own_gap <= near)
             if holding.any():
-                causes.append("goal_blocked" + ("" if declared[run, i] else "_undeclared"))
+                causes.append("goal_blocked" + ("" if declared[run].any() else "_undeclared"))
             elif gaps[i].min(initial=np.inf) < min(DEADLOCK_DISTANCE, pos_err[run, i]):
                 causes.append("mutual_deadlock")
-            elif law == "second" and branch[run, i] == BRANCH_DESCEND_THETA and sliding[run, i]:
+            elif law == "second" and (
+                (branch[run, i] == BRANCH_DESCEND_THETA and sliding[run, i])
+                or speed[run, i] > DRIFT_SPEED  # u = ±Z switching with no net motion
+            ):
                 causes.append("sliding_set")
+            elif speed[run, i] > DRIFT_SPEED:
+                causes.append("drifting")
             else:
                 causes.append("local_minimum")
         out.append(causes)
