@@ -18,6 +18,7 @@ from dualarm.fields.dipolar import (
 )
 from dualarm.fields.neighbours import candidates, cell_overflow
 from dualarm.laws.feedback import feedback
+from dualarm.laws.hybrid import steering_system
 
 
 def clearances(sys: DipolarSystem, P: jax.Array) -> jax.Array:
@@ -129,18 +130,21 @@ def _diagnostics_call(sys: DipolarSystem, law: str, reading: str):
 def _diagnostics_kernel(numbers, poses, law: str, reading: str, structure) -> dict:
     sys = with_structure(numbers, structure)
 
+    # the hybrid law steers on its own slice of the field (λ = 0, weaker dipole): V, V̇ of that
+    vsys = steering_system(sys) if law == "hybrid" else sys
+
     def one(P):
         out = feedback(sys, P, law, reading)
         return {
             "phi": out.field.phi,
-            "V": lyapunov(sys, P),
+            "V": lyapunov(vsys, P),
             "u": out.u,
             "omega": out.omega,
             "branch": out.branch,
             "theta_nh": out.theta_nh,
             "goal": out.field.goal,
             "clearance": clearances(sys, P),
-            "V_dot": _rate_from_inputs(sys, P, out),
+            "V_dot": _rate_from_inputs(vsys, P, out),
         }
 
     return jax.lax.map(one, poses, batch_size=256)
