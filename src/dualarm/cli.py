@@ -7,7 +7,6 @@ status 2 and one line naming the field; a numerical fault is reported in the sum
 
 from __future__ import annotations
 
-import functools
 import gc
 import json
 import sys
@@ -16,10 +15,13 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
+from dualarm.console import err_console, fail, plain
 from dualarm.errors import ScenarioError
+from dualarm.outputs import check_dir, check_file
+from dualarm.work import Work, check_size, choose_evaluation, estimate
 
 if TYPE_CHECKING:
-    from rich.console import Console
+    pass
 
 app = typer.Typer(
     add_completion=False,
@@ -72,22 +74,14 @@ LAW_ALIASES = {
     "second": "second",
     "first-z": "first-z",
     "1z": "first-z",
+    "hybrid": "hybrid",
 }
-
-
-@functools.cache
-def err_console() -> Console:
-    """rich's console on stderr, made when first needed (`run --json` never loads rich)."""
-    from rich.console import Console
-
-    return Console(stderr=True)
+# `dualarm run` exit status when the run did not arrive (see --allow-unconverged)
+EXIT_NOT_ARRIVED = 3
 
 
 def _fail(message: str) -> None:
-    from rich.markup import escape
-
-    err_console().print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code=2)
+    fail(message)
 
 
 @app.command("list")
@@ -118,10 +112,19 @@ def run(
     scenario: Annotated[
         str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")
     ],
-    law: Annotated[str | None, typer.Option(help="1 (4.1), 2 (4.4) or first-z")] = None,
+    law: Annotated[
+        str | None, typer.Option(help="1 (4.1), 2 (4.4), first-z or hybrid (from anywhere)")
+    ] = None,
     set_: Annotated[
         list[str] | None, typer.Option("--set", help="Override a field: key=value")
     ] = None,
+    allow_unconverged: Annotated[
+        bool,
+        typer.Option(
+            "--allow-unconverged",
+            help=f"Exit 0 even when the run did not arrive (default: exit {EXIT_NOT_ARRIVED})",
+        ),
+    ] = False,
     solver: Annotated[
         str | None,
         typer.Option(
@@ -153,8 +156,16 @@ def run(
     animate: Annotated[
         Path | None, typer.Option(help="With --robot: the arms moving, FILE.gif or FILE.mp4")
     ] = None,
+    yes: Annotated[
+        bool, typer.Option("--yes", help="Run even past the work limits (docs/scenarios.md)")
+    ] = False,
 ) -> None:
-    """Simulate a scenario and report whether it converged."""
+    """Simulate a scenario and report whether it converged.
+
+    Exit status: 0 when the run arrived (converged, or stopped where the scenario declares its
+    goal blocked), 3 when it did not (stalled, time or step limit, a numerical fault; 0 with
+    --allow-unconverged), 2 on bad input.
+    """
     from dualarm._jax import enable_compilation_cache
     from dualarm.scenario import load_scenario
     from dualarm.simulate import simulate
@@ -167,7 +178,10 @@ def run(
             from dualarm.robot.animate import check_animate_option
 
             check_animate_option(animate, robot)
+            check_file(animate, "--animate")
         sc = load_scenario(scenario, set_ or [])
+        evaluation = choose_evaluation(sc, evaluation)
+        _announce(estimate(sc), yes, quiet=json_)
         if robot is not None:  # reachability is checked here, before any simulation
             from dualarm.robot.run import plan_robot
 
@@ -197,10 +211,12 @@ def run(
                 console=err_console(),
                 transient=True,
             ) as bar:
-                task = bar.add_task(sc.name, total=sc.solver.t_max)
+                task = bar.add_task(plain(sc.name), total=sc.solver.t_max)
                 traj = simulate(
                     sc, **choices, progress=lambda t, _tmax: bar.update(task, completed=t)
                 )
+        if traj.reason == "interrupted":
+            _report_interrupt(traj, out, csv)
         if robot is not None:
             traj = robot_plan.drive(traj)
         if animate is not None:
@@ -211,10 +227,13 @@ def run(
         _fail(str(exc))
         return
     summary = traj.summary()
-    if out is not None:
-        traj.write_outputs(out, csv=csv)
-    if plot is not None:
-        traj.plot(plot)
+    try:
+        if out is not None:
+            traj.write_outputs(out, csv=csv)
+        if plot is not None:
+            traj.plot(plot)
+    except OSError as exc:
+        _fail(f"cannot write {exc.filename or out or plot}: {exc.strerror or exc}")
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
@@ -222,26 +241,43 @@ def run(
         if animate is not None:
             w, h = anim.size
             print(f"animation: {anim.path}: {anim.frames} frames, {w}×{h} px, {anim.fps:g} fps")
+    if not summary.get("arrived", summary["converged"]) and not allow_unconverged:
+        raise typer.Exit(code=EXIT_NOT_ARRIVED)
+
+
+ANNOUNCE_BODY_STEPS = 1e8  # runs longer than about a minute say how big they are
+
+
+def _announce(work: Work, yes: bool, quiet: bool) -> None:
+    """Refuse work past the limits without --yes; say the size of a long run on stderr."""
+    check_size(work, yes)
+    if not quiet and work.body_steps > ANNOUNCE_BODY_STEPS:
+        err_console().print(f"work: {plain(work.describe())}", highlight=False)
+
+
+def _report_interrupt(traj, out: Path | None, csv: bool) -> None:
+    """Ctrl-C during the simulation: the partial run written (with --out), its path said,
+    exit status 130 as a shell reports SIGINT."""
+    t = float(traj.summary()["t_final"])
+    if out is None:
+        fail(f"at t = {t:.4g} s; nothing written (give --out DIR to keep it)", 130, "interrupted")
+    written = traj.write_outputs(out, csv=csv)
+    fail(f"at t = {t:.4g} s; the run so far is in {written['trajectory']}", 130, "interrupted")
 
 
 FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+RUN_FILES = ("trajectory.nc", "trajectory.csv", "summary.json", "robot.nc")
 
 
 def _check_outputs(out: Path | None, plot: Path | None, csv: bool) -> None:
     """Reject unusable output paths before any simulation time is spent."""
     if csv and out is None:
         raise ScenarioError("--csv", "needs --out DIR to write trajectory.csv into")
-    if out is not None and out.exists() and not out.is_dir():
-        raise ScenarioError("--out", f"{out} exists and is not a directory")
-    if out is not None:
-        parent = next((p for p in (out, *out.parents) if p.exists()), Path("."))
-        if not parent.is_dir():
-            raise ScenarioError("--out", f"{parent} is not a directory")
+    check_dir(out, "--out", files=RUN_FILES)
     if plot is not None:
         if plot.suffix.lower() not in FIGURE_SUFFIXES:
             raise ScenarioError("--plot", f"file name must end in {', '.join(FIGURE_SUFFIXES)}")
-        if plot.is_dir():
-            raise ScenarioError("--plot", f"{plot} is a directory")
+        check_file(plot, "--plot")
 
 
 def _g(value: float | None, spec: str = ".4g") -> str:
@@ -268,16 +304,19 @@ def agent_rows(agents: list[dict]) -> list[str]:
 
 def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
     from rich.console import Console
-    from rich.markup import escape
 
     console = Console()
     colour = "green" if s["converged"] else "yellow"
     console.print(
-        f"[bold]{escape(s['scenario'])}[/] law={escape(s['law'])} solver={s['solver']}: "
-        f"[{colour}]{s['reason']}[/] at t = {s['t_final']:.4g} s "
+        f"[bold]{plain(s['scenario'])}[/] law={plain(s['law'])} solver={s['solver']}: "
+        f"[{colour}]{plain(s['reason'])}[/] at t = {s['t_final']:.4g} s "
         f"({s['steps']} steps, {s['rejected_steps']} refused, {s['wall_s']:.2f} s wall)",
         soft_wrap=True,
     )
+    if s.get("stalled_agents"):
+        stalled = ", ".join(f"{k}: {v}" for k, v in s["stalled_agents"].items())
+        verdict = "arrived as declared" if s.get("arrived") else "did not arrive"
+        print(f"stalled agents ({verdict}): {stalled}")
     for line in agent_rows(s["agents"]):
         print(line)
     print(f"V: {_g(s['V_initial'])} → {_g(s['V_final'])}; min clearance {_g(s['min_clearance'])} m")
@@ -311,7 +350,10 @@ def main() -> None:
     try:
         app()
     except ScenarioError as exc:  # raised outside a command (should not happen)
-        err_console().print(f"error: {exc}")
+        err_console().print(f"error: {plain(exc)}")
+        sys.exit(2)
+    except OSError as exc:  # a disk that fills or fails mid-write: one line, not a traceback
+        err_console().print(f"error: {plain(exc.filename or '')}: {plain(exc.strerror or exc)}")
         sys.exit(2)
 
 

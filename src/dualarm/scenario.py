@@ -21,6 +21,7 @@ from pydantic import (
     BeforeValidator,
     ConfigDict,
     Field,
+    Strict,
     ValidationError,
     field_validator,
     model_validator,
@@ -33,11 +34,23 @@ from dualarm.laws.heading import ThetaNhReading
 from dualarm.solvers import SolverName
 
 
-def _number(value: Any) -> Any:
+def as_number(value: Any) -> Any:
+    """The one number rule of every scenario field: a TOML number or a string in ``pi``
+    (``"-pi/2"``), never a boolean."""
     if isinstance(value, bool):
         raise ValueError("expected a number, got a boolean")
     if isinstance(value, str):
         return evaluate_number(value)
+    return value
+
+
+_number = as_number
+
+
+def as_integer(value: Any) -> Any:
+    """Counts (``swarm.n``, ``cell_capacity``, ``max_steps``): integers, never booleans."""
+    if isinstance(value, bool):
+        raise ValueError("expected an integer, got a boolean")
     return value
 
 
@@ -47,7 +60,7 @@ COORDINATE_LIMIT = 1e6  # poses beyond this are typos, and the solver's divergen
 def _coordinate(value: Any) -> Any:
     value = _number(value)
     if isinstance(value, int | float) and abs(value) > COORDINATE_LIMIT:
-        raise ValueError(f"coordinates must lie within ±{COORDINATE_LIMIT:g}")
+        raise ValueError(f"coordinates and lengths must lie within ±{COORDINATE_LIMIT:g}")
     return value
 
 
@@ -55,6 +68,14 @@ Number = Annotated[float, BeforeValidator(_number), Field(allow_inf_nan=False)]
 Positive = Annotated[float, BeforeValidator(_number), Field(gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, BeforeValidator(_number), Field(ge=0, allow_inf_nan=False)]
 Coordinate = Annotated[float, BeforeValidator(_coordinate), Field(allow_inf_nan=False)]
+# lengths bounded like coordinates: their squares stay finite in the validation's arithmetic
+Distance = Annotated[float, BeforeValidator(_coordinate), Field(gt=0, allow_inf_nan=False)]
+NonNegativeDistance = Annotated[
+    float, BeforeValidator(_coordinate), Field(ge=0, allow_inf_nan=False)
+]
+Exponent = Annotated[float, BeforeValidator(_number), Field(gt=1, allow_inf_nan=False)]
+Count = Annotated[int, BeforeValidator(as_integer)]
+Flag = Annotated[bool, Strict()]  # true / false only, not 1 or "yes"
 Pose = tuple[Coordinate, Coordinate, Coordinate]
 Point = tuple[Coordinate, Coordinate]
 
@@ -66,7 +87,7 @@ class _Strict(BaseModel):
 class FieldParams(_Strict):
     """Parameters of the dipolar navigation function (3.2)–(3.6)."""
 
-    k: Annotated[float, BeforeValidator(_number), Field(gt=1, allow_inf_nan=False)] = 80.0
+    k: Exponent = 80.0
     lam: Positive = 0.01
     eps_nh: Positive = 0.1
     h: Positive = 1.0
@@ -75,7 +96,7 @@ class FieldParams(_Strict):
     # See dualarm.fields.neighbours and docs/scale.md.
     sensing_radius: Positive | None = None
     neighbours: Literal["cells", "dense"] = "cells"  # how the cut-off sum is evaluated
-    cell_capacity: Annotated[int, Field(gt=0, le=4096)] = 16  # agents per cell (cells only)
+    cell_capacity: Annotated[Count, Field(gt=0, le=4096)] = 16  # agents per cell (cells only)
 
 
 class Gains(_Strict):
@@ -86,11 +107,33 @@ class Gains(_Strict):
     Kz: NonNegative = 50.0
 
 
+class Limits(_Strict):
+    """Bounds on the commands ``|u| ≤ u_max`` (m/s), ``|ω| ≤ omega_max`` (rad/s), for every
+    agent (an agent's own ``u_max``/``omega_max`` override them). Unset: the thesis's laws run
+    unbounded, as printed; the hybrid law uses its defaults (``HYBRID_LIMITS``)."""
+
+    u_max: Positive | None = None
+    omega_max: Positive | None = None
+
+
+class HybridParams(_Strict):
+    """Parameters of the hybrid law (:mod:`dualarm.laws.hybrid`, docs/convergence.md)."""
+
+    Kv: Positive = 8.0  # 1/s: speed gain, u ≈ Kv · distance to the goal below saturation
+    dipole: NonNegative = 0.1  # fraction of the field's h (3.3) the law steers on
+    arrive_radius: Positive = 5e-4  # m: inside it the heading turns to the goal heading
+
+
 class Agent(_Strict):
     name: str = Field(min_length=1)
     start: Pose
     goal: Pose | None = None
     radius: NonNegative = 0.0
+    u_max: Positive | None = None
+    omega_max: Positive | None = None
+    # the goal lies inside or on an obstacle on purpose (the robustness case of Section 4.3):
+    # the agent is expected to rest at that obstacle's boundary, which counts as its outcome
+    goal_in_obstacle: bool = False
 
 
 class Obstacle(_Strict):
@@ -126,6 +169,7 @@ class FormationEdge(_Strict):
 
 
 MAX_RECORDS_PER_SEGMENT = 1e6
+MAX_STEPS_PER_RUN = 1e15  # far beyond any run; keeps step counts finite integers
 
 
 class SolverSettings(_Strict):
@@ -137,8 +181,11 @@ class SolverSettings(_Strict):
     atol: Positive = 1e-9
     dt_min: Positive = 1e-6
     dt_max: Positive = 1e-2
-    max_steps: Annotated[int, Field(gt=0, le=10**12)] = 20_000_000
-    segments: Annotated[int, Field(gt=0, le=10_000)] = 20
+    max_steps: Annotated[Count, Field(gt=0, le=10**12)] = 20_000_000
+    segments: Annotated[Count, Field(gt=0, le=10_000)] = 20
+    # a state component beyond this (m, or rad for an unwrapped heading) is a blow-up: the run
+    # stops with `numerical_fault` at the first such step, keeping the last good state
+    state_bound: Annotated[float, BeforeValidator(_number), Field(gt=0, le=1e8)] = 1e4
 
     @model_validator(mode="after")
     def _steps_are_ordered(self) -> SolverSettings:
@@ -146,6 +193,8 @@ class SolverSettings(_Strict):
             raise ValueError("dt_min must not exceed dt_max")
         if self.dt_min > self.dt:
             raise ValueError("dt_min must not exceed dt")
+        if self.t_max / self.dt > MAX_STEPS_PER_RUN:
+            raise ValueError(f"t_max / dt must be at most {MAX_STEPS_PER_RUN:g} steps")
         if self.dt > self.t_max / self.segments:
             raise ValueError("dt must not exceed t_max / segments")
         if self.t_max / (self.segments * self.record_dt) > MAX_RECORDS_PER_SEGMENT:
@@ -161,16 +210,23 @@ class StopRule(_Strict):
 
     position_tol: Positive = 1e-3
     heading_tol: Positive = 1e-2
+    # Stall detector: every `stall_window` simulated seconds the run's distance to its goals
+    # (Σ_i pos_err_i/position_tol + head_err_i/heading_tol) must have shrunk by the fraction
+    # `stall_progress`, or the run ends as `stalled`. None switches it off.
+    stall_window: Positive | None = 3.0
+    stall_progress: Annotated[float, BeforeValidator(_number), Field(ge=0, lt=1)] = 0.01
 
 
 class Scenario(_Strict):
     kind: Literal["end_effectors"] = "end_effectors"
     name: str = "scenario"
     description: str = ""
-    law: LawName = "second"
+    law: LawName = "hybrid"
     theta_nh: ThetaNhReading = "dipole"
     field: FieldParams = FieldParams()
     gains: Gains = Gains()
+    limits: Limits = Limits()
+    hybrid: HybridParams = HybridParams()
     agents: list[Agent] = Field(min_length=1)
     obstacles: list[Obstacle] = []
     formation: list[FormationEdge] = []
@@ -230,7 +286,32 @@ class Scenario(_Strict):
             raise ValueError(
                 f"obstacles: names must be unique and differ from agent names: {clash}"
             )
+        self._goals_are_free()
         return self
+
+    def _goals_are_free(self) -> None:
+        """A leader's goal inside or on an obstacle cannot be reached: rejected unless the
+        agent declares ``goal_in_obstacle = true`` (and then it must be inside one)."""
+        for agent in self.agents:
+            if agent.goal is None:
+                continue
+            inside = [
+                o.name
+                for o in self.obstacles
+                if np.hypot(agent.goal[0] - o.center[0], agent.goal[1] - o.center[1])
+                <= o.radius + agent.radius
+            ]
+            if inside and not agent.goal_in_obstacle:
+                raise ValueError(
+                    f"agents.{agent.name}.goal lies inside or on obstacle {inside[0]!r}, so it "
+                    "cannot be reached: move the goal out of it, or set "
+                    f"agents.{agent.name}.goal_in_obstacle = true if that is meant"
+                )
+            if agent.goal_in_obstacle and not inside:
+                raise ValueError(
+                    f"agents.{agent.name}.goal_in_obstacle is true but its goal lies in no "
+                    "obstacle: drop the flag"
+                )
 
 
 # --------------------------------------------------------------------------------------------
@@ -259,9 +340,10 @@ def load_raw(source: str | Path) -> dict[str, Any]:
             "nor a TOML file",
         )
     try:
-        with path.open("rb") as fh:
-            raw = tomllib.load(fh)
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        if path.stat().st_size > MAX_TOML_BYTES:
+            raise ScenarioError("scenario", f"{path} is larger than {MAX_TOML_BYTES} bytes")
+        raw = parse_toml(path.read_bytes().decode("utf-8"), str(path))
+    except UnicodeDecodeError as exc:
         raise ScenarioError("scenario", f"{path} is not valid TOML: {exc}") from exc
     except OSError as exc:
         raise ScenarioError("scenario", f"cannot read {path}: {exc.strerror}") from exc
@@ -269,13 +351,57 @@ def load_raw(source: str | Path) -> dict[str, Any]:
     return raw
 
 
+MAX_TOML_BYTES = 16 * 2**20
+MAX_DEPTH = 16  # tables and arrays inside each other; the deepest scenario format uses 5
+MAX_INTEGER = 2**63  # integers beyond this are typos (and Python refuses > 4300 digits)
+
+
+def parse_toml(text: str, where: str = "scenario") -> dict[str, Any]:
+    """``tomllib.loads`` whose every failure (syntax, nesting too deep for the parser, an
+    integer of thousands of digits) is a :class:`ScenarioError`; the result passes
+    :func:`check_nesting`."""
+    try:
+        raw = tomllib.loads(text)
+    except RecursionError:
+        raise ScenarioError(where, f"nested more than {MAX_DEPTH} levels deep") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(where, f"is not valid TOML: {exc}") from None
+    except ValueError:  # int()'s limit of 4300 digits
+        raise ScenarioError(where, "holds an integer of more than 4300 digits") from None
+    check_nesting(raw, "")
+    return raw
+
+
+def check_nesting(value: Any, where: str) -> None:
+    """Refuse values nested deeper than :data:`MAX_DEPTH` or integers beyond ±2⁶³, naming
+    the dotted path (iterative: no recursion limit to hit)."""
+    stack: list[tuple[Any, str, int]] = [(value, where, 0)]
+    while stack:
+        node, path, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            raise ScenarioError(path or "scenario", f"nested more than {MAX_DEPTH} levels deep")
+        if isinstance(node, dict):
+            stack.extend((v, f"{path}.{k}" if path else str(k), depth + 1) for k, v in node.items())
+        elif isinstance(node, list | tuple):
+            stack.extend(
+                (v, f"{path}.{i}" if path else str(i), depth + 1) for i, v in enumerate(node)
+            )
+        elif isinstance(node, int) and not isinstance(node, bool) and abs(node) >= MAX_INTEGER:
+            raise ScenarioError(path or "scenario", "integer too large (at most 2^63)")
+
+
 def _parse_value(text: str) -> Any:
     """A TOML value; failing that, a list of numbers in ``pi`` (``[0.6, 0.9, -pi/2]``); failing
-    that, the bare string (``dopri5``, ``-pi/2``)."""
+    that, the bare string (``dopri5``, ``-pi/2``). Nesting too deep for the parser and
+    integers of thousands of digits raise ValueError."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         pass
+    except RecursionError:
+        raise ValueError(f"nested more than {MAX_DEPTH} levels deep") from None
+    except ValueError:  # int()'s limit of 4300 digits
+        raise ValueError("an integer of more than 4300 digits is not a usable value") from None
     inner = text.strip()
     if inner.startswith("[") and inner.endswith("]"):
         items = [item.strip().strip('"').strip("'") for item in inner[1:-1].split(",")]
@@ -293,7 +419,11 @@ def apply_overrides(raw: dict[str, Any], overrides: list[str] | dict[str, Any]) 
     items = overrides.items() if isinstance(overrides, dict) else [_split(o) for o in overrides]
     for key, value in items:
         if isinstance(value, str) and not isinstance(overrides, dict):
-            value = _parse_value(value)
+            try:
+                value = _parse_value(value)
+            except ValueError as exc:
+                raise ScenarioError(key, str(exc)) from None
+        check_nesting(value, key)
         parts = key.split(".")
         node: Any = raw
         for depth, part in enumerate(parts[:-1]):
@@ -438,16 +568,72 @@ def _validate(model, raw: dict[str, Any]):
     except ValidationError as exc:
         raise _format_validation_error(exc) from None
     if model is Scenario:
+        check_well_posed(scenario)
         check_feasible_start(scenario)
     elif raw.get("kind") == "grasp":
+        check_well_posed(scenario.arms)
         check_feasible_start(scenario.arms)
     return scenario
+
+
+def check_well_posed(scenario: Scenario) -> None:
+    """Refuse what validation accepts but the laws do not define: a formation cycle (a goal
+    that depends on itself) and overlapping obstacles (the sphere world of (3.4) needs
+    disjoint obstacles; two that overlap leave a pocket where φ has a spurious minimum)."""
+    cycle = formation_cycle(scenario.formation)
+    if cycle:
+        raise ScenarioError(
+            "formation",
+            f"edges form a cycle {' → '.join(cycle)}; a follower's goal must come from agents "
+            "nearer a leader, so edges may not lead back (drop one of them)",
+        )
+    obs = scenario.obstacles
+    if len(obs) < 2 or len(obs) > 2000:  # beyond 2000: O(M²) memory; the field still runs
+        return
+    centers = np.array([o.center for o in obs], dtype=float)
+    radii = np.array([o.radius for o in obs], dtype=float)
+    gaps = np.linalg.norm(centers[:, None] - centers[None], axis=-1) - (radii[:, None] + radii)
+    bad = np.argwhere(np.triu(gaps < 0, k=1))
+    if len(bad):
+        i, j = bad[0]
+        raise ScenarioError(
+            f"obstacles.{obs[j].name}",
+            f"overlaps obstacle {obs[i].name!r} (by {-gaps[i, j]:.3g} m); the navigation "
+            "function needs disjoint obstacles: move them apart or use one enclosing circle",
+        )
+
+
+def formation_cycle(edges: list[FormationEdge]) -> list[str]:
+    """One cycle of the formation graph (source → target) as agent names, ``[]`` if none."""
+    succ: dict[str, list[str]] = {}
+    for e in edges:
+        succ.setdefault(e.source, []).append(e.target)
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    for root in succ:
+        if state.get(root):
+            continue
+        path, stack = [root], [iter(succ.get(root, []))]
+        state[root] = 1
+        while stack:
+            nxt = next(stack[-1], None)
+            if nxt is None:
+                state[path.pop()] = 2
+                stack.pop()
+            elif state.get(nxt) == 1:
+                return path[path.index(nxt) :] + [nxt]
+            elif not state.get(nxt):
+                state[nxt] = 1
+                path.append(nxt)
+                stack.append(iter(succ.get(nxt, [])))
+    return []
 
 
 def load_scenario(
     source: str | Path | dict[str, Any], overrides: list[str] | dict[str, Any] | None = None
 ) -> Scenario:
     """Load, override and validate a scenario (a built-in name, a TOML path or a dict)."""
+    if isinstance(source, dict):
+        check_nesting(source, "")
     raw = copy.deepcopy(source) if isinstance(source, dict) else load_raw(source)
     if overrides:
         raw = apply_overrides(raw, overrides)

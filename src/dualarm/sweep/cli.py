@@ -9,7 +9,9 @@ from typing import Annotated
 
 import typer
 
+from dualarm.console import err_console, fail, plain
 from dualarm.errors import ScenarioError
+from dualarm.outputs import check_dir, check_file
 
 Scenario = Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")]
 Vary = Annotated[
@@ -17,7 +19,7 @@ Vary = Annotated[
     typer.Option("--vary", help="key=start:stop:count[:log] or key=a,b,c (repeatable)"),
 ]
 Set = Annotated[list[str] | None, typer.Option("--set", help="Override a field in every run")]
-Law = Annotated[str | None, typer.Option(help="1 (4.1), 2 (4.4) or first-z")]
+Law = Annotated[str | None, typer.Option(help="1 (4.1), 2 (4.4), first-z or hybrid")]
 Workers = Annotated[
     int | None, typer.Option(help="Run on a local Dask cluster of N processes (extra: cluster)")
 ]
@@ -26,6 +28,7 @@ Scheduler = Annotated[
 ]
 ChunkSize = Annotated[int, typer.Option(help="Runs per batched computation (bounds memory)")]
 Json = Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object")]
+Yes = Annotated[bool, typer.Option("--yes", help="Run even past the work limits (docs/sweeps.md)")]
 Evaluation = Annotated[
     str,
     typer.Option(help="auto (generated C where it can run, else XLA), native or elementwise"),
@@ -33,13 +36,7 @@ Evaluation = Annotated[
 
 
 def _fail(message: str) -> None:
-    from rich.console import Console
-    from rich.markup import escape
-
-    Console(stderr=True).print(
-        f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True
-    )
-    raise typer.Exit(code=2)
+    fail(message)
 
 
 def _law(law: str | None) -> str | None:
@@ -52,7 +49,7 @@ def _law(law: str | None) -> str | None:
 
 def _run(
     scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, quiet,
-    evaluation="auto",
+    evaluation="auto", yes=False,
 ):  # fmt: skip
     from dualarm._jax import enable_compilation_cache
     from dualarm.sweep.run import run_sweep
@@ -68,6 +65,8 @@ def _run(
         workers=workers,
         scheduler=scheduler,
         evaluation=evaluation,
+        yes=yes,
+        on_estimate=None if quiet else _say_work,
     )
     if quiet:
         return run_sweep(scenario, vary or [], **kwargs)
@@ -92,9 +91,22 @@ def _run(
         )
 
 
+def _say_work(work) -> None:
+    err_console().print(f"work: {plain(work.describe())}", highlight=False)
+
+
+def _save(result, out: Path) -> None:
+    try:
+        result.save(out)
+    except OSError as exc:
+        _fail(f"cannot write {exc.filename or out}: {exc.strerror or exc}")
+
+
+SWEEP_FILES = ("sweep.nc", "sweep.csv", "summary.json")
+
+
 def _check_dir(out: Path | None, option: str = "--out") -> None:
-    if out is not None and out.exists() and not out.is_dir():
-        raise ScenarioError(option, f"{out} exists and is not a directory")
+    check_dir(out, option, files=SWEEP_FILES)
 
 
 def sweep(
@@ -114,6 +126,7 @@ def sweep(
     ] = None,
     evaluation: Evaluation = "auto",
     json_: Json = False,
+    yes: Yes = False,
 ) -> None:
     """Run every combination of the varied keys as batched runs; one table row per run."""
     try:
@@ -122,14 +135,14 @@ def sweep(
         _check_dir(out)
         result = _run(
             scenario, vary, set_, law, random_starts, seed, chunk_size, workers, scheduler, json_,
-            evaluation,
+            evaluation, yes,
         )  # fmt: skip
     except ScenarioError as exc:
         _fail(str(exc))
         return
     summary = result.summary()
     if out is not None:
-        result.save(out)
+        _save(result, out)
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
@@ -162,6 +175,7 @@ def map_(
     scheduler: Scheduler = None,
     evaluation: Evaluation = "auto",
     json_: Json = False,
+    yes: Yes = False,
 ) -> None:
     """A convergence map: outcome and time to goal over a grid of two keys."""
     from dualarm.cli import FIGURE_SUFFIXES
@@ -169,12 +183,13 @@ def map_(
     try:
         if out.suffix.lower() not in FIGURE_SUFFIXES:
             raise ScenarioError("--out", f"file name must end in {', '.join(FIGURE_SUFFIXES)}")
+        check_file(out, "--out")
         _check_dir(data, "--data")
         axes = {"--x": _map_axis(x, "--x"), "--y": _map_axis(y, "--y")}
         try:
             result = _run(
                 scenario, list(axes.values()), set_, law, None, 0, chunk_size, workers,
-                scheduler, json_, evaluation,
+                scheduler, json_, evaluation, yes,
             )  # fmt: skip
         except ScenarioError as exc:
             raise _axis_error(exc, axes) from None
@@ -188,14 +203,14 @@ def map_(
     summary = result.summary()
     summary["figure"] = str(out)
     if data is not None:
-        result.save(data)
+        _save(result, data)
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
         from rich.console import Console
 
         print_summary(summary, data)
-        Console().print(f"map: {out}")
+        Console().print(f"map: {plain(out)}", highlight=False)
 
 
 def _map_axis(spec: str, option: str):
@@ -222,6 +237,9 @@ def _axis_error(exc: ScenarioError, axes: dict) -> ScenarioError:
 def _stats(s: dict) -> list[str]:
     """The sweep's extremes as sentences (no Python dicts)."""
     lines = []
+    if s.get("stall_causes"):
+        causes = ", ".join(f"{k} {v}" for k, v in s["stall_causes"].items())
+        lines.append(f"stall causes: {causes}")
     if "min_clearance" in s:
         lines.append(f"min clearance over every run: {s['min_clearance']:.4g} m")
     if "min_margin" in s:
@@ -239,12 +257,11 @@ def _stats(s: dict) -> list[str]:
 def print_summary(s: dict, out: Path | None) -> None:
     """The sweep's summary; replay commands each on one unwrapped line, ready to paste."""
     from rich.console import Console
-    from rich.markup import escape
 
-    console = Console()
-    console.print(
-        f"[bold]{escape(s['scenario'])}[/]: {s['converged']} of {s['valid']} valid runs converged "
-        f"({100 * s['success_rate']:.1f} %), {s['runs'] - s['valid']} invalid; "
+    Console().print(
+        f"[bold]{plain(s['scenario'])}[/]: {s.get('arrived', s['converged'])} of {s['valid']} "
+        f"valid runs arrived ({100 * s['success_rate']:.1f} %; {s['converged']} converged), "
+        f"{s['runs'] - s['valid']} invalid; "
         f"{s['wall_s']:.1f} s wall",
         soft_wrap=True,
     )
@@ -254,7 +271,8 @@ def print_summary(s: dict, out: Path | None) -> None:
     if s["worst"]:
         print("worst runs (replay one with its command):")
         for w in s["worst"]:
-            print(f"  run {w['run']}: {w['reason']}, error {w.get('max_position_error', 0):.3g} m")
+            reason = w["reason"] + (f" ({w['cause']})" if w.get("cause") else "")
+            print(f"  run {w['run']}: {reason}, error {w.get('max_position_error', 0):.3g} m")
             print(f"    {w['command']}")
     if "invalid_example" in s:
         print(

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from dualarm.outputs import atomic_file, output_dir, write_text_atomic
 from dualarm.solvers import REASONS
 from dualarm.sweep.chunks import INVALID
 
@@ -51,15 +52,22 @@ class SweepResult:
         valid = reasons != "invalid"
         n_valid = int(valid.sum())
         ok = d["converged"].values
+        if "arrived" in d:  # converged, or stopped where the scenario declared it must
+            ok = d["arrived"].values
         out: dict[str, Any] = {
             "scenario": self.source,
             "runs": int(d.sizes["run"]),
             "valid": n_valid,
-            "converged": int(ok.sum()),
+            "converged": int(d["converged"].values.sum()),
+            "arrived": int(ok.sum()),
             "success_rate": float(ok.sum() / n_valid) if n_valid else 0.0,
             "reasons": {str(r): int((reasons == r).sum()) for r in sorted(set(reasons))},
             "wall_s": float(d.attrs.get("wall_s", float("nan"))),
         }
+        if "cause" in d:
+            causes = [c.split(": ", 1)[1] for row in d["cause"].values.astype(str)
+                      for c in row.split(", ") if c]  # fmt: skip
+            out["stall_causes"] = {c: causes.count(c) for c in sorted(set(causes))}
         if "min_clearance" in d and n_valid:
             out["min_clearance"] = float(np.nanmin(d["min_clearance"].values))
         if "min_margin" in d and n_valid:
@@ -103,6 +111,8 @@ class SweepResult:
         for key in ("t_final", "max_position_error", "min_clearance"):
             if key in d:
                 report[key] = float(d[key].values)
+        if "cause" in d and str(d["cause"].values):
+            report["cause"] = str(d["cause"].values)
         if str(d["message"].values):
             report["message"] = str(d["message"].values)
         return report
@@ -121,8 +131,10 @@ class SweepResult:
 
     def save(self, out_dir: str | Path) -> dict[str, Path]:
         """``sweep.nc`` (the whole table), ``sweep.csv`` (scalar columns), ``summary.json``."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
+        with output_dir(out_dir) as out:  # a folder made here is removed if nothing is written
+            return self._write(out)
+
+    def _write(self, out: Path) -> dict[str, Path]:
         paths = {
             "netcdf": out / "sweep.nc",
             "csv": out / "sweep.csv",
@@ -135,10 +147,12 @@ class SweepResult:
         for name in ds.data_vars:  # NetCDF-4 has no boolean type
             if ds[name].dtype == bool:
                 ds[name] = ds[name].astype(np.int8)
-        ds.to_netcdf(paths["netcdf"], engine="h5netcdf")
+        with atomic_file(paths["netcdf"]) as tmp:
+            ds.to_netcdf(tmp, engine="h5netcdf")
         scalar = [v for v in ds.data_vars if ds[v].dims == ("run",)]
-        ds[scalar].to_dataframe().to_csv(paths["csv"])
-        paths["summary"].write_text(json.dumps(self.summary(), indent=2))
+        with atomic_file(paths["csv"]) as tmp:
+            ds[scalar].to_dataframe().to_csv(tmp)
+        write_text_atomic(paths["summary"], json.dumps(self.summary(), indent=2))
         return paths
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -16,6 +17,7 @@ from dualarm.sweep.axes import Axis, grid_rows, parse_axis, random_starts
 from dualarm.sweep.chunks import INVALID, ChunkTask
 from dualarm.sweep.executors import chunked, run_in_process, run_on_dask
 from dualarm.sweep.result import REASON_NAMES, SweepResult
+from dualarm.work import Work, check_size, estimate
 
 CONSTRAINTS = ("max_distance", "min_distance", "angle")
 SWEEPABLE = ("end_effectors", "fingers")
@@ -37,6 +39,8 @@ def run_sweep(
     progress: Progress | None = None,
     cache_dir: str | None = None,
     evaluation: str = "auto",
+    yes: bool = False,
+    on_estimate: Callable[[Work], None] | None = None,
 ) -> SweepResult:
     """Run a scenario for every combination of ``vary`` (× random starts) and tabulate.
 
@@ -49,6 +53,8 @@ def run_sweep(
     computed each row, and :meth:`SweepResult.command` replays it with the same.
     Invalid rows (a start inside an obstacle, k ≤ 1, …) are reported in the
     table with their message, not run; if every row is invalid the first error is raised.
+    The work (runs × steps × bodies, :mod:`dualarm.work`) is estimated before any row is
+    built and refused past its limits unless ``yes``; ``on_estimate(work)`` is told it.
     """
     from dualarm.scenario import apply_overrides, build_scenario, load_raw
 
@@ -77,6 +83,9 @@ def run_sweep(
     if evaluation != "auto" and kind == "fingers":
         raise ScenarioError("--evaluation", "applies to end-effector scenarios, not to fingers")
     axes = [a if isinstance(a, Axis) else parse_axis(a) for a in vary]
+    runs = math.prod(len(a.values) for a in axes) * max(random_start_count or 1, 1)
+    work = estimate(base, runs)
+    check_size(work, yes)
     extra = None
     if random_start_count is not None:
         if kind == "fingers":
@@ -85,6 +94,8 @@ def run_sweep(
     rows = grid_rows(axes, extra)
     for key in rows[0]:  # an unknown key fails the same way in every row: say so once
         _check_key(base_raw, key, rows[0][key])
+    if on_estimate is not None:
+        on_estimate(work)
 
     tasks = [
         ChunkTask(
@@ -134,19 +145,20 @@ def _check_key(base_raw: dict, key: str, value: Any) -> None:
     try:
         load_scenario(base_raw, {key: value})
     except ScenarioError as exc:
-        if "extra" in str(exc).lower() or "no item named" in str(exc) or "out of range" in str(exc):
+        text = str(exc)
+        if any(word in text for word in ("unknown field", "no item named", "out of range")):
             raise ScenarioError("--vary", f"{key}: {exc}") from None
 
 
 def _table(results: list[dict], rows: list[dict], axes: list[Axis], base, kind: str) -> xr.Dataset:
-    def cat(key: str, fill_shape: tuple[int, ...] = ()) -> np.ndarray:
+    def cat(key: str, fill_shape: tuple[int, ...] = (), fill: Any = np.nan) -> np.ndarray:
         parts = []
         for r in results:
             n = len(r["message"])
             if key in r:
                 parts.append(np.asarray(r[key]))
             else:  # a chunk where every row was invalid
-                parts.append(np.full((n, *fill_shape), INVALID if key == "status" else np.nan))
+                parts.append(np.full((n, *fill_shape), INVALID if key == "status" else fill))
         return np.concatenate(parts)
 
     status = cat("status").astype(int)
@@ -167,6 +179,8 @@ def _table(results: list[dict], rows: list[dict], axes: list[Axis], base, kind: 
         per = "agent"
         extra = {
             "min_clearance": (("run",), cat("min_clearance")),
+            "cause": (("run",), cat("cause", fill="").astype(str)),
+            "arrived": (("run",), cat("arrived", fill=False).astype(bool)),
             "heading_error": (("run", per), cat("heading_error", (len(names),))),
             "final": (("run", per, "pose"), cat("final", (len(names), 3))),
         }

@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from dualarm.console import fail
 from dualarm.errors import ScenarioError
 from dualarm.extras import require
 
@@ -18,13 +19,7 @@ SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a fiel
 
 
 def _fail(message: str) -> None:
-    from rich.console import Console
-    from rich.markup import escape
-
-    Console(stderr=True).print(
-        f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True
-    )
-    raise typer.Exit(code=2)
+    fail(message)
 
 
 def animate_cmd(

@@ -11,9 +11,12 @@ from typing import Any
 
 import numpy as np
 
+from dualarm.console import plain
 from dualarm.errors import ScenarioError
+from dualarm.outputs import check_file
 from dualarm.plot import AGENT_COLOURS
 from dualarm.trajectory import Trajectory
+from dualarm.work import choose_evaluation
 
 FINGER_COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta"]
 
@@ -69,11 +72,7 @@ def check_output(path: Path, suffixes: tuple[str, ...], option: str = "--out") -
     """Reject an output path before any simulation time is spent."""
     if path.suffix.lower() not in suffixes:
         raise ScenarioError(option, f"file name must end in {', '.join(suffixes)}, not {path.name}")
-    if path.is_dir():
-        raise ScenarioError(option, f"{path} is a directory")
-    parent = next((p for p in path.parents if p.exists()), Path("."))
-    if not parent.is_dir():
-        raise ScenarioError(option, f"{parent} is not a directory")
+    check_file(path, option)
 
 
 def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
@@ -88,8 +87,9 @@ def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
         enable_compilation_cache()
     except OSError as exc:
         raise ScenarioError("DUALARM_CACHE_DIR", f"cannot use it as a directory: {exc}") from exc
+    evaluation = choose_evaluation(sc, "auto")  # large systems: the array code
     if quiet:
-        return simulate(sc)
+        return simulate(sc, evaluation=evaluation)
     t_max = sc.arms.solver.t_max if is_grasp(scenario_kind(sc)) else sc.solver.t_max
     with Progress(
         TextColumn("[bold]simulate {task.description}"),
@@ -99,8 +99,10 @@ def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
         console=Console(stderr=True),
         transient=True,
     ) as bar:
-        task = bar.add_task(sc.name, total=t_max)
-        return simulate(sc, progress=lambda t, _tmax: bar.update(task, completed=t))
+        task = bar.add_task(plain(sc.name), total=t_max)
+        return simulate(
+            sc, evaluation=evaluation, progress=lambda t, _tmax: bar.update(task, completed=t)
+        )
 
 
 def obtain(

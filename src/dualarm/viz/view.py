@@ -17,6 +17,7 @@ import numpy as np
 
 from dualarm.errors import ScenarioError
 from dualarm.extras import require
+from dualarm.outputs import write_text_atomic
 from dualarm.viz.common import (
     FINGER_COLOURS,
     agent_colour,
@@ -428,8 +429,7 @@ def write_view(
         auto_play=False,
         config={"responsive": True},
     )
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(_page(traj, body), encoding="utf-8")
+    write_text_atomic(path, _page(traj, body))
     return Page(path, len(idx), agent)
 
 
