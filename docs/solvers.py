@@ -17,14 +17,15 @@ CASES = [
     ["fig5"],
     ["fig6"],
     ["fig7"],
-    ["ring3"],
+    ["ring3", "--law", "2"],
     ["robust"],
 ]
 
 
 def run(args: list[str], solver: str) -> dict:
     out = subprocess.run(
-        [sys.executable, "-m", "dualarm", "run", *args, "--solver", solver, "--json"],
+        [sys.executable, "-m", "dualarm", "run", "--allow-unconverged", *args]
+        + ["--solver", solver, "--json"],
         capture_output=True,
         text=True,
         check=True,

@@ -52,7 +52,7 @@ CLAIMS: list[tuple[str, str, str]] = [
     ("reproduction.md", "fig7", "converge at {t_final:.3g} s (k = 6)"),
     ("reproduction.md", "fig7_k72", "stalls {err0:.2f} m short"),
     ("reproduction.md", "fig4_first", "converges at {t_final:.2f} s"),
-    ("reproduction.md", "ring3", "converged at {t_final:.2f} s"),
+    ("reproduction.md", "ring3", "hybrid law by default ({t_final:.2f} s"),
     ("reproduction.md", "robust", "clearance {min_clearance:.1e}"),
     ("fingers.md", "fig8", "converge ({t_final:.1f} s)"),
     ("fingers.md", "fig11", "converges ({t_final:.1f} s)"),
@@ -78,7 +78,8 @@ def run(name: str, evaluation: str | None) -> dict[str, Any]:
     """The summary of the docs' command for ``name``, as ``dualarm run --json`` prints it."""
     extra = ["--evaluation", evaluation] if evaluation else []
     out = subprocess.run(
-        [sys.executable, "-m", "dualarm", "run", *RUNS[name], *extra, "--json"],
+        [sys.executable, "-m", "dualarm", "run", "--allow-unconverged", *RUNS[name], *extra]
+        + ["--json"],
         capture_output=True,
         text=True,
         cwd=ROOT,

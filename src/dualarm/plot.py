@@ -27,6 +27,7 @@ LAW_TITLES = {
     "second": "second law (4.4)",
     "first": "first law (4.1)",
     "first-z": "first law (4.1) with the speed Z of (4.6)",
+    "hybrid": "hybrid law (not in the thesis)",
 }
 
 
