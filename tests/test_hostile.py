@@ -118,8 +118,8 @@ def test_deep_dict_from_python():
         ("field.cell_capacity", "true", "fig4"),
         ("solver.max_steps", "true", "fig4"),
         ("swarm.n", "true", "swarm"),
-        ("fingers.0.d_min", "true", "fig8"),
-        ("fingers.0.one_sided", "1", "fig8"),
+        ("fingers.thumb.d_min", "true", "fig8"),
+        ("fingers.thumb.one_sided", "1", "fig8"),
     ],
 )
 def test_booleans_are_not_numbers(key, value, scenario):

@@ -55,7 +55,7 @@ def _invoke(args):
 
 
 def test_run_output_at_80_columns_is_complete():
-    out = _invoke(["run", "ring3", "--set", "solver.t_max=0.3"])
+    out = _invoke(["run", "ring3", "--allow-unconverged", "--set", "solver.t_max=0.3"])
     assert "…" not in out
     for name in ("leader", "follower_a", "follower_b"):
         assert any(line.startswith(name + " ") for line in out.splitlines()), out
