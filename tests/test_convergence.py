@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from typer.testing import CliRunner
 
 import dualarm as da
 from dualarm.assemble import assemble_system
 from dualarm.batch import run_batch
-from dualarm.cli import EXIT_NOT_ARRIVED, app
+from dualarm.cli import EXIT_NOT_ARRIVED
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import own_gradients
 from dualarm.laws.feedback import feedback
@@ -150,13 +153,18 @@ def test_robust_arrives_as_declared():
 
 
 def test_cli_exit_status_says_whether_the_run_arrived():
-    runner = CliRunner()
+    """Through a real process (the status the shell sees; an in-process CLI run would also
+    switch on JAX's persistent cache for the rest of the test session)."""
+
+    def dualarm(*args: str) -> subprocess.CompletedProcess:
+        cmd = [sys.executable, "-m", "dualarm.cli", *args]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+
     sets = [f"--set={k}={v}" for k, v in {**COARSE, **STALLING}.items()]
-    stalled = runner.invoke(app, ["run", "fig4", "--law", "2", "--json", *sets])
-    assert stalled.exit_code == EXIT_NOT_ARRIVED
-    allowed = runner.invoke(
-        app, ["run", "fig4", "--law", "2", "--json", "--allow-unconverged", *sets]
-    )
-    assert allowed.exit_code == 0
-    bad = runner.invoke(app, ["run", "fig4", "--set", "agents.leader.goal=[0, 0, 0]"])
-    assert bad.exit_code == 2 and "agents.leader.goal" in bad.output
+    stalled = dualarm("run", "fig4", "--law", "2", "--json", *sets)
+    assert stalled.returncode == EXIT_NOT_ARRIVED, stalled.stderr
+    assert json.loads(stalled.stdout)["reason"] == "stalled"
+    allowed = dualarm("run", "fig4", "--law", "2", "--json", "--allow-unconverged", *sets)
+    assert allowed.returncode == 0, allowed.stderr
+    bad = dualarm("run", "fig4", "--set", "agents.leader.goal=[0, 0, 0]")
+    assert bad.returncode == 2 and "agents.leader.goal" in bad.stderr
