@@ -257,6 +257,16 @@ def test_damaged_trajectories(saved_run, tmp_path, how, command):
             "--allow-unconverged",
             "--set", "solver.max_steps=1000000000000", "--set", "solver.record_dt=1e4",
         ],
+        *(
+            [command, "fig4", "--out", out, "--set", "solver.t_max=1e9", "--set",
+             "solver.dt=1e-5", "--set", "solver.max_steps=1000000000000", "--set",
+             "solver.record_dt=1e4", *extra]
+            for command, out, extra in (
+                ("animate", "x.gif", []),
+                ("view", "x.html", []),
+                ("field", "x.png", ["--agent", "leader", "--time", "1"]),
+            )
+        ),
     ],
 )  # fmt: skip
 def test_runaway_sizes_refused_without_yes(args):
@@ -282,6 +292,31 @@ def test_large_systems_choose_the_array_code():
     assert choose_evaluation(swarm, "auto") == "array"
     assert choose_evaluation(swarm, "native") == "native"
     assert choose_evaluation(load_scenario("fig4"), "auto") == "auto"
+
+
+def test_a_large_sweep_runs_as_arrays():
+    """Sweeps too: 24 agents are not unrolled into C (or entry by entry) under auto."""
+    from dualarm.sweep import run_sweep
+
+    over = ["swarm.n=24", "field.neighbours=dense", "solver.t_max=0.05"]
+    result = run_sweep("swarm", ["field.k=6,8"], overrides=over)
+    assert set(result.data["evaluation"].values.tolist()) == {"array"}
+    assert set(result.data["reason"].values.tolist()) <= {"time_limit", "converged"}
+
+
+def test_an_unexpected_exception_is_one_line(monkeypatch, capsys):
+    import dualarm.cli as cli_module
+
+    def broken():
+        raise RuntimeError("something\nbroke")
+
+    monkeypatch.setattr(cli_module, "app", broken)
+    monkeypatch.delenv("DUALARM_DEBUG", raising=False)
+    with pytest.raises(SystemExit) as exit_info:
+        cli_module.main()
+    assert exit_info.value.code == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and "unexpected RuntimeError: something broke" in err[0]
 
 
 # ---------------------------------------------------------------- accepted but doubtful

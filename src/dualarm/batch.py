@@ -17,6 +17,7 @@ from dualarm.fields.dipolar import agent_goals, split_structure
 from dualarm.scenario import Scenario
 from dualarm.solvers import REASONS
 from dualarm.sweep.chunks import end_effector_runner
+from dualarm.work import choose_evaluation
 
 
 def _stack(trees):
@@ -52,8 +53,9 @@ def run_batch(
         np.array([s.stop.position_tol for s in scenarios]),
         np.array([s.stop.heading_tol for s in scenarios]),
     )
+    large = choose_evaluation(first, "auto") == "array"
     used, runner = end_effector_runner(
-        law, first.theta_nh, first.solver.method, structure, evaluation, args
+        law, first.theta_nh, first.solver.method, structure, evaluation, args, large
     )
     t0 = time.perf_counter()
     out = runner(*args)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gc
 import json
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -169,6 +170,8 @@ def run(
     except ScenarioError as exc:
         _fail(str(exc))
         return
+    except KeyboardInterrupt:  # compiling, or before the first segment ended: nothing to keep
+        fail("before the first segment finished; nothing written", 130, "interrupted")
     summary = traj.summary()
     try:
         if out is not None:
@@ -291,6 +294,23 @@ def main() -> None:
         sys.exit(2)
     except OSError as exc:  # a disk that fills or fails mid-write: one line, not a traceback
         err_console().print(f"error: {plain(exc.filename or '')}: {plain(exc.strerror or exc)}")
+        sys.exit(2)
+    except KeyboardInterrupt:  # outside a command's own handling
+        err_console().print("interrupted")
+        sys.exit(130)
+    except RecursionError:
+        err_console().print("error: input nested too deeply to read")
+        sys.exit(2)
+    except Exception as exc:  # anything else: one line, the traceback on request
+        if os.environ.get("DUALARM_DEBUG"):
+            raise
+        text = " ".join(str(exc).split())[:300]
+        err_console().print(
+            f"error: unexpected {type(exc).__name__}: {plain(text)} "
+            "(set DUALARM_DEBUG=1 for the traceback, and please report it)",
+            soft_wrap=True,
+            highlight=False,
+        )
         sys.exit(2)
 
 

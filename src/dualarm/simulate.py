@@ -83,17 +83,31 @@ def goal_distance(sys: DipolarSystem, P: jax.Array, position_tol, heading_tol) -
 
 
 @functools.lru_cache(maxsize=64)
-def segment_runner(law: str, reading: str, method: str, max_records: int, structure: Structure):
+def segment_runner(
+    law: str,
+    reading: str,
+    method: str,
+    max_records: int,
+    structure: Structure,
+    entrywise: bool = True,
+):
     """The compiled segment of a run: ``run(numbers, P0, control, t0, t_end, dt0, tols…)``.
 
     ``numbers`` is the system of :func:`~dualarm.fields.dipolar.split_structure`; its
-    ``structure`` is compiled in.
+    ``structure`` is compiled in. ``entrywise=False``: under ``vmap`` the array code runs as
+    arrays (a plain ``vmap``, what large systems want) instead of entry by entry.
     """
 
     def run(numbers, P0, control, t0, t_end, dt0, position_tol, heading_tol):
         sys = with_structure(numbers, structure)
-        rate = batchable_rate(law, reading, structure)
-        clearance, reached, distance = batchable_checks(structure)
+        if entrywise:
+            rate = batchable_rate(law, reading, structure)
+            clearance, reached, distance = batchable_checks(structure)
+        else:
+            rate, (clearance, reached, distance) = (
+                plain_rate(law, reading, structure),
+                checks(structure),
+            )
         return integrate(
             lambda P: rate(numbers, P),
             P0,
@@ -114,11 +128,18 @@ def segment_runner(law: str, reading: str, method: str, max_records: int, struct
     return jax.jit(run)
 
 
-@functools.lru_cache(maxsize=64)
-def batchable_checks(structure: Structure):
-    """The smallest clearance and the stopping rule as ``(numbers, P, …)`` functions, evaluated
-    entry by entry under ``vmap`` like :func:`batchable_rate` (in a batch they cost as much as
-    the closed loop itself when left to a plain ``vmap``)."""
+def plain_rate(law: str, reading: str, structure: Structure):
+    """``(numbers, P) ↦ P'`` as array code (no entry-by-entry evaluation under ``vmap``)."""
+
+    def rate(numbers, P):
+        return closed_loop_rate(with_structure(numbers, structure), P, law, reading)
+
+    return rate
+
+
+def checks(structure: Structure):
+    """The smallest clearance, the stopping rule and the stall measure as ``(numbers, P, …)``
+    functions of the array code."""
 
     def clearance(numbers, P):
         return min_clearance(with_structure(numbers, structure), P)
@@ -129,7 +150,16 @@ def batchable_checks(structure: Structure):
     def distance(numbers, P, position_tol, heading_tol):
         return goal_distance(with_structure(numbers, structure), P, position_tol, heading_tol)
 
-    return batch_minor(clearance), batch_minor(reached), batch_minor(distance)
+    return clearance, reached, distance
+
+
+@functools.lru_cache(maxsize=64)
+def batchable_checks(structure: Structure):
+    """The smallest clearance and the stopping rule as ``(numbers, P, …)`` functions, evaluated
+    entry by entry under ``vmap`` like :func:`batchable_rate` (in a batch they cost as much as
+    the closed loop itself when left to a plain ``vmap``)."""
+
+    return tuple(batch_minor(f) for f in checks(structure))
 
 
 EVALUATIONS = ("auto", "array", "elementwise", "native")

@@ -21,6 +21,7 @@ from dualarm.angles import wrap_angle
 from dualarm.errors import ScenarioError
 from dualarm.outcome import arrived, stall_causes
 from dualarm.solvers import REASONS, STALLED, StepControl, integrate
+from dualarm.work import choose_evaluation
 
 INVALID = -1  # status of a row whose scenario failed validation (it is not run)
 
@@ -61,15 +62,15 @@ def _pad(items: list, size: int) -> list:
 
 
 @functools.lru_cache(maxsize=32)
-def batched_runner(law: str, reading: str, method: str, structure):
+def batched_runner(law: str, reading: str, method: str, structure, entrywise: bool = True):
     """The closed loop of :mod:`dualarm.simulate`, ``vmap``-ped over runs, final state only.
 
     Takes the numbers of :func:`~dualarm.fields.dipolar.split_structure` (stacked); every run
-    shares ``structure``.
+    shares ``structure``. ``entrywise``: XLA entry by entry (few agents), else as arrays.
     """
     from dualarm.simulate import segment_runner
 
-    return jax.jit(jax.vmap(segment_runner(law, reading, method, 2, structure)))
+    return jax.jit(jax.vmap(segment_runner(law, reading, method, 2, structure, entrywise)))
 
 
 @functools.lru_cache(maxsize=8)
@@ -183,8 +184,15 @@ def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray
         np.array([s.stop.position_tol for s in padded]),
         np.array([s.stop.heading_tol for s in padded]),
     )
+    large = choose_evaluation(first, "auto") == "array"
     evaluation, runner = end_effector_runner(
-        law, first.theta_nh, first.solver.method, structure, task.options.get("evaluation"), args
+        law,
+        first.theta_nh,
+        first.solver.method,
+        structure,
+        task.options.get("evaluation"),
+        args,
+        large,
     )
     out = runner(*args)
     goals = np.asarray(jax.vmap(agent_goals)(systems, out.y_final))
@@ -204,15 +212,19 @@ def _run_end_effectors(scenarios: list, task: ChunkTask) -> dict[str, np.ndarray
     }
 
 
-BATCH_EVALUATIONS = ("auto", "native", "elementwise")
+BATCH_EVALUATIONS = ("auto", "native", "elementwise", "array")
 
 
-def end_effector_runner(law: str, reading: str, method: str, structure, evaluation, args):
+def end_effector_runner(
+    law: str, reading: str, method: str, structure, evaluation, args, large: bool = False
+):
     """``(evaluation used, batched runner)`` for a chunk's arguments ``args`` (leading run axis).
 
     ``"native"``: generated C (:mod:`dualarm.native`), 6–10× the throughput of XLA for a few
-    agents; ``"elementwise"``: XLA, entry by entry; ``"auto"`` (``None``): native where it can
-    run here (a C compiler, AVX2, a scenario it translates), else elementwise.
+    agents; ``"elementwise"``: XLA, entry by entry; ``"array"``: XLA under a plain ``vmap``;
+    ``"auto"`` (``None``): array for systems large enough that unrolling them costs more than
+    it gains (:func:`dualarm.work.choose_evaluation`), else native where it can run here (a C
+    compiler, AVX2, a scenario it translates), else elementwise.
     """
     from dualarm.elementwise import NotUnrollableError
     from dualarm.native import NativeUnavailableError
@@ -223,6 +235,8 @@ def end_effector_runner(law: str, reading: str, method: str, structure, evaluati
         raise ScenarioError(
             "--evaluation", f"{evaluation!r} is not one of {', '.join(BATCH_EVALUATIONS)}"
         )
+    if evaluation == "array" or (evaluation == "auto" and large):
+        return "array", batched_runner(law, reading, method, structure, False)
     if evaluation != "elementwise":
         one = jax.tree.map(lambda x: np.asarray(x)[0], args)
 

@@ -29,7 +29,10 @@ Json = Annotated[bool, typer.Option("--json", help="Print the summary as one JSO
 Yes = Annotated[bool, typer.Option("--yes", help="Run even past the work limits (docs/sweeps.md)")]
 Evaluation = Annotated[
     str,
-    typer.Option(help="auto (generated C where it can run, else XLA), native or elementwise"),
+    typer.Option(
+        help="auto (the array code for large systems, else generated C where it can run, else "
+        "XLA entry by entry), native, elementwise or array"
+    ),
 ]
 
 

@@ -15,6 +15,7 @@ Source = Annotated[
     str, typer.Argument(help="Built-in name, a scenario TOML file or a saved trajectory.nc")
 ]
 SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a field: key=value")]
+Yes = Annotated[bool, typer.Option("--yes", help="Run even past the work limits (docs/sweeps.md)")]
 
 
 def _fail(message: str) -> None:
@@ -29,6 +30,7 @@ def animate_cmd(
     size: Annotated[int, typer.Option(help="Width in pixels")] = 800,
     dpi: Annotated[int, typer.Option(help="Dots per inch (text size)")] = 100,
     set_: SetOpt = None,
+    yes: Yes = False,
 ) -> None:
     """Write the run as an animated GIF or MP4."""
     from rich.console import Console
@@ -39,7 +41,7 @@ def animate_cmd(
 
     try:
         check_output(out, SUFFIXES)
-        traj = obtain(scenario, set_, check=check_drawable)
+        traj = obtain(scenario, set_, check=check_drawable, yes=yes)
         with Progress(
             TextColumn("[bold]render"),
             BarColumn(),
@@ -72,12 +74,13 @@ def field_cmd(
     time: Annotated[float, typer.Option(help="The instant, in s (0: the start)")] = 0.0,
     resolution: Annotated[int, typer.Option(help="Grid points across")] = 160,
     set_: SetOpt = None,
+    yes: Yes = False,
 ) -> None:
     """Draw one agent's navigation function over the plane at one instant, others frozen."""
     from dualarm.viz.field import field_picture
 
     try:
-        fsl = field_picture(scenario, agent, time, out, set_, resolution)
+        fsl = field_picture(scenario, agent, time, out, set_, resolution, yes=yes)
     except ScenarioError as exc:
         _fail(str(exc))
         return
@@ -93,6 +96,7 @@ def view_cmd(
     frames: Annotated[int, typer.Option(help="Slider positions")] = 80,
     field_times: Annotated[int, typer.Option(help="Instants at which the field is drawn")] = 12,
     set_: SetOpt = None,
+    yes: Yes = False,
 ) -> None:
     """Write one self-contained interactive HTML page (plotly, works offline)."""
     from dualarm.viz.common import check_drawable, check_output, obtain
@@ -106,7 +110,7 @@ def view_cmd(
 
     try:
         check_output(out, SUFFIXES)
-        traj = obtain(scenario, set_, check=check)
+        traj = obtain(scenario, set_, check=check, yes=yes)
         page = write_view(traj, out, agent=agent, frames=frames, field_times=field_times)
     except ScenarioError as exc:
         _fail(str(exc))

@@ -16,7 +16,7 @@ from dualarm.errors import ScenarioError
 from dualarm.outputs import check_file
 from dualarm.plot import AGENT_COLOURS
 from dualarm.trajectory import Trajectory
-from dualarm.work import choose_evaluation
+from dualarm.work import check_size, choose_evaluation, estimate
 
 FINGER_COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta"]
 
@@ -75,8 +75,9 @@ def check_output(path: Path, suffixes: tuple[str, ...], option: str = "--out") -
     check_file(path, option)
 
 
-def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
-    """``simulate(sc)`` with the rich progress bar of ``dualarm run`` (on stderr)."""
+def simulate_with_progress(sc: Any, quiet: bool = False, yes: bool = False) -> Trajectory:
+    """``simulate(sc)`` with the rich progress bar of ``dualarm run`` (on stderr); refused past
+    the work limits unless ``yes`` (docs/sweeps.md)."""
     from rich.console import Console
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -87,6 +88,7 @@ def simulate_with_progress(sc: Any, quiet: bool = False) -> Trajectory:
         enable_compilation_cache()
     except OSError as exc:
         raise ScenarioError("DUALARM_CACHE_DIR", f"cannot use it as a directory: {exc}") from exc
+    check_size(estimate(sc), yes)
     evaluation = choose_evaluation(sc, "auto")  # large systems: the array code
     if quiet:
         return simulate(sc, evaluation=evaluation)
@@ -110,6 +112,7 @@ def obtain(
     overrides: list[str] | None = None,
     quiet: bool = False,
     check: Callable[[Any], None] | None = None,
+    yes: bool = False,
 ):
     """A trajectory from ``trajectory.nc`` (read) or from a scenario name/file (simulated).
     ``check(scenario)`` runs before any simulation time is spent."""
@@ -125,7 +128,7 @@ def obtain(
     sc = load_scenario(source, overrides or [])
     if check is not None:
         check(sc)
-    return simulate_with_progress(sc, quiet=quiet)
+    return simulate_with_progress(sc, quiet=quiet, yes=yes)
 
 
 def frame_indices(times: np.ndarray, max_frames: int) -> np.ndarray:

@@ -493,6 +493,7 @@ def field_picture(
     overrides: list[str] | None = None,
     resolution: int = 160,
     quiet: bool = False,
+    yes: bool = False,
 ) -> FieldSlice:
     """What ``dualarm field`` does: check, simulate up to ``t`` if needed, draw."""
     from dualarm.scenario import load_scenario
@@ -527,7 +528,7 @@ def field_picture(
         if t > t_max:
             raise ScenarioError("--time", f"{t:g} s is after the run's t_max = {t_max:g} s")
         needs_run = t > 0 or (kind == "grasp3d" and "." in agent)  # fields placed by the run
-        traj = simulate_with_progress(sc, quiet=quiet) if needs_run else None
+        traj = simulate_with_progress(sc, quiet=quiet, yes=yes) if needs_run else None
     fsl = slice_at(sc, traj, agent, t, n=resolution)
     plot_field(fsl, out)
     return fsl
