@@ -437,3 +437,25 @@ def _write(text: str) -> str:
     with os.fdopen(fd, "w") as fh:
         fh.write(text)
     return name
+
+
+def test_an_interrupted_sweep_keeps_the_chunks_that_finished(monkeypatch):
+    """Ctrl-C during the second chunk: the first chunk's rows are kept, the rest are marked."""
+    import dualarm.sweep.executors as executors
+    from dualarm.sweep import run_sweep
+
+    real = executors.run_chunk
+    calls = []
+
+    def interrupt_second(task):
+        calls.append(task.index)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(task)
+
+    monkeypatch.setattr(executors, "run_chunk", interrupt_second)
+    result = run_sweep("fig4", ["field.k=4:8:4"], overrides=["solver.t_max=0.05"], chunk_size=2)
+    reasons = result.data["reason"].values.tolist()
+    assert reasons[2:] == ["interrupted", "interrupted"]
+    assert all(r != "interrupted" for r in reasons[:2])
+    assert result.summary()["interrupted"] == 2

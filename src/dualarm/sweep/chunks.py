@@ -24,6 +24,7 @@ from dualarm.solvers import REASONS, STALLED, StepControl, integrate
 from dualarm.work import choose_evaluation
 
 INVALID = -1  # status of a row whose scenario failed validation (it is not run)
+INTERRUPTED = -2  # status of a row left unrun because the sweep was interrupted (Ctrl-C)
 
 
 @dataclass(frozen=True)

@@ -141,9 +141,15 @@ def sweep(
     except ScenarioError as exc:
         _fail(str(exc))
         return
+    except KeyboardInterrupt:  # during the first chunk: nothing finished to keep
+        fail("before the first chunk finished; nothing written", 130, "interrupted")
     summary = result.summary()
     if out is not None:
         _save(result, out)
+    if summary.get("interrupted"):
+        where = f"the table so far is in {out}" if out is not None else "give --out DIR to keep it"
+        done = summary["runs"] - summary["interrupted"]
+        fail(f"after {done} of {summary['runs']} runs; {where}", 130, "interrupted")
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:

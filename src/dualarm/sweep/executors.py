@@ -10,18 +10,30 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from typing import Any
 
+import numpy as np
+
 from dualarm.errors import ScenarioError
-from dualarm.sweep.chunks import ChunkTask, run_chunk
+from dualarm.sweep.chunks import INTERRUPTED, ChunkTask, run_chunk
 
 ChunkDone = Callable[[int], None]
 
 
 def run_in_process(tasks: list[ChunkTask], done: ChunkDone | None = None) -> list[dict]:
+    """Chunk after chunk. Ctrl-C after the first chunk keeps what finished: the rows not run
+    get the status INTERRUPTED (before it, the interrupt propagates: nothing to keep)."""
     results = []
     for task in tasks:
-        results.append(run_chunk(task))
+        try:
+            results.append(run_chunk(task))
+        except KeyboardInterrupt:
+            if not results:
+                raise
+            break
         if done is not None:
             done(len(task.rows))
+    for task in tasks[len(results) :]:
+        n = len(task.rows)
+        results.append({"status": np.full(n, INTERRUPTED), "message": ["interrupted"] * n})
     return results
 
 

@@ -13,9 +13,9 @@ import xarray as xr
 
 from dualarm.outputs import atomic_file, output_dir, write_text_atomic
 from dualarm.solvers import REASONS
-from dualarm.sweep.chunks import INVALID
+from dualarm.sweep.chunks import INTERRUPTED, INVALID
 
-REASON_NAMES = {INVALID: "invalid", **REASONS}
+REASON_NAMES = {INVALID: "invalid", INTERRUPTED: "interrupted", **REASONS}
 
 
 @dataclass
@@ -49,7 +49,7 @@ class SweepResult:
     def summary(self, worst: int = 5) -> dict[str, Any]:
         d = self.data
         reasons = d["reason"].values.astype(str)
-        valid = reasons != "invalid"
+        valid = (reasons != "invalid") & (reasons != "interrupted")
         n_valid = int(valid.sum())
         ok = d["converged"].values
         if "arrived" in d:  # converged, or stopped where the scenario declared it must
@@ -63,6 +63,7 @@ class SweepResult:
             "success_rate": float(ok.sum() / n_valid) if n_valid else 0.0,
             "reasons": {r: int((reasons == r).sum()) for r in sorted(set(reasons))},
             "wall_s": float(d.attrs.get("wall_s", float("nan"))),
+            "interrupted": int((reasons == "interrupted").sum()),
         }
         if "cause" in d:
             causes = [c.split(": ", 1)[1] for row in d["cause"].values.astype(str)
@@ -93,7 +94,9 @@ class SweepResult:
         d = self.data
         reasons = d["reason"].values.astype(str)
         err = np.nan_to_num(d["max_position_error"].values, nan=-1.0)
-        failed = np.flatnonzero((reasons != "converged") & (reasons != "invalid"))
+        failed = np.flatnonzero(
+            (reasons != "converged") & (reasons != "invalid") & (reasons != "interrupted")
+        )
         if failed.size:
             return failed[np.argsort(-err[failed], kind="stable")][:count].tolist()
         ok = np.flatnonzero(reasons == "converged")
