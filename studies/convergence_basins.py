@@ -66,13 +66,16 @@ def cell(name: str, law: str, extra: list[str], starts: int, seed: int) -> dict:
         "t_p95": float(np.percentile(tf, 95)) if tf.size else None,
         "min_clearance": float(np.nanmin(d["min_clearance"].values)),
         "wall_s": round(wall, 1),
-        "command": f"dualarm sweep {name} --law {law} --random-starts {starts} --seed {seed} {sets}",
+        "command": (
+            f"dualarm sweep {name} --law {law} --random-starts {starts} --seed {seed} {sets}"
+        ),
     }
 
 
 def markdown(rows: list[dict]) -> str:
     lines = [
-        "| scenario | law | settings | arrived | t median / p95 (s) | min clearance (m) | failures |",
+        "| scenario | law | settings | arrived | t median / p95 (s) | min clearance (m) "
+        "| failures |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
