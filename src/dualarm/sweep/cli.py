@@ -31,7 +31,10 @@ Json = Annotated[bool, typer.Option("--json", help="Print the summary as one JSO
 Yes = Annotated[bool, typer.Option("--yes", help="Run even past the work limits (docs/sweeps.md)")]
 Evaluation = Annotated[
     str,
-    typer.Option(help="auto (generated C where it can run, else XLA), native or elementwise"),
+    typer.Option(
+        help="auto (the array code for large systems, else generated C where it can run, else "
+        "XLA entry by entry), native, elementwise or array"
+    ),
 ]
 
 
@@ -140,9 +143,15 @@ def sweep(
     except ScenarioError as exc:
         _fail(str(exc))
         return
+    except KeyboardInterrupt:  # during the first chunk: nothing finished to keep
+        fail("before the first chunk finished; nothing written", 130, "interrupted")
     summary = result.summary()
     if out is not None:
         _save(result, out)
+    if summary.get("interrupted"):
+        where = f"the table so far is in {out}" if out is not None else "give --out DIR to keep it"
+        done = summary["runs"] - summary["interrupted"]
+        fail(f"after {done} of {summary['runs']} runs; {where}", 130, "interrupted")
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
