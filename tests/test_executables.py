@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,30 +16,61 @@ from dualarm import executables
 
 @pytest.fixture
 def disk_cache(tmp_path, monkeypatch):
+    """A fresh executable cache in ``tmp_path``, with JAX's own persistent cache off (an earlier
+    in-process `dualarm run` of the suite switches it on for the whole process)."""
     folder = tmp_path / "dualarm-executables"
     monkeypatch.setattr(executables, "_disk_dir", lambda: folder)
     monkeypatch.setattr(executables, "_memory", {})
-    return folder
+    before = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", None)
+    yield folder
+    jax.config.update("jax_compilation_cache_dir", before)
 
 
 def _twice(x, k):
     return x * k + jnp.sin(x)
 
 
-def test_a_second_process_loads_instead_of_lowering(disk_cache, monkeypatch):
+SECOND_PROCESS = """
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from dualarm import executables
+
+folder = Path(sys.argv[1])
+executables._disk_dir = lambda: folder
+
+
+class NoLowering:
+    def lower(self, *args):
+        raise AssertionError("traced and lowered although the executable was on disk")
+
+
+out = executables.call("twice", NoLowering(), ("v1",), np.linspace(0, 1, 5), np.array(2.0))
+print(json.dumps(np.asarray(out).tolist()))
+"""
+
+
+def test_a_second_process_loads_instead_of_lowering(disk_cache):
+    """A real second process (loading a serialized CPU executable into a process that has
+    compiled many others can fail inside XLA; the loader then recompiles, as
+    test_a_corrupt_entry_is_recompiled checks)."""
     f = jax.jit(_twice)
     x, k = np.linspace(0, 1, 5), np.array(2.0)
     first = executables.call("twice", f, ("v1",), x, k)
     files = list(disk_cache.glob("twice-*.bin"))
     assert len(files) == 1
-    monkeypatch.setattr(executables, "_memory", {})  # as if in a new process
-
-    class NoLowering:
-        def lower(self, *args):
-            raise AssertionError("traced and lowered although the executable was on disk")
-
-    again = executables.call("twice", NoLowering(), ("v1",), x, k)
-    np.testing.assert_array_equal(np.asarray(again), np.asarray(first))
+    run = subprocess.run(
+        [sys.executable, "-c", SECOND_PROCESS, str(disk_cache)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 0, run.stderr
+    np.testing.assert_array_equal(np.array(json.loads(run.stdout)), np.asarray(first))
 
 
 def test_the_key_covers_shapes_dtypes_and_the_static_configuration(disk_cache):

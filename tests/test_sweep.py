@@ -254,7 +254,7 @@ def test_cli_map_writes_a_figure(tmp_path):
         (["sweep", "fig4_first", "--vary", "field.k=2,3", "--law", "9"], "--law"),
         (["sweep", "fig4_first", "--random-starts", "0"], "--random-starts"),
         (["sweep", "grasp", "--vary", "field.k=2,3"], "scenario"),
-        (["sweep", "fig4_first", "--vary", "field.k=2,3", "--evaluation", "array"], "--evaluation"),
+        (["sweep", "fig4_first", "--vary", "field.k=2,3", "--evaluation", "bogus"], "--evaluation"),
         (
             ["map", "fig4_first", "--x", "field.k=2,3", "--y", "field.lam=1,2", "--out", "m.gif"],
             "--out",
