@@ -40,6 +40,9 @@ CELLS = [
     ("ring3", "hybrid", []),
     ("ring4", "second", []),
     ("ring4", "hybrid", []),
+    ("fig4_first", "first", []),
+    ("fig4_first", "first-z", []),
+    ("fig4_first", "hybrid", []),
 ]
 
 
@@ -96,13 +99,18 @@ def main() -> None:
     parser.add_argument("--starts", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
-    rows = [
-        cell(name, law, extra, args.starts, args.seed)
-        for name, law, extra in CELLS
-        if not args.names or name in args.names
-    ]
+    picked = [c for c in CELLS if not args.names or c[0] in args.names]
+    rows = [cell(name, law, extra, args.starts, args.seed) for name, law, extra in picked]
     RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "convergence_basins.json").write_text(json.dumps(rows, indent=1) + "\n")
+    path = RESULTS / "convergence_basins.json"
+    # a partial rerun (named scenarios) replaces those rows and keeps the others
+    kept = json.loads(path.read_text()) if args.names and path.exists() else []
+    key = lambda r: (r["scenario"], r["law"], tuple(r["settings"]))  # noqa: E731
+    fresh = {key(r) for r in rows}
+    rows = [r for r in kept if key(r) not in fresh] + rows
+    order = {(n, law, tuple(x)): i for i, (n, law, x) in enumerate(CELLS)}
+    rows.sort(key=lambda r: order.get(key(r), len(order)))
+    path.write_text(json.dumps(rows, indent=1) + "\n")
     print(markdown(rows))
 
 

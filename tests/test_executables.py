@@ -31,16 +31,18 @@ def _twice(x, k):
     return x * k + jnp.sin(x)
 
 
-SECOND_PROCESS = """
+PROCESS = """
 import json
 import sys
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from dualarm import executables
 
-folder = Path(sys.argv[1])
+folder, lowering = Path(sys.argv[1]), sys.argv[2] == "compile"
 executables._disk_dir = lambda: folder
 
 
@@ -49,28 +51,34 @@ class NoLowering:
         raise AssertionError("traced and lowered although the executable was on disk")
 
 
-out = executables.call("twice", NoLowering(), ("v1",), np.linspace(0, 1, 5), np.array(2.0))
+fn = jax.jit(lambda x, k: x * k + jnp.sin(x)) if lowering else NoLowering()
+out = executables.call("twice", fn, ("v1",), np.linspace(0, 1, 5), np.array(2.0))
 print(json.dumps(np.asarray(out).tolist()))
 """
 
 
-def test_a_second_process_loads_instead_of_lowering(disk_cache):
-    """A real second process (loading a serialized CPU executable into a process that has
-    compiled many others can fail inside XLA; the loader then recompiles, as
-    test_a_corrupt_entry_is_recompiled checks)."""
-    f = jax.jit(_twice)
-    x, k = np.linspace(0, 1, 5), np.array(2.0)
-    first = executables.call("twice", f, ("v1",), x, k)
-    files = list(disk_cache.glob("twice-*.bin"))
-    assert len(files) == 1
+def _process(folder, mode: str) -> list:
     run = subprocess.run(
-        [sys.executable, "-c", SECOND_PROCESS, str(disk_cache)],
+        [sys.executable, "-c", PROCESS, str(folder), mode],
         capture_output=True,
         text=True,
         timeout=120,
     )
     assert run.returncode == 0, run.stderr
-    np.testing.assert_array_equal(np.array(json.loads(run.stdout)), np.asarray(first))
+    return json.loads(run.stdout)
+
+
+def test_a_second_process_loads_instead_of_lowering(disk_cache):
+    """What two `dualarm run`s do: one process compiles and writes, the next loads and runs.
+    (Both are fresh processes: an executable serialized in a process that has already compiled
+    many others, as the test session has, can fail to run elsewhere inside XLA; the loader then
+    recompiles, as test_a_corrupt_entry_is_recompiled checks.)"""
+    first = _process(disk_cache, "compile")
+    assert len(list(disk_cache.glob("twice-*.bin"))) == 1
+    again = _process(disk_cache, "load")
+    np.testing.assert_array_equal(np.array(again), np.array(first))
+    x = np.linspace(0, 1, 5)
+    np.testing.assert_allclose(np.array(first), x * 2.0 + np.sin(x), rtol=1e-15)
 
 
 def test_the_key_covers_shapes_dtypes_and_the_static_configuration(disk_cache):
