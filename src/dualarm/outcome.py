@@ -11,8 +11,9 @@ first cause that fits:
 * ``mutual_deadlock`` — another agent is nearer to it than its own goal is, within
   ``DEADLOCK_DISTANCE``: they block each other (the crossing of fig7);
 * ``sliding_set`` — the second law's Δ ≥ 0 branch holds its heading while its heading is
-  nearly perpendicular to ∇_q φ_i (``|S_ii| < SLIDING_ALIGNMENT |∇_q φ_i|``), or its
-  ``u = ±Z`` is large without net motion: the chattering on S = 0 of docs/convergence.md;
+  nearly perpendicular to ∇_q φ_i (``|S_ii| < SLIDING_ALIGNMENT |∇_q φ_i|``), or a thesis
+  law's ``u = −sgn(S_ii)·…`` is large without net motion: the chattering on S = 0 of
+  docs/convergence.md;
 * ``drifting`` — it still moves (``|u_i| > DRIFT_SPEED``) without getting nearer: circling its
   goal, or a formation running away together (k below the number of factors of H·G);
 * ``local_minimum`` — none of these: the field's descent is balanced where it stands.
@@ -38,6 +39,7 @@ BOUNDARY_TOLERANCE = 3.0  # × position_tol: "at the boundary" (the thesis goals
 DEADLOCK_DISTANCE = 0.1  # m
 SLIDING_ALIGNMENT = 0.1
 DRIFT_SPEED = 0.05  # m/s
+SWITCHING_LAWS = ("first", "first-z", "second")  # u = −sgn(S_ii) · (a magnitude)
 
 
 @functools.lru_cache(maxsize=16)
@@ -98,9 +100,9 @@ def stall_causes(
                 causes.append("goal_blocked" + ("" if declared[run].any() else "_undeclared"))
             elif gaps[i].min(initial=np.inf) < min(DEADLOCK_DISTANCE, pos_err[run, i]):
                 causes.append("mutual_deadlock")
-            elif law == "second" and (
+            elif law in SWITCHING_LAWS and (
                 (branch[run, i] == BRANCH_DESCEND_THETA and sliding[run, i])
-                or speed[run, i] > DRIFT_SPEED  # u = ±Z switching with no net motion
+                or speed[run, i] > DRIFT_SPEED  # u = ±Z (or ±K_u Q) switching, no net motion
             ):
                 causes.append("sliding_set")
             elif speed[run, i] > DRIFT_SPEED:

@@ -82,6 +82,12 @@ def run_sweep(
         )
     if evaluation != "auto" and kind == "fingers":
         raise ScenarioError("--evaluation", "applies to end-effector scenarios, not to fingers")
+    if random_start_count is not None and "swarm" in base_raw:
+        raise ScenarioError(
+            "--random-starts",
+            "a swarm generates its agents' starts from [swarm]: vary swarm.seed or "
+            "swarm.jitter instead (--vary swarm.seed=0:99:100)",
+        )
     axes = [a if isinstance(a, Axis) else parse_axis(a) for a in vary]
     runs = math.prod(len(a.values) for a in axes) * max(random_start_count or 1, 1)
     work = estimate(base, runs)
