@@ -189,6 +189,7 @@ class GraspTrajectory(Trajectory):
             "fingers_closed": fingers_ok,
             "fingers_never_inside_object": never_inside,
             "grip_distance": grip,
+            "hands_t_final": float(d.attrs.get("hands_t_final", s["t_final"])),
         }
         return s
 
@@ -292,5 +293,6 @@ def simulate_grasp(
         grip_distance=float(scenario.grip_distance),
         finger_steps=sum(int(ft.data.attrs["steps"]) for ft in finger_runs),
         finger_rejected_steps=sum(int(ft.data.attrs["rejected_steps"]) for ft in finger_runs),
+        hands_t_final=t_close,  # when the hands arrived and the fingers began to close
     )
     return GraspTrajectory(data)

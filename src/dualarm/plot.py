@@ -230,7 +230,9 @@ def plot_grasp(traj, path: str | Path | None = None, title: str | None = None):
     s = traj.summary()
     held = "held" if s["grasp"]["held"] else "not held"
     ax.set_title(
-        title or f"{s['scenario']}: hands {s['reason']} at t = {s['t_final']:.3g} s; object {held}",
+        title
+        or f"{s['scenario']}: hands {s['reason']} at t = {s['grasp']['hands_t_final']:.3g} s, "
+        f"fingers closed by {s['t_final']:.3g} s; object {held}",
         fontsize=10,
     )
     # the legend below the axes: the inset takes the top

@@ -82,7 +82,9 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
     s = traj.summary()
     held = "held" if s["grasp"]["held"] else "not held"
     fig.suptitle(
-        title or f"{s['scenario']}: hands {s['reason']}, object {held} (t = {s['t_final']:.3g} s)",
+        title
+        or f"{s['scenario']}: hands {s['reason']} at t = {s['grasp']['hands_t_final']:.3g} s, "
+        f"object {held} (t = {s['t_final']:.3g} s)",
         fontsize=11,
     )
     # the first hand's frame: its cone segment, the sphere where it lies at the final pose
@@ -105,7 +107,7 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
     local.set_xlabel("x, hand axis (m)")
     local.set_ylabel("y (m)")
     local.set_zlabel("z (m)")
-    local.set_title(f"{hand.agent}'s hand frame: fingers converge as it moves", fontsize=10)
+    local.set_title(f"{hand.agent}'s hand frame: fingers close once the hand has arrived", fontsize=10)
     axe = fig.add_subplot(grid[0, 2])
     err = traj.position_error()
     for i, name in enumerate(traj.agents):
