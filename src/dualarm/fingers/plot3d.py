@@ -107,7 +107,7 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
     local.set_xlabel("x, hand axis (m)")
     local.set_ylabel("y (m)")
     local.set_zlabel("z (m)")
-    local.set_title(f"{hand.agent}'s hand frame: fingers close once the hand has arrived", fontsize=10)
+    local.set_title(f"{hand.agent}'s hand frame: fingers close once it has arrived", fontsize=10)
     axe = fig.add_subplot(grid[0, 2])
     err = traj.position_error()
     for i, name in enumerate(traj.agents):
