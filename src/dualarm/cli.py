@@ -164,8 +164,8 @@ def run(
     """Simulate a scenario and report whether it converged.
 
     Exit status: 0 when the run arrived (converged, or stopped where the scenario declares its
-    goal blocked), 3 when it did not (stalled, time or step limit, a numerical fault; 0 with
-    --allow-unconverged), 2 on bad input.
+    goal blocked), 3 when an end-effector or grasp run did not (stalled, time or step limit, a
+    numerical fault; 0 with --allow-unconverged), 2 on bad input, 130 when interrupted.
     """
     from dualarm._jax import enable_compilation_cache
     from dualarm.scenario import load_scenario
@@ -244,7 +244,9 @@ def run(
         if animate is not None:
             w, h = anim.size
             print(f"animation: {anim.path}: {anim.frames} frames, {w}×{h} px, {anim.fps:g} fps")
-    if not summary.get("arrived", summary["converged"]) and not allow_unconverged:
+    # end effectors and grasps say whether they arrived; fingers alone are judged by their
+    # margins (fig9–fig13 put goals outside the allowed set on purpose and end at t_max)
+    if summary.get("arrived") is False and not allow_unconverged:
         raise typer.Exit(code=EXIT_NOT_ARRIVED)
 
 
