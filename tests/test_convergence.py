@@ -62,10 +62,12 @@ def test_hybrid_arrives_from_that_start():
 @settings(max_examples=3, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_hybrid_converges_without_collision_from_random_starts(seed):
-    """32 random feasible starts (every agent, any heading) per draw, fig5's geometry."""
-    base = load_scenario("fig5", COARSE)
+    """32 random feasible starts (every agent, any heading) per draw, in fig7's geometry (the
+    crossing; 1000 of 1000 starts arrive in docs/convergence.md, so a second failure among 32
+    would be a regression, not chance: fig5's 99.4 % would make that a few per cent)."""
+    base = load_scenario("fig7", COARSE)
     rows = random_starts(base, 32, seed=seed)
-    scenarios = [load_scenario("fig5", {**COARSE, **r}) for r in rows]
+    scenarios = [load_scenario("fig7", {**COARSE, **r}) for r in rows]
     out = run_batch(scenarios, law="hybrid")
     reasons = [r["reason"] for r in out]
     assert reasons.count("converged") >= 31, reasons  # the measured basin is ≥ 99 %
