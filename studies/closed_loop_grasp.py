@@ -2,7 +2,8 @@
 error (commanded vs executed hand twist), real-time factor, per arm pair × law × sensing.
 
     python studies/closed_loop_grasp.py --random-starts 200 [--budget-s 300] \
-        [--robots mujoco mujoco-panda] [--laws hybrid second] [--out FILE.json]
+        [--robots mujoco mujoco-panda] [--laws hybrid second] [--sensing ideal noisy] \
+        [--loop KEY=VALUE …] [--out FILE.json]
 
 Sensing configurations: ``ideal`` (no noise, no delay) and ``noisy`` (1 mm / 0.01 rad Gaussian
 noise on every sensed pose, 2 control ticks of delay). The same random starts (seed 1) serve
@@ -25,7 +26,7 @@ import numpy as np
 
 from dualarm.config import configure
 from dualarm.robot.closed_loop import CHECKS, LoopProblem
-from dualarm.robot.loop_settings import LoopSettings
+from dualarm.robot.loop_settings import LoopSettings, parse_loop
 from dualarm.robot.random_starts import iter_starts
 from dualarm.scenario_kind import load_scenario
 
@@ -75,13 +76,13 @@ def markdown(paths: list[Path]) -> str:
     """The docs' table from result files (``python studies/closed_loop_grasp.py --markdown F…``)."""
     lines = [
         "| arm pair | law | sensing | runs | success | first failure (count) | collisions | "
-        "joint limits | time to grasp median / max (s) | twist error RMS, successes "
-        "(mm/s, rad/s) | RTF |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "joint limits | with a retreat (successes) | time to grasp median / max (s) | "
+        "twist error RMS, successes (mm/s, rad/s) | RTF |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     runs = [row for path in paths for row in json.loads(Path(path).read_text())["runs"]]
     for r in table(runs):
-        if True:
+        if r["runs"]:
             fails = ", ".join(f"{k} {v}" for k, v in r["failed_first"].items()) or "—"
             grasp = (
                 f"{r['time_to_grasp_median_s']:.2f} / {r['time_to_grasp_max_s']:.2f}"
@@ -93,7 +94,8 @@ def markdown(paths: list[Path]) -> str:
             lines.append(
                 f"| {r['robot']} | {r['law']} | {r['sensing']} | {r['runs']} | "
                 f"{r['success']} ({100 * r['success_rate']:.0f} %) | {fails} | {r['collisions']} | "
-                f"{r['joint_limit_violations']} | {grasp} | {twist} | "
+                f"{r['joint_limit_violations']} | "
+                f"{r['runs_with_retreat']} ({r['successes_with_retreat']}) | {grasp} | {twist} | "
                 f"{r['real_time_factor']:.2f} |"
             )
     return "\n".join(lines)
@@ -108,6 +110,8 @@ def main() -> None:
     ap.add_argument("--sensing", nargs="+", default=list(SENSING))
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--markdown", type=Path, nargs="+", help="print the table of result files")
+    ap.add_argument("--loop", action="append", default=[], metavar="KEY=VALUE",
+                    help="closed-loop settings for every run, as dualarm run's --loop")  # fmt: skip
     args = ap.parse_args()
     if args.markdown:
         print(markdown(args.markdown))
@@ -120,6 +124,7 @@ def main() -> None:
         + " ".join(
             f"--random-starts {args.random_starts}".split()
             + ([f"--budget-s {args.budget_s:g}"] if args.budget_s else [])
+            + [f"--loop {item}" for item in args.loop]
         ),
         "cpu_count": os.cpu_count(),
         "load_average_start": os.getloadavg(),
@@ -132,7 +137,8 @@ def main() -> None:
         stream = None
         for law in args.laws:
             for sensing in args.sensing:
-                settings = replace(LoopSettings(record=False), **SENSING[sensing])
+                base = parse_loop(args.loop, LoopSettings(record=False))
+                settings = replace(base, **SENSING[sensing])
                 prob = LoopProblem(robot, sc, law, settings)
                 if stream is None:
                     stream = iter_starts(prob, seed=1)

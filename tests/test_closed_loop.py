@@ -24,8 +24,8 @@ from dualarm.robot.closed_loop import CHECKS, LoopProblem
 
 
 def test_defaults_parse_and_a_full_line_round_trips():
-    s = parse_loop(["rate_hz=250", "noise_position=0.001", "noise_heading=0.01", "delay_ticks=2"])
-    assert (s.rate_hz, s.substeps, s.delay_ticks) == (250, 4, 2)
+    s = parse_loop(["rate_hz=125", "noise_position=0.001", "noise_heading=0.01", "delay_ticks=2"])
+    assert (s.rate_hz, s.physics_hz, s.substeps, s.delay_ticks) == (125, 500, 4, 2)
     assert s.noise_position == 0.001 and s.noise_heading == 0.01
     assert parse_loop([]) == LoopSettings()
 
@@ -53,6 +53,8 @@ def test_values_outside_their_range_are_one_line_errors(key, data):
     ("item", "field", "words"),
     [
         ("rate_hz=300", "--loop rate_hz", "divide"),
+        ("physics_hz=10000", "--loop physics_hz", "outside"),
+        ("evaluate=fast", "--loop evaluate", "one of"),
         ("delay_ticks=1.5", "--loop delay_ticks", "whole number"),
         ("noise_position=abc", "--loop noise_position", "not a number"),
         ("noise_position=nan", "--loop noise_position", "finite"),
@@ -84,11 +86,9 @@ def planar():
 
 
 def _tick(prob, q, noise, numbers=None):
-    buf = np.zeros((prob.settings.delay_ticks + 1, 2, 2, 3))
-    _, out = prob.tick(buf, q, noise, prob.pair.task.height, numbers or prob.numbers,
-                       prob.limits, 0.0, np.zeros((2, 3)), 1.0,
-                       prob.avoidance(prob.settings))  # fmt: skip
-    return out
+    prob.tick.start(prob.constants(prob.settings, numbers))
+    _, out = prob.tick(prob.tick_inputs(q, noise=noise))
+    return out.full()
 
 
 @pytest.mark.slow
@@ -185,17 +185,19 @@ def test_closed_loop_grasps_under_noise_and_delay():
 
 
 # a random start (studies/closed_loop_grasp.py, planar, seed 1, start 1) from which the law's
-# Cartesian path runs the right shoulder and the left wrist onto their limits
+# Cartesian path, at 500 Hz over 1 ms physics steps, runs the right shoulder and the left wrist
+# onto their limits (at the default 250 Hz it happens to pass)
 STALLING_START = np.array(
     [[-1.9545, -0.4566, -1.3974, -1.1201], [1.3371, -1.0348, -0.0698, 2.2654]]
 )
 
 
 @pytest.mark.slow
-def test_a_joint_limit_stall_is_left_by_a_retreat(planar):
+def test_a_joint_limit_stall_is_left_by_a_retreat():
     """Without re-planning the hands stall with a joint on its limit; with it the arm that
     presses on a limit retreats to the start posture and the grasp then succeeds."""
-    s = replace(planar.settings, record=False)
+    s = parse_loop(["rate_hz=500", "physics_hz=1000", "record=false"])
+    planar = LoopProblem("mujoco", load_scenario("grasp"), "hybrid", s)
     stuck = planar.run(STALLING_START, settings=replace(s, retreats=0))
     assert not stuck.success and stuck.failed == "hands_enclose"
     assert "at its limit" in stuck.reason and stuck.metrics["retreats"] == 0
@@ -203,3 +205,44 @@ def test_a_joint_limit_stall_is_left_by_a_retreat(planar):
     assert res.success, res.reason
     assert 1 <= res.metrics["retreats"] <= 2 * s.retreats
     assert all("joint" in line for line in res.metrics["retreat_log"])
+
+
+@pytest.mark.slow
+def test_the_tick_as_generated_c_agrees_with_xla():
+    """The controller compiled to C (the default where it can run) and with XLA is one JAX
+    function: the same tick outputs to round-off, and the same closed-loop run."""
+    from dualarm.native import unavailable_reason
+
+    if unavailable_reason():
+        pytest.skip(unavailable_reason())
+    sc = load_scenario("grasp")
+    runs = {}
+    for ev in ("native", "xla"):
+        prob = LoopProblem("mujoco", sc, "hybrid", parse_loop([f"evaluate={ev}"]))
+        assert prob.tick.evaluation == ev
+        rng = np.random.default_rng(0)
+        q = prob.start_configuration() + rng.normal(0, 0.05, (2, 4))
+        noise = rng.normal(0, [0.01, 0.01, 0.1], (2, 2, 3))
+        out = _tick(prob, q, noise)
+        runs[ev] = (out, prob.run(prob.start_configuration()))
+    (a, ra), (b, rb) = runs["native"], runs["xla"]
+    for key in a:
+        np.testing.assert_allclose(a[key], b[key], rtol=1e-9, atol=1e-12, err_msg=key)
+    assert ra.success and rb.success
+    assert ra.times.keys() == rb.times.keys()
+    np.testing.assert_allclose(ra.records["pose"][:200], rb.records["pose"][:200], atol=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["mujoco", "mujoco-panda"])
+def test_closed_loop_grasps_from_fixed_random_starts(robot):
+    """The study's first random starts (seed 1; studies/closed_loop_grasp.py): each grasps,
+    lifts and holds, with no contact but the fingertips' and no joint past its range."""
+    from dualarm.robot.random_starts import random_starts
+
+    prob = LoopProblem(robot, load_scenario("grasp"), "hybrid", LoopSettings(record=False))
+    qs, poses, _ = random_starts(prob, 3, seed=1)
+    for q0, pose in zip(qs, poses, strict=True):
+        res = prob.run(q0)
+        assert res.success, (pose.round(3).tolist(), res.reason)
+        assert res.checks["no_collision"] and res.checks["joint_limits"]

@@ -127,7 +127,7 @@ def test_a_native_sweep_generates_and_compiles_its_c_once(monkeypatch, tmp_path)
     monkeypatch.setattr(build, "_memory", {})
     monkeypatch.setattr(build, "_cache_dir", lambda: tmp_path)
     monkeypatch.setattr(
-        build, "_start_compile", lambda k, t, m: (compiles.append(t), real(k, t, m))[1]
+        build, "_start_compile", lambda k, t, m, p=None: (compiles.append(t), real(k, t, m, p))[1]
     )
     for vary in (["field.Kc=1e-3:1e-2:3"], ["field.k=5,7,9"], ["agents.leader.start.0=0.5:0.9:3"]):
         for chunk_size in (3, 2):  # the C is per run: any batch size

@@ -175,7 +175,7 @@ def run(
         list[str] | None,
         typer.Option(
             "--loop",
-            help="With --robot mujoco|mujoco-panda: KEY=VALUE, e.g. rate_hz=500, "
+            help="With --robot mujoco|mujoco-panda: KEY=VALUE, e.g. rate_hz=250, "
             "noise_position=0.001, noise_heading=0.01, delay_ticks=2 (docs/robot.md)",
         ),
     ] = None,

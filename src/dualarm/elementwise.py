@@ -175,8 +175,9 @@ class Unroller:
         dtype = out_aval.dtype
         for idx in np.ndindex(out_aval.shape):
             b, i, j = idx[:nb], idx[nb : nb + nl], idx[nb + nl :]
-            a_row = lhs_t[b + i].reshape(-1)
-            b_row = rhs_t[b + j].reshape(-1)
+            # with no contracted axes an entry is one scalar, not an array of terms
+            a_row = np.asarray(lhs_t[b + i], dtype=object).reshape(-1)
+            b_row = np.asarray(rhs_t[b + j], dtype=object).reshape(-1)
             terms = [self.apply(lax.mul_p, [x, y], {}) for x, y in zip(a_row, b_row, strict=True)]
             out[idx] = (
                 functools.reduce(lambda s, t: self.apply(lax.add_p, [s, t], {}), terms)
@@ -232,6 +233,8 @@ class Unroller:
             return [np.concatenate(ins, axis=params["dimension"])]
         if name == "stack":
             return [np.stack(ins, axis=params.get("axis", 0))]
+        if name == "unstack":  # jnp.cross: the entries along an axis, one output each
+            return list(np.moveaxis(ins[0], params["axis"], 0))
         if name == "split":
             cuts = np.cumsum(params["sizes"])[:-1]
             return list(np.split(ins[0], cuts, axis=params["axis"]))

@@ -116,7 +116,7 @@ class _CompileJob:
     """The C compiler running in the background (a process: it needs no GIL, so a caller can
     trace and compile JAX code meanwhile); :meth:`wait` returns the library or raises."""
 
-    def __init__(self, kernel: Kernel, target: Path, meta: dict):
+    def __init__(self, kernel: Kernel, target: Path, meta: dict, meta_path: Path | None = None):
         cc = compiler()
         if cc is None:
             raise NativeUnavailableError(unavailable_reason() or "no C compiler")
@@ -124,7 +124,7 @@ class _CompileJob:
             target.parent.mkdir(parents=True, exist_ok=True)
             remove_stale_builds(target.parent)
             self._tmp = Path(tempfile.mkdtemp(prefix=BUILD_PREFIX, dir=target.parent))
-            self.meta_path: Path | None = target.with_suffix(".meta")
+            self.meta_path: Path | None = meta_path or target.with_suffix(".meta")
         except OSError:  # an unwritable cache: compile into this process's directory
             target = Path(_process_dir()) / target.name
             self._tmp = Path(tempfile.mkdtemp(prefix=BUILD_PREFIX, dir=target.parent))
@@ -181,8 +181,16 @@ def remove_stale_builds(cache: Path) -> None:
                 shutil.rmtree(folder, ignore_errors=True)
 
 
-def _start_compile(kernel: Kernel, target: Path, meta: dict) -> _CompileJob:
-    return _CompileJob(kernel, target, meta)
+def _start_compile(
+    kernel: Kernel, target: Path, meta: dict, meta_path: Path | None = None
+) -> _CompileJob:
+    return _CompileJob(kernel, target, meta, meta_path)
+
+
+def _source_key(kernel: Kernel) -> str:
+    cc = compiler() or ""
+    text = repr((kernel.source, CFLAGS, LIBS, cc, _compiler_version(cc)))
+    return hashlib.sha256(text.encode()).hexdigest()[:40]
 
 
 class NativeFunction:
@@ -268,6 +276,49 @@ class NativeFunction:
         )
 
 
+    def single_run(self) -> SingleRun:
+        """Buffers for calling the kernel on ONE run again and again (a control loop's tick):
+        allocated once, so a call costs the kernel and no conversions."""
+        self.ready()
+        return SingleRun(self)
+
+
+class SingleRun:
+    """One run's input and output buffers for a :class:`NativeFunction`, allocated once.
+
+    :meth:`set` writes a leaf into every lane (the kernel computes ``LANES`` runs at once; the
+    lanes beyond the first compute copies and are ignored); :meth:`lane` is a writable view of
+    the first lane of an input, for values that change every call; :meth:`__call__` runs the
+    kernel and returns the first lane of every output as views, overwritten by the next call.
+    """
+
+    def __init__(self, fn: NativeFunction):
+        self._fn, self._kinds = fn._fn, [kind for _, kind, _ in fn._inputs]
+        self._ins = [
+            np.zeros((size, LANES), np.float64 if kind == "f" else np.int64)
+            for _, kind, size in fn._inputs
+        ]
+        self._outs = [np.zeros((size, LANES), dtype) for size, dtype in fn._out_buffers]
+        self._in_ptrs = (ctypes.c_void_p * len(self._ins))(*(a.ctypes.data for a in self._ins))
+        self._out_ptrs = (ctypes.c_void_p * len(self._outs))(
+            *(a.ctypes.data for a in self._outs)
+        )
+        self.outputs = [a[:, 0] for a in self._outs]
+
+    def set(self, k: int, value) -> None:
+        flat = np.asarray(value).reshape(-1)
+        if self._kinds[k] == "b":
+            flat = np.where(flat, -1, 0)
+        self._ins[k][...] = flat[:, None]
+
+    def lane(self, k: int) -> np.ndarray:
+        return self._ins[k][:, 0]
+
+    def __call__(self) -> list[np.ndarray]:
+        self._fn(0, LANES, LANES, self._in_ptrs, self._out_ptrs)
+        return self.outputs
+
+
 @functools.lru_cache(maxsize=1)
 def _threads() -> int:
     return max(1, int(os.environ.get("DUALARM_NATIVE_THREADS", os.cpu_count() or 1)))
@@ -328,19 +379,30 @@ def native(
 
 
 def _generate_or_load(name, fn, static, example_args, in_tree, shapes, signature) -> NativeFunction:
+    """From the cache by the function's key (its name, arguments and the package's source),
+    or generated: then a library compiled from the very same C before (an edit elsewhere in
+    the package changes the key, not the C) is reused, so only new C meets the compiler."""
     key = _key(name, static, (str(in_tree), shapes))
-    library = _cache_dir() / f"{key}.so"
-    meta = _read_meta(library.with_suffix(".meta"), in_tree)
-    if meta is not None and library.exists():
-        return NativeFunction(meta, library, signature)
+    meta_path = _cache_dir() / f"{key}.meta"
+    meta = _read_meta(meta_path, in_tree)
+    if meta is not None:
+        library = _cache_dir() / meta.get("library", f"{key}.so")
+        if library.exists():
+            return NativeFunction(meta, library, signature)
     kernel = c_kernel(fn, *example_args, functions=static[-1])
+    library = _cache_dir() / f"c-{_source_key(kernel)}.so"
     meta = {
         "inputs": kernel.inputs,
         "outputs": kernel.outputs,
         "in_tree": kernel.in_tree,
         "out_tree": kernel.out_tree,
+        "library": library.name,
     }
-    return NativeFunction(meta, _start_compile(kernel, library, meta), signature)
+    if library.exists():
+        with contextlib.suppress(OSError):
+            _write_meta(meta_path, meta)
+        return NativeFunction(meta, library, signature)
+    return NativeFunction(meta, _start_compile(kernel, library, meta, meta_path), signature)
 
 
 def _read_meta(path: Path, in_tree) -> dict | None:

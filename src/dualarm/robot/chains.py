@@ -16,6 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dualarm.robot.small_spd import spd_det
+
 
 @dataclass(frozen=True)
 class Joint:
@@ -125,4 +127,4 @@ def orientation_error(R: jnp.ndarray, R_d: jnp.ndarray) -> jnp.ndarray:
 
 def manipulability(J: jnp.ndarray) -> jnp.ndarray:
     """Yoshikawa's measure ``w = √det(J Jᵀ)`` of the task rows ``J``."""
-    return jnp.sqrt(jnp.maximum(jnp.linalg.det(J @ J.T), 0.0))
+    return jnp.sqrt(spd_det(J @ J.T))

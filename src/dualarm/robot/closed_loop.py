@@ -1,46 +1,24 @@
 """The laws in the loop: each control tick, from what the robot measures, where its hands go.
 
-Every tick (period ``1/rate_hz``, MuJoCo stepping 1 ms underneath):
+Every tick (period ``1/rate_hz``, 250 Hz by default, MuJoCo stepping ``1/physics_hz`` = 2 ms
+underneath) the controller (:mod:`dualarm.robot.loop_controller`: one compiled function, as
+generated C or with XLA) senses — forward kinematics of the measured joints, each agent's own
+noisy, delayed view —, decides — each agent's row of the scenario's law on its own view,
+decentralized —, saturates (u, ω), resolves the hand twist into joint rates (damped least
+squares, the links' clearance in the null space), filters them for the links' safety
+(:mod:`dualarm.robot.safety_filter`) and the joint limits, and integrates the joints' command;
+the fingers' Chapter 5 law (5.3) runs on their measured offsets in the same call.
 
-1. **Sense**: read the joint angles from MuJoCo; forward kinematics (:meth:`Chain.fk`, the same
-   JAX function as everywhere) gives each hand's planar pose ``(x, y, θ)`` — θ the heading of the
-   tool axis that points along the agent — and the fingertips' offsets in their hand frame are
-   their slide joints. Each agent ``i`` gets its own view of the poses: its own and the other
-   hand's, each with Gaussian noise (``noise_position``, ``noise_heading``), ``delay_ticks``
-   ticks old.
-2. **Decide (decentralized)**: agent ``i``'s input is row ``i`` of the scenario's law
-   (:func:`dualarm.laws.feedback`, the same function as the agent simulation) evaluated on agent
-   i's view alone — its goal is its own (a follower's from the sensed pose of its source), the
-   other hand is a sensed obstacle; nothing of the other agent's goal or command enters.
-3. **Saturate**: ``(u, ω) ← (u, ω) / max(1, |u|/u_max, |ω|/ω_max)`` — one factor for both, so
-   the unicycle's path curvature ``ω/u`` is kept (u_max, ω_max: what the arm follows).
-4. **Resolve**: the hand twist ``[u cos θ, u sin θ, 0, 0, 0, ω]`` → joint velocities by the
-   existing damped least-squares resolved rate (:func:`~dualarm.robot.resolved_rate.rate_step`:
-   null space, limits, manipulability damping) with the pose reference set to the *measured*
-   planar pose at the task height and tilt (``R_d = R_z(θ) R0``): its feedback term then holds
-   only the rows the agent does not control (the Panda's height and tilt), never x, y, θ.
-5. **Act**: a velocity damper at the joint limits, ``q̇_i ∈ [k_l (q⁻_i − q_i), k_l (q⁺_i − q_i)]``
-   (k_l = 10 /s, Faverjon & Tournassoud 1987: a joint slows down before its limit, so the
-   servo's momentum does not carry it past), ``q_c ← clip(q_c + Δt q̇, limits)``
-   (kept within 0.1 rad of the measured q: no
-   wind-up against an obstacle), actuator command ``q_c + (k_v/k_p) q̇`` (a joint impedance
-   with velocity feed-forward, :mod:`dualarm.robot.loop_mjcf`).
-
-Fingers: the Chapter 5 law (5.3) on the measured offsets, with the object placed in each hand's
-frame from that hand's measured pose (grown by the tip radius: the tip is a sphere), as a
-velocity command to their force-limited servos. Steps 1–5 run in ONE jitted function per
-(arm pair, law, reading, delay, shape), compiled once and called every tick.
-
-Phases: ``approach`` (arms under the law, fingers open and raised above the object's top) →
-``lower`` (0.3 s: the fingertips come down beside the object) → ``close`` once both hands are
-within
+This module is the plant loop around it: MuJoCo's model and steps, the supervisor's phases —
+``approach`` (arms under the law, fingers open and raised above the object's top) → ``lower``
+(the fingertips come down beside the object) once both hands are within
 ``arrive_position``/``arrive_heading`` of their goals for 0.1 s; from then on each hand holds
 the pose it arrived at (the resolved-rate feedback on the latched pose, as the agents' model
-holds the hands while the fingers close; the hybrid law just outside its arrive radius would
-turn the hand to the field's axis, with the object in it) →
-``squeeze`` (0.6 s: the fingertip targets move 6 mm past the surface, the 5 N force limit
-presses) → ``lift`` (1 s: the planar robot's base slide, the Panda's task height) → ``hold``.
-Success = every check passes (:data:`CHECKS`); the first to fail, and why, is reported.
+holds the hands while the fingers close) → ``close`` → ``squeeze`` (0.6 s: the fingertip
+targets move 6 mm past the surface, the 5 N force limit presses) → ``lift`` (1 s: the planar
+robot's base slide, the Panda's task height) → ``hold`` —, the re-planning (an arm pressing on
+a joint limit, or both arms when the hands stall, retreat to the start posture), and the
+checks. Success = every check passes (:data:`CHECKS`); the first to fail, and why, is reported.
 """
 
 from __future__ import annotations
@@ -54,15 +32,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dualarm.angles import wrap_angle
 from dualarm.assemble import assemble_system
 from dualarm.errors import ScenarioError
-from dualarm.fields.dipolar import agent_goals, split_structure, with_structure
+from dualarm.fields.dipolar import split_structure
 from dualarm.fingers.run import finger_system
-from dualarm.laws.feedback import feedback
-from dualarm.laws.gradient import finger_velocities
-from dualarm.robot.chains import orientation_error
-from dualarm.robot.link_clearance import arm_capsules, null_space_clearance, object_capsule
+from dualarm.robot.link_clearance import object_capsule
+from dualarm.robot.loop_controller import (
+    ControllerShape,
+    TickConstants,
+    TickInputs,
+    controller,
+    pair_named,
+)
 from dualarm.robot.loop_mjcf import (
     FINGER_RAISE,
     OBJECT_HALF_HEIGHT,
@@ -72,8 +53,7 @@ from dualarm.robot.loop_mjcf import (
     object_height,
 )
 from dualarm.robot.loop_settings import LoopSettings
-from dualarm.robot.models import ArmPair, arm_pair
-from dualarm.robot.resolved_rate import rate_step
+from dualarm.robot.models import ArmPair
 
 CLOSED_LOOP_ROBOTS = {"mujoco": "planar", "mujoco-panda": "spatial"}
 PHASES = ("approach", "lower", "close", "squeeze", "lift", "hold", "done")
@@ -86,23 +66,21 @@ CHECKS = (
     "lifted",  # the object rose ≥ 80 % of the lift with the hands
     "held",  # and stays held (touching both hands, still up) for the hold time
 )
+COLLISION = 1 << 7  # contact codes (LoopModel.contact_code): a contact that is a collision
+TIP_CODES = COLLISION - 1  # bits 0–6: a fingertip of that hand on the object
 SETTLE = 0.1  # s the hands must stay arrived before the fingers close
 SQUEEZE_TIME, SQUEEZE_DEPTH = 0.6, 0.006
 LOWER_TIME = 0.3  # s: the fingertips come down from above the object
 LIFT_TIME = 1.0
 JOINT_LIMIT_TOL = 0.0  # rad: any excursion beyond a joint's range fails the run
 PUSH_TOL = 0.005  # m the object may move before the fingers close
-LIMIT_RATE = 10.0  # 1/s: a joint approaches its limit no faster than this × the distance
-LIMIT_MARGIN = 0.01  # rad: the controller's soft limits lie this far inside each range
-WINDUP = 0.1  # rad: the commanded q stays this close to the measured
+LIMIT_MARGIN = 0.03  # rad: the controller's soft limits lie this far inside each range
 LIFT_FRACTION = 0.8
 FINGER_DONE_GAP = 0.003  # m: a fingertip sphere this close to the surface has closed
+FINGER_SETTLE = 2.0  # s: after this, within twice that counts too (the squeeze goes on)
 # re-planning (engineering, not the thesis): an arm whose hand the law drives into a joint limit
 # retreats in joint space to the scenario's start posture, then the law resumes
 RETREAT_AFTER = 0.5  # s a joint must press on its limit (hand not arrived) before a retreat
-RETREAT_NEAR = 0.02  # rad from the soft limit counts as on it
-RETREAT_GAIN = 3.0  # 1/s: the retreat's joint-space velocity, k (q_start − q), …
-RETREAT_SPEED = 0.5  # … at most this fraction of each joint's speed limit
 RETREAT_DONE = 0.05  # rad: the retreat ends within this of the start posture (every joint)
 RETREAT_MAX = 3.0  # s: or after this long (the links' repulsion may hold it off the posture)
 # the Panda's hands approach in a plane this far above the agents' plane (the palm and wrist
@@ -110,190 +88,6 @@ RETREAT_MAX = 3.0  # s: or after this long (the links' repulsion may hold it off
 APPROACH_RISE = 0.2  # m
 DESCEND_TIME = 0.8  # s
 RISE_TIME = 0.5  # s: the approach plane rises from the agents' plane over this (not in a step)
-PALM_CAPSULE = (0.073, 0.09, 0.03)  # the Franka Hand's palm box (loop_mjcf) as a capsule
-
-
-# --------------------------------------------------------------------------------------------
-# The controller: one jitted tick
-
-
-@dataclass(frozen=True)
-class ControllerShape:
-    pair: str
-    law: str
-    reading: str
-    delay: int
-    structure: Any
-
-
-_PAIRS: dict[str, ArmPair] = {}
-
-
-def pair_named(name: str) -> ArmPair:
-    """One :class:`ArmPair` object per name (its chains key the compiled code)."""
-    if name not in _PAIRS:
-        _PAIRS[name] = arm_pair(name)
-    return _PAIRS[name]
-
-
-@functools.lru_cache(maxsize=32)
-def compiled_tick(shape: ControllerShape, sides: tuple[str, ...]):
-    """``tick(buffer, q, noise, height, numbers, limits, hold, hold_pose, fill, avoid) →
-    (buffer, outputs)`` for agents on arms ``sides`` (agent order); ``avoid`` = (object
-    capsule ends (1, 2, 3), radii (1,), weights (2,) of the other arm and the object, d₀, k_c)
-    of the links' null-space clearance (:mod:`dualarm.robot.link_clearance`)."""
-    pair = pair_named(shape.pair)
-    task = pair.task
-    chains = [pair.arms[s] for s in sides]
-    steps = [rate_step(c, task, pair.params) for c in chains]
-    heading_axis = jnp.asarray(task.R0.T @ np.array([1.0, 0.0, 0.0]))
-    R0 = jnp.asarray(task.R0)
-    rows = np.array(task.rows)
-    n_agents = len(sides)
-    palm = PALM_CAPSULE if pair.kind == "spatial" else None
-    eye_t = np.eye(len(rows))
-
-    def rz(th):
-        c, s = jnp.cos(th), jnp.sin(th)
-        z, o = jnp.zeros_like(th), jnp.ones_like(th)
-        return jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])])
-
-    def planar_pose(T):
-        fwd = T[:3, :3] @ heading_axis
-        return jnp.stack([T[0, 3], T[1, 3], jnp.arctan2(fwd[1], fwd[0])])
-
-    def tick(buf, q, noise, height, numbers, limits, hold, hold_pose, fill, avoid):
-        sys = with_structure(numbers, shape.structure)
-        Ts = [c.fk(q[a]) for a, c in enumerate(chains)]
-        pose = jnp.stack([planar_pose(T) for T in Ts])  # (A, 3) true
-        views = pose[None, :, :] + noise  # (A viewer, A seen, 3)
-        views = views.at[..., 2].set(wrap_angle(views[..., 2]))
-        # the first tick fills the delay line with what is sensed now (no poses from before)
-        buf = jnp.where(
-            fill > 0, jnp.broadcast_to(views, buf.shape), jnp.concatenate([buf[1:], views[None]])
-        )
-        seen = buf[0]  # delay_ticks old
-
-        def agent_input(P_view, i):
-            out = feedback(sys, P_view, shape.law, shape.reading)
-            return out.u[i], out.omega[i], out.branch[i]
-
-        u_raw, w_raw, branch = jax.vmap(agent_input)(seen, jnp.arange(n_agents))
-        scale = jnp.maximum(
-            1.0, jnp.maximum(jnp.abs(u_raw) / limits[:, 0], jnp.abs(w_raw) / limits[:, 1])
-        )
-        u, w = u_raw / scale, w_raw / scale
-        own_heading = jnp.stack([seen[i, i, 2] for i in range(n_agents)])
-        qdot, manip, lam2, v_cmd, hold_err, clearance, repulsion = [], [], [], [], [], [], []
-        for a, step in enumerate(steps):
-            # under the law: the reference is the measured pose (feedback only on the rows the
-            # agent does not control); holding (after arrival): the latched pose, no feed-forward
-            ref = jnp.where(hold, hold_pose[a], pose[a])
-            p_d = jnp.stack([ref[0], ref[1], height])
-            R_d = rz(ref[2]) @ R0
-            cs, sn = jnp.cos(own_heading[a]), jnp.sin(own_heading[a])
-            z = jnp.zeros(())
-            twist = jnp.stack([u[a] * cs, u[a] * sn, z, z, z, w[a]]) * (1.0 - hold)
-            _, (_, T, wm, l2, qd_a) = step(q[a], (p_d, R_d, twist))
-            # the links' clearance to the other arm (sensed from its measured joints) and the
-            # object, in this arm's null space
-            ob_ends, ob_radii, weight, d0, k_c = avoid
-            o_ends, o_radii = arm_capsules(chains[1 - a], jax.lax.stop_gradient(q[1 - a]), palm)
-            ends = jnp.concatenate([o_ends, ob_ends])
-            radii = jnp.concatenate([o_radii, ob_radii])
-            w_k = jnp.concatenate([jnp.full(o_radii.shape, weight[0]), weight[1:2]])
-            J = chains[a].jacobian(q[a])[rows]
-            Jd = J.T @ jnp.linalg.solve(J @ J.T + l2 * eye_t, eye_t)
-            ns, repel, gap = null_space_clearance(
-                chains[a], q[a], J, Jd, palm, ends, radii, w_k, d0, k_c
-            )
-            qd_a = qd_a + ns
-            qd_a = qd_a / jnp.maximum(1.0, jnp.max(jnp.abs(qd_a) / chains[a].velocity))
-            clearance.append(gap)
-            repulsion.append(repel)
-            qdot.append(qd_a)
-            manip.append(wm)
-            lam2.append(l2)
-            v_cmd.append(twist[jnp.array([0, 1, 5])])
-            err = jnp.concatenate([p_d - T[:3, 3], orientation_error(T[:3, :3], R_d)])
-            extra = np.setdiff1d(np.arange(6), np.array([0, 1, 5]))
-            hold_err.append(jnp.abs(err[extra]).max() if len(np.intersect1d(rows, extra)) else z)
-        goal = agent_goals(sys, pose)
-        dist = jnp.hypot(pose[:, 0] - goal[:, 0], pose[:, 1] - goal[:, 1])
-        head = jnp.abs(wrap_angle(pose[:, 2] - goal[:, 2]))
-
-        out = {
-            "pose": pose,
-            "seen": jnp.stack([seen[i, i] for i in range(n_agents)]),
-            "u_raw": u_raw,
-            "omega_raw": w_raw,
-            "u": u,
-            "omega": w,
-            "branch": branch,
-            "qdot": jnp.stack(qdot),
-            "manipulability": jnp.stack(manip),
-            "damping": jnp.sqrt(jnp.stack(lam2)),
-            "twist_cmd": jnp.stack(v_cmd),
-            "hold_error": jnp.stack(hold_err),
-            "goal": goal,
-            "goal_distance": dist,
-            "heading_error": head,
-            "clearance": jnp.stack(clearance),
-            "repulsion": jnp.stack(repulsion),
-        }
-        return buf, out
-
-    return PackedTick(tick)
-
-
-class PackedTick:
-    """A jitted tick whose outputs travel as ONE flat array (one device→host copy per tick,
-    not one per output) and are unpacked into NumPy views here; the delay buffer stays on the
-    device."""
-
-    def __init__(self, fn):
-        self.fn = fn
-        self.layout: list[tuple[str, tuple[int, ...], int]] | None = None
-
-        def packed(*args):
-            buf, out = fn(*args)
-            return buf, jnp.concatenate(
-                [jnp.ravel(out[k]).astype(jnp.float64) for k in sorted(out)]
-            )
-
-        self.packed = jax.jit(packed)
-
-    def __call__(self, *args):
-        if self.layout is None:
-            shapes = jax.eval_shape(self.fn, *args)[1]
-            self.layout = [
-                (k, tuple(shapes[k].shape), int(np.prod(shapes[k].shape))) for k in sorted(shapes)
-            ]
-        buf, flat = self.packed(*args)
-        flat = np.asarray(flat)
-        out, at = {}, 0
-        for k, shape, size in self.layout:
-            out[k] = flat[at : at + size].reshape(shape)
-            at += size
-        return buf, out
-
-
-def hand_fingers(fs, r_h, p, obj):
-    """The Chapter 5 law (5.3) for one hand's fingers at measured offsets ``r_h`` (F, 2), the
-    object placed in the hand's frame from the hand's measured pose ``p``: velocities (F, 2),
-    gaps of the tip centres to the (tip-grown) object surface (F,), the object centre (2,)."""
-    c, s = jnp.cos(p[2]), jnp.sin(p[2])
-    d = obj - p[:2]
-    centre = jnp.stack([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
-    vel = finger_velocities(fs._replace(object_center=centre), r_h, jnp.eye(2))
-    gap = jnp.linalg.norm(r_h - centre, axis=1) - fs.object_radius
-    return vel, gap, centre
-
-
-@jax.jit
-def fingers_tick(fingers, r, pose, obj):
-    """:func:`hand_fingers` for every hand (the stacked systems ``fingers``), one call."""
-    return jax.vmap(hand_fingers, in_axes=(0, 0, 0, None))(fingers, r, pose, obj)
 
 
 # --------------------------------------------------------------------------------------------
@@ -316,6 +110,7 @@ class LoopModel:
     f_az: np.ndarray  # (A, F) their actuators
     lift_act: int | None
     allowed: np.ndarray  # (ngeom, ngeom) contacts that are not collisions
+    contact_code: np.ndarray  # (ngeom, ngeom): 1 << a a tip of hand a on the object, COLLISION
     tip_geoms: list[set[int]]  # per agent
     object_geom: int
     object_body: int
@@ -329,10 +124,12 @@ def import_mujoco():
     return imp()
 
 
-def build_model(pair: ArmPair, sides: tuple[str, ...], finger_names: list[list[str]], ob):
+def build_model(
+    pair: ArmPair, sides: tuple[str, ...], finger_names: list[list[str]], ob, timestep: float
+):
     mujoco = import_mujoco()
     names = {s: [f"{s}_{f}" for f in fs] for s, fs in zip(sides, finger_names, strict=True)}
-    xml = build_loop_mjcf(pair, names, ob.center, ob.radius)
+    xml = build_loop_mjcf(pair, names, ob.center, ob.radius, timestep)
     model = mujoco.MjModel.from_xml_string(xml)
     jq = lambda n: model.joint(n).qposadr[0]  # noqa: E731
     jd = lambda n: model.joint(n).dofadr[0]  # noqa: E731
@@ -354,10 +151,14 @@ def build_model(pair: ArmPair, sides: tuple[str, ...], finger_names: list[list[s
     allowed = np.zeros((model.ngeom, model.ngeom), bool)
     for g in support | set().union(*tips):
         allowed[g, obj_g] = allowed[obj_g, g] = True
+    code = np.where(allowed, 0, COLLISION).astype(np.int64)
+    for a, hand in enumerate(tips):
+        for g in hand:
+            code[g, obj_g] = code[obj_g, g] = 1 << a
     geom_names = [model.geom(i).name or f"geom{i}" for i in range(model.ngeom)]
     return LoopModel(
-        pair, model, sides, qadr, dadr, act, f_q, f_act, f_z, f_az, lift, allowed, tips, obj_g,
-        model.body("object").id, geom_names,
+        pair, model, sides, qadr, dadr, act, f_q, f_act, f_z, f_az, lift, allowed, code, tips,
+        obj_g, model.body("object").id, geom_names,
     )  # fmt: skip
 
 
@@ -441,8 +242,9 @@ class LoopProblem:
         self.ob = next(o for o in sc.obstacles if o.name == self.grasp.object)
         order = [hands[a] for a in self.agents]
         self.lm = build_model(
-            self.pair, self.sides, [[f.name for f in h.fingers] for h in order], self.ob
-        )
+            self.pair, self.sides, [[f.name for f in h.fingers] for h in order], self.ob,
+            1.0 / self.settings.physics_hz,
+        )  # fmt: skip
         # the fingers' systems: object factor from the scenario (its centre is replaced by the
         # one each hand senses every tick), radius grown by the tip's
         systems = []
@@ -459,16 +261,15 @@ class LoopProblem:
         self.finger_start = np.array([[f.start for f in h.fingers] for h in order], float)
         sys = assemble_system(robot_scenario(sc, self.settings), self.law)
         self.numbers, structure = split_structure(sys)
-        self.tick = compiled_tick(
-            ControllerShape(self.pair.name, self.law, sc.theta_nh, self.settings.delay_ticks,
-                            structure),
-            self.sides,
-        )  # fmt: skip
         s = self.settings
         self.limits = np.array(
             [[s.u_max or self.pair.v_max, s.omega_max or self.pair.w_max]] * len(self.agents)
         )
         self.gains = joint_gains(self.pair)
+        shape = ControllerShape(
+            self.pair.name, self.law, sc.theta_nh, s.delay_ticks, structure, self.sides
+        )
+        self.tick = controller(shape, self.tick_inputs(), self.constants(s), s.evaluate)
 
     def start_configuration(self) -> np.ndarray:
         """(A, n) joint angles that put each hand at its agent's start (reachability IK)."""
@@ -482,6 +283,39 @@ class LoopProblem:
                 )
             )
         return np.stack(out)
+
+    def tick_inputs(self, q=None, **values) -> TickInputs:
+        """The tick's per-tick inputs, zeros (q: the start configuration) unless given."""
+        A, n = len(self.agents), self.pair.arms[self.sides[0]].n
+        q = np.zeros((A, n)) if q is None else np.asarray(q, float)
+        base = dict(
+            buf=np.zeros((self.settings.delay_ticks + 1, A, A, 3)), q=q, q_cmd=q,
+            noise=np.zeros((A, A, 3)), height=self.pair.task.height, hold=0.0,
+            hold_pose=np.zeros((A, 3)), fill=1.0, retreat=np.zeros(A),
+            fingers=self.finger_start,
+        )  # fmt: skip
+        base.update(values)
+        return TickInputs(**base)
+
+    def constants(self, s: LoopSettings, numbers=None) -> TickConstants:
+        """The tick's constants for a run with settings ``s`` (``numbers``: the law's, if not
+        the scenario's)."""
+        chains = [self.pair.arms[sd] for sd in self.sides]
+        hard_lo, hard_hi = np.stack([c.lower for c in chains]), np.stack([c.upper for c in chains])
+        lo, hi = hard_lo + LIMIT_MARGIN, hard_hi - LIMIT_MARGIN
+        kp, kv, _ = self.gains
+        posture = self.retreat_posture if s.retreats else np.zeros_like(lo)
+        return TickConstants(
+            numbers=self.numbers if numbers is None else numbers, limits=self.limits,
+            avoid=self.avoidance(s), posture=posture, soft_lo=lo, soft_hi=hi,
+            hard_lo=hard_lo, hard_hi=hard_hi, finger_law=self.fingers,
+            object_centre=np.asarray(self.ob.center, float),
+            arrive=np.array([s.arrive_position, s.arrive_heading]),
+            safety=np.array([float(s.safety_distance > 0), s.safety_distance, s.safety_rate]),
+            arm_obstacles=np.array([float(s.arm_obstacles > 0), s.arm_obstacles]),
+            ratio=np.broadcast_to(kv / kp, lo.shape).copy(), dt=np.float64(s.dt),
+            windup=np.float64(s.windup),
+        )  # fmt: skip
 
     def avoidance(self, s: LoopSettings) -> tuple:
         """The tick's ``avoid`` argument: the object's capsule, the obstacles' weights (the
@@ -522,10 +356,9 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     model = lm.model
     data = mujoco.MjData(model)
     A = len(prob.agents)
-    kp, kv, tau = prob.gains
-    if s.torque_scale != 1.0:
-        for a in range(A):
-            model.actuator_forcerange[lm.act[a]] = np.stack([-tau, tau], 1) * s.torque_scale
+    _, _, tau = prob.gains
+    for a in range(A):  # every run: a run with weaker actuators must not leave them weak
+        model.actuator_forcerange[lm.act[a]] = np.stack([-tau, tau], 1) * s.torque_scale
     chains = [pair.arms[sd] for sd in prob.sides]
     lo_hw = np.stack([c.lower for c in chains])  # the joints' ranges (the MJCF's, checked)
     hi_hw = np.stack([c.upper for c in chains])
@@ -542,13 +375,15 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     dt, n_sub = s.dt, s.substeps
     rng = np.random.default_rng(s.seed)
     sigma = np.array([s.noise_position, s.noise_position, s.noise_heading])
-    # committed to the device like the tick's own outputs: one compiled entry for every call
-    buf = jax.device_put(np.zeros((s.delay_ticks + 1, A, A, 3)), jax.devices()[0])
+    noisy, no_noise = bool(sigma.any()), np.zeros((A, A, 3))
+    fixed = ("delay_ticks", "rate_hz", "physics_hz")
+    if any(getattr(s, k) != getattr(prob.settings, k) for k in fixed):
+        raise ValueError(f"{', '.join(fixed)} are the problem's: make a LoopProblem for them")
+    prob.tick.start(prob.constants(s))
+    buf = np.zeros((s.delay_ticks + 1, A, A, 3))
     height0 = pair.task.height
     q_cmd = q0.copy()
-    ratio = kv / kp
     fkp_ratio = 5.0 / 500.0  # finger kv / kp (loop_mjcf)
-    ob_c = np.asarray(prob.ob.center, float)
 
     checks: dict[str, bool | None] = {k: None for k in CHECKS}
     checks.update(no_collision=True, joint_limits=True, object_undisturbed=True)
@@ -561,39 +396,35 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     squeeze_plan: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (r0, unit, travel)
     phases_time = s.approach_time + DESCEND_TIME + LOWER_TIME + s.finger_time + SQUEEZE_TIME
     max_ticks = int((phases_time + LIFT_TIME + s.hold + 1.5) / dt)
-    rec_keys = ("pose", "seen", "u", "omega", "u_raw", "omega_raw", "twist_cmd", "twist_exe",
-                "goal", "goal_distance", "heading_error", "manipulability", "damping",
+    rec_keys = ("pose", "seen", "u", "omega", "u_raw", "omega_raw", "twist_cmd", "goal",
+                "goal_distance", "heading_error", "manipulability", "damping",
                 "hold_error")  # fmt: skip
     rec: dict[str, list] = {k: [] for k in rec_keys}
-    rec.update(t=[], q=[], phase=[], object=[], fingers=[], finger_gap=[])
+    rec.update(t=[], q=[], phase=[], object=[], fingers=[], finger_gap=[], retreat=[])
     qpos_hist = []
     max_pen = 0.0
     first_collision = None
     jl_worst = 0.0
     touching = [False] * A
     lifted_ok = None
-    tip_owner = np.full(model.ngeom, -1)
-    for a, tips in enumerate(lm.tip_geoms):
-        tip_owner[list(tips)] = a
     prev_pose: np.ndarray | None = None
     hold_pose, zeros_pose = None, np.zeros((A, 3))
-    avoid = prob.avoidance(s)
     min_gap = np.inf
     rise = APPROACH_RISE if pair.kind == "spatial" else 0.0
     descend = DESCEND_TIME if rise else 0.0
-    retreating = np.zeros(A, bool)
+    retreating = np.zeros(A)
+    no_retreat = np.zeros(A)
     blocked = np.zeros(A)
     retreats = np.zeros(A, int)
     retreat_t0 = np.zeros(A)
     retreat_log: list[tuple[float, str]] = []
-    vmax = np.stack([c.velocity for c in chains])
     wall0 = time.perf_counter()
     k = 0
     for k in range(max_ticks):
         t = k * dt
         q = data.qpos[lm.qadr]
         r = data.qpos[lm.f_q]
-        noise = rng.standard_normal((A, A, 3)) * sigma if sigma.any() else np.zeros((A, A, 3))
+        noise = rng.standard_normal((A, A, 3)) * sigma if noisy else no_noise
         height = height0 + rise * min(1.0, t / RISE_TIME) if phase == "approach" else height0
         if rise and phase == "lower":
             height = height0 + rise * max(0.0, 1.0 - (t - phase_t0) / descend)
@@ -604,84 +435,73 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
         if holding and hold_pose is None:
             assert prev_pose is not None  # the approach ran a tick before any other phase
             hold_pose = prev_pose.copy()
+        retreat_now = retreating if phase == "approach" else no_retreat
         buf, out = prob.tick(
-            buf, q, noise, height, prob.numbers, prob.limits, float(holding),
-            hold_pose if holding else zeros_pose, float(k == 0), avoid,
+            TickInputs(buf, q, q_cmd, noise, height, float(holding),
+                       hold_pose if holding else zeros_pose, float(k == 0), retreat_now, r)
         )  # fmt: skip
-        if not (np.isfinite(out["qdot"]).all() and np.isfinite(out["u"]).all()):
+        over = float(out["limit_excess"])
+        if over > jl_worst:
+            jl_worst = over
+            if over > JOINT_LIMIT_TOL and checks["joint_limits"]:
+                checks["joint_limits"] = False
+                reason = _limit_report(prob, q, lo_hw, hi_hw, t)
+        if not out["finite"]:
             checks["hands_enclose" if phase == "approach" else "held"] = False
             seen = out["seen"].round(4).tolist()
             reason = f"the controller's command is not finite at t = {t:.3f} s (sensed {seen})"
             break
-        out["twist_exe"] = _executed(out["pose"], prev_pose, dt)
         if phase == "approach":
-            min_gap = min(min_gap, float(out["clearance"].min()))
+            min_gap = min(min_gap, float(out["clearance_min"]))
         prev_pose = out["pose"]
-        if phase in ("close", "squeeze"):
-            fvel, fgap, centre_h = jax.device_get(fingers_tick(prob.fingers, r, out["pose"], ob_c))
-        else:
-            fvel = fgap = centre_h = None
-        qdot = out["qdot"]
+        closing = phase in ("close", "squeeze")
         if phase == "approach" and s.retreats:
-            qdot = qdot.copy()
+            # re-planning (engineering): an arm the law presses on a joint limit, away from its
+            # goal, for RETREAT_AFTER retreats in joint space (inside the tick) to its posture
             for a in range(A):
                 if retreating[a]:
                     err = prob.retreat_posture[a] - q[a]
                     if np.abs(err).max() < RETREAT_DONE or t - retreat_t0[a] > RETREAT_MAX:
                         retreating[a] = False
                         stall_best = np.inf  # the stall watch restarts from here
-                    else:
-                        cap = RETREAT_SPEED * vmax[a]
-                        # the links' repulsion unprojected: no hand task while retreating
-                        qdot[a] = np.clip(RETREAT_GAIN * err + out["repulsion"][a], -cap, cap)
                     continue
-                pressing = ((q[a] - lo[a] < RETREAT_NEAR) & (qdot[a] < 0)) | (
-                    (hi[a] - q[a] < RETREAT_NEAR) & (qdot[a] > 0)
-                )
-                away = (
-                    out["goal_distance"][a] > s.arrive_position
-                    or out["heading_error"][a] > s.arrive_heading
-                )
-                blocked[a] = blocked[a] + dt if pressing.any() and away else 0.0
+                pressing = out["pressing"][a] and out["away"][a]
+                blocked[a] = blocked[a] + dt if pressing else 0.0
                 if blocked[a] >= RETREAT_AFTER and retreats[a] < s.retreats:
                     retreating[a], blocked[a], retreat_t0[a] = True, 0.0, t
                     retreats[a] += 1
-                    j = int(np.argmax(pressing))
+                    j = int(np.argmin(np.minimum(q[a] - lo[a], hi[a] - q[a])))
                     retreat_log.append((t, f"{prob.sides[a]} arm, joint {j + 1}"))
-        # velocity damper at the limits: |q̇| toward a limit at most LIMIT_RATE × the distance
-        qdot = np.clip(qdot, LIMIT_RATE * (lo - q), LIMIT_RATE * (hi - q))
-        q_cmd = np.clip(q_cmd + dt * qdot, lo, hi)
-        q_cmd = np.clip(q_cmd, q - WINDUP, q + WINDUP)
-        # no velocity feed-forward into a limit the command already sits on
-        qdot = np.where(((q_cmd >= hi) & (qdot > 0)) | ((q_cmd <= lo) & (qdot < 0)), 0.0, qdot)
-        data.ctrl[lm.act] = q_cmd + ratio * qdot
+        q_cmd = out["q_cmd"]
+        data.ctrl[lm.act] = out["ctrl"]
         # ---- phase logic (a supervisor; the laws themselves never switch on it)
         if phase == "approach":
             data.ctrl[lm.f_act] = prob.finger_start
-            ok = bool(
-                (out["goal_distance"] <= s.arrive_position).all()
-                and (out["heading_error"] <= s.arrive_heading).all()
-            )
+            ok = bool(out["arrived"])
             arrived_since = (arrived_since if arrived_since is not None else t) if ok else None
             if arrived_since is not None and t - arrived_since >= SETTLE:  # not None: ok
                 checks["hands_enclose"] = True
                 phase, phase_t0 = "lower", t
                 times["lower"] = t
             else:
-                progress = float(
-                    (out["goal_distance"] / s.arrive_position
-                     + out["heading_error"] / s.arrive_heading).sum()
-                )  # fmt: skip
+                progress = float(out["progress"])
                 if retreating.any():
                     stall_best = np.inf  # a retreat moves away from the goal on purpose
                 elif stall_best == np.inf:
                     stall_mark, stall_best = t, progress
                 elif t - stall_mark >= s.stall_window:
                     if progress > 0.99 * stall_best:
-                        checks["hands_enclose"] = False
-                        reason = f"stalled (no progress in {s.stall_window:g} s): " + (
-                            _hands_report(prob, out, q, lo, hi)
-                        )
+                        if s.retreats and (retreats < s.retreats).all():
+                            # re-planning from a stall (a deadlock of the arms, a local
+                            # minimum the law holds): both arms back to the start posture
+                            retreating[:], blocked[:], retreat_t0[:] = 1.0, 0.0, t
+                            retreats += 1
+                            retreat_log.append((t, "both arms, stalled"))
+                        else:
+                            checks["hands_enclose"] = False
+                            reason = f"stalled (no progress in {s.stall_window:g} s): " + (
+                                _hands_report(prob, out, q, lo, hi)
+                            )
                     stall_mark, stall_best = t, progress
                 if t >= s.approach_time and checks["hands_enclose"] is None:
                     checks["hands_enclose"] = False
@@ -696,16 +516,14 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
                 phase, phase_t0 = "close", t
                 times["close"] = t
         elif phase == "close":
-            data.ctrl[lm.f_act] = r + fkp_ratio * fvel
-            gap = fgap
-            if (
-                (gap <= FINGER_DONE_GAP).all()
-                or any(touching)
-                and (gap <= 2 * FINGER_DONE_GAP).all()
-            ):
+            data.ctrl[lm.f_act] = r + fkp_ratio * out["finger_velocity"]
+            gap = out["finger_gap"]
+            near = (gap <= 2 * FINGER_DONE_GAP).all()
+            settled = t - phase_t0 >= FINGER_SETTLE  # the law's last millimetres are slow
+            if (gap <= FINGER_DONE_GAP).all() or near and (any(touching) or settled):
                 phase, phase_t0 = "squeeze", t
                 times["squeeze"] = t
-                to_c = centre_h[:, None, :] - r
+                to_c = out["object_in_hand"][:, None, :] - r
                 dist = np.linalg.norm(to_c, axis=2)
                 squeeze_plan = (r.copy(), to_c / dist[..., None], gap + SQUEEZE_DEPTH)
             elif t - phase_t0 >= s.finger_time:
@@ -759,34 +577,21 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
                     times["done"] = t
         for _ in range(n_sub):
             mujoco.mj_step(model, data)
-        # ---- monitors
+        # ---- monitors: the contacts after the steps (the joints' ranges: next tick's input)
         nc = data.ncon
-        touching = [False] * A
+        seen_codes = 0
         if nc:
-            con = data.contact
-            g1, g2 = con.geom1[:nc], con.geom2[:nc]
-            bad = ~lm.allowed[g1, g2]
-            if bad.any() and checks["no_collision"]:
-                j = int(np.argmax(bad))
+            g = data.contact.geom[:nc]
+            codes = lm.contact_code[g[:, 0], g[:, 1]]
+            seen_codes = int(np.bitwise_or.reduce(codes))
+            if seen_codes & COLLISION and checks["no_collision"]:
+                j = int(np.argmax(codes & COLLISION))
                 checks["no_collision"] = False
-                first_collision = f"{lm.geom_names[g1[j]]} – {lm.geom_names[g2[j]]}"
+                first_collision = f"{lm.geom_names[g[j, 0]]} – {lm.geom_names[g[j, 1]]}"
                 reason = f"collision {first_collision} at t = {t:.3f} s"
-            on_obj = (g1 == lm.object_geom) | (g2 == lm.object_geom)
-            owner = np.maximum(tip_owner[g1], tip_owner[g2])[on_obj]  # the hand of a tip, or −1
-            touching = [bool((owner == a).any()) for a in range(A)]
-            pen = -con.dist[:nc][on_obj]
-            if pen.size:
-                max_pen = max(max_pen, float(pen.max()))
-        qn = data.qpos[lm.qadr]
-        over = float(np.max(np.maximum(lo_hw - qn, qn - hi_hw)))
-        jl_worst = max(jl_worst, over)
-        if over > JOINT_LIMIT_TOL and checks["joint_limits"]:
-            checks["joint_limits"] = False
-            arm, joint = np.unravel_index(np.argmax(np.maximum(lo_hw - qn, qn - hi_hw)), qn.shape)
-            reason = (
-                f"{prob.sides[arm]} arm joint {joint + 1} {over:.4f} rad beyond its limit at "
-                f"t = {t:.3f} s"
-            )
+            if seen_codes & TIP_CODES:  # how deep the fingertips press into the object
+                max_pen = max(max_pen, float(-data.contact.dist[:nc][codes & TIP_CODES > 0].min()))
+        touching = [bool(seen_codes >> a & 1) for a in range(A)]
         if phase in ("approach", "lower"):
             moved = float(np.linalg.norm(data.xpos[lm.object_body] - obj0))
             if moved > PUSH_TOL:
@@ -799,23 +604,32 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
             for key in rec_keys:
                 rec[key].append(out[key])
             rec["t"].append(t)
-            rec["q"].append(qn.copy())
+            rec["q"].append(data.qpos[lm.qadr])
             rec["phase"].append(PHASES.index(phase))
+            rec["retreat"].append(retreat_now.copy())
             rec["object"].append(data.xpos[lm.object_body].copy())
             rec["fingers"].append(data.qpos[lm.f_q].copy())
             rec["finger_gap"].append(
-                np.full(prob.finger_start.shape[:2], np.nan) if fgap is None else fgap
+                out["finger_gap"] if closing else np.full(prob.finger_start.shape[:2], np.nan)
             )
             qpos_hist.append(data.qpos.copy())
         else:
-            for key in ("twist_cmd", "twist_exe"):
+            for key in ("twist_cmd", "pose"):
                 rec[key].append(out[key])
             rec["phase"].append(PHASES.index(phase))
+            rec["retreat"].append(retreat_now.copy())
         failed = _first_failure(checks)
         if failed is not None or phase == "done":
             break
     wall = time.perf_counter() - wall0
     sim = (k + 1) * dt
+    qn = data.qpos[lm.qadr]  # after the last steps (the ticks checked the ones before)
+    over = float(np.max(np.maximum(lo_hw - qn, qn - hi_hw)))
+    if over > jl_worst:
+        jl_worst = over
+        if over > JOINT_LIMIT_TOL and checks["joint_limits"]:
+            checks["joint_limits"] = False
+            reason = _limit_report(prob, qn, lo_hw, hi_hw, sim)
     if not reason and phase != "done":
         reason = f"ended in phase {phase}"
     failed = _first_failure(checks)
@@ -823,9 +637,13 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     if success:
         reason = "grasped, lifted and held"
     # the command of tick k is executed over tick k → k+1; measured while the law commands
-    under_law = np.asarray(rec["phase"])[:-1] == 0
+    executed = _executed(np.asarray(rec["pose"]), dt)  # (ticks, A, 3), 0 at the first
+    rec["twist_exe"] = list(executed)
+    # … and not while an arm retreats (it then executes a joint-space motion, not the law's)
+    retreat_any = np.asarray(rec["retreat"]).reshape(len(rec["phase"]), -1).any(axis=1)
+    under_law = (np.asarray(rec["phase"]) == 0)[:-1] & ~retreat_any[:-1]
     tc = np.asarray(rec["twist_cmd"])[:-1][under_law]
-    te = np.asarray(rec["twist_exe"])[1:][under_law]
+    te = executed[1:][under_law]
     lin = np.linalg.norm(tc[..., :2] - te[..., :2], axis=-1) if len(tc) else np.zeros((0, A))
     ang = np.abs(tc[..., 2] - te[..., 2]) if len(tc) else np.zeros((0, A))
     metrics = {
@@ -856,13 +674,22 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     )  # fmt: skip
 
 
-def _executed(pose: np.ndarray, prev: np.ndarray | None, dt: float) -> np.ndarray:
-    """The hands' executed planar twist (A, 3) over the last tick, from the measured poses."""
-    if prev is None:
-        return np.zeros_like(pose)
-    d = pose - prev
-    d[:, 2] = (d[:, 2] + np.pi) % (2 * np.pi) - np.pi
+def _executed(poses: np.ndarray, dt: float) -> np.ndarray:
+    """The hands' executed planar twists (ticks, A, 3) from the measured poses: entry k over
+    tick k − 1 → k (zero at the first)."""
+    d = np.zeros_like(poses)
+    d[1:] = poses[1:] - poses[:-1]
+    d[..., 2] = (d[..., 2] + np.pi) % (2 * np.pi) - np.pi
     return d / dt
+
+
+def _limit_report(prob: LoopProblem, q, lo, hi, t: float) -> str:
+    excess = np.maximum(lo - q, q - hi)
+    arm, joint = np.unravel_index(np.argmax(excess), excess.shape)
+    return (
+        f"{prob.sides[arm]} arm joint {joint + 1} {excess[arm, joint]:.4f} rad beyond its "
+        f"limit at t = {t:.3f} s"
+    )
 
 
 def _hands_report(prob: LoopProblem, out, q, lo, hi) -> str:
@@ -899,6 +726,5 @@ __all__ = [
     "CLOSED_LOOP_ROBOTS",
     "ClosedLoopResult",
     "LoopProblem",
-    "compiled_tick",
     "run_loop",
 ]

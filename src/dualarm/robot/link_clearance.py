@@ -6,10 +6,10 @@ pair shares one plane) or sweep through the object (the Panda's forearm and wris
 models its links, and what it senses of the other arm (from that arm's measured joint angles)
 and the object, as capsules (segments with radii), and descends the clearance potential
 
-    V(q) = ½ Σ_(i, k) (max(0, d₀ − c_ik(q)) / d₀)²,   c_ik = |s_i(q) − o_k| − r_i − r_k
+    V(q) = ½ Σ_i (max(0, d₀ − c_i(q)) / d₀)²,   c_i = min_k |s_i(q) − o_k| − r_i − r_k
 
-(``c_ik`` the clearance between own capsule i and obstacle capsule k, ``|·|`` the distance between
-their segments) in the null space of its hand task,
+(``c_i`` the clearance between own capsule i and its nearest obstacle capsule k, ``|·|`` the
+distance between their segments) in the null space of its hand task,
 
     q̇ ← q̇ + (I − J# J)(−k_c ∇_q V),
 
@@ -20,6 +20,8 @@ Liégeois 1977). This is engineering on top of the thesis (whose agents are poin
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -27,6 +29,7 @@ import numpy as np
 from dualarm.robot.chains import Chain
 
 EPS = 1e-12
+FAR = 10.0  # m: the clearance to no obstacle at all
 
 
 def segment_distance(p0, p1, q0, q1) -> jnp.ndarray:
@@ -53,7 +56,8 @@ def arm_capsules(chain: Chain, q, palm: tuple[float, float, float] | None):
     finger axis ``(offset along −z_tool, half width, radius)``: ends (S, 2, 3), radii (S,)."""
     F = chain.frames(q)
     pts = F[:, :3, 3]
-    ends = jnp.stack([pts[:-1], pts[1:]], axis=1)
+    keep = segments_of(chain)
+    ends = jnp.stack([pts[keep], pts[keep + 1]], axis=1)
     radii = jnp.full(ends.shape[0], chain.link_radius)
     if palm is not None:
         off, half, rad = palm
@@ -65,41 +69,80 @@ def arm_capsules(chain: Chain, q, palm: tuple[float, float, float] | None):
     return ends, radii
 
 
-def clearance_potential(ends, radii, ob_ends, ob_radii, d0, weight) -> jnp.ndarray:
-    """V = ½ Σ w_k (max(0, d₀ − c)/d₀)² over every own capsule × obstacle capsule k (module
-    doc; ``weight`` w_k ∈ {0, 1} switches an obstacle off without recompiling)."""
+def segments_of(chain: Chain) -> np.ndarray:
+    """Which frame-to-frame segments have length: joint rows with a = d = 0 put the next frame's
+    origin on this one's for every q (the Panda's joints 2, 6: half its segments), and the
+    spheres such a segment would add lie inside the neighbouring capsules' caps."""
+    rows = [k for k, j in enumerate(chain.joints) if j.a != 0.0 or j.d != 0.0]
+    if np.any(chain.tool[:3, 3] != 0.0):
+        rows.append(chain.n)
+    return np.array(rows)
+
+
+def nearest_clearances(ends, radii, ob_ends, ob_radii, weight) -> jnp.ndarray:
+    """Each own capsule's clearance (S,) to its nearest obstacle capsule switched on (``FAR``
+    where none is)."""
 
     def one(e, r):
         dist = jax.vmap(lambda oe: segment_distance(e[0], e[1], oe[0], oe[1]))(ob_ends)
-        c = dist - r - ob_radii
-        return jnp.sum(weight * jnp.maximum(0.0, d0 - c) ** 2)
+        return jnp.min(jnp.where(weight > 0, dist - r - ob_radii, FAR))
 
-    return 0.5 * jnp.sum(jax.vmap(one)(ends, radii)) / d0**2
+    return jax.vmap(one)(ends, radii)
+
+
+def potential_of(c, d0) -> jnp.ndarray:
+    """``V = ½ Σ_i (max(0, d₀ − c_i)/d₀)²`` over the capsules' nearest clearances ``c``."""
+    return 0.5 * jnp.sum(jnp.maximum(0.0, d0 - c) ** 2) / d0**2
+
+
+def clearance_potential(ends, radii, ob_ends, ob_radii, d0, weight) -> jnp.ndarray:
+    """V (module doc) for own capsules ``ends, radii`` among obstacle capsules (``weight``
+    w_k ∈ {0, 1} switches an obstacle off without recompiling)."""
+    return potential_of(nearest_clearances(ends, radii, ob_ends, ob_radii, weight), d0)
 
 
 def min_clearance(ends, radii, ob_ends, ob_radii, weight) -> jnp.ndarray:
     """The smallest clearance c_ik (m; negative: overlapping) to the obstacles switched on."""
+    return jnp.min(nearest_clearances(ends, radii, ob_ends, ob_radii, weight))
 
-    def one(e, r):
-        dist = jax.vmap(lambda oe: segment_distance(e[0], e[1], oe[0], oe[1]))(ob_ends)
-        return jnp.min(jnp.where(weight > 0, dist - r - ob_radii, jnp.inf))
 
-    return jnp.min(jax.vmap(one)(ends, radii))
+class ClearanceTerms(NamedTuple):
+    null_space: jnp.ndarray  # (n,) (I − J#J)(−k_c ∇V): the redundant joints' motion
+    repulsion: jnp.ndarray  # (n,) −k_c ∇V unprojected (a motion with no hand task)
+    clearances: jnp.ndarray  # (S,) each own capsule's nearest clearance c_i
+    barriers: jnp.ndarray  # (S,) … to the obstacles of ``barrier`` only
+    jacobian: jnp.ndarray  # (S, n) ∂/∂q of ``barriers`` (forward-mode): the barriers' rows
+
+
+def clearance_terms(chain, q, J, Jd, palm, ob_ends, ob_radii, weight, d0, gain, barrier=None):
+    """The clearances of one arm's capsules, and the potential's descent
+    ``−k_c ∇V = −k_c Σ_i ∂V/∂c_i ∇c_i``, with J the task rows of the arm's Jacobian, J# their
+    damped pseudo-inverse; and the clearances to the obstacles switched on in ``barrier``
+    (default: ``weight``) with their Jacobian, for the safety filter — one forward-mode pass
+    for both."""
+    barrier = weight if barrier is None else barrier
+
+    def clearances(qq):
+        e, r = arm_capsules(chain, qq, palm)
+        return jnp.concatenate([
+            nearest_clearances(e, r, ob_ends, ob_radii, weight),
+            nearest_clearances(e, r, ob_ends, ob_radii, barrier),
+        ])  # fmt: skip
+
+    both, jac = clearances(q), jax.jacfwd(clearances)(q)
+    S = both.shape[0] // 2
+    c = both[:S]
+    dV_dc = -jnp.maximum(0.0, d0 - c) / d0**2
+    repel = -gain * (jac[:S].T @ dV_dc)
+    P = jnp.eye(chain.n) - Jd @ J
+    return ClearanceTerms(P @ repel, repel, c, both[S:], jac[S:])
 
 
 def null_space_clearance(chain, q, J, Jd, palm, ob_ends, ob_radii, weight, d0, gain):
-    """``(I − J# J)(−k_c ∇_q V)`` for one arm (J the task rows of its Jacobian, J# their damped
-    pseudo-inverse), the unprojected ``−k_c ∇_q V`` (for motions with no hand task: a
-    retreat) and the smallest clearance to the obstacle capsules."""
-
-    def potential(qq):
-        e, r = arm_capsules(chain, qq, palm)
-        return clearance_potential(e, r, ob_ends, ob_radii, d0, weight)
-
-    grad = jax.grad(potential)(q)
-    P = jnp.eye(chain.n) - Jd @ J
-    e, r = arm_capsules(chain, q, palm)
-    return P @ (-gain * grad), -gain * grad, min_clearance(e, r, ob_ends, ob_radii, weight)
+    """``(I − J# J)(−k_c ∇V)`` for one arm, the unprojected ``−k_c ∇V`` (for motions with no
+    hand task: a retreat) and the smallest clearance to the obstacle capsules."""
+    t = clearance_terms(chain, q, J, Jd, palm, ob_ends, ob_radii, weight, d0, gain)
+    return t.null_space, t.repulsion, jnp.min(t.clearances)
 
 
 def object_capsule(centre, radius: float, z_top: float) -> tuple[np.ndarray, np.ndarray]:
@@ -112,10 +155,15 @@ def object_capsule(centre, radius: float, z_top: float) -> tuple[np.ndarray, np.
 
 
 __all__ = [
+    "ClearanceTerms",
     "arm_capsules",
+    "clearance_terms",
+    "nearest_clearances",
+    "potential_of",
     "clearance_potential",
     "min_clearance",
     "null_space_clearance",
     "object_capsule",
     "segment_distance",
+    "segments_of",
 ]

@@ -86,6 +86,7 @@ def write_loop_outputs(result: ClosedLoopResult, summary: dict, out: Path) -> di
     ds["q"] = (("time", "agent", "joint"), rec["q"])
     ds["object"] = (("time", "xyz"), rec["object"])
     ds["finger_offset"] = (("time", "agent", "finger", "axis"), rec["fingers"])
+    ds["retreating"] = (("time", "agent"), np.asarray(rec["retreat"], bool))
     path = out / "robot.nc"
     with atomic_file(path) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf")

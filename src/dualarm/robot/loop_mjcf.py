@@ -38,7 +38,7 @@ import numpy as np
 from dualarm.robot.chains import Chain
 from dualarm.robot.models import PANDA_TCP, ArmPair
 
-TIMESTEP = 0.001  # s
+TIMESTEP = 0.001  # s, unless the loop's settings say otherwise (physics_hz)
 TIP_RADIUS = 0.008
 OBJECT_HALF_HEIGHT = 0.05
 OBJECT_MASS = 0.3  # kg
@@ -250,9 +250,12 @@ def object_height(pair: ArmPair) -> float:
     return pair.task.height - FINGER_DROP
 
 
-def build_loop_mjcf(pair: ArmPair, fingers: dict[str, list[str]], centre, radius: float) -> str:
+def build_loop_mjcf(
+    pair: ArmPair, fingers: dict[str, list[str]], centre, radius: float, timestep: float = TIMESTEP
+) -> str:
     """The MJCF text: both arms of ``pair``, fingertips ``fingers`` (side → body names), the
-    object (a cylinder of ``radius`` at ``centre`` (x, y)) and what it stands on."""
+    object (a cylinder of ``radius`` at ``centre`` (x, y)) and what it stands on; MuJoCo
+    steps ``timestep`` seconds."""
     colours = {"right": "0.85 0.2 0.2 1", "left": "0.2 0.6 0.2 1"}
     arms = "".join(
         _chain_xml(pair, pair.arms[s], s, fingers.get(s, []), colours[s]) for s in pair.arms
@@ -301,7 +304,7 @@ def build_loop_mjcf(pair: ArmPair, fingers: dict[str, list[str]], centre, radius
         acts.append('<position name="lift" joint="lift" kp="2000" kv="200"/>')
     return f"""<mujoco model="dualarm_loop_{pair.name}">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="{TIMESTEP}" gravity="0 0 -9.81" cone="elliptic" impratio="10"/>
+  <option timestep="{timestep:.9g}" gravity="0 0 -9.81" cone="elliptic" impratio="10"/>
   <visual><global offwidth="800" offheight="600"/></visual>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1=".85 .85 .8" rgb2=".75 .75 .7"

@@ -9,12 +9,14 @@ from typing import Any
 
 from dualarm.errors import ScenarioError
 
-PHYSICS_HZ = 1000  # the MuJoCo step is 1 ms; the control period is a whole number of steps
+EVALUATIONS = ("auto", "native", "xla")  # how the tick is compiled (robot.loop_controller)
+PHYSICS_HZ = (250, 2000)  # the MuJoCo step rate's range; the control period is whole steps
 
 
 @dataclass(frozen=True)
 class LoopSettings:
-    rate_hz: float = 500.0  # control rate (Hz): 1000 / rate must be a whole number
+    rate_hz: float = 250.0  # control rate (Hz): physics_hz / rate_hz must be a whole number
+    physics_hz: float = 500.0  # MuJoCo steps per second (its timestep 1 / physics_hz: 2 ms)
     noise_position: float = 0.0  # m: std of the Gaussian noise on each sensed x, y
     noise_heading: float = 0.0  # rad: std of the noise on each sensed heading
     delay_ticks: int = 0  # the law sees poses this many control ticks old
@@ -24,18 +26,24 @@ class LoopSettings:
     torque_scale: float = 1.0  # actuator torque limits × this (actuator saturation)
     lift: float = 0.05  # m the object is lifted
     hold: float = 1.0  # s it must stay held after the lift
-    approach_time: float = 25.0  # s: the hands must enclose the object within this
+    approach_time: float = 40.0  # s: the hands must enclose the object within this
     finger_time: float = 12.0  # s: the fingers must close within this
     finger_speedup: float = 4.0  # the finger law (5.3) run this many times faster (time scale)
-    arrive_position: float = 0.01  # m: a hand has arrived within this of its goal
+    arrive_position: float = 0.015  # m: a hand has arrived within this of its goal
     arrive_heading: float = 0.05  # rad
     stall_window: float = 3.0  # s: the hands' distance to their goals must shrink 1 % per window
     Kw: float = 10.0  # 1/s: the law's heading gain on the robot is at most this
     arrive_radius: float = 0.01  # m: the hybrid law's arrive radius on the robot
-    retreats: int = 2  # joint-space retreats to the start posture per arm and run (0: none)
+    retreats: int = 3  # joint-space retreats to the start posture per arm and run (0: none)
     link_clearance: float = 0.08  # m: d₀ of the links' null-space clearance (0: off)
     clearance_gain: float = 20.0  # rad/s: its gain k_c
+    arm_obstacles: float = 0.0  # m: the other arm's links, grown by this, in each hand's
+    # field (capsule obstacles; 0: off)
+    windup: float = 0.02  # rad: the integrated joint command stays this close to the measured
+    safety_distance: float = 0.02  # m: the safety filter keeps each link this clear (0: off)
+    safety_rate: float = 5.0  # 1/s: γ, how fast a clearance may shrink toward it, per metre
     record: bool = True  # keep every tick's state (animation, robot.nc)
+    evaluate: str = "auto"  # the tick as generated C ("native"), with XLA ("xla"), or "auto"
 
     @property
     def dt(self) -> float:
@@ -43,7 +51,7 @@ class LoopSettings:
 
     @property
     def substeps(self) -> int:
-        return round(PHYSICS_HZ / self.rate_hz)
+        return round(self.physics_hz / self.rate_hz)
 
 
 KEYS = {f.name: f for f in fields(LoopSettings)}
@@ -66,6 +74,10 @@ RULES = {  # key: (lowest, highest, what the number is)
     "retreats": (0, 20, "retreats per arm"),
     "link_clearance": (0.0, 0.3, "m"),
     "clearance_gain": (0.0, 100.0, "rad/s"),
+    "safety_distance": (0.0, 0.1, "m"),
+    "windup": (1e-3, 1.0, "rad"),
+    "arm_obstacles": (0.0, 0.2, "m"),
+    "safety_rate": (0.1, 100.0, "1/s"),
     "Kw": (0.01, 1000.0, "1/s"),
     "arrive_radius": (1e-5, 0.05, "m"),
 }
@@ -91,26 +103,35 @@ def check_settings(s: LoopSettings) -> LoopSettings:
         v = getattr(s, key)
         if v is not None and not lo <= v <= hi:
             raise ScenarioError(f"--loop {key}", f"{v:g} is outside [{lo:g}, {hi:g}] {unit}")
-    r = s.rate_hz
-    if not (50 <= r <= PHYSICS_HZ) or abs(PHYSICS_HZ / r - round(PHYSICS_HZ / r)) > 1e-9:
+    r, p = s.rate_hz, s.physics_hz
+    if not PHYSICS_HZ[0] <= p <= PHYSICS_HZ[1]:
+        raise ScenarioError(
+            "--loop physics_hz", f"{p:g} Hz is outside [{PHYSICS_HZ[0]}, {PHYSICS_HZ[1]}] Hz"
+        )
+    if not (50 <= r <= p) or abs(p / r - round(p / r)) > 1e-9:
         raise ScenarioError(
             "--loop rate_hz",
-            f"{r:g} Hz: must divide the {PHYSICS_HZ} Hz physics rate (1000, 500, 250, 200, 100…)",
+            f"{r:g} Hz: must divide the {p:g} Hz physics rate (e.g. {p:g}, {p / 2:g}, {p / 4:g})",
         )
     return s
 
 
 def parse_loop(items: list[str] | None, base: LoopSettings | None = None) -> LoopSettings:
-    """``["rate_hz=500", "noise_position=0.001", …]`` → :class:`LoopSettings`."""
+    """``["rate_hz=250", "noise_position=0.001", …]`` → :class:`LoopSettings`."""
     s = base or LoopSettings()
     values: dict[str, Any] = {}  # key → value of that field (keys from the command line)
     for item in items or []:
         key, eq, text = item.partition("=")
         key = key.strip().replace("-", "_")
         if not eq:
-            raise ScenarioError("--loop", f"{item!r}: write KEY=VALUE, e.g. rate_hz=500")
+            raise ScenarioError("--loop", f"{item!r}: write KEY=VALUE, e.g. rate_hz=250")
         if key not in KEYS:
             raise ScenarioError(f"--loop {key}", f"unknown key; one of {', '.join(KEYS)}")
+        if key == "evaluate":
+            if text not in EVALUATIONS:
+                raise ScenarioError("--loop evaluate", f"{text!r}: one of {', '.join(EVALUATIONS)}")
+            values[key] = text
+            continue
         if key == "record":
             if text.lower() not in ("true", "false", "1", "0"):
                 raise ScenarioError("--loop record", "must be true or false")

@@ -26,7 +26,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from dualarm.angles import wrap_angle
-from dualarm.robot.chains import Chain, manipulability, orientation_error, rot_z
+from dualarm.robot.chains import Chain, orientation_error, rot_z
+from dualarm.robot.small_spd import spd_det, spd_solve
 
 
 @dataclass(frozen=True)
@@ -144,24 +145,32 @@ def _step_fn(key: tuple, task_rows: tuple[int, ...]):
     rows = np.array(task_rows)
     eye_t, eye_n = np.eye(len(rows)), np.eye(chain.n)
 
-    def step(q, ref, pv):
-        (gain, lam_max, w0, k0, dt), lo, hi, vmax = pv
+    def resolve(q, ref, pv):
+        """``(T, J, J#, w, λ², q̇)``: the pose, the task rows of the Jacobian, their damped
+        pseudo-inverse, manipulability, damping and the (speed-scaled) joint rates."""
+        (gain, lam_max, w0, k0, _), lo, hi, vmax = pv
         p_d, R_d, v_ff = ref
         T = chain.fk(q)
         J6 = chain.jacobian(q)
         e6 = jnp.concatenate([p_d - T[:3, 3], orientation_error(T[:3, :3], R_d)])
         J, e = J6[rows], e6[rows]
         v = v_ff[rows] + gain * e
-        w = manipulability(J)
+        JJt = J @ J.T
+        w = jnp.sqrt(spd_det(JJt))  # manipulability(J), sharing the product
         lam2 = jnp.where(w < w0, lam_max**2 * (1 - (w / w0) ** 2), 0.0)
-        Jd = J.T @ jnp.linalg.solve(J @ J.T + lam2 * eye_t, eye_t)
+        Jd = J.T @ spd_solve(JJt + lam2 * eye_t, eye_t)
         grad_H = -(q - 0.5 * (lo + hi)) / (hi - lo) ** 2
         qdot = Jd @ v + (eye_n - Jd @ J) @ (k0 * grad_H)
         qdot = qdot / jnp.maximum(1.0, jnp.max(jnp.abs(qdot) / vmax))
+        return T, J, Jd, w, lam2, qdot
+
+    def step(q, ref, pv):
+        T, _, _, w, lam2, qdot = resolve(q, ref, pv)
+        (*_, dt), lo, hi, _ = pv
         q_next = jnp.clip(q + dt * qdot, lo, hi)
         return q_next, (q, T, w, lam2, qdot)
 
-    return step
+    return step, resolve
 
 
 _GEOMETRY: dict[tuple, Chain] = {}
@@ -179,7 +188,7 @@ def _key(chain: Chain) -> tuple:
 
 @cache
 def _chunk_runner(key: tuple, task_rows: tuple[int, ...]):
-    step = _step_fn(key, task_rows)
+    step, _ = _step_fn(key, task_rows)
 
     @jax.jit
     def run(q0, p_d, R_d, v_ff, pv):
@@ -190,9 +199,17 @@ def _chunk_runner(key: tuple, task_rows: tuple[int, ...]):
 
 def rate_step(chain: Chain, task: Task, params: RateParams):
     """One control step ``(q, (p_d, R_d, twist)) → (q_next, (q, T, w, λ², q̇))`` (jittable)."""
-    step = _step_fn(_key(chain), task.rows)
+    step, _ = _step_fn(_key(chain), task.rows)
     pv = _params_vector(chain, params)
     return lambda q, ref: step(q, ref, pv)
+
+
+def rate_terms(chain: Chain, task: Task, params: RateParams):
+    """The resolved rate without the integration, ``(q, (p_d, R_d, twist)) → (T, J, J#, w, λ²,
+    q̇)`` (jittable): for a loop that also needs the Jacobian and its pseudo-inverse."""
+    _, resolve = _step_fn(_key(chain), task.rows)
+    pv = _params_vector(chain, params)
+    return lambda q, ref: resolve(q, ref, pv)
 
 
 def _run_loop(chain: Chain, task: Task, params: RateParams, q0, p_d, R_d, v_ff):

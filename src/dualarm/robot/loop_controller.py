@@ -1,0 +1,435 @@
+"""The closed loop's controller: steps 1–5 of every control tick as one compiled function.
+
+:func:`tick_function` is the controller in JAX — sense (forward kinematics, each viewer's noisy,
+delayed view), decide (each agent's row of the scenario's law on its own view), saturate,
+resolve (damped least squares, the links' clearance in the null space), act (the velocity
+damper at the limits, the integrated command, a retreating arm's joint-space motion) — written
+once. :class:`Controller` compiles it for the loop, as generated C (:mod:`dualarm.native`:
+the whole tick one C function, ≈ 10–40 µs) or with XLA (a few hundred µs: many small kernels
+and a host copy), and calls it every tick with the values that change packed into one vector
+and the results coming back as one vector (unpacked into NumPy views).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from dualarm.angles import wrap_angle
+from dualarm.elementwise import NotUnrollableError
+from dualarm.fallback import warn_fallback
+from dualarm.fields.dipolar import agent_goals, with_structure
+from dualarm.fields.obstacles import ShapeSet
+from dualarm.laws.feedback import feedback
+from dualarm.laws.gradient import finger_velocities
+from dualarm.native import NativeUnavailableError, native, preferred
+from dualarm.robot.chains import orientation_error
+from dualarm.robot.link_clearance import arm_capsules, clearance_terms
+from dualarm.robot.loop_settings import EVALUATIONS
+from dualarm.robot.models import ArmPair, arm_pair
+from dualarm.robot.resolved_rate import rate_terms
+from dualarm.robot.safety_filter import project
+
+PALM_CAPSULE = (0.073, 0.09, 0.03)  # the Franka Hand's palm box (loop_mjcf) as a capsule
+LIMIT_RATE = 10.0  # 1/s: a joint approaches its limit no faster than this × the distance
+RETREAT_NEAR = 0.02  # rad from the soft limit counts as pressing on it
+RETREAT_GAIN = 3.0  # 1/s: the retreat's joint-space velocity, k (q_start − q), …
+RETREAT_SPEED = 0.5  # … at most this fraction of each joint's speed limit
+FAR_AWAY = 1e3  # m: where the other arm's capsules go when they are not obstacles
+
+
+@dataclass(frozen=True)
+class ControllerShape:
+    """What the compiled tick depends on beyond its arguments (it keys the compiled code)."""
+
+    pair: str
+    law: str
+    reading: str
+    delay: int
+    structure: Any
+    sides: tuple[str, ...]  # the arm of each agent, in agent order
+
+
+class TickInputs(NamedTuple):
+    """What changes every tick."""
+
+    buf: Any  # (delay + 1, A viewer, A seen, 3): the delay line of sensed poses
+    q: Any  # (A, n) measured joint angles
+    q_cmd: Any  # (A, n) the integrated joint command
+    noise: Any  # (A, A, 3) this tick's sensing noise, per viewer
+    height: Any  # () the task height (m)
+    hold: Any  # () 1: the hands hold hold_pose (after arrival), 0: under the law
+    hold_pose: Any  # (A, 3)
+    fill: Any  # () 1 on the first tick: the delay line is filled with what is sensed now
+    retreat: Any  # (A,) 1: that arm retreats in joint space to its posture
+    fingers: Any  # (A, F, 2) measured fingertip offsets in their hand's frame
+
+
+class TickConstants(NamedTuple):
+    """What stays fixed over a run."""
+
+    numbers: Any  # the law's system without its structure (dipolar.split_structure)
+    limits: Any  # (A, 2) u_max, ω_max per agent
+    avoid: Any  # (object capsule ends (1, 2, 3), radii (1,), weights (2,), d₀, k_c)
+    posture: Any  # (A, n) where a retreating arm goes
+    soft_lo: Any  # (A, n) the controller's soft joint limits
+    soft_hi: Any
+    hard_lo: Any  # (A, n) the joints' ranges (a measured q beyond them fails the run)
+    hard_hi: Any
+    ratio: Any  # (A, n) k_v / k_p of each joint's impedance (velocity feed-forward)
+    windup: Any  # () rad: the integrated command stays this close to the measured q
+    dt: Any  # () control period (s)
+    finger_law: Any  # the fingers' systems (fingers.run.finger_system), stacked per hand
+    object_centre: Any  # (2,) where the object stands (the hands sense it from their poses)
+    arrive: Any  # (2,) a hand has arrived within this distance (m) and heading (rad)
+    safety: Any  # (3,) the safety filter on (1) or off, c_safe (m), γ (1/s)
+    arm_obstacles: Any  # (2,) the other arm's links in each hand's field on (1) or off, margin
+
+
+_PAIRS: dict[str, ArmPair] = {}
+
+
+def pair_named(name: str) -> ArmPair:
+    """One :class:`ArmPair` object per name (its chains key the compiled code)."""
+    if name not in _PAIRS:
+        _PAIRS[name] = arm_pair(name)
+    return _PAIRS[name]
+
+
+def tick_function(shape: ControllerShape):
+    """``tick(inputs: TickInputs, constants: TickConstants) → (buf, outputs)`` (jittable)."""
+    pair = pair_named(shape.pair)
+    task = pair.task
+    chains = [pair.arms[s] for s in shape.sides]
+    steps = [rate_terms(c, task, pair.params) for c in chains]
+    heading_axis = jnp.asarray(task.R0.T @ np.array([1.0, 0.0, 0.0]))
+    R0 = jnp.asarray(task.R0)
+    rows = np.array(task.rows)
+    n_agents = len(shape.sides)
+    palm = PALM_CAPSULE if pair.kind == "spatial" else None
+    extra = np.setdiff1d(np.arange(6), np.array([0, 1, 5]))  # rows the agent does not control
+    holds_extra = len(np.intersect1d(rows, extra)) > 0
+
+    def rz(th):
+        c, s = jnp.cos(th), jnp.sin(th)
+        z, o = jnp.zeros_like(th), jnp.ones_like(th)
+        return jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])])
+
+    def planar_pose(T):
+        fwd = T[:3, :3] @ heading_axis
+        return jnp.stack([T[0, 3], T[1, 3], jnp.arctan2(fwd[1], fwd[0])])
+
+    def tick(x: TickInputs, c: TickConstants):
+        sys = with_structure(c.numbers, shape.structure)
+        q = x.q
+        # 1. sense: each viewer's own noisy view, delay_ticks old
+        pose = jnp.stack([planar_pose(ch.fk(q[a])) for a, ch in enumerate(chains)])  # (A, 3)
+        views = pose[None, :, :] + x.noise  # (A viewer, A seen, 3)
+        views = views.at[..., 2].set(wrap_angle(views[..., 2]))
+        buf = jnp.where(
+            x.fill > 0,
+            jnp.broadcast_to(views, x.buf.shape),
+            jnp.concatenate([x.buf[1:], views[None]]),
+        )
+        seen = buf[0]
+
+        # 2. decide, decentralized: agent i's row of the law on agent i's view only — the
+        # other hand as sensed and (option) the other arm's links, sensed from its joint
+        # angles, as capsule obstacles of agent i's field (projected on the agents' plane)
+        links = [arm_capsules(ch, jax.lax.stop_gradient(q[a]), palm) for a, ch in enumerate(chains)]
+        far = (1.0 - c.arm_obstacles[0]) * FAR_AWAY  # off: the capsules moved out of reach
+        link_sets = [
+            {
+                "a": links[1 - i][0][:, 0, :2] + far,
+                "b": links[1 - i][0][:, 1, :2] + far,
+                "radius": links[1 - i][1] + chains[i].link_radius + c.arm_obstacles[1],
+            }
+            for i in range(n_agents)
+        ]
+
+        def agent_input(P_view, i, capsules):
+            out = feedback(with_capsules(sys, capsules), P_view, shape.law, shape.reading)
+            return out.u[i], out.omega[i], out.branch[i]
+
+        stacked = jax.tree.map(lambda *v: jnp.stack(v), *link_sets)
+        u_raw, w_raw, branch = jax.vmap(agent_input)(seen, jnp.arange(n_agents), stacked)
+        # 3. saturate: one factor for u and ω keeps the path's curvature
+        scale = jnp.maximum(
+            1.0, jnp.maximum(jnp.abs(u_raw) / c.limits[:, 0], jnp.abs(w_raw) / c.limits[:, 1])
+        )
+        u, w = u_raw / scale, w_raw / scale
+        own_heading = jnp.stack([seen[i, i, 2] for i in range(n_agents)])
+        ob_ends, ob_radii, weight, d0, k_c = c.avoid
+        res: dict[str, list] = {k: [] for k in (
+            "qdot", "manipulability", "damping", "twist_cmd", "hold_error", "clearance",
+            "repulsion", "pressing", "q_cmd", "ctrl",
+        )}  # fmt: skip
+        for a, step in enumerate(steps):
+            # 4. resolve. Under the law the reference is the measured pose (feedback only on
+            # the rows the agent does not control); holding, the latched pose, no feed-forward
+            ref = jnp.where(x.hold > 0, x.hold_pose[a], pose[a])
+            p_d = jnp.stack([ref[0], ref[1], x.height])
+            R_d = rz(ref[2]) @ R0
+            cs, sn = jnp.cos(own_heading[a]), jnp.sin(own_heading[a])
+            z = jnp.zeros(())
+            twist = jnp.stack([u[a] * cs, u[a] * sn, z, z, z, w[a]]) * (1.0 - x.hold)
+            T, J, Jd, wm, l2, qd = step(q[a], (p_d, R_d, twist))
+            # the links' clearance to the other arm (sensed from its measured joints) and the
+            # object, in this arm's null space
+            o_ends, o_radii = arm_capsules(chains[1 - a], jax.lax.stop_gradient(q[1 - a]), palm)
+            ends = jnp.concatenate([o_ends, ob_ends])
+            radii = jnp.concatenate([o_radii, ob_radii])
+            w_k = jnp.concatenate([jnp.full(o_radii.shape, weight[0]), weight[1:2]])
+            # the safety filter guards the links against the other arm only: the hands hold
+            # the object's sides by design (its clearance works in the null space alone)
+            arm_only = jnp.concatenate([jnp.full(o_radii.shape, weight[0]), jnp.zeros(1)])
+            cl = clearance_terms(chains[a], q[a], J, Jd, palm, ends, radii, w_k, d0, k_c, arm_only)
+            repel, gap = cl.repulsion, jnp.min(cl.clearances)
+            vmax = chains[a].velocity
+            qd = qd + cl.null_space
+            qd = qd / jnp.maximum(1.0, jnp.max(jnp.abs(qd) / vmax))
+            lo, hi = c.soft_lo[a], c.soft_hi[a]
+            pressing = jnp.any(
+                ((q[a] - lo < RETREAT_NEAR) & (qd < 0)) | ((hi - q[a] < RETREAT_NEAR) & (qd > 0))
+            )
+            # a retreating arm: joint space toward its posture, with the links' repulsion
+            # unprojected (no hand task while it retreats)
+            cap = RETREAT_SPEED * vmax
+            back = jnp.clip(RETREAT_GAIN * (c.posture[a] - q[a]) + repel, -cap, cap)
+            qd = jnp.where(x.retreat[a] > 0, back, qd)
+            # 5. act: the velocity damper at the limits and the links' safety filter (barriers
+            # on each capsule's clearance), the integrated command (no wind-up), no
+            # feed-forward into a limit the command sits on
+            box_lo = jnp.maximum(LIMIT_RATE * (lo - q[a]), -vmax)
+            box_hi = jnp.minimum(LIMIT_RATE * (hi - q[a]), vmax)
+            c_safe, gamma = c.safety[1], c.safety[2]
+            G, g = -cl.jacobian, gamma * (cl.barriers - c_safe)
+            filtered = project(qd, G, g, box_lo, box_hi)
+            qd = jnp.where(c.safety[0] > 0, filtered, jnp.clip(qd, box_lo, box_hi))
+            q_c = jnp.clip(x.q_cmd[a] + c.dt * qd, lo, hi)
+            q_c = jnp.clip(q_c, q[a] - c.windup, q[a] + c.windup)
+            qd_ff = jnp.where(((q_c >= hi) & (qd > 0)) | ((q_c <= lo) & (qd < 0)), 0.0, qd)
+            err = jnp.concatenate([p_d - T[:3, 3], orientation_error(T[:3, :3], R_d)])
+            for key, value in (
+                ("qdot", qd), ("manipulability", wm), ("damping", jnp.sqrt(l2)),
+                ("twist_cmd", twist[jnp.array([0, 1, 5])]),
+                ("hold_error", jnp.abs(err[extra]).max() if holds_extra else z),
+                ("clearance", gap), ("repulsion", repel), ("pressing", pressing),
+                ("q_cmd", q_c), ("ctrl", q_c + c.ratio[a] * qd_ff),
+            ):  # fmt: skip
+                res[key].append(value)
+        # the fingers' law (5.3) on their measured offsets, the object placed in each hand's
+        # frame from that hand's measured pose (used while they close)
+        f_vel, f_gap, f_centre = jax.vmap(hand_fingers, in_axes=(0, 0, 0, None))(
+            c.finger_law, x.fingers, pose, c.object_centre
+        )
+        goal = agent_goals(sys, pose)
+        out = {k: jnp.stack(v) for k, v in res.items()}
+        out.update(finger_velocity=f_vel, finger_gap=f_gap, object_in_hand=f_centre)
+        dist = jnp.hypot(pose[:, 0] - goal[:, 0], pose[:, 1] - goal[:, 1])
+        head = jnp.abs(wrap_angle(pose[:, 2] - goal[:, 2]))
+        away = (dist > c.arrive[0]) | (head > c.arrive[1])
+        out.update(
+            goal_distance=dist,
+            heading_error=head,
+            away=away,  # (A,) this hand is not (yet) at its goal
+            arrived=~jnp.any(away),
+            # the stall watch's measure: distances to the goals in tolerances, summed
+            progress=jnp.sum(dist / c.arrive[0] + head / c.arrive[1]),
+            clearance_min=jnp.min(out["clearance"]),
+        )
+        out.update(
+            # how far the measured joints are beyond their ranges (rad; ≤ 0: inside)
+            limit_excess=jnp.max(jnp.maximum(c.hard_lo - q, q - c.hard_hi)),
+            finite=jnp.all(jnp.isfinite(out["qdot"])) & jnp.all(jnp.isfinite(u)),
+            pose=pose,
+            seen=jnp.stack([seen[i, i] for i in range(n_agents)]),
+            u_raw=u_raw,
+            omega_raw=w_raw,
+            u=u,
+            omega=w,
+            branch=branch,
+            goal=goal,
+        )
+        return buf, out
+
+    return tick
+
+
+def with_capsules(sys, capsules: dict):
+    """``sys`` with the capsules ``{"a", "b", "radius"}`` (K, …) added to its obstacles."""
+    groups = dict(sys.shapes.groups) if sys.shapes is not None else {}
+    if "capsule" in groups:
+        old = groups["capsule"]
+        capsules = {k: jnp.concatenate([old[k], capsules[k]]) for k in old}
+    groups["capsule"] = capsules
+    return sys._replace(shapes=ShapeSet(groups))
+
+
+class Controller:
+    """The tick compiled for one :class:`ControllerShape`: :meth:`start` per run (the
+    constants), then one :meth:`__call__` per tick → ``(buf, outputs)``, outputs as NumPy
+    arrays (copies: safe to keep).
+
+    ``evaluate``: ``"native"`` generated C (compiled once per shape and cached on disk; ≈ 20 s
+    planar, a few minutes for the Panda, the first time), ``"xla"``, or ``"auto"`` (C where it
+    can run here, else XLA with one warning). Both are the same JAX function; they agree to
+    round-off (the tests compare them).
+    """
+
+    def __init__(self, shape: ControllerShape, example: TickInputs, constants: TickConstants,
+                 evaluate: str = "auto"):  # fmt: skip
+        self.shape = shape
+        fn = tick_function(shape)
+        self._in_sizes = [int(np.size(v)) for v in example]
+        self._in_shapes = [np.shape(v) for v in example]
+        buf_shape, outs = jax.eval_shape(fn, _as_float(example), constants)
+        self._buf_shape = tuple(buf_shape.shape)
+        self._n_buf = at = int(np.prod(self._buf_shape))
+        self._out_slices: dict[str, tuple[int, int, tuple[int, ...]]] = {}
+        for k in sorted(outs):
+            size = int(np.prod(outs[k].shape))
+            self._out_slices[k] = (at, at + size, tuple(outs[k].shape))
+            at += size
+        ends = np.cumsum(self._in_sizes)
+        self._in_slices = list(zip(ends - self._in_sizes, ends, strict=True))
+        self._in_total = int(ends[-1])
+        in_shapes, in_sizes = self._in_shapes, self._in_sizes
+
+        def packed(vector, consts):
+            parts, at = [], 0
+            for size, shp in zip(in_sizes, in_shapes, strict=True):
+                parts.append(vector[at : at + size].reshape(shp))
+                at += size
+            buf, out = fn(TickInputs(*parts), consts)
+            return jnp.concatenate(
+                [jnp.ravel(buf)] + [jnp.ravel(out[k]).astype(jnp.float64) for k in sorted(out)]
+            )
+
+        vector = np.concatenate([np.ravel(np.asarray(v, float)) for v in example])
+        self.evaluation = "xla"
+        self._single = None
+        if evaluate in ("auto", "native"):
+            self._single = _native_single(packed, shape, vector, constants, evaluate)
+            if self._single is not None:
+                self.evaluation = "native"
+        self._jit = jax.jit(packed) if self._single is None else None
+        self._vector = self._single.lane(0) if self._single is not None else vector
+        self._in_views = self._views(self._vector)
+        self._constants = constants
+        self.traces = 0
+
+    def _views(self, vector: np.ndarray) -> list[np.ndarray]:
+        """Each input's place in ``vector`` as a view of its shape (written in place)."""
+        return [
+            vector[a:b].reshape(shp)
+            for (a, b), shp in zip(self._in_slices, self._in_shapes, strict=True)
+        ]
+
+    def _pack(self, x: TickInputs) -> None:
+        for view, v in zip(self._in_views, x, strict=True):
+            view[...] = v
+
+    def start(self, constants: TickConstants) -> None:
+        """The run's constants (written once into the C kernel's buffers)."""
+        self._constants = constants
+        if self._single is not None:
+            leaves = jax.tree.leaves(constants)
+            for k, leaf in enumerate(leaves, start=1):
+                self._single.set(k, leaf)
+
+    def __call__(self, x: TickInputs) -> tuple[np.ndarray, TickOutputs]:
+        self._pack(x)
+        if self._single is not None:
+            flat = self._single()[0].copy()
+        else:
+            assert self._jit is not None  # the XLA tick, made where there is no C one
+            flat = np.asarray(self._jit(self._vector, self._constants))
+        return flat[: self._n_buf].reshape(self._buf_shape), TickOutputs(flat, self._out_slices)
+
+    def trace_count(self) -> int:
+        """How many times the XLA tick was traced (1 for a whole study; 0 for C)."""
+        return 0 if self._jit is None else self._jit._cache_size()  # type: ignore[attr-defined]
+
+
+class TickOutputs(dict):
+    """The tick's outputs by name, each a view into the one vector that came back, made when
+    first asked for (a tick reads a dozen of its thirty outputs)."""
+
+    def __init__(self, flat: np.ndarray, slices: dict[str, tuple[int, int, tuple[int, ...]]]):
+        super().__init__()
+        self._flat, self._slices = flat, slices
+
+    def __missing__(self, key: str) -> np.ndarray:
+        a, b, shape = self._slices[key]
+        value = self[key] = self._flat[a:b].reshape(shape)
+        return value
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._slices or super().__contains__(key)
+
+    def full(self) -> dict[str, np.ndarray]:
+        return {k: self[k] for k in self._slices}
+
+
+_CONTROLLERS: dict[tuple, Controller] = {}
+
+
+def controller(shape: ControllerShape, example: TickInputs, constants: TickConstants,
+               evaluate: str = "auto") -> Controller:  # fmt: skip
+    """One :class:`Controller` per (shape, evaluation, argument shapes) in a process: every
+    run of a study, and every problem of a test session, shares its compiled code."""
+    shapes = tuple(np.shape(v) for v in (*example, *jax.tree.leaves(constants)))
+    key = (shape, evaluate, str(jax.tree.structure(constants)), shapes)
+    if key not in _CONTROLLERS:
+        _CONTROLLERS[key] = Controller(shape, example, constants, evaluate)
+    return _CONTROLLERS[key]
+
+
+def _as_float(x: TickInputs) -> TickInputs:
+    return TickInputs(*(jnp.asarray(v, jnp.float64) for v in x))
+
+
+def _native_single(packed, shape: ControllerShape, vector, constants, evaluate: str):
+    """The tick as generated C with one run's buffers, or None (``auto``: with a warning)."""
+    if evaluate == "auto" and not preferred():
+        return None
+    try:
+        fn = native("closed_loop_tick", packed, (repr(shape),), vector, constants, functions=True)
+    except (NativeUnavailableError, NotUnrollableError) as exc:
+        if evaluate == "native":
+            raise
+        warn_fallback("the closed loop's tick as generated C", "its XLA code", str(exc))
+        return None
+    single = fn.single_run()
+    for k, leaf in enumerate(jax.tree.leaves(constants), start=1):
+        single.set(k, leaf)
+    return single
+
+
+def hand_fingers(fs, r_h, p, obj):
+    """The Chapter 5 law (5.3) for one hand's fingers at measured offsets ``r_h`` (F, 2), the
+    object placed in the hand's frame from the hand's measured pose ``p``: velocities (F, 2),
+    gaps of the tip centres to the (tip-grown) object surface (F,), the object centre (2,)."""
+    c, s = jnp.cos(p[2]), jnp.sin(p[2])
+    d = obj - p[:2]
+    centre = jnp.stack([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+    vel = finger_velocities(fs._replace(object_center=centre), r_h, jnp.eye(2))
+    gap = jnp.linalg.norm(r_h - centre, axis=1) - fs.object_radius
+    return vel, gap, centre
+
+
+__all__ = [
+    "EVALUATIONS",
+    "Controller",
+    "ControllerShape",
+    "TickConstants",
+    "TickInputs",
+    "controller",
+    "pair_named",
+    "tick_function",
+]
