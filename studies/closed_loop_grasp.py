@@ -10,7 +10,7 @@ noise on every sensed pose, 2 control ticks of delay). The same random starts (s
 every law and sensing configuration of one arm pair. ``--budget-s`` caps each configuration's
 wall time: a configuration that runs out stops there and the table says how many starts it ran.
 One process, one run at a time; results are written after every run (a stopped study keeps its
-rows). Raw results: studies/results/closed_loop_grasp.json.
+rows). Raw results: studies/results/closed_loop_grasp_*.json (docs/robot.md has the commands).
 """
 
 from __future__ import annotations
