@@ -641,7 +641,8 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     rec["twist_exe"] = list(executed)
     # … and not while an arm retreats (it then executes a joint-space motion, not the law's)
     retreat_any = np.asarray(rec["retreat"]).reshape(len(rec["phase"]), -1).any(axis=1)
-    under_law = (np.asarray(rec["phase"]) == 0)[:-1] & ~retreat_any[:-1]
+    law_ticks = (np.asarray(rec["phase"]) == 0) & ~retreat_any
+    under_law = np.asarray(law_ticks)[:-1]
     tc = np.asarray(rec["twist_cmd"])[:-1][under_law]
     te = executed[1:][under_law]
     lin = np.linalg.norm(tc[..., :2] - te[..., :2], axis=-1) if len(tc) else np.zeros((0, A))
