@@ -109,7 +109,6 @@ class LoopModel:
     f_z: np.ndarray  # (A, F) qpos addresses of the fingers' vertical slides
     f_az: np.ndarray  # (A, F) their actuators
     lift_act: int | None
-    allowed: np.ndarray  # (ngeom, ngeom) contacts that are not collisions
     contact_code: np.ndarray  # (ngeom, ngeom): 1 << a a tip of hand a on the object, COLLISION
     tip_geoms: list[set[int]]  # per agent
     object_geom: int
@@ -148,16 +147,15 @@ def build_model(
     if pair.kind == "spatial":
         support.add(model.geom("pedestal").id)
     tips = [{model.geom(f"{f}_tip").id for f in names[s]} for s in sides]
-    allowed = np.zeros((model.ngeom, model.ngeom), bool)
+    code = np.full((model.ngeom, model.ngeom), COLLISION, np.int64)
     for g in support | set().union(*tips):
-        allowed[g, obj_g] = allowed[obj_g, g] = True
-    code = np.where(allowed, 0, COLLISION).astype(np.int64)
+        code[g, obj_g] = code[obj_g, g] = 0
     for a, hand in enumerate(tips):
         for g in hand:
             code[g, obj_g] = code[obj_g, g] = 1 << a
     geom_names = [model.geom(i).name or f"geom{i}" for i in range(model.ngeom)]
     return LoopModel(
-        pair, model, sides, qadr, dadr, act, f_q, f_act, f_z, f_az, lift, allowed, code, tips,
+        pair, model, sides, qadr, dadr, act, f_q, f_act, f_z, f_az, lift, code, tips,
         obj_g, model.body("object").id, geom_names,
     )  # fmt: skip
 

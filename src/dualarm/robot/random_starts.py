@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dualarm.robot.closed_loop import LIMIT_MARGIN, LoopProblem, import_mujoco
+from dualarm.robot.closed_loop import COLLISION, LIMIT_MARGIN, LoopProblem, import_mujoco
 from dualarm.robot.loop_mjcf import FINGER_RAISE
 from dualarm.robot.reach import solve_ik
 
@@ -83,7 +83,8 @@ def iter_starts(prob: LoopProblem, seed: int = 0):
         data.qpos[lm.f_z] = FINGER_RAISE
         mujoco.mj_forward(lm.model, data)
         nc = data.ncon
-        if nc and (~lm.allowed[data.contact.geom1[:nc], data.contact.geom2[:nc]]).any():
+        g = data.contact.geom[:nc]
+        if nc and (lm.contact_code[g[:, 0], g[:, 1]] & COLLISION).any():
             continue
         yield q, pose, draws
 
