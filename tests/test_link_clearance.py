@@ -16,9 +16,9 @@ from dualarm.robot.link_clearance import (
     object_capsule,
     segment_distance,
 )
-from dualarm.robot.models import arm_pair
+from dualarm.robot.models import PANDA_HAND, arm_pair
 
-PALM = (0.073, 0.09, 0.03)
+PALM = PANDA_HAND
 coord = st.floats(-1.0, 1.0, allow_nan=False)
 point = st.tuples(coord, coord, coord).map(np.array)
 
@@ -104,3 +104,64 @@ def test_no_potential_beyond_the_influence_distance():
     assert float(clearance_potential(e, r, far, radii, 0.08, jnp.ones(len(radii)))) == 0.0
     # and a weight of 0 switches an obstacle off
     assert float(clearance_potential(e, r, ends, radii, 0.3, jnp.zeros(len(radii)))) == 0.0
+
+
+def _mujoco_geoms(pair_name: str, q: np.ndarray):
+    """Each arm's link capsules as the closed loop's MuJoCo model places them at q: ends
+    {side: (G, 2, 3)}, radii, and the palm boxes' corners."""
+    import mujoco
+
+    from dualarm.robot.loop_mjcf import build_loop_mjcf
+
+    pair = arm_pair(pair_name)
+    model = mujoco.MjModel.from_xml_string(build_loop_mjcf(pair, {}, (0.0, 0.0), 0.1))
+    data = mujoco.MjData(model)
+    for a, side in enumerate(pair.arms):
+        for i in range(pair.arms[side].n):
+            data.qpos[model.joint(f"{side}_j{i + 1}").qposadr[0]] = q[a, i]
+    mujoco.mj_forward(model, data)
+    out, radii, corners = {}, {}, {}
+    for side, chain in pair.arms.items():
+        segs = []
+        for i in range(chain.n):
+            g = model.geom(f"{side}_g{i + 1}").id
+            capsule = model.geom_type[g] == mujoco.mjtGeom.mjGEOM_CAPSULE
+            half = model.geom_size[g][1] if capsule else 0.0
+            axis = data.geom_xmat[g].reshape(3, 3)[:, 2]
+            if half > 0:
+                segs.append([data.geom_xpos[g] - half * axis, data.geom_xpos[g] + half * axis])
+            radii[side] = model.geom_size[g][0]
+        out[side] = np.array(segs)
+        g = model.geom(f"{side}_palm").id
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX:
+            R, h = data.geom_xmat[g].reshape(3, 3), model.geom_size[g]
+            signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T
+            corners[side] = data.geom_xpos[g] + (signs * h) @ R.T
+    return pair, out, radii, corners
+
+
+@settings(max_examples=10, deadline=None)
+@given(name=st.sampled_from(["planar", "spatial"]), seed=st.integers(0, 2**16))
+def test_the_collision_model_is_the_mujoco_model(name, seed):
+    """The controller's capsules are the plant's: every MuJoCo link capsule is one of
+    arm_capsules' segments with the same radius, and the palm box lies inside the palm capsule
+    (a model that differed let a Panda wrist into the other arm 5.7 cm 'clear' of it)."""
+    pair = arm_pair(name)
+    rng = np.random.default_rng(seed)
+    q = np.stack([c.lower + (c.upper - c.lower) * rng.random(c.n) for c in pair.arms.values()])
+    pair, geoms, radii, corners = _mujoco_geoms(name, q)
+    for a, (side, chain) in enumerate(pair.arms.items()):
+        ends, rads = (np.asarray(v) for v in arm_capsules(chain, q[a], pair.hand))
+        links = ends[: len(geoms[side])]
+        assert len(links) == len(geoms[side])
+        for seg in geoms[side]:  # the same segment, either way round
+            gap = np.minimum(
+                np.abs(links - seg).max(axis=(1, 2)), np.abs(links - seg[::-1]).max(axis=(1, 2))
+            )
+            assert gap.min() < 1e-9
+        np.testing.assert_allclose(rads[: len(links)], radii[side])
+        if side in corners:
+            e, r = jnp.asarray(ends[-1]), rads[-1]
+            for c in corners[side]:
+                c = jnp.asarray(c)
+                assert float(segment_distance(e[0], e[1], c, c)) <= r + 1e-9

@@ -1,5 +1,6 @@
-"""The closed loop's safety filter (robot/safety_filter.py): Hildreth's projection solves the
-small QP it is given, and the barriers keep a clearance from crossing its safety distance."""
+"""The closed loop's safety filter (robot/safety_filter.py): the interior-point projection
+solves the small QP it is given, and the barriers keep a clearance from crossing its safety
+distance."""
 
 from __future__ import annotations
 
@@ -7,56 +8,77 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy.optimize import minimize
+from numpy.linalg import norm
+from scipy.optimize import minimize, nnls
 
-from dualarm.robot.models import arm_pair
-from dualarm.robot.safety_filter import project
+from dualarm.robot.models import Hand, arm_pair
+from dualarm.robot.safety_filter import project, solve_qp
 
 project_jit = jax.jit(project)
+solve_jit = jax.jit(solve_qp)
 
 
 def _barrier_like_problem(rng, m, n):
-    """One or two rows violated by the commanded x0 (links near one or two obstacles), the
-    others slack, a wide joint-speed box with one joint near its limit (the limit damper)."""
+    """Shaped like the filter's: one or two rows violated by the commanded x0 (links near one
+    or two obstacles), half the time one of them nearly parallel to another (adjacent links
+    near one obstacle: what slowed Hildreth's method), the others slack, g ≥ 0 (no recovery
+    rows), a joint-speed box holding 0 with one joint stopped at its limit."""
     x0 = rng.normal(0, 1, n)
     G = rng.normal(0, 1, (m, n))
     g = G @ x0 + rng.uniform(0.5, 2.0, m)
     hit = rng.choice(m, rng.integers(1, 3), replace=False)
     g[hit] = G[hit] @ x0 - rng.uniform(0.05, 0.5, len(hit))
+    if rng.random() < 0.5:
+        k = (hit[0] + 1) % m
+        G[hit[0]] = G[k] + rng.normal(0, 1e-3, n)
+        g[hit[0]] = G[hit[0]] @ x0 - 0.1
+    g = np.maximum(g, 0.0)
     lo, hi = -3 * np.ones(n), 3 * np.ones(n)
-    hi[rng.integers(n)] = 0.04
+    hi[rng.integers(n)] = 0.0
     return x0, G, g, lo, hi
 
 
-@pytest.mark.parametrize(  # the planar and the Panda arm's rows (the Panda's: slow)
-    ("m", "n"), [(4, 4), pytest.param(7, 7, marks=pytest.mark.slow)]
-)
-def test_the_projection_solves_the_qp_it_is_given(m, n):
-    """min ‖x − x0‖² s.t. G x ≤ g, lo ≤ x ≤ hi, against SciPy's SLSQP on 60 problems shaped
-    like the barriers', the feasible ones (SLSQP's answer inside every row). Hildreth's method
-    converges linearly, slowly where the box and a barrier pull against each other: after its
-    fixed 40 sweeps the box holds exactly, and most answers are the optimum; this measures how
-    many (the filter's residual is what the closed loop's collisions count)."""
+@pytest.mark.parametrize(("m", "n"), [(4, 4), (7, 7)])  # the planar arm's rows, the Panda's
+def test_the_qp_is_solved_to_the_optimum(m, n):
+    """min ½‖x − x0‖² s.t. G x ≤ g, lo ≤ x ≤ hi on 100 problems shaped like the filter's:
+    every answer optimal (its KKT conditions to 1e-6) and within 1e-6 of SciPy's SLSQP (run
+    to 1e-15) where SLSQP succeeds, no row violated by more than 1e-9, in at most 25 Newton
+    steps."""
     rng = np.random.default_rng(7)
-    solved, feasible = 0, 0
-    for _ in range(60):
+    steps, solved = [], 0
+    for _ in range(100):
         x0, G, g, lo, hi = _barrier_like_problem(rng, m, n)
         ref = minimize(
-            lambda y, x0=x0: np.sum((y - x0) ** 2), np.clip(x0, lo, hi),
-            jac=lambda y, x0=x0: 2 * (y - x0), bounds=list(zip(lo, hi, strict=True)),
-            method="SLSQP", options={"ftol": 1e-14, "maxiter": 500},
+            lambda y, x0=x0: 0.5 * np.sum((y - x0) ** 2), np.zeros(n),
+            jac=lambda y, x0=x0: y - x0, bounds=list(zip(lo, hi, strict=True)),
+            method="SLSQP", options={"ftol": 1e-15, "maxiter": 1000},
             constraints=[{"type": "ineq", "fun": lambda y, G=G, g=g: g - G @ y,
                           "jac": lambda y, G=G: -G}],
         )  # fmt: skip
-        if not (ref.success and np.max(G @ ref.x - g) < 1e-8):
-            continue
-        feasible += 1
-        x = np.asarray(project_jit(x0, G, g, lo, hi))
-        assert np.all(x >= lo) and np.all(x <= hi)  # the box exactly, always
-        if np.max(G @ x - g) < 1e-3 and np.abs(x - ref.x).max() < 1e-2:
+        x, k = (np.asarray(v) for v in solve_jit(x0, G, g, lo, hi))
+        steps.append(int(k))
+        assert np.all(x >= lo) and np.all(x <= hi)
+        assert np.max(G @ x - g) < 1e-9
+        # optimality (KKT): x0 − x is a non-negative combination of the active rows' normals
+        A = np.vstack([G, np.eye(n), -np.eye(n)])
+        b = np.concatenate([g, hi, -lo])
+        active = A @ x - b > -1e-7
+        _, residual = nnls(A[active].T, x0 - x) if active.any() else (None, norm(x0 - x))
+        assert residual < 1e-6
+        if ref.success:  # SLSQP gives up on a few (two nearly parallel rows)
             solved += 1
-    assert feasible >= 40
-    assert solved >= 0.8 * feasible, (solved, feasible)
+            np.testing.assert_allclose(x, ref.x, atol=1e-6)
+    assert max(steps) <= 25, max(steps)
+    assert solved >= 90
+
+
+def test_an_infeasible_problem_still_answers_inside_the_box():
+    """Rows that no x in the box satisfies (not the filter's: its problems hold x = 0): a
+    finite answer in the box, never NaN."""
+    G = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    g = np.array([-1.0, -1.0])  # x₁ ≤ −1 and x₁ ≥ 1
+    x = np.asarray(project_jit(np.array([0.5, 0.2]), G, g, -np.ones(2), np.ones(2)))
+    assert np.all(np.isfinite(x)) and np.all(np.abs(x) <= 1.0)
 
 
 def test_an_inactive_filter_changes_nothing():
@@ -77,7 +99,7 @@ def test_the_barrier_keeps_a_link_off_an_approaching_obstacle():
     ob_radii = jnp.array([0.02])
 
     def clearances(q):
-        e, r = arm_capsules(chain, q, None)
+        e, r = arm_capsules(chain, q, Hand())
         return nearest_clearances(e, r, ob_ends, ob_radii, jnp.ones(1))
 
     c_safe, gamma, dt = 0.02, 5.0, 0.004

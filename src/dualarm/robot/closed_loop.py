@@ -396,7 +396,7 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     max_ticks = int((phases_time + LIFT_TIME + s.hold + 1.5) / dt)
     rec_keys = ("pose", "seen", "u", "omega", "u_raw", "omega_raw", "twist_cmd", "goal",
                 "goal_distance", "heading_error", "manipulability", "damping",
-                "hold_error")  # fmt: skip
+                "hold_error", "q_cmd", "clearance", "qdot")  # fmt: skip
     rec: dict[str, list] = {k: [] for k in rec_keys}
     rec.update(t=[], q=[], phase=[], object=[], fingers=[], finger_gap=[], retreat=[])
     qpos_hist = []

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dualarm.robot.chains import Chain
+from dualarm.robot.models import Hand
 
 EPS = 1e-12
 FAR = 10.0  # m: the clearance to no obstacle at all
@@ -50,44 +51,60 @@ def segment_distance(p0, p1, q0, q1) -> jnp.ndarray:
     return jnp.sqrt(diff @ diff + EPS)
 
 
-def arm_capsules(chain: Chain, q, palm: tuple[float, float, float] | None):
-    """An arm's links as capsules: segments between consecutive frame origins (the MJCF's link
-    capsules) with the chain's link radius, and (Panda) the palm box as a segment across the
-    finger axis ``(offset along −z_tool, half width, radius)``: ends (S, 2, 3), radii (S,)."""
+def link_points(chain: Chain, q, hand: Hand):
+    """The ends of an arm's link capsules (n + 1, 3): the origin of every link body of the MJCF
+    (:mod:`dualarm.robot.loop_mjcf`: DH frame i less its offset d_i along its z axis, where
+    joint i turns it) and the last link's end, ``reach`` short of the TCP along the tool's z.
+    Link i's capsule joins points i and i + 1, as the MuJoCo model's geoms do: the controller's
+    collision model is the plant's (tests/test_link_clearance.py checks one against the other)."""
     F = chain.frames(q)
-    pts = F[:, :3, 3]
-    keep = segments_of(chain)
+    d = np.array([j.d for j in chain.joints])
+    bodies = F[1 : chain.n + 1, :3, 3] - d[:, None] * F[1 : chain.n + 1, :3, 2]
+    end = F[-1, :3, 3] - hand.reach * F[-1, :3, 2]
+    return jnp.concatenate([bodies, end[None]]), F[-1]
+
+
+def arm_capsules(chain: Chain, q, hand: Hand):
+    """An arm's links as capsules (segments with radii): the MJCF's link capsules with the
+    chain's link radius (:func:`link_points`; segments of zero length dropped, their spheres lie
+    in the neighbours' caps) and, with a palm, the smallest capsule along the finger axis that
+    holds the palm box: ends (S, 2, 3), radii (S,)."""
+    pts, T = link_points(chain, q, hand)
+    keep = segments_of(chain, hand)
     ends = jnp.stack([pts[keep], pts[keep + 1]], axis=1)
     radii = jnp.full(ends.shape[0], chain.link_radius)
-    if palm is not None:
-        off, half, rad = palm
-        T = F[-1]
-        mid = T[:3, 3] - off * T[:3, 2]
-        across = half * T[:3, 1]
+    if hand.palm_half is not None:
+        hx, hy, hz = hand.palm_half
+        mid = T[:3, 3] - hand.palm_offset * T[:3, 2]
+        across = hy * T[:3, 1]
         ends = jnp.concatenate([ends, jnp.stack([mid - across, mid + across])[None]])
-        radii = jnp.concatenate([radii, jnp.array([rad])])
+        radii = jnp.concatenate([radii, jnp.array([float(np.hypot(hx, hz))])])
     return ends, radii
 
 
-def segments_of(chain: Chain) -> np.ndarray:
-    """Which frame-to-frame segments have length: joint rows with a = d = 0 put the next frame's
-    origin on this one's for every q (the Panda's joints 2, 6: half its segments), and the
-    spheres such a segment would add lie inside the neighbouring capsules' caps."""
-    rows = [k for k, j in enumerate(chain.joints) if j.a != 0.0 or j.d != 0.0]
-    if np.any(chain.tool[:3, 3] != 0.0):
-        rows.append(chain.n)
-    return np.array(rows)
+def segments_of(chain: Chain, hand: Hand) -> np.ndarray:
+    """Which consecutive link points (:func:`link_points`) are apart (the same for every q: each
+    pair is fixed in one link body): the Panda's joints 2 and 6 make zero-length links."""
+    with jax.ensure_compile_time_eval():  # constants, also while a tick is traced
+        pts = np.asarray(link_points(chain, np.zeros(chain.n), hand)[0])
+    return np.flatnonzero(np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9)
+
+
+def pair_clearances(ends, radii, ob_ends, ob_radii, weight) -> jnp.ndarray:
+    """The clearance (S, K) of every own capsule to every obstacle capsule switched on
+    (``FAR`` where it is off)."""
+
+    def one(e, r):
+        dist = jax.vmap(lambda oe: segment_distance(e[0], e[1], oe[0], oe[1]))(ob_ends)
+        return jnp.where(weight > 0, dist - r - ob_radii, FAR)
+
+    return jax.vmap(one)(ends, radii)
 
 
 def nearest_clearances(ends, radii, ob_ends, ob_radii, weight) -> jnp.ndarray:
     """Each own capsule's clearance (S,) to its nearest obstacle capsule switched on (``FAR``
     where none is)."""
-
-    def one(e, r):
-        dist = jax.vmap(lambda oe: segment_distance(e[0], e[1], oe[0], oe[1]))(ob_ends)
-        return jnp.min(jnp.where(weight > 0, dist - r - ob_radii, FAR))
-
-    return jax.vmap(one)(ends, radii)
+    return jnp.min(pair_clearances(ends, radii, ob_ends, ob_radii, weight), axis=1)
 
 
 def potential_of(c, d0) -> jnp.ndarray:
@@ -110,55 +127,59 @@ class ClearanceTerms(NamedTuple):
     null_space: jnp.ndarray  # (n,) (I − J#J)(−k_c ∇V): the redundant joints' motion
     repulsion: jnp.ndarray  # (n,) −k_c ∇V unprojected (a motion with no hand task)
     clearances: jnp.ndarray  # (S,) each own capsule's nearest clearance c_i
-    barriers: jnp.ndarray  # (S,) … to the obstacles of ``barrier`` only
-    jacobian: jnp.ndarray  # (S, n) ∂/∂q of ``barriers`` (forward-mode): the barriers' rows
+    pairs: jnp.ndarray  # (S·K,) every own capsule's clearance to every obstacle capsule
+    jacobian: jnp.ndarray  # (S·K, n) ∂/∂q of ``pairs`` (forward-mode): the safety filter's rows
 
 
-def clearance_terms(chain, q, J, Jd, palm, ob_ends, ob_radii, weight, d0, gain, barrier=None):
-    """The clearances of one arm's capsules, and the potential's descent
-    ``−k_c ∇V = −k_c Σ_i ∂V/∂c_i ∇c_i``, with J the task rows of the arm's Jacobian, J# their
-    damped pseudo-inverse; and the clearances to the obstacles switched on in ``barrier``
-    (default: ``weight``) with their Jacobian, for the safety filter — one forward-mode pass
-    for both."""
-    barrier = weight if barrier is None else barrier
+def clearance_terms(chain, q, J, Jd, hand, ob_ends, ob_radii, weight, d0, gain):
+    """The clearances of one arm's capsules to the obstacles switched on, pair by pair with
+    their Jacobian (the safety filter's rows: one per pair, so that an obstacle capsule next to
+    the nearest one is guarded too — with one row per own capsule, two arms' links side by
+    side traded the nearest pair tick by tick and closed in between the rows), and the
+    potential's descent ``−k_c ∇V = −k_c Σ_i ∂V/∂c_i ∇c_i`` over the nearest ones, with J the
+    task rows of the arm's Jacobian, J# their damped pseudo-inverse: one forward-mode pass for
+    all."""
 
     def clearances(qq):
-        e, r = arm_capsules(chain, qq, palm)
-        return jnp.concatenate([
-            nearest_clearances(e, r, ob_ends, ob_radii, weight),
-            nearest_clearances(e, r, ob_ends, ob_radii, barrier),
-        ])  # fmt: skip
+        e, r = arm_capsules(chain, qq, hand)
+        return pair_clearances(e, r, ob_ends, ob_radii, weight)
 
-    both, jac = clearances(q), jax.jacfwd(clearances)(q)
-    S = both.shape[0] // 2
-    c = both[:S]
+    pairs, jac = clearances(q), jax.jacfwd(clearances)(q)  # (S, K), (S, K, n)
+    c = jnp.min(pairs, axis=1)
+    nearest = (pairs <= c[:, None]).astype(pairs.dtype)  # ∂c_i/∂c_ik (ties share)
+    nearest = nearest / jnp.sum(nearest, axis=1, keepdims=True)
     dV_dc = -jnp.maximum(0.0, d0 - c) / d0**2
-    repel = -gain * (jac[:S].T @ dV_dc)
+    repel = -gain * jnp.einsum("s,sk,skn->n", dV_dc, nearest, jac)
     P = jnp.eye(chain.n) - Jd @ J
-    return ClearanceTerms(P @ repel, repel, c, both[S:], jac[S:])
+    S, K = pairs.shape
+    return ClearanceTerms(P @ repel, repel, c, pairs.reshape(S * K), jac.reshape(S * K, -1))
 
 
-def null_space_clearance(chain, q, J, Jd, palm, ob_ends, ob_radii, weight, d0, gain):
+def null_space_clearance(chain, q, J, Jd, hand, ob_ends, ob_radii, weight, d0, gain):
     """``(I − J# J)(−k_c ∇V)`` for one arm, the unprojected ``−k_c ∇V`` (for motions with no
     hand task: a retreat) and the smallest clearance to the obstacle capsules."""
-    t = clearance_terms(chain, q, J, Jd, palm, ob_ends, ob_radii, weight, d0, gain)
+    t = clearance_terms(chain, q, J, Jd, hand, ob_ends, ob_radii, weight, d0, gain)
     return t.null_space, t.repulsion, jnp.min(t.clearances)
 
 
 def object_capsule(centre, radius: float, z_top: float) -> tuple[np.ndarray, np.ndarray]:
-    """The object with what it stands on, as one vertical capsule from the floor to half a
-    radius under its top (its cap reaches half a radius above; the pedestal is narrower than
-    the object: conservative)."""
+    """The object with what it stands on, as one vertical capsule of the object's radius from
+    the floor to the object's top: it holds the cylinder, its top rim included (a capsule
+    ending lower leaves the rim outside: a Panda wrist once passed 5.7 cm clear of such a
+    capsule and into the object), and the narrower pedestal; its cap adds a dome of one radius
+    above the top."""
     c = np.asarray(centre, float)
-    ends = np.array([[[c[0], c[1], 0.0], [c[0], c[1], z_top - 0.5 * radius]]])
+    ends = np.array([[[c[0], c[1], 0.0], [c[0], c[1], z_top]]])
     return ends, np.array([radius])
 
 
 __all__ = [
     "ClearanceTerms",
     "arm_capsules",
+    "link_points",
     "clearance_terms",
     "nearest_clearances",
+    "pair_clearances",
     "potential_of",
     "clearance_potential",
     "min_clearance",

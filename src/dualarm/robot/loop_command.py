@@ -84,6 +84,9 @@ def write_loop_outputs(result: ClosedLoopResult, summary: dict, out: Path) -> di
     ds["twist_executed"] = (("time", "agent", "twist"), rec["twist_exe"])
     ds = ds.assign_coords(twist=["vx", "vy", "omega"])
     ds["q"] = (("time", "agent", "joint"), rec["q"])
+    ds["q_command"] = (("time", "agent", "joint"), rec["q_cmd"])  # the servos' set point
+    ds["qdot_command"] = (("time", "agent", "joint"), rec["qdot"])  # after the safety filter
+    ds["link_clearance"] = (("time", "agent"), rec["clearance"])  # nearest, over the links
     ds["object"] = (("time", "xyz"), rec["object"])
     ds["finger_offset"] = (("time", "agent", "finger", "axis"), rec["fingers"])
     ds["retreating"] = (("time", "agent"), np.asarray(rec["retreat"], bool))

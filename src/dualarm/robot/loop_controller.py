@@ -34,7 +34,6 @@ from dualarm.robot.models import ArmPair, arm_pair
 from dualarm.robot.resolved_rate import rate_terms
 from dualarm.robot.safety_filter import project
 
-PALM_CAPSULE = (0.073, 0.09, 0.03)  # the Franka Hand's palm box (loop_mjcf) as a capsule
 LIMIT_RATE = 10.0  # 1/s: a joint approaches its limit no faster than this × the distance
 RETREAT_NEAR = 0.02  # rad from the soft limit counts as pressing on it
 RETREAT_GAIN = 3.0  # 1/s: the retreat's joint-space velocity, k (q_start − q), …
@@ -110,7 +109,7 @@ def tick_function(shape: ControllerShape):
     R0 = jnp.asarray(task.R0)
     rows = np.array(task.rows)
     n_agents = len(shape.sides)
-    palm = PALM_CAPSULE if pair.kind == "spatial" else None
+    hand = pair.hand
     extra = np.setdiff1d(np.arange(6), np.array([0, 1, 5]))  # rows the agent does not control
     holds_extra = len(np.intersect1d(rows, extra)) > 0
 
@@ -140,7 +139,7 @@ def tick_function(shape: ControllerShape):
         # 2. decide, decentralized: agent i's row of the law on agent i's view only — the
         # other hand as sensed and (option) the other arm's links, sensed from its joint
         # angles, as capsule obstacles of agent i's field (projected on the agents' plane)
-        links = [arm_capsules(ch, jax.lax.stop_gradient(q[a]), palm) for a, ch in enumerate(chains)]
+        links = [arm_capsules(ch, jax.lax.stop_gradient(q[a]), hand) for a, ch in enumerate(chains)]
         far = (1.0 - c.arm_obstacles[0]) * FAR_AWAY  # off: the capsules moved out of reach
         link_sets = [
             {
@@ -180,14 +179,15 @@ def tick_function(shape: ControllerShape):
             T, J, Jd, wm, l2, qd = step(q[a], (p_d, R_d, twist))
             # the links' clearance to the other arm (sensed from its measured joints) and the
             # object, in this arm's null space
-            o_ends, o_radii = arm_capsules(chains[1 - a], jax.lax.stop_gradient(q[1 - a]), palm)
+            o_ends, o_radii = arm_capsules(chains[1 - a], jax.lax.stop_gradient(q[1 - a]), hand)
             ends = jnp.concatenate([o_ends, ob_ends])
             radii = jnp.concatenate([o_radii, ob_radii])
             w_k = jnp.concatenate([jnp.full(o_radii.shape, weight[0]), weight[1:2]])
-            # the safety filter guards the links against the other arm only: the hands hold
-            # the object's sides by design (its clearance works in the null space alone)
-            arm_only = jnp.concatenate([jnp.full(o_radii.shape, weight[0]), jnp.zeros(1)])
-            cl = clearance_terms(chains[a], q[a], J, Jd, palm, ends, radii, w_k, d0, k_c, arm_only)
+            # the safety filter guards every link against both (the fingertips, which touch
+            # the object, are not links), at the integrated command: the servos' set point
+            # leads the measured joints by up to `windup`, and a barrier on the measured q
+            # let the set point itself into the other arm (Panda start #18)
+            cl = clearance_terms(chains[a], x.q_cmd[a], J, Jd, hand, ends, radii, w_k, d0, k_c)
             repel, gap = cl.repulsion, jnp.min(cl.clearances)
             vmax = chains[a].velocity
             qd = qd + cl.null_space
@@ -202,12 +202,14 @@ def tick_function(shape: ControllerShape):
             back = jnp.clip(RETREAT_GAIN * (c.posture[a] - q[a]) + repel, -cap, cap)
             qd = jnp.where(x.retreat[a] > 0, back, qd)
             # 5. act: the velocity damper at the limits and the links' safety filter (barriers
-            # on each capsule's clearance), the integrated command (no wind-up), no
+            # on every capsule pair's clearance), the integrated command (no wind-up), no
             # feed-forward into a limit the command sits on
-            box_lo = jnp.maximum(LIMIT_RATE * (lo - q[a]), -vmax)
-            box_hi = jnp.minimum(LIMIT_RATE * (hi - q[a]), vmax)
+            # (the box holds 0: a joint past its soft limit stops there rather than being
+            # driven back into a link's way; the integrated command returns it)
+            box_lo = jnp.minimum(jnp.maximum(LIMIT_RATE * (lo - q[a]), -vmax), 0.0)
+            box_hi = jnp.maximum(jnp.minimum(LIMIT_RATE * (hi - q[a]), vmax), 0.0)
             c_safe, gamma = c.safety[1], c.safety[2]
-            G, g = -cl.jacobian, gamma * (cl.barriers - c_safe)
+            G, g = -cl.jacobian, gamma * jnp.maximum(cl.pairs - c_safe, 0.0)
             filtered = project(qd, G, g, box_lo, box_hi)
             qd = jnp.where(c.safety[0] > 0, filtered, jnp.clip(qd, box_lo, box_hi))
             q_c = jnp.clip(x.q_cmd[a] + c.dt * qd, lo, hi)

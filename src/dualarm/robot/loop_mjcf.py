@@ -36,7 +36,7 @@ from __future__ import annotations
 import numpy as np
 
 from dualarm.robot.chains import Chain
-from dualarm.robot.models import PANDA_TCP, ArmPair
+from dualarm.robot.models import ArmPair
 
 TIMESTEP = 0.001  # s, unless the loop's settings say otherwise (physics_hz)
 TIP_RADIUS = 0.008
@@ -179,10 +179,12 @@ def _finger_bodies(pair: ArmPair, fingers: list[str]) -> str:
 
 
 def _hand(pair: ArmPair, side: str, fingers: list[str], bits: str) -> str:
-    if pair.kind == "spatial":  # Franka Hand: palm box behind the TCP, across the finger axis
+    hand = pair.hand
+    if hand.palm_half is not None:  # Franka Hand: palm box behind the TCP, across the finger axis
+        half = " ".join(f"{h:.9g}" for h in hand.palm_half)
         palm = (
-            f'<geom name="{side}_palm" type="box" pos="0 0 -0.073" size="0.03 0.09 0.03" '
-            f'rgba="0.9 0.9 0.9 1" mass="{PANDA_HAND_MASS}" {bits}/>'
+            f'<geom name="{side}_palm" type="box" pos="0 0 {-hand.palm_offset:.9g}" '
+            f'size="{half}" rgba="0.9 0.9 0.9 1" mass="{PANDA_HAND_MASS}" {bits}/>'
         )
     else:  # a stem from the hand down to just above the object's top (z = 0.1)
         palm = (
@@ -190,12 +192,6 @@ def _hand(pair: ArmPair, side: str, fingers: list[str], bits: str) -> str:
             f'rgba="0.3 0.3 0.3 1" mass="0.05" {bits}/>'
         )
     return palm + _finger_bodies(pair, fingers)
-
-
-def _tool_reach(pair: ArmPair) -> float:
-    """How far the TCP lies beyond the last link's end (the Panda's flange; the planar hand
-    link ends at its TCP)."""
-    return PANDA_TCP if pair.kind == "spatial" else 0.0
 
 
 def _link_geom(name: str, child: np.ndarray, radius: float, colour: str, bits: str) -> str:
@@ -223,7 +219,7 @@ def _chain_xml(pair: ArmPair, chain: Chain, side: str, fingers: list[str], colou
         child = (
             _tf(p=(0, 0, j.d)) @ _rx(nxt.alpha) @ _tf(p=(nxt.a, 0, 0))
             if nxt is not None
-            else _tf(p=(0, 0, j.d)) @ chain.tool @ _tf(p=(0, 0, -_tool_reach(pair)))
+            else _tf(p=(0, 0, j.d)) @ chain.tool @ _tf(p=(0, 0, -pair.hand.reach))
         )[:3, 3]
         out.append(
             f'<body name="{side}_link{i + 1}" {_pose_attr(C)} gravcomp="1">'

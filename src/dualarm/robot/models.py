@@ -28,6 +28,18 @@ from dualarm.robot.resolved_rate import RateParams, Task
 SIDES = ("right", "left")  # right arm: x > 0 (the thesis's leader starts at x = +0.8)
 
 
+@dataclass(frozen=True)
+class Hand:
+    """What an arm carries beyond its last link, as the collision models see it: the TCP lies
+    ``reach`` beyond the last link's end (the flange) along the tool's z axis, and the palm is a
+    box centred ``palm_offset`` behind the TCP (along −z_tool) with half sizes ``palm_half``
+    along the tool's x, y, z (``None``: no palm beyond the last link)."""
+
+    reach: float = 0.0
+    palm_offset: float = 0.0
+    palm_half: tuple[float, float, float] | None = None
+
+
 @dataclass(frozen=True, eq=False)
 class ArmPair:
     name: str
@@ -40,6 +52,7 @@ class ArmPair:
     w_max: float = 1.5  # rad/s
     shoulders: dict[str, np.ndarray] = field(default_factory=dict)  # for reach messages
     reach: float = 1.0  # m from the shoulder, in the task plane (a necessary condition)
+    hand: Hand = Hand()
 
 
 # --------------------------------------------------------------------------------------------
@@ -94,6 +107,8 @@ PANDA_DH = (  # a, d, alpha
 )
 PANDA_FLANGE = 0.107
 PANDA_TCP = 0.1034  # Franka Hand
+# the Franka Hand's palm as a box behind the TCP (the closed loop's MJCF and collision model)
+PANDA_HAND = Hand(reach=PANDA_TCP, palm_offset=0.073, palm_half=(0.03, 0.09, 0.03))
 PANDA_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
 PANDA_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
 PANDA_VELOCITY = (2.1750, 2.1750, 2.1750, 2.1750, 2.6100, 2.6100, 2.6100)
@@ -132,6 +147,7 @@ def panda_pair() -> ArmPair:
         params=RateParams(w0=0.02),
         shoulders={s: arms[s].base[:3, 3] + np.array([0.0, 0.0, 0.333]) for s in SIDES},
         reach=0.316 + 0.384 + 0.0825 + 0.088 + PANDA_FLANGE + PANDA_TCP,
+        hand=PANDA_HAND,
     )
 
 

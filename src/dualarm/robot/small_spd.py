@@ -36,9 +36,14 @@ def cholesky(A: jnp.ndarray) -> list[list[jnp.ndarray]]:
 
 
 def spd_solve(A: jnp.ndarray, B: Any) -> jnp.ndarray:
-    """``X = A⁻¹ B`` for SPD ``A`` (n, n) and ``B`` (n, m): forward then back substitution."""
-    L = cholesky(A)
-    n = A.shape[0]
+    """``X = A⁻¹ B`` for SPD ``A`` (n, n) and ``B`` (n, m) or (n,)."""
+    return cholesky_solve(cholesky(A), B)
+
+
+def cholesky_solve(L: list[list[jnp.ndarray]], B: Any) -> jnp.ndarray:
+    """``X = (L Lᵀ)⁻¹ B`` from :func:`cholesky`'s factor: forward then back substitution (one
+    factorization serves several right-hand sides)."""
+    n = len(L)
     y: list[jnp.ndarray] = []
     for i in range(n):
         s = B[i]
@@ -64,4 +69,4 @@ def spd_det(A: jnp.ndarray) -> jnp.ndarray:
     return d * d
 
 
-__all__ = ["cholesky", "spd_det", "spd_solve"]
+__all__ = ["cholesky", "cholesky_solve", "spd_det", "spd_solve"]
