@@ -246,3 +246,53 @@ def test_closed_loop_grasps_from_fixed_random_starts(robot):
         res = prob.run(q0)
         assert res.success, (pose.round(3).tolist(), res.reason)
         assert res.checks["no_collision"] and res.checks["joint_limits"]
+
+
+# random starts (studies/closed_loop_grasp.py, seed 1) that ended in a link collision before
+# the safety filter guarded every capsule pair at the integrated command, on the plant's own
+# capsules: Panda #18 (the wrists, at 4.4 s) and #62 (a wrist on the other forearm, 2.5 s),
+# planar #27 with noise and delay (links 2 and 3 side by side, 24.5 s)
+COLLIDING_STARTS = {
+    ("mujoco-panda", 18): [
+        [-1.0464208375440813, 0.25704889399284325, 0.41500072596217935, -2.2072785887833906,
+         0.5597231189987375, 1.0016288423366861, 1.2259062098257376],
+        [-1.142398276218982, -0.19055670697793675, -0.4293435936151498, -2.7359747293276344,
+         -2.576895742787486, 2.0360128101470067, 0.4185951485854316],
+    ],
+    ("mujoco-panda", 62): [
+        [-0.474596127697136, 0.8999838981380632, -0.3991508820584692, -1.2640609884024692,
+         2.025166111635178, 1.7336320403634091, 1.8244198756628036],
+        [-1.4475605774429396, -0.8295592285829633, 1.9954908172835788, -1.8826024452375831,
+         -1.636186912497635, 2.529140862977254, 0.25681527666116816],
+    ],
+    ("mujoco", 27): [
+        [2.625952160159942, 1.0670009747846634, 1.7343386662048035, -2.1230076487625524],
+        [0.969009706884973, -0.2830426724288757, -0.3938617134077571, 0.9813775975264227],
+    ],
+}  # fmt: skip
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("robot", "start"), sorted(COLLIDING_STARTS))
+def test_the_safety_filter_keeps_the_links_apart_where_they_once_met(robot, start, tmp_path):
+    """From each start the run ends without a collision, and the links' clearance at the
+    servos' set point (robot.nc's ``link_clearance``) stays above the safety distance less
+    what one tick can cover."""
+    from dualarm.robot.loop_command import loop_summary, write_loop_outputs
+
+    noisy = ["noise_position=0.001", "noise_heading=0.01", "delay_ticks=2"]
+    s = parse_loop(noisy if robot == "mujoco" else [])
+    prob = LoopProblem(robot, load_scenario("grasp"), "hybrid", s)
+    res = prob.run(np.array(COLLIDING_STARTS[robot, start]), settings=replace(s, seed=start))
+    assert res.checks["no_collision"], res.reason
+    assert res.checks["joint_limits"]
+    written = write_loop_outputs(res, loop_summary(res, "grasp"), tmp_path)
+    import xarray as xr
+
+    with xr.open_dataset(written["robot"], engine="h5netcdf") as ds:
+        for name in ("q_command", "qdot_command", "link_clearance", "twist_executed"):
+            assert name in ds
+        approach = ds.phase.values == 0
+        closest = float(ds.link_clearance.values[approach].min())
+    assert closest < s.link_clearance  # the links came within the clearance terms' reach
+    assert closest > s.safety_distance - 0.005, closest

@@ -165,3 +165,28 @@ def test_the_collision_model_is_the_mujoco_model(name, seed):
             for c in corners[side]:
                 c = jnp.asarray(c)
                 assert float(segment_distance(e[0], e[1], c, c)) <= r + 1e-9
+
+
+def test_the_pair_jacobian_is_the_derivative_of_the_pair_clearances():
+    """clearance_terms' rows (the closest points' motion, Danskin) against forward-mode
+    autodiff through every pair's distance, at random Panda configurations near the other arm
+    and the object."""
+    from dualarm.robot.link_clearance import clearance_terms, pair_clearances
+
+    pair = arm_pair("spatial")
+    chain = pair.arms["right"]
+    J0, Jd0 = jnp.zeros((6, chain.n)), jnp.zeros((chain.n, 6))
+
+    @jax.jit
+    def both(q, ends, radii):
+        w = jnp.ones(len(radii))
+        t = clearance_terms(chain, q, J0, Jd0, PALM, ends, radii, w, 0.3, 1.0)
+        auto = jax.jacfwd(lambda qq: pair_clearances(*arm_capsules(chain, qq, PALM), ends,
+                                                     radii, w))(q)  # fmt: skip
+        return t.pairs, t.jacobian, auto.reshape(t.jacobian.shape)
+
+    for seed in range(20):
+        _, _, q, ends, radii = _panda_case(seed)
+        pairs, jac, auto = both(q, ends, radii)
+        np.testing.assert_allclose(np.asarray(jac), np.asarray(auto), atol=1e-8)
+        assert np.asarray(pairs).min() < 1.0  # some pairs near

@@ -33,10 +33,10 @@ EPS = 1e-12
 FAR = 10.0  # m: the clearance to no obstacle at all
 
 
-def segment_distance(p0, p1, q0, q1) -> jnp.ndarray:
-    """Distance between segments [p0, p1] and [q0, q1] (Ericson, *Real-Time Collision Detection*,
-    2005, §5.1.9: closest points with the parameters clamped to [0, 1]), as √(d² + 10⁻¹²) so the
-    gradient stays finite at contact."""
+def closest_points(p0, p1, q0, q1):
+    """The closest points of segments [p0, p1] and [q0, q1] (Ericson, *Real-Time Collision
+    Detection*, 2005, §5.1.9: the parameters clamped to [0, 1]): ``(s, t, diff)`` with
+    ``diff = (p0 + s (p1 − p0)) − (q0 + t (q1 − q0))``."""
     d1, d2, r = p1 - p0, q1 - q0, p0 - q0
     a, e, f = d1 @ d1 + EPS, d2 @ d2 + EPS, d2 @ r
     c, b = d1 @ r, d1 @ d2
@@ -47,7 +47,13 @@ def segment_distance(p0, p1, q0, q1) -> jnp.ndarray:
     # t clamped, or the second segment a point (e ≈ 0) or parallel: the best s for that t
     again = (t != t_c) | (e < 1e-9) | (den <= 1e-9)
     s = jnp.where(again, jnp.clip((b * t_c - c) / a, 0.0, 1.0), s)
-    diff = (p0 + s * d1) - (q0 + t_c * d2)
+    return s, t_c, (p0 + s * d1) - (q0 + t_c * d2)
+
+
+def segment_distance(p0, p1, q0, q1) -> jnp.ndarray:
+    """Distance between segments [p0, p1] and [q0, q1] (:func:`closest_points`), as
+    √(d² + 10⁻¹²) so the gradient stays finite at contact."""
+    diff = closest_points(p0, p1, q0, q1)[2]
     return jnp.sqrt(diff @ diff + EPS)
 
 
@@ -137,14 +143,26 @@ def clearance_terms(chain, q, J, Jd, hand, ob_ends, ob_radii, weight, d0, gain):
     the nearest one is guarded too — with one row per own capsule, two arms' links side by
     side traded the nearest pair tick by tick and closed in between the rows), and the
     potential's descent ``−k_c ∇V = −k_c Σ_i ∂V/∂c_i ∇c_i`` over the nearest ones, with J the
-    task rows of the arm's Jacobian, J# their damped pseudo-inverse: one forward-mode pass for
-    all."""
+    task rows of the arm's Jacobian, J# their damped pseudo-inverse.
 
-    def clearances(qq):
-        e, r = arm_capsules(chain, qq, hand)
-        return pair_clearances(e, r, ob_ends, ob_radii, weight)
+    Each pair's gradient is ``∇c_ik = uᵀ ((1 − s) ∂a_i/∂q + s ∂b_i/∂q)``: u the unit vector
+    between the closest points, s the closest point's place on own segment [a_i, b_i] (the
+    minimum's derivative with the minimizer held, Danskin's theorem; the obstacles do not move
+    with q), from one forward-mode Jacobian of the capsules' ends. Forward-mode through every
+    pair's distance instead doubled the Panda's C tick (56 pairs, 7 tangents each)."""
+    ends, radii = arm_capsules(chain, q, hand)
+    ends_jac = jax.jacfwd(lambda qq: arm_capsules(chain, qq, hand)[0])(q)  # (S, 2, 3, n)
 
-    pairs, jac = clearances(q), jax.jacfwd(clearances)(q)  # (S, K), (S, K, n)
+    def one(e, de, r):
+        def against(oe, o_r, w):
+            s, _, diff = closest_points(e[0], e[1], oe[0], oe[1])
+            dist = jnp.sqrt(diff @ diff + EPS)
+            grad = (diff / dist) @ ((1.0 - s) * de[0] + s * de[1])
+            return jnp.where(w > 0, dist - r - o_r, FAR), jnp.where(w > 0, grad, 0.0)
+
+        return jax.vmap(against)(ob_ends, ob_radii, weight)
+
+    pairs, jac = jax.vmap(one)(ends, ends_jac, radii)  # (S, K), (S, K, n)
     c = jnp.min(pairs, axis=1)
     nearest = (pairs <= c[:, None]).astype(pairs.dtype)  # ∂c_i/∂c_ik (ties share)
     nearest = nearest / jnp.sum(nearest, axis=1, keepdims=True)
@@ -178,6 +196,7 @@ __all__ = [
     "arm_capsules",
     "link_points",
     "clearance_terms",
+    "closest_points",
     "nearest_clearances",
     "pair_clearances",
     "potential_of",

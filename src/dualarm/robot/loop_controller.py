@@ -184,10 +184,8 @@ def tick_function(shape: ControllerShape):
             radii = jnp.concatenate([o_radii, ob_radii])
             w_k = jnp.concatenate([jnp.full(o_radii.shape, weight[0]), weight[1:2]])
             # the safety filter guards every link against both (the fingertips, which touch
-            # the object, are not links), at the integrated command: the servos' set point
-            # leads the measured joints by up to `windup`, and a barrier on the measured q
-            # let the set point itself into the other arm (Panda start #18)
-            cl = clearance_terms(chains[a], x.q_cmd[a], J, Jd, hand, ends, radii, w_k, d0, k_c)
+            # the object, are not links)
+            cl = clearance_terms(chains[a], q[a], J, Jd, hand, ends, radii, w_k, d0, k_c)
             repel, gap = cl.repulsion, jnp.min(cl.clearances)
             vmax = chains[a].velocity
             qd = qd + cl.null_space
@@ -209,7 +207,12 @@ def tick_function(shape: ControllerShape):
             box_lo = jnp.minimum(jnp.maximum(LIMIT_RATE * (lo - q[a]), -vmax), 0.0)
             box_hi = jnp.maximum(jnp.minimum(LIMIT_RATE * (hi - q[a]), vmax), 0.0)
             c_safe, gamma = c.safety[1], c.safety[2]
-            G, g = -cl.jacobian, gamma * jnp.maximum(cl.pairs - c_safe, 0.0)
+            # the barriers at the integrated command, the servos' set point, which leads the
+            # measured joints by up to `windup` (a barrier on the measured q let the set point
+            # itself into the other arm: Panda start #18); to first order in that lead, so
+            # the clearances' kinematics at q serve both (at q_cmd they doubled the C tick)
+            at_command = cl.pairs + cl.jacobian @ (x.q_cmd[a] - q[a])
+            G, g = -cl.jacobian, gamma * jnp.maximum(at_command - c_safe, 0.0)
             filtered = project(qd, G, g, box_lo, box_hi)
             qd = jnp.where(c.safety[0] > 0, filtered, jnp.clip(qd, box_lo, box_hi))
             q_c = jnp.clip(x.q_cmd[a] + c.dt * qd, lo, hi)
