@@ -600,7 +600,7 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
                 )
         if s.record:
             for key in rec_keys:
-                rec[key].append(out[key])
+                rec[key].append(out[key].copy())
             rec["t"].append(t)
             rec["q"].append(data.qpos[lm.qadr])
             rec["phase"].append(PHASES.index(phase))
@@ -608,12 +608,14 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
             rec["object"].append(data.xpos[lm.object_body].copy())
             rec["fingers"].append(data.qpos[lm.f_q].copy())
             rec["finger_gap"].append(
-                out["finger_gap"] if closing else np.full(prob.finger_start.shape[:2], np.nan)
+                out["finger_gap"].copy()
+                if closing
+                else np.full(prob.finger_start.shape[:2], np.nan)
             )
             qpos_hist.append(data.qpos.copy())
         else:
             for key in ("twist_cmd", "pose"):
-                rec[key].append(out[key])
+                rec[key].append(out[key].copy())
             rec["phase"].append(PHASES.index(phase))
             rec["retreat"].append(retreat_now.copy())
         failed = _first_failure(checks)

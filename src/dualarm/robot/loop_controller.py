@@ -278,7 +278,9 @@ def with_capsules(sys, capsules: dict):
 class Controller:
     """The tick compiled for one :class:`ControllerShape`: :meth:`start` per run (the
     constants), then one :meth:`__call__` per tick → ``(buf, outputs)``, outputs as NumPy
-    arrays (copies: safe to keep).
+    arrays that the next call may overwrite (the C tick's are views of its output buffer, made
+    once: a dozen views a tick cost ≈ 20 µs): copy what is kept (:meth:`TickOutputs.full`
+    copies).
 
     ``evaluate``: ``"native"`` generated C (compiled once per shape and cached on disk; ≈ 20 s
     planar, a few minutes for the Panda, the first time), ``"xla"``, or ``"auto"`` (C where it
@@ -324,6 +326,12 @@ class Controller:
                 self.evaluation = "native"
         self._jit = jax.jit(packed) if self._single is None else None
         self._vector = self._single.lane(0) if self._single is not None else vector
+        if self._single is not None:  # the C kernel's output lane, viewed once
+            flat = self._single.outputs[0]
+            self._native_out = (
+                flat[: self._n_buf].reshape(self._buf_shape),
+                TickOutputs(flat, self._out_slices),
+            )
         self._in_views = self._views(self._vector)
         self._constants = constants
         self.traces = 0
@@ -350,10 +358,10 @@ class Controller:
     def __call__(self, x: TickInputs) -> tuple[np.ndarray, TickOutputs]:
         self._pack(x)
         if self._single is not None:
-            flat = self._single()[0].copy()
-        else:
-            assert self._jit is not None  # the XLA tick, made where there is no C one
-            flat = np.asarray(self._jit(self._vector, self._constants))
+            self._single()  # rewrites the views of _native_out in place
+            return self._native_out
+        assert self._jit is not None  # the XLA tick, made where there is no C one
+        flat = np.asarray(self._jit(self._vector, self._constants))
         return flat[: self._n_buf].reshape(self._buf_shape), TickOutputs(flat, self._out_slices)
 
     def trace_count(self) -> int:
@@ -378,7 +386,8 @@ class TickOutputs(dict):
         return key in self._slices or super().__contains__(key)
 
     def full(self) -> dict[str, np.ndarray]:
-        return {k: self[k] for k in self._slices}
+        """Every output, as copies."""
+        return {k: np.array(self[k]) for k in self._slices}
 
 
 _CONTROLLERS: dict[tuple, Controller] = {}
