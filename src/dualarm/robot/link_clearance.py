@@ -150,8 +150,12 @@ def clearance_terms(chain, q, J, Jd, hand, ob_ends, ob_radii, weight, d0, gain):
     minimum's derivative with the minimizer held, Danskin's theorem; the obstacles do not move
     with q), from one forward-mode Jacobian of the capsules' ends. Forward-mode through every
     pair's distance instead doubled the Panda's C tick (56 pairs, 7 tangents each)."""
-    ends, radii = arm_capsules(chain, q, hand)
-    ends_jac = jax.jacfwd(lambda qq: arm_capsules(chain, qq, hand)[0])(q)  # (S, 2, 3, n)
+    def capsules(qq):
+        ends, radii = arm_capsules(chain, qq, hand)
+        return ends, (ends, radii)
+
+    # the ends' Jacobian (S, 2, 3, n) and, from the same pass, the ends themselves
+    ends_jac, (ends, radii) = jax.jacfwd(capsules, has_aux=True)(q)
 
     def one(e, de, r):
         def against(oe, o_r, w):

@@ -179,7 +179,7 @@ def tick_function(shape: ControllerShape):
             T, J, Jd, wm, l2, qd = step(q[a], (p_d, R_d, twist))
             # the links' clearance to the other arm (sensed from its measured joints) and the
             # object, in this arm's null space
-            o_ends, o_radii = arm_capsules(chains[1 - a], jax.lax.stop_gradient(q[1 - a]), hand)
+            o_ends, o_radii = links[1 - a]  # sensed from its measured joints, above
             ends = jnp.concatenate([o_ends, ob_ends])
             radii = jnp.concatenate([o_radii, ob_radii])
             w_k = jnp.concatenate([jnp.full(o_radii.shape, weight[0]), weight[1:2]])
