@@ -18,7 +18,7 @@ from dualarm.scenario_kind import load_scenario
 
 pytest.importorskip("mujoco")
 
-from dualarm.robot.closed_loop import CHECKS, LoopProblem
+from dualarm.robot.closed_loop import CHECKS, LoopProblem, grid_view
 
 # ------------------------------------------------------------------------------ settings
 
@@ -296,3 +296,27 @@ def test_the_safety_filter_keeps_the_links_apart_where_they_once_met(robot, star
         closest = float(ds.link_clearance.values[approach].min())
     assert closest < s.link_clearance  # the links came within the clearance terms' reach
     assert closest > s.safety_distance - 0.005, closest
+
+
+@given(st.lists(st.integers(1, 4), min_size=1, max_size=3), st.integers(0, 5), st.data())
+def test_a_grid_of_indices_is_viewed_in_place(shape, start, data):
+    steps, span = [], 1  # row-major, each axis's step past the span of the axes inside it
+    for n in reversed(shape):
+        steps.insert(0, span * data.draw(st.integers(1, 3)))
+        span = steps[0] * n
+    index = start + sum(
+        np.arange(n).reshape([-1 if a == ax else 1 for a in range(len(shape))]) * step
+        for ax, (n, step) in enumerate(zip(shape, steps, strict=True))
+    )
+    base = np.arange(float(index.max() + 3))
+    view = grid_view(base, index)
+    np.testing.assert_array_equal(view, base[index])
+    view[...] = -1.0
+    assert (base[index] == -1.0).all() and (base == -1.0).sum() == index.size
+
+
+def test_indices_that_are_no_grid_are_refused():
+    with pytest.raises(ValueError, match="evenly spaced"):
+        grid_view(np.zeros(10), np.array([[0, 1], [3, 5]]))
+    with pytest.raises(ValueError, match="evenly spaced"):
+        grid_view(np.zeros(10), np.array([[0, 1], [1, 2]]))

@@ -308,3 +308,29 @@ def test_functions_are_keyed_on_their_constants_too(monkeypatch):
 def test_precision_below_float64_is_refused():
     with pytest.raises(NotUnrollableError, match="reduce_precision"):
         c_kernel(lambda x: jax.lax.reduce_precision(x, 8, 7), np.zeros(3))
+
+
+def test_a_single_run_computes_the_same_run_in_every_lane():
+    """A control loop's tick: the per-call input is written once and every lane runs it, so a
+    while loop stops when this run stops (zeros beside it once tripled the tick's QP)."""
+
+    def f(x, scale):
+        def body(c):
+            return c[0] + 1, c[1] * 1.5
+
+        n, v = jax.lax.while_loop(lambda c: c[1] < 100.0, body, (0, jnp.abs(x[0]) + 1e-3))
+        return n, v * scale
+
+    fn = native("single-lanes", f, (), np.zeros(2), np.float64(2.0))
+    one = fn.single_run()
+    one.set(1, 2.0)
+    vector = one.lane(0)
+    assert one.lane(0) is vector
+    for x0 in (3.0, 50.0, 0.01):
+        vector[:] = (x0, 0.0)
+        n, v = one()
+        want_n, want_v = jax.jit(f)(np.array([x0, 0.0]), 2.0)
+        assert int(n[0]) == int(want_n) and v[0] == float(want_v)
+        assert (one.inputs(0) == vector[:, None]).all()
+    with pytest.raises(ValueError, match="set"):
+        native("single-lanes-int", lambda i: i + 1, (), np.int64(3)).single_run().lane(0)

@@ -286,10 +286,13 @@ class NativeFunction:
 class SingleRun:
     """One run's input and output buffers for a :class:`NativeFunction`, allocated once.
 
-    :meth:`set` writes a leaf into every lane (the kernel computes ``LANES`` runs at once; the
-    lanes beyond the first compute copies and are ignored); :meth:`lane` is a writable view of
-    the first lane of an input, for values that change every call; :meth:`__call__` runs the
-    kernel and returns the first lane of every output as views, overwritten by the next call.
+    The kernel computes ``LANES`` runs at once; here every lane computes the same run and the
+    first one is read. :meth:`set` writes a leaf into every lane; :meth:`lane` is a writable
+    vector for an input that changes every call, copied into every lane by :meth:`__call__`
+    (lanes left with other inputs would cost time, not results: a ``while`` loop runs until
+    its slowest lane stops — a tick's QP iterated 3× longer with zeros beside it); ``__call__``
+    runs the kernel and returns the first lane of every output as views, overwritten by the
+    next call.
     """
 
     def __init__(self, fn: NativeFunction):
@@ -304,6 +307,7 @@ class SingleRun:
             *(a.ctypes.data for a in self._outs)
         )
         self.outputs = [a[:, 0] for a in self._outs]
+        self._per_call: list[tuple[np.ndarray, np.ndarray]] = []  # (every lane, the vector)
 
     def set(self, k: int, value) -> None:
         flat = np.asarray(value).reshape(-1)
@@ -312,9 +316,24 @@ class SingleRun:
         self._ins[k][...] = flat[:, None]
 
     def lane(self, k: int) -> np.ndarray:
-        return self._ins[k][:, 0]
+        if self._kinds[k] != "f":
+            raise ValueError(f"input {k} is not floating point: write it with set()")
+        for lanes, vector in self._per_call:
+            if lanes is self._ins[k]:
+                return vector
+        vector = self._ins[k][:, 0].copy()
+        self._per_call.append((self._ins[k], vector))
+        return vector
+
+    def inputs(self, k: int) -> np.ndarray:
+        """Input ``k`` as the kernel last read it, every lane: (size, LANES), read-only."""
+        view = self._ins[k].view()
+        view.flags.writeable = False
+        return view
 
     def __call__(self) -> list[np.ndarray]:
+        for lanes, vector in self._per_call:
+            lanes[...] = vector[:, None]
         self._fn(0, LANES, LANES, self._in_ptrs, self._out_ptrs)
         return self.outputs
 

@@ -24,6 +24,7 @@ checks. Success = every check passes (:data:`CHECKS`); the first to fail, and wh
 from __future__ import annotations
 
 import functools
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -344,6 +345,26 @@ def robot_scenario(sc, s: LoopSettings):
     return sc.model_copy(update={"gains": gains, "hybrid": hybrid})
 
 
+def grid_view(base: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``base[index]`` as a view, read and written in place, for a 1-D ``base`` and an index
+    array that is an evenly spaced grid (every arm's joints, actuators and fingers are laid out
+    alike in the MJCF): a tick then reads the joints without a gather."""
+    index = np.asarray(index)
+    start = int(index.flat[0])
+    steps = [int(np.take(index, 1, axis=ax).flat[0]) - start if n > 1 else 0
+             for ax, n in enumerate(index.shape)]  # fmt: skip
+    grid = start + sum(
+        np.arange(n).reshape([-1 if a == ax else 1 for a in range(index.ndim)]) * step
+        for ax, (n, step) in enumerate(zip(index.shape, steps, strict=True))
+    )
+    distinct = np.unique(index).size == index.size and min(steps, default=0) >= 0
+    if base.ndim != 1 or not distinct or not np.array_equal(grid, index):
+        raise ValueError(f"indices {index.tolist()} are not an evenly spaced grid")
+    return np.lib.stride_tricks.as_strided(
+        base[start:], shape=index.shape, strides=[step * base.strides[0] for step in steps]
+    )
+
+
 def _first_failure(checks: dict[str, bool | None]) -> str | None:
     return next((k for k in CHECKS if checks.get(k) is False), None)
 
@@ -369,7 +390,11 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     data.qpos[lm.f_z] = FINGER_RAISE
     data.ctrl[lm.f_az] = FINGER_RAISE
     mujoco.mj_forward(model, data)
-    obj0 = data.xpos[lm.object_body].copy()
+    # views into MuJoCo's buffers, made once: a tick reads and writes them without gathers
+    q_now, r_now = grid_view(data.qpos, lm.qadr), grid_view(data.qpos, lm.f_q)
+    arm_ctrl, finger_ctrl = grid_view(data.ctrl, lm.act), grid_view(data.ctrl, lm.f_act)
+    obj_now = data.xpos[lm.object_body]
+    obj0 = obj_now.copy()
     dt, n_sub = s.dt, s.substeps
     rng = np.random.default_rng(s.seed)
     sigma = np.array([s.noise_position, s.noise_position, s.noise_heading])
@@ -404,6 +429,8 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     first_collision = None
     jl_worst = 0.0
     touching = [False] * A
+    touch_sets = [[bool(c >> a & 1) for a in range(A)] for c in range(TIP_CODES + 1)]
+    contact_code = lm.contact_code.tolist()
     lifted_ok = None
     prev_pose: np.ndarray | None = None
     hold_pose, zeros_pose = None, np.zeros((A, 3))
@@ -420,8 +447,7 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     k = 0
     for k in range(max_ticks):
         t = k * dt
-        q = data.qpos[lm.qadr]
-        r = data.qpos[lm.f_q]
+        q, r = q_now, r_now  # views: read before this tick's steps
         noise = rng.standard_normal((A, A, 3)) * sigma if noisy else no_noise
         height = height0 + rise * min(1.0, t / RISE_TIME) if phase == "approach" else height0
         if rise and phase == "lower":
@@ -471,10 +497,10 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
                     j = int(np.argmin(np.minimum(q[a] - lo[a], hi[a] - q[a])))
                     retreat_log.append((t, f"{prob.sides[a]} arm, joint {j + 1}"))
         q_cmd = out["q_cmd"]
-        data.ctrl[lm.act] = out["ctrl"]
+        arm_ctrl[...] = out["ctrl"]
         # ---- phase logic (a supervisor; the laws themselves never switch on it)
         if phase == "approach":
-            data.ctrl[lm.f_act] = prob.finger_start
+            finger_ctrl[...] = prob.finger_start
             ok = bool(out["arrived"])
             arrived_since = (arrived_since if arrived_since is not None else t) if ok else None
             if arrived_since is not None and t - arrived_since >= SETTLE:  # not None: ok
@@ -507,14 +533,14 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
                         _hands_report(prob, out, q, lo, hi)
                     )
         elif phase == "lower":  # the raised fingertips down beside the object
-            data.ctrl[lm.f_act] = prob.finger_start
+            finger_ctrl[...] = prob.finger_start
             ramp = min(1.0, max(0.0, t - phase_t0 - descend) / LOWER_TIME)
             data.ctrl[lm.f_az] = FINGER_RAISE * (1.0 - ramp)
             if t - phase_t0 >= descend + LOWER_TIME + 0.1:
                 phase, phase_t0 = "close", t
                 times["close"] = t
         elif phase == "close":
-            data.ctrl[lm.f_act] = r + fkp_ratio * out["finger_velocity"]
+            finger_ctrl[...] = r + fkp_ratio * out["finger_velocity"]
             gap = out["finger_gap"]
             near = (gap <= 2 * FINGER_DONE_GAP).all()
             settled = t - phase_t0 >= FINGER_SETTLE  # the law's last millimetres are slow
@@ -536,7 +562,7 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
             assert squeeze_plan is not None  # made on entering the squeeze
             r0, unit, travel = squeeze_plan
             ramp = min(1.0, (t - phase_t0) / (0.7 * SQUEEZE_TIME))
-            data.ctrl[lm.f_act] = r0 + unit * (ramp * travel)[..., None]
+            finger_ctrl[...] = r0 + unit * (ramp * travel)[..., None]
             if t - phase_t0 >= SQUEEZE_TIME:
                 checks["fingers_hold"] = all(touching)
                 if not checks["fingers_hold"]:
@@ -551,7 +577,7 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
             if lm.lift_act is not None:
                 ramp = min(1.0, (t - times["lift"]) / LIFT_TIME)
                 data.ctrl[lm.lift_act] = s.lift * ramp
-            rise = float(data.xpos[lm.object_body][2] - obj0[2])
+            rise = float(obj_now[2] - obj0[2])
             if phase == "lift" and t - phase_t0 >= LIFT_TIME + 0.2:
                 lifted_ok = rise >= LIFT_FRACTION * s.lift and all(touching)
                 checks["lifted"] = lifted_ok
@@ -576,22 +602,25 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
         for _ in range(n_sub):
             mujoco.mj_step(model, data)
         # ---- monitors: the contacts after the steps (the joints' ranges: next tick's input)
-        nc = data.ncon
         seen_codes = 0
-        if nc:
-            g = data.contact.geom[:nc]
-            codes = lm.contact_code[g[:, 0], g[:, 1]]
-            seen_codes = int(np.bitwise_or.reduce(codes))
+        if data.ncon:
+            contact = data.contact
+            pairs = contact.geom.tolist()  # a few contacts: Python's ints beat numpy's calls
+            codes = [contact_code[i][j] for i, j in pairs]
+            for code in codes:
+                seen_codes |= code
             if seen_codes & COLLISION and checks["no_collision"]:
-                j = int(np.argmax(codes & COLLISION))
+                i, j = next(p for p, c in zip(pairs, codes, strict=True) if c & COLLISION)
                 checks["no_collision"] = False
-                first_collision = f"{lm.geom_names[g[j, 0]]} – {lm.geom_names[g[j, 1]]}"
+                first_collision = f"{lm.geom_names[i]} – {lm.geom_names[j]}"
                 reason = f"collision {first_collision} at t = {t:.3f} s"
             if seen_codes & TIP_CODES:  # how deep the fingertips press into the object
-                max_pen = max(max_pen, float(-data.contact.dist[:nc][codes & TIP_CODES > 0].min()))
-        touching = [bool(seen_codes >> a & 1) for a in range(A)]
+                dist = contact.dist.tolist()
+                deepest = min(d for d, c in zip(dist, codes, strict=True) if c & TIP_CODES)
+                max_pen = max(max_pen, -deepest)
+        touching = touch_sets[seen_codes & TIP_CODES]
         if phase in ("approach", "lower"):
-            moved = float(np.linalg.norm(data.xpos[lm.object_body] - obj0))
+            moved = math.dist(obj_now, obj0)
             if moved > PUSH_TOL:
                 checks["object_undisturbed"] = False
                 reason = (
@@ -602,11 +631,11 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
             for key in rec_keys:
                 rec[key].append(out[key].copy())
             rec["t"].append(t)
-            rec["q"].append(data.qpos[lm.qadr])
+            rec["q"].append(q_now.copy())
             rec["phase"].append(PHASES.index(phase))
             rec["retreat"].append(retreat_now.copy())
-            rec["object"].append(data.xpos[lm.object_body].copy())
-            rec["fingers"].append(data.qpos[lm.f_q].copy())
+            rec["object"].append(obj_now.copy())
+            rec["fingers"].append(r_now.copy())
             rec["finger_gap"].append(
                 out["finger_gap"].copy()
                 if closing
@@ -618,7 +647,7 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
                 rec[key].append(out[key].copy())
             rec["phase"].append(PHASES.index(phase))
             rec["retreat"].append(retreat_now.copy())
-        failed = _first_failure(checks)
+        failed = _first_failure(checks) if False in checks.values() else None
         if failed is not None or phase == "done":
             break
     wall = time.perf_counter() - wall0
@@ -654,7 +683,7 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
         "twist_error_linear_max": float(lin.max()) if lin.size else None,
         "twist_error_angular_rms": float(np.sqrt(np.mean(ang**2))) if ang.size else None,
         "twist_error_angular_max": float(ang.max()) if ang.size else None,
-        "object_rise": float(data.xpos[lm.object_body][2] - obj0[2]),
+        "object_rise": float(obj_now[2] - obj0[2]),
         "object_max_penetration": max_pen,
         "joint_limit_overshoot_max": jl_worst,
         "first_collision": first_collision,
