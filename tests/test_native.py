@@ -281,6 +281,18 @@ def test_run_time_indices_out_of_range_and_of_other_types():
     _exact("indices", f, x, i, (np.abs(i) % 3).astype(np.int32))
 
 
+def test_subnormals_are_flushed_to_zero_as_xla_does():
+    """XLA on the CPU computes with subnormals flushed (x * 2 of x = 1e-309 is 0): the C too,
+    bit for bit (once the C kept them, and a heading's sign flipped where an agent stood at
+    x = −2.2e-309)."""
+
+    def f(x):
+        return x * 2.0, jnp.sign(x), x * 1e-300, jnp.arctan2(x * 1e-10, x), x * 3.0 - x
+
+    tiny = np.array([-2.225073858507203e-309, 1e-310, 5e-324, -1e-300, 0.0, -0.0, 3.0, 1e-200])
+    _check("subnormals", f, np.resize(tiny, 12), rtol=0)
+
+
 def test_while_updates_its_carries_at_once():
     def f(x, y):
         def body(c):

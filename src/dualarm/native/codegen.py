@@ -14,7 +14,9 @@ at run time (small arrays: one select per candidate index, as the records of an 
 need).
 
 Arithmetic (+ − × ÷, √, comparisons, selects) is IEEE and contracted into nothing
-(``-ffp-contract=off``), so it rounds as XLA does under the AVX cap; exp, log, sin, cos, tan,
+(``-ffp-contract=off``), with subnormal inputs and results flushed to zero while a kernel runs
+(MXCSR's DAZ and FTZ bits, as XLA's CPU backend computes), so it rounds as XLA does under the AVX
+cap; exp, log, sin, cos, tan,
 atan, atan2, tanh, log1p, expm1 and pow come from glibc's vector math library (libmvec, within
 4 ulp), so results agree with the XLA evaluations to round-off, not bit for bit. Each lane's
 value depends only on its own inputs, so a run's result does not depend on its batch.
@@ -109,6 +111,9 @@ typedef double vd __attribute__((vector_size(32)));
 typedef long long vl __attribute__((vector_size(32)));
 typedef unsigned long long vu __attribute__((vector_size(32)));
 #define LANES 4
+/* MXCSR's flush-to-zero and denormals-are-zero bits, set while a kernel runs: XLA on the CPU
+   computes with both (x * 2 of a subnormal x is 0 there), and the C must round as it does */
+#define FLUSH_SUBNORMALS 0x8040u
 static inline vd bd(double x) { return (vd){x, x, x, x}; }
 static inline vl bl(long long x) { return (vl){x, x, x, x}; }
 static inline vd seld(vl m, vd a, vd b) { return (vd)((m & (vl)a) | (~m & (vl)b)); }
@@ -132,8 +137,9 @@ static inline vd vsqrt(vd a) { return __builtin_ia32_sqrtpd256(a); }
 static inline vd vfloor(vd a) { return __builtin_ia32_roundpd256(a, 0x09); } /* down */
 static inline vd vceil(vd a) { return __builtin_ia32_roundpd256(a, 0x0A); } /* up */
 static inline vd vrint(vd a) { return __builtin_ia32_roundpd256(a, 0x08); } /* to even */
-static inline vd vsign(vd a) {
-  return seld(a != a, a, seld(a > 0, bd(1.0), seld(a < 0, bd(-1.0), a)));
+static inline vd vsign(vd a) { /* ±0 keeps its sign; a subnormal is a zero (DAZ, as XLA) */
+  vd zero = (vd)((vl)a & bl((long long)0x8000000000000000ULL));
+  return seld(a != a, a, seld(a > 0, bd(1.0), seld(a < 0, bd(-1.0), zero)));
 }
 #define LANEWISE1(NAME, F) \
   static inline vd NAME(vd a) { vd r; for (int i = 0; i < LANES; i++) r[i] = F(a[i]); return r; }
@@ -820,9 +826,11 @@ def _emit_kernel(em: Emitter, closed, out_shape, avals, in_tree) -> Kernel:
         + "\n"
         + "\n".join(em.definitions)
         + "\nvoid kernel(long long begin, long long end, long long stride, void **in, void **out)"
-        + "\n{\n for (long long b = begin; b < end; b += LANES) {\n"
+        + "\n{\n unsigned int csr = __builtin_ia32_stmxcsr();"
+        + "\n __builtin_ia32_ldmxcsr(csr | FLUSH_SUBNORMALS);"
+        + "\n for (long long b = begin; b < end; b += LANES) {\n"
         + body
-        + "\n }\n}\n"
+        + "\n }\n __builtin_ia32_ldmxcsr(csr);\n}\n"
     )
     return Kernel(
         source=source,
