@@ -18,16 +18,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
 from dualarm.config import configure
-from dualarm.robot.closed_loop import CHECKS, LoopProblem
+from dualarm.robot.closed_loop import LoopProblem
 from dualarm.robot.loop_settings import LoopSettings, parse_loop
-from dualarm.robot.random_starts import iter_starts
+from dualarm.robot.start_sweep import StartDraws, run_starts, table
 from dualarm.scenario_kind import load_scenario
 
 SENSING = {
@@ -35,41 +32,6 @@ SENSING = {
     "noisy": {"noise_position": 0.001, "noise_heading": 0.01, "delay_ticks": 2},
 }
 OUT = Path(__file__).resolve().parent / "results" / "closed_loop_grasp.json"
-
-
-def table(rows: list[dict]) -> list[dict]:
-    """One line per (robot, law, sensing): the aggregate numbers."""
-    out = []
-    keys = sorted({(r["robot"], r["law"], r["sensing"]) for r in rows}, key=str)
-    for robot, law, sensing in keys:
-        rs = [r for r in rows if (r["robot"], r["law"], r["sensing"]) == (robot, law, sensing)]
-        ok = [r for r in rs if r["success"]]
-        fails = {c: sum(r["failed"] == c for r in rs) for c in CHECKS}
-        grasp = [r["metrics"]["time_to_grasp"] for r in ok]
-        lin = [r["metrics"]["twist_error_linear_rms"] for r in ok]
-        lin_all = [
-            r["metrics"]["twist_error_linear_rms"]
-            for r in rs
-            if r["metrics"]["twist_error_linear_rms"] is not None
-        ]
-        ang = [r["metrics"]["twist_error_angular_rms"] for r in ok]
-        out.append({
-            "robot": robot, "law": law, "sensing": sensing, "runs": len(rs),
-            "success": len(ok), "success_rate": len(ok) / len(rs) if rs else None,
-            "failed_first": {k: v for k, v in fails.items() if v},
-            "collisions": sum(r["checks"]["no_collision"] is False for r in rs),
-            "joint_limit_violations": sum(r["checks"]["joint_limits"] is False for r in rs),
-            "time_to_grasp_median_s": float(np.median(grasp)) if grasp else None,
-            "time_to_grasp_max_s": float(np.max(grasp)) if grasp else None,
-            # over the successful runs: a stalled arm cannot execute what the law commands
-            "twist_error_linear_rms_mean": float(np.mean(lin)) if lin else None,
-            "twist_error_angular_rms_mean": float(np.mean(ang)) if ang else None,
-            "twist_error_linear_rms_all_median": float(np.median(lin_all)) if lin_all else None,
-            "real_time_factor": sum(r["sim_s"] for r in rs) / sum(r["wall_s"] for r in rs),
-            "runs_with_retreat": sum(bool(r["metrics"].get("retreats")) for r in rs),
-            "successes_with_retreat": sum(bool(r["metrics"].get("retreats")) for r in ok),
-        })  # fmt: skip
-    return out
 
 
 def markdown(paths: list[Path]) -> str:
@@ -133,36 +95,32 @@ def main() -> None:
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     for robot in args.robots:
-        starts: list = []  # drawn once per arm pair, shared by its laws and sensing settings
-        stream = None
+        drawn: StartDraws | None = None  # once per arm pair, shared by its laws and sensings
         for law in args.laws:
             for sensing in args.sensing:
                 base = parse_loop(args.loop, LoopSettings(record=False))
                 settings = replace(base, **SENSING[sensing])
                 prob = LoopProblem(robot, sc, law, settings)
-                if stream is None:
-                    stream = iter_starts(prob, seed=1)
-                t_cfg = time.perf_counter()
-                for i in range(args.random_starts):
-                    if args.budget_s and time.perf_counter() - t_cfg > args.budget_s:
-                        break
-                    if i == len(starts):
-                        q_new, pose_new, draws = next(stream)
-                        starts.append((q_new, pose_new))
-                        meta[f"{robot}_start_draws"] = draws
-                    q0, pose0 = starts[i]
-                    res = prob.run(q0, settings=replace(settings, seed=i))
-                    row = res.summary()
-                    row.pop("settings")
-                    row.update(sensing=sensing, start=i, q0=q0.tolist(), pose0=pose0.tolist())
-                    rows.append(row)
-                    print(f"{robot} {law} {sensing} #{i}: {'ok' if res.success else res.failed} "
-                          f"({res.reason[:90]}) {res.sim_s:.1f} s sim, {res.wall_s:.1f} s wall",
-                          flush=True)  # fmt: skip
+                draws = drawn = drawn or StartDraws(prob, seed=1)
+
+                def on_row(row: dict, draws: StartDraws = draws, law: str = law) -> None:
+                    meta[f"{row['robot']}_start_draws"] = draws.draws
                     meta["load_average_end"] = os.getloadavg()
+                    rows.append(row)
+                    print(f"{row['robot']} {law} {row['sensing']} #{row['start']}: "
+                          f"{'ok' if row['success'] else row['failed']} ({row['reason'][:90]}) "
+                          f"{row['sim_s']:.1f} s sim, {row['wall_s']:.1f} s wall",
+                          flush=True)  # fmt: skip
                     args.out.write_text(
                         json.dumps({"meta": meta, "table": table(rows), "runs": rows}, indent=1)
                     )
+
+                done = run_starts(
+                    prob, draws, args.random_starts, settings=settings, sensing=sensing,
+                    budget_s=args.budget_s, on_row=on_row,
+                )  # fmt: skip
+                if done.interrupted:  # Ctrl-C: the rows so far are in args.out already
+                    raise SystemExit(f"interrupted at {robot} {law} {sensing}")
     for line in table(rows):
         print(json.dumps(line))
 

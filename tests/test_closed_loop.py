@@ -150,6 +150,46 @@ def test_a_blocked_arm_ends_with_a_reason_not_a_hang(planar):
     assert list(res.checks) == list(CHECKS)
 
 
+def _interrupt_at(t_stop: float):
+    def report(t: float, _t_max: float) -> None:
+        if t >= t_stop:
+            raise KeyboardInterrupt  # what Ctrl-C raises in the loop
+
+    return report
+
+
+@pytest.mark.slow
+def test_ctrl_c_ends_the_run_with_the_ticks_so_far(planar):
+    res = planar.run(planar.start_configuration(), report=_interrupt_at(0.5))
+    assert res.interrupted and not res.success
+    assert res.reason == "interrupted at t = 0.500 s, in phase approach", res.reason
+    ticks = res.metrics["ticks"]
+    assert ticks == 125 and res.sim_s == pytest.approx(ticks * planar.settings.dt)
+    assert {len(v) for v in res.records.values()} == {ticks} and len(res.qpos) == ticks
+    assert res.summary()["interrupted"] is True
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_the_command_line_writes_the_run_so_far(tmp_path, monkeypatch):
+    import xarray as xr
+
+    run = LoopProblem.run
+
+    def interrupted(self, q0, *, settings=None, report=None):
+        return run(self, q0, settings=settings, report=_interrupt_at(0.3))
+
+    monkeypatch.setattr(LoopProblem, "run", interrupted)
+    out = tmp_path / "run"
+    res = CliRunner().invoke(app, ["run", "grasp", "--robot", "mujoco", "--out", str(out)])
+    assert res.exit_code == 130, res.output
+    assert "interrupted: at t = 0.300 s, in phase approach; the run so far is in" in res.output
+    assert "Traceback" not in res.output
+    with xr.open_dataset(out / "robot.nc", engine="h5netcdf") as ds:
+        assert ds.sizes["time"] == 75
+    res = CliRunner().invoke(app, ["run", "grasp", "--robot", "mujoco"])
+    assert res.exit_code == 130 and "nothing written (give --out DIR" in res.output
+
+
 def test_an_unreachable_goal_is_refused_before_the_loop():
     res = CliRunner().invoke(
         app, ["run", "grasp", "--robot", "mujoco", "--set", "arms.agents.0.goal=[1.6, 0, 0]"]

@@ -207,6 +207,12 @@ def run(
         sc = load_scenario(scenario, set_ or [])
         evaluation = choose_evaluation(sc, evaluation)
         _announce(estimate(sc), yes, quiet=json_)
+        try:  # compiled code (XLA's and the generated C) kept across runs
+            enable_compilation_cache()
+        except OSError as exc:
+            raise ScenarioError(
+                "DUALARM_CACHE_DIR", f"cannot use it as a directory: {exc}"
+            ) from exc
         if robot is not None:  # reachability is checked here, before any simulation
             from dualarm.robot.run import CLOSED_LOOP, drive, plan_robot
 
@@ -223,12 +229,6 @@ def run(
                 return
         if loop:
             raise ScenarioError("--loop", "needs --robot mujoco or mujoco-panda (the closed loop)")
-        try:
-            enable_compilation_cache()
-        except OSError as exc:
-            raise ScenarioError(
-                "DUALARM_CACHE_DIR", f"cannot use it as a directory: {exc}"
-            ) from exc
         choices: dict[str, Any] = {
             "law": law,
             "solver": solver,

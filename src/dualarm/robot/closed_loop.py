@@ -26,6 +26,7 @@ from __future__ import annotations
 import functools
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -69,6 +70,7 @@ CHECKS = (
 )
 COLLISION = 1 << 7  # contact codes (LoopModel.contact_code): a contact that is a collision
 TIP_CODES = COLLISION - 1  # bits 0–6: a fingertip of that hand on the object
+REPORT_EVERY = 25  # ticks between progress reports (0.1 s at 250 Hz)
 SETTLE = 0.1  # s the hands must stay arrived before the fingers close
 SQUEEZE_TIME, SQUEEZE_DEPTH = 0.6, 0.006
 LOWER_TIME = 0.3  # s: the fingertips come down from above the object
@@ -184,6 +186,7 @@ class ClosedLoopResult:
     qpos: np.ndarray | None = None  # (ticks, nq) for replays and animations
     agents: list[str] = field(default_factory=list)
     sides: tuple[str, ...] = ()
+    interrupted: bool = False  # Ctrl-C: the ticks before it are kept
 
     @property
     def real_time_factor(self) -> float:
@@ -203,6 +206,7 @@ class ClosedLoopResult:
             "sim_s": self.sim_s,
             "wall_s": self.wall_s,
             "real_time_factor": self.real_time_factor,
+            "interrupted": self.interrupted,
             "settings": {k: v for k, v in self.settings.__dict__.items()},
         }
 
@@ -330,8 +334,17 @@ class LoopProblem:
         """(A, n): where a retreating arm goes, the scenario's start posture (its IK)."""
         return self.start_configuration()
 
-    def run(self, q0: np.ndarray, *, settings: LoopSettings | None = None) -> ClosedLoopResult:
-        return run_loop(self, q0, settings or self.settings)
+    def run(
+        self,
+        q0: np.ndarray,
+        *,
+        settings: LoopSettings | None = None,
+        report: Callable[[float, float], None] | None = None,
+    ) -> ClosedLoopResult:
+        """One grasp from joint angles ``q0`` (A, n); ``report(t, t_max)`` is called every
+        :data:`REPORT_EVERY` ticks (a progress bar); Ctrl-C ends the run with the ticks so
+        far (``interrupted``)."""
+        return run_loop(self, q0, settings or self.settings, report)
 
 
 def robot_scenario(sc, s: LoopSettings):
@@ -369,7 +382,12 @@ def _first_failure(checks: dict[str, bool | None]) -> str | None:
     return next((k for k in CHECKS if checks.get(k) is False), None)
 
 
-def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopResult:
+def run_loop(
+    prob: LoopProblem,
+    q0: np.ndarray,
+    s: LoopSettings,
+    report: Callable[[float, float], None] | None = None,
+) -> ClosedLoopResult:
     mujoco = import_mujoco()
     lm, pair = prob.lm, prob.pair
     model = lm.model
@@ -445,211 +463,224 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     retreat_log: list[tuple[float, str]] = []
     wall0 = time.perf_counter()
     k = 0
-    for k in range(max_ticks):
-        t = k * dt
-        q, r = q_now, r_now  # views: read before this tick's steps
-        noise = rng.standard_normal((A, A, 3)) * sigma if noisy else no_noise
-        height = height0 + rise * min(1.0, t / RISE_TIME) if phase == "approach" else height0
-        if rise and phase == "lower":
-            height = height0 + rise * max(0.0, 1.0 - (t - phase_t0) / descend)
-        if pair.kind == "spatial" and phase in ("lift", "hold"):
-            ramp = 1.0 if phase == "hold" else min(1.0, (t - phase_t0) / LIFT_TIME)
-            height = height0 + s.lift * ramp
-        holding = phase != "approach"
-        if holding and hold_pose is None:
-            assert prev_pose is not None  # the approach ran a tick before any other phase
-            hold_pose = prev_pose.copy()
-        retreat_now = retreating if phase == "approach" else no_retreat
-        buf, out = prob.tick(
-            TickInputs(buf, q, q_cmd, noise, height, float(holding),
-                       hold_pose if holding else zeros_pose, float(k == 0), retreat_now, r)
-        )  # fmt: skip
-        over = float(out["limit_excess"])
-        if over > jl_worst:
-            jl_worst = over
-            if over > JOINT_LIMIT_TOL and checks["joint_limits"]:
-                checks["joint_limits"] = False
-                reason = _limit_report(prob, q, lo_hw, hi_hw, t)
-        if not out["finite"]:
-            checks["hands_enclose" if phase == "approach" else "held"] = False
-            seen = out["seen"].round(4).tolist()
-            reason = f"the controller's command is not finite at t = {t:.3f} s (sensed {seen})"
-            break
-        if phase == "approach":
-            min_gap = min(min_gap, float(out["clearance_min"]))
-        prev_pose = out["pose"]
-        closing = phase in ("close", "squeeze")
-        if phase == "approach" and s.retreats:
-            # re-planning (engineering): an arm the law presses on a joint limit, away from its
-            # goal, for RETREAT_AFTER retreats in joint space (inside the tick) to its posture
-            for a in range(A):
-                if retreating[a]:
-                    err = prob.retreat_posture[a] - q[a]
-                    if np.abs(err).max() < RETREAT_DONE or t - retreat_t0[a] > RETREAT_MAX:
-                        retreating[a] = False
-                        stall_best = np.inf  # the stall watch restarts from here
-                    continue
-                pressing = out["pressing"][a] and out["away"][a]
-                blocked[a] = blocked[a] + dt if pressing else 0.0
-                if blocked[a] >= RETREAT_AFTER and retreats[a] < s.retreats:
-                    retreating[a], blocked[a], retreat_t0[a] = True, 0.0, t
-                    retreats[a] += 1
-                    j = int(np.argmin(np.minimum(q[a] - lo[a], hi[a] - q[a])))
-                    retreat_log.append((t, f"{prob.sides[a]} arm, joint {j + 1}"))
-        q_cmd = out["q_cmd"]
-        arm_ctrl[...] = out["ctrl"]
-        # ---- phase logic (a supervisor; the laws themselves never switch on it)
-        if phase == "approach":
-            finger_ctrl[...] = prob.finger_start
-            ok = bool(out["arrived"])
-            arrived_since = (arrived_since if arrived_since is not None else t) if ok else None
-            if arrived_since is not None and t - arrived_since >= SETTLE:  # not None: ok
-                checks["hands_enclose"] = True
-                phase, phase_t0 = "lower", t
-                times["lower"] = t
+    interrupted = False
+    try:
+        for k in range(max_ticks):
+            t = k * dt
+            if report is not None and k % REPORT_EVERY == 0:
+                report(t, max_ticks * dt)
+            q, r = q_now, r_now  # views: read before this tick's steps
+            noise = rng.standard_normal((A, A, 3)) * sigma if noisy else no_noise
+            height = height0 + rise * min(1.0, t / RISE_TIME) if phase == "approach" else height0
+            if rise and phase == "lower":
+                height = height0 + rise * max(0.0, 1.0 - (t - phase_t0) / descend)
+            if pair.kind == "spatial" and phase in ("lift", "hold"):
+                ramp = 1.0 if phase == "hold" else min(1.0, (t - phase_t0) / LIFT_TIME)
+                height = height0 + s.lift * ramp
+            holding = phase != "approach"
+            if holding and hold_pose is None:
+                assert prev_pose is not None  # the approach ran a tick before any other phase
+                hold_pose = prev_pose.copy()
+            retreat_now = retreating if phase == "approach" else no_retreat
+            buf, out = prob.tick(
+                TickInputs(buf, q, q_cmd, noise, height, float(holding),
+                           hold_pose if holding else zeros_pose, float(k == 0), retreat_now, r)
+            )  # fmt: skip
+            over = float(out["limit_excess"])
+            if over > jl_worst:
+                jl_worst = over
+                if over > JOINT_LIMIT_TOL and checks["joint_limits"]:
+                    checks["joint_limits"] = False
+                    reason = _limit_report(prob, q, lo_hw, hi_hw, t)
+            if not out["finite"]:
+                checks["hands_enclose" if phase == "approach" else "held"] = False
+                seen = out["seen"].round(4).tolist()
+                reason = f"the controller's command is not finite at t = {t:.3f} s (sensed {seen})"
+                break
+            if phase == "approach":
+                min_gap = min(min_gap, float(out["clearance_min"]))
+            prev_pose = out["pose"]
+            closing = phase in ("close", "squeeze")
+            if phase == "approach" and s.retreats:
+                # re-planning (engineering): an arm the law presses on a joint limit, away from its
+                # goal, for RETREAT_AFTER retreats in joint space (inside the tick) to its posture
+                for a in range(A):
+                    if retreating[a]:
+                        err = prob.retreat_posture[a] - q[a]
+                        if np.abs(err).max() < RETREAT_DONE or t - retreat_t0[a] > RETREAT_MAX:
+                            retreating[a] = False
+                            stall_best = np.inf  # the stall watch restarts from here
+                        continue
+                    pressing = out["pressing"][a] and out["away"][a]
+                    blocked[a] = blocked[a] + dt if pressing else 0.0
+                    if blocked[a] >= RETREAT_AFTER and retreats[a] < s.retreats:
+                        retreating[a], blocked[a], retreat_t0[a] = True, 0.0, t
+                        retreats[a] += 1
+                        j = int(np.argmin(np.minimum(q[a] - lo[a], hi[a] - q[a])))
+                        retreat_log.append((t, f"{prob.sides[a]} arm, joint {j + 1}"))
+            q_cmd = out["q_cmd"]
+            arm_ctrl[...] = out["ctrl"]
+            # ---- phase logic (a supervisor; the laws themselves never switch on it)
+            if phase == "approach":
+                finger_ctrl[...] = prob.finger_start
+                ok = bool(out["arrived"])
+                arrived_since = (arrived_since if arrived_since is not None else t) if ok else None
+                if arrived_since is not None and t - arrived_since >= SETTLE:  # not None: ok
+                    checks["hands_enclose"] = True
+                    phase, phase_t0 = "lower", t
+                    times["lower"] = t
+                else:
+                    progress = float(out["progress"])
+                    if retreating.any():
+                        stall_best = np.inf  # a retreat moves away from the goal on purpose
+                    elif stall_best == np.inf:
+                        stall_mark, stall_best = t, progress
+                    elif t - stall_mark >= s.stall_window:
+                        if progress > 0.99 * stall_best:
+                            if s.retreats and (retreats < s.retreats).all():
+                                # re-planning from a stall (a deadlock of the arms, a local
+                                # minimum the law holds): both arms back to the start posture
+                                retreating[:], blocked[:], retreat_t0[:] = 1.0, 0.0, t
+                                retreats += 1
+                                retreat_log.append((t, "both arms, stalled"))
+                            else:
+                                checks["hands_enclose"] = False
+                                reason = f"stalled (no progress in {s.stall_window:g} s): " + (
+                                    _hands_report(prob, out, q, lo, hi)
+                                )
+                        stall_mark, stall_best = t, progress
+                    if t >= s.approach_time and checks["hands_enclose"] is None:
+                        checks["hands_enclose"] = False
+                        reason = f"the hands did not arrive within {s.approach_time:g} s: " + (
+                            _hands_report(prob, out, q, lo, hi)
+                        )
+            elif phase == "lower":  # the raised fingertips down beside the object
+                finger_ctrl[...] = prob.finger_start
+                ramp = min(1.0, max(0.0, t - phase_t0 - descend) / LOWER_TIME)
+                data.ctrl[lm.f_az] = FINGER_RAISE * (1.0 - ramp)
+                if t - phase_t0 >= descend + LOWER_TIME + 0.1:
+                    phase, phase_t0 = "close", t
+                    times["close"] = t
+            elif phase == "close":
+                finger_ctrl[...] = r + fkp_ratio * out["finger_velocity"]
+                gap = out["finger_gap"]
+                near = (gap <= 2 * FINGER_DONE_GAP).all()
+                settled = t - phase_t0 >= FINGER_SETTLE  # the law's last millimetres are slow
+                if (gap <= FINGER_DONE_GAP).all() or near and (any(touching) or settled):
+                    phase, phase_t0 = "squeeze", t
+                    times["squeeze"] = t
+                    to_c = out["object_in_hand"][:, None, :] - r
+                    dist = np.linalg.norm(to_c, axis=2)
+                    squeeze_plan = (r.copy(), to_c / dist[..., None], gap + SQUEEZE_DEPTH)
+                elif t - phase_t0 >= s.finger_time:
+                    checks["fingers_hold"] = False
+                    worst = np.unravel_index(np.argmax(gap), gap.shape)
+                    reason = (
+                        f"the fingers did not close within {s.finger_time:g} s: "
+                        f"{prob.agents[worst[0]]} finger {worst[1] + 1} stopped "
+                        f"{gap[worst] * 1e3:.1f} mm from the object"
+                    )
+            elif phase == "squeeze":
+                assert squeeze_plan is not None  # made on entering the squeeze
+                r0, unit, travel = squeeze_plan
+                ramp = min(1.0, (t - phase_t0) / (0.7 * SQUEEZE_TIME))
+                finger_ctrl[...] = r0 + unit * (ramp * travel)[..., None]
+                if t - phase_t0 >= SQUEEZE_TIME:
+                    checks["fingers_hold"] = all(touching)
+                    if not checks["fingers_hold"]:
+                        miss = [a for a, on in zip(prob.agents, touching, strict=True) if not on]
+                        reason = (
+                            f"after the squeeze the fingertips of {', '.join(miss)} do not touch "
+                            "the object"
+                        )
+                    phase, phase_t0 = "lift", t
+                    times["lift"] = t
+            elif phase in ("lift", "hold"):
+                if lm.lift_act is not None:
+                    ramp = min(1.0, (t - times["lift"]) / LIFT_TIME)
+                    data.ctrl[lm.lift_act] = s.lift * ramp
+                rise = float(obj_now[2] - obj0[2])
+                if phase == "lift" and t - phase_t0 >= LIFT_TIME + 0.2:
+                    lifted_ok = rise >= LIFT_FRACTION * s.lift and all(touching)
+                    checks["lifted"] = lifted_ok
+                    if not lifted_ok:
+                        reason = (
+                            f"the object rose {rise * 1e3:.1f} mm of {s.lift * 1e3:.0f} mm "
+                            f"(touching: {touching})"
+                        )
+                    phase, phase_t0 = "hold", t
+                    times["hold"] = t
+                elif phase == "hold":
+                    if not (all(touching) and rise >= LIFT_FRACTION * s.lift):
+                        checks["held"] = False
+                        reason = (
+                            f"the object slipped {t - phase_t0:.2f} s into the hold (rise "
+                            f"{rise * 1e3:.1f} mm, touching {touching})"
+                        )
+                    elif t - phase_t0 >= s.hold:
+                        checks["held"] = True
+                        phase = "done"
+                        times["done"] = t
+            for _ in range(n_sub):
+                mujoco.mj_step(model, data)
+            # ---- monitors: the contacts after the steps (the joints' ranges: next tick's input)
+            seen_codes = 0
+            if data.ncon:
+                contact = data.contact
+                pairs = contact.geom.tolist()  # a few contacts: Python's ints beat numpy's calls
+                codes = [contact_code[i][j] for i, j in pairs]
+                for code in codes:
+                    seen_codes |= code
+                if seen_codes & COLLISION and checks["no_collision"]:
+                    i, j = next(p for p, c in zip(pairs, codes, strict=True) if c & COLLISION)
+                    checks["no_collision"] = False
+                    first_collision = f"{lm.geom_names[i]} – {lm.geom_names[j]}"
+                    reason = f"collision {first_collision} at t = {t:.3f} s"
+                if seen_codes & TIP_CODES:  # how deep the fingertips press into the object
+                    dist = contact.dist.tolist()
+                    deepest = min(d for d, c in zip(dist, codes, strict=True) if c & TIP_CODES)
+                    max_pen = max(max_pen, -deepest)
+            touching = touch_sets[seen_codes & TIP_CODES]
+            if phase in ("approach", "lower"):
+                moved = math.dist(obj_now, obj0)
+                if moved > PUSH_TOL:
+                    checks["object_undisturbed"] = False
+                    reason = (
+                        f"the object was pushed {moved * 1e3:.1f} mm before the fingers closed "
+                        f"(t = {t:.3f} s)"
+                    )
+            if s.record:
+                for key in rec_keys:
+                    rec[key].append(out[key].copy())
+                rec["t"].append(t)
+                rec["q"].append(q_now.copy())
+                rec["phase"].append(PHASES.index(phase))
+                rec["retreat"].append(retreat_now.copy())
+                rec["object"].append(obj_now.copy())
+                rec["fingers"].append(r_now.copy())
+                rec["finger_gap"].append(
+                    out["finger_gap"].copy()
+                    if closing
+                    else np.full(prob.finger_start.shape[:2], np.nan)
+                )
+                qpos_hist.append(data.qpos.copy())
             else:
-                progress = float(out["progress"])
-                if retreating.any():
-                    stall_best = np.inf  # a retreat moves away from the goal on purpose
-                elif stall_best == np.inf:
-                    stall_mark, stall_best = t, progress
-                elif t - stall_mark >= s.stall_window:
-                    if progress > 0.99 * stall_best:
-                        if s.retreats and (retreats < s.retreats).all():
-                            # re-planning from a stall (a deadlock of the arms, a local
-                            # minimum the law holds): both arms back to the start posture
-                            retreating[:], blocked[:], retreat_t0[:] = 1.0, 0.0, t
-                            retreats += 1
-                            retreat_log.append((t, "both arms, stalled"))
-                        else:
-                            checks["hands_enclose"] = False
-                            reason = f"stalled (no progress in {s.stall_window:g} s): " + (
-                                _hands_report(prob, out, q, lo, hi)
-                            )
-                    stall_mark, stall_best = t, progress
-                if t >= s.approach_time and checks["hands_enclose"] is None:
-                    checks["hands_enclose"] = False
-                    reason = f"the hands did not arrive within {s.approach_time:g} s: " + (
-                        _hands_report(prob, out, q, lo, hi)
-                    )
-        elif phase == "lower":  # the raised fingertips down beside the object
-            finger_ctrl[...] = prob.finger_start
-            ramp = min(1.0, max(0.0, t - phase_t0 - descend) / LOWER_TIME)
-            data.ctrl[lm.f_az] = FINGER_RAISE * (1.0 - ramp)
-            if t - phase_t0 >= descend + LOWER_TIME + 0.1:
-                phase, phase_t0 = "close", t
-                times["close"] = t
-        elif phase == "close":
-            finger_ctrl[...] = r + fkp_ratio * out["finger_velocity"]
-            gap = out["finger_gap"]
-            near = (gap <= 2 * FINGER_DONE_GAP).all()
-            settled = t - phase_t0 >= FINGER_SETTLE  # the law's last millimetres are slow
-            if (gap <= FINGER_DONE_GAP).all() or near and (any(touching) or settled):
-                phase, phase_t0 = "squeeze", t
-                times["squeeze"] = t
-                to_c = out["object_in_hand"][:, None, :] - r
-                dist = np.linalg.norm(to_c, axis=2)
-                squeeze_plan = (r.copy(), to_c / dist[..., None], gap + SQUEEZE_DEPTH)
-            elif t - phase_t0 >= s.finger_time:
-                checks["fingers_hold"] = False
-                worst = np.unravel_index(np.argmax(gap), gap.shape)
-                reason = (
-                    f"the fingers did not close within {s.finger_time:g} s: "
-                    f"{prob.agents[worst[0]]} finger {worst[1] + 1} stopped "
-                    f"{gap[worst] * 1e3:.1f} mm from the object"
-                )
-        elif phase == "squeeze":
-            assert squeeze_plan is not None  # made on entering the squeeze
-            r0, unit, travel = squeeze_plan
-            ramp = min(1.0, (t - phase_t0) / (0.7 * SQUEEZE_TIME))
-            finger_ctrl[...] = r0 + unit * (ramp * travel)[..., None]
-            if t - phase_t0 >= SQUEEZE_TIME:
-                checks["fingers_hold"] = all(touching)
-                if not checks["fingers_hold"]:
-                    miss = [a for a, on in zip(prob.agents, touching, strict=True) if not on]
-                    reason = (
-                        f"after the squeeze the fingertips of {', '.join(miss)} do not touch "
-                        "the object"
-                    )
-                phase, phase_t0 = "lift", t
-                times["lift"] = t
-        elif phase in ("lift", "hold"):
-            if lm.lift_act is not None:
-                ramp = min(1.0, (t - times["lift"]) / LIFT_TIME)
-                data.ctrl[lm.lift_act] = s.lift * ramp
-            rise = float(obj_now[2] - obj0[2])
-            if phase == "lift" and t - phase_t0 >= LIFT_TIME + 0.2:
-                lifted_ok = rise >= LIFT_FRACTION * s.lift and all(touching)
-                checks["lifted"] = lifted_ok
-                if not lifted_ok:
-                    reason = (
-                        f"the object rose {rise * 1e3:.1f} mm of {s.lift * 1e3:.0f} mm "
-                        f"(touching: {touching})"
-                    )
-                phase, phase_t0 = "hold", t
-                times["hold"] = t
-            elif phase == "hold":
-                if not (all(touching) and rise >= LIFT_FRACTION * s.lift):
-                    checks["held"] = False
-                    reason = (
-                        f"the object slipped {t - phase_t0:.2f} s into the hold (rise "
-                        f"{rise * 1e3:.1f} mm, touching {touching})"
-                    )
-                elif t - phase_t0 >= s.hold:
-                    checks["held"] = True
-                    phase = "done"
-                    times["done"] = t
-        for _ in range(n_sub):
-            mujoco.mj_step(model, data)
-        # ---- monitors: the contacts after the steps (the joints' ranges: next tick's input)
-        seen_codes = 0
-        if data.ncon:
-            contact = data.contact
-            pairs = contact.geom.tolist()  # a few contacts: Python's ints beat numpy's calls
-            codes = [contact_code[i][j] for i, j in pairs]
-            for code in codes:
-                seen_codes |= code
-            if seen_codes & COLLISION and checks["no_collision"]:
-                i, j = next(p for p, c in zip(pairs, codes, strict=True) if c & COLLISION)
-                checks["no_collision"] = False
-                first_collision = f"{lm.geom_names[i]} – {lm.geom_names[j]}"
-                reason = f"collision {first_collision} at t = {t:.3f} s"
-            if seen_codes & TIP_CODES:  # how deep the fingertips press into the object
-                dist = contact.dist.tolist()
-                deepest = min(d for d, c in zip(dist, codes, strict=True) if c & TIP_CODES)
-                max_pen = max(max_pen, -deepest)
-        touching = touch_sets[seen_codes & TIP_CODES]
-        if phase in ("approach", "lower"):
-            moved = math.dist(obj_now, obj0)
-            if moved > PUSH_TOL:
-                checks["object_undisturbed"] = False
-                reason = (
-                    f"the object was pushed {moved * 1e3:.1f} mm before the fingers closed "
-                    f"(t = {t:.3f} s)"
-                )
-        if s.record:
-            for key in rec_keys:
-                rec[key].append(out[key].copy())
-            rec["t"].append(t)
-            rec["q"].append(q_now.copy())
-            rec["phase"].append(PHASES.index(phase))
-            rec["retreat"].append(retreat_now.copy())
-            rec["object"].append(obj_now.copy())
-            rec["fingers"].append(r_now.copy())
-            rec["finger_gap"].append(
-                out["finger_gap"].copy()
-                if closing
-                else np.full(prob.finger_start.shape[:2], np.nan)
-            )
-            qpos_hist.append(data.qpos.copy())
-        else:
-            for key in ("twist_cmd", "pose"):
-                rec[key].append(out[key].copy())
-            rec["phase"].append(PHASES.index(phase))
-            rec["retreat"].append(retreat_now.copy())
-        failed = _first_failure(checks) if False in checks.values() else None
-        if failed is not None or phase == "done":
-            break
+                for key in ("twist_cmd", "pose"):
+                    rec[key].append(out[key].copy())
+                rec["phase"].append(PHASES.index(phase))
+                rec["retreat"].append(retreat_now.copy())
+            failed = _first_failure(checks) if False in checks.values() else None
+            if failed is not None or phase == "done":
+                break
+    except KeyboardInterrupt:  # Ctrl-C: the ticks recorded whole are kept, with the reason
+        interrupted = True
+        each_tick = [*rec.values(), qpos_hist] if s.record else [
+            rec[key] for key in ("twist_cmd", "pose", "phase", "retreat")
+        ]  # fmt: skip
+        kept = min(len(v) for v in each_tick)
+        for v in each_tick:
+            del v[kept:]
+        k = kept - 1
     wall = time.perf_counter() - wall0
     sim = (k + 1) * dt
     qn = data.qpos[lm.qadr]  # after the last steps (the ticks checked the ones before)
@@ -662,17 +693,19 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
     if not reason and phase != "done":
         reason = f"ended in phase {phase}"
     failed = _first_failure(checks)
-    success = failed is None and phase == "done"
+    success = failed is None and phase == "done" and not interrupted
     if success:
         reason = "grasped, lifted and held"
+    if interrupted:
+        reason = f"interrupted at t = {sim:.3f} s, in phase {phase}"
     # the command of tick k is executed over tick k → k+1; measured while the law commands
-    executed = _executed(np.asarray(rec["pose"]), dt)  # (ticks, A, 3), 0 at the first
+    executed = _executed(np.reshape(rec["pose"], (-1, A, 3)), dt)  # (ticks, A, 3), 0 at the first
     rec["twist_exe"] = list(executed)
     # … and not while an arm retreats (it then executes a joint-space motion, not the law's)
-    retreat_any = np.asarray(rec["retreat"]).reshape(len(rec["phase"]), -1).any(axis=1)
+    retreat_any = np.reshape(rec["retreat"], (len(rec["phase"]), A)).any(axis=1)
     law_ticks = (np.asarray(rec["phase"]) == 0) & ~retreat_any
     under_law = np.asarray(law_ticks)[:-1]
-    tc = np.asarray(rec["twist_cmd"])[:-1][under_law]
+    tc = np.reshape(rec["twist_cmd"], (-1, A, 3))[:-1][under_law]
     te = executed[1:][under_law]
     lin = np.linalg.norm(tc[..., :2] - te[..., :2], axis=-1) if len(tc) else np.zeros((0, A))
     ang = np.abs(tc[..., 2] - te[..., 2]) if len(tc) else np.zeros((0, A))
@@ -700,7 +733,7 @@ def run_loop(prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> ClosedLoopRe
         robot=prob.robot, law=prob.law, settings=s, success=success, failed=failed,
         reason=reason, checks=checks, times=times, metrics=metrics, wall_s=wall, sim_s=sim,
         records=records, qpos=np.asarray(qpos_hist) if s.record else None,
-        agents=prob.agents, sides=prob.sides,
+        agents=prob.agents, sides=prob.sides, interrupted=interrupted,
     )  # fmt: skip
 
 

@@ -150,6 +150,7 @@ def clearance_terms(chain, q, J, Jd, hand, ob_ends, ob_radii, weight, d0, gain):
     minimum's derivative with the minimizer held, Danskin's theorem; the obstacles do not move
     with q), from one forward-mode Jacobian of the capsules' ends. Forward-mode through every
     pair's distance instead doubled the Panda's C tick (56 pairs, 7 tangents each)."""
+
     def capsules(qq):
         ends, radii = arm_capsules(chain, qq, hand)
         return ends, (ends, radii)

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from dualarm.console import err_console, fail
 from dualarm.errors import ScenarioError
 from dualarm.outputs import atomic_file, write_text_atomic
 from dualarm.robot.closed_loop import ClosedLoopResult, LoopProblem
@@ -97,6 +98,39 @@ def write_loop_outputs(result: ClosedLoopResult, summary: dict, out: Path) -> di
     return written
 
 
+def _run(plan, sc, law: str, settings, *, quiet: bool) -> tuple[ClosedLoopResult, LoopProblem]:
+    """The problem made (its C tick compiled on an arm pair's first run) and run once, with a
+    progress bar on stderr unless ``quiet``; Ctrl-C while compiling exits 130."""
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.fields[when]}"),
+        TimeElapsedColumn(),
+        console=err_console(),
+        transient=True,
+        disable=quiet,
+    ) as bar:
+        task = bar.add_task(
+            f"{plan.robot}: preparing the controller (an arm pair's first run compiles it, "
+            "about a minute)",
+            total=None,
+            when="",
+        )
+        try:
+            prob = LoopProblem(plan.robot, sc, law, settings)
+        except KeyboardInterrupt:
+            fail("while preparing the controller; nothing written", 130, "interrupted")
+        bar.update(task, description=f"closed loop {plan.robot}")
+
+        def report(t: float, t_max: float) -> None:
+            bar.update(task, completed=t, total=t_max, when=f"t = {t:.1f} s (at most {t_max:g})")
+
+        q0 = np.stack([plan.q0[side] for side in prob.sides])
+        return prob.run(q0, report=None if quiet else report), prob
+
+
 def run_closed_loop_command(
     sc,
     plan,
@@ -116,10 +150,16 @@ def run_closed_loop_command(
     if not settings.record and (plot is not None or animate is not None or out is not None):
         option = "--plot" if plot is not None else "--animate" if animate is not None else "--out"
         raise ScenarioError(option, "needs the run's ticks: drop --loop record=false")
-    prob = LoopProblem(plan.robot, sc, law or sc.arms.law, settings)
-    q0 = np.stack([plan.q0[side] for side in prob.sides])
-    result = prob.run(q0)
+    result, prob = _run(plan, sc, law or sc.arms.law, settings, quiet=json_)
     summary = loop_summary(result, sc.name)
+    if result.interrupted:
+        when = result.reason.removeprefix("interrupted ")  # "at t = … s, in phase …"
+        if out is None:
+            keep = "nothing written (give --out DIR to keep it)"
+            fail(f"{when}; {keep}", 130, "interrupted")
+        written = write_loop_outputs(result, summary, out)
+        kept = written.get("robot", written["summary"])
+        fail(f"{when}; the run so far is in {kept}", 130, "interrupted")
     if out is not None:
         write_loop_outputs(result, summary, out)
     if plot is not None or animate is not None:

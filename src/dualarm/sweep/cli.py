@@ -109,7 +109,11 @@ def sweep(
     scenario: Scenario,
     vary: Vary = None,
     random_starts: Annotated[
-        int | None, typer.Option(help="Also draw N random feasible starts for every agent")
+        int | None,
+        typer.Option(
+            help="Also draw N random feasible starts for every agent (with --robot: N random "
+            "arm starts)"
+        ),
     ] = None,
     seed: Annotated[int, typer.Option(help="Seed of --random-starts")] = 0,
     set_: Set = None,
@@ -121,10 +125,38 @@ def sweep(
         Path | None, typer.Option(help="Write sweep.nc, sweep.csv and summary.json here")
     ] = None,
     evaluation: Evaluation = "auto",
+    robot: Annotated[
+        str | None,
+        typer.Option(
+            help="mujoco or mujoco-panda: the closed-loop grasp from --random-starts N random "
+            "arm starts (docs/robot.md)"
+        ),
+    ] = None,
+    loop: Annotated[
+        list[str] | None,
+        typer.Option("--loop", help="With --robot: a closed-loop setting KEY=VALUE (repeatable)"),
+    ] = None,
     json_: Json = False,
     yes: Yes = False,
 ) -> None:
     """Run every combination of the varied keys as batched runs; one table row per run."""
+    if robot is not None:
+        agent_only = {"--vary": bool(vary), "--workers": workers is not None,
+                      "--scheduler": scheduler is not None, "--chunk-size": chunk_size != 64,
+                      "--evaluation": evaluation != "auto"}  # fmt: skip
+        for option, given in agent_only.items():
+            if given:
+                _fail(f"{option}: not with --robot (a sweep of random arm starts; its settings "
+                      "are --loop KEY=VALUE)")  # fmt: skip
+        from dualarm.robot.sweep_command import run_start_sweep_command
+
+        run_start_sweep_command(
+            scenario, robot=robot, count=random_starts, seed=seed, law=resolve_law(law),
+            set_=set_, loop=loop, out=out, json_=json_, yes=yes,
+        )  # fmt: skip
+        return
+    if loop:
+        _fail("--loop: needs --robot mujoco or mujoco-panda (the closed loop)")
     try:
         if not vary and random_starts is None:
             raise ScenarioError("--vary", "give at least one --vary key=… or --random-starts N")
