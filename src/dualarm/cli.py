@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from dualarm.config import configure
-from dualarm.console import err_console, fail, plain
+from dualarm.console import err_console, fail, plain, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.fallback import EvaluationFallbackWarning
 from dualarm.laws.registry import resolve_law
@@ -239,16 +239,7 @@ def run(
         if json_:
             traj = simulate(sc, **choices)
         else:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-            with Progress(
-                TextColumn("[bold]{task.description}"),
-                BarColumn(),
-                TextColumn("t = {task.completed:.3g} / {task.total:.3g} s"),
-                TimeElapsedColumn(),
-                console=err_console(),
-                transient=True,
-            ) as bar:
+            with progress_bar("t = {task.completed:.3g} / {task.total:.3g} s") as bar:
                 # compiling (seconds, cold) until the first segment reports
                 task = bar.add_task(f"{plain(sc.name)} (compiling)", total=sc.solver.t_max)
                 traj = simulate(

@@ -14,6 +14,7 @@ import typer
 
 if TYPE_CHECKING:
     from rich.console import Console
+    from rich.progress import Progress
 
 
 @functools.cache
@@ -22,6 +23,24 @@ def err_console() -> Console:
     from rich.console import Console
 
     return Console(stderr=True)
+
+
+def progress_bar(*columns: str, quiet: bool = False) -> Progress:
+    """A transient progress bar on stderr: the task's description, a bar, ``columns`` (text
+    templates of the task, e.g. ``"{task.fields[when]}"``; ``"m/n"``: done of total), the time
+    elapsed. ``quiet``: shows nothing (``--json``)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    middle = [MofNCompleteColumn() if c == "m/n" else TextColumn(c) for c in columns]
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        *middle,
+        TimeElapsedColumn(),
+        console=err_console(),
+        transient=True,
+        disable=quiet,
+    )
 
 
 def plain(text: object) -> str:

@@ -275,7 +275,6 @@ class NativeFunction:
             )
         )
 
-
     def single_run(self) -> SingleRun:
         """Buffers for calling the kernel on ONE run again and again (a control loop's tick):
         allocated once, so a call costs the kernel and no conversions."""
@@ -303,9 +302,7 @@ class SingleRun:
         ]
         self._outs = [np.zeros((size, LANES), dtype) for size, dtype in fn._out_buffers]
         self._in_ptrs = (ctypes.c_void_p * len(self._ins))(*(a.ctypes.data for a in self._ins))
-        self._out_ptrs = (ctypes.c_void_p * len(self._outs))(
-            *(a.ctypes.data for a in self._outs)
-        )
+        self._out_ptrs = (ctypes.c_void_p * len(self._outs))(*(a.ctypes.data for a in self._outs))
         self.outputs = [a[:, 0] for a in self._outs]
         self._per_call: list[tuple[np.ndarray, np.ndarray]] = []  # (every lane, the vector)
 

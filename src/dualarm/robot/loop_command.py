@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from dualarm.console import err_console, fail
+from dualarm.console import fail, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.outputs import atomic_file, write_text_atomic
 from dualarm.robot.closed_loop import ClosedLoopResult, LoopProblem
@@ -98,30 +98,23 @@ def write_loop_outputs(result: ClosedLoopResult, summary: dict, out: Path) -> di
     return written
 
 
-def _run(plan, sc, law: str, settings, *, quiet: bool) -> tuple[ClosedLoopResult, LoopProblem]:
-    """The problem made (its C tick compiled on an arm pair's first run) and run once, with a
-    progress bar on stderr unless ``quiet``; Ctrl-C while compiling exits 130."""
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+def prepared_problem(robot: str, sc, law: str, settings) -> LoopProblem:
+    """The closed loop's problem (its C tick compiled on an arm pair's first run, about a
+    minute); Ctrl-C meanwhile exits 130 with one line."""
+    try:
+        return LoopProblem(robot, sc, law, settings)
+    except KeyboardInterrupt:
+        fail("while preparing the controller; nothing written", 130, "interrupted")
 
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        TextColumn("{task.fields[when]}"),
-        TimeElapsedColumn(),
-        console=err_console(),
-        transient=True,
-        disable=quiet,
-    ) as bar:
-        task = bar.add_task(
-            f"{plan.robot}: preparing the controller (an arm pair's first run compiles it, "
-            "about a minute)",
-            total=None,
-            when="",
-        )
-        try:
-            prob = LoopProblem(plan.robot, sc, law, settings)
-        except KeyboardInterrupt:
-            fail("while preparing the controller; nothing written", 130, "interrupted")
+
+PREPARING = "{robot}: preparing the controller (an arm pair's first run compiles it: a minute)"
+
+
+def _run(plan, sc, law: str, settings, *, quiet: bool) -> tuple[ClosedLoopResult, LoopProblem]:
+    """The problem made and run once, with a progress bar on stderr unless ``quiet``."""
+    with progress_bar("{task.fields[when]}", quiet=quiet) as bar:
+        task = bar.add_task(PREPARING.format(robot=plan.robot), total=None, when="")
+        prob = prepared_problem(plan.robot, sc, law, settings)
         bar.update(task, description=f"closed loop {plan.robot}")
 
         def report(t: float, t_max: float) -> None:

@@ -11,10 +11,11 @@ from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
-from dualarm.console import err_console, fail
+from dualarm.console import err_console, fail, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.outputs import check_dir, write_text_atomic
 from dualarm.robot.closed_loop import CLOSED_LOOP_ROBOTS, LoopProblem
+from dualarm.robot.loop_command import PREPARING, prepared_problem
 from dualarm.robot.loop_settings import LoopSettings, parse_loop
 from dualarm.robot.start_sweep import StartDraws, StartSweep, run_starts, sensing_label, table
 
@@ -113,27 +114,9 @@ def _duration(count: int, robot: str) -> str:
 
 
 def _run(sc, robot: str, law: str, settings: LoopSettings, count: int, seed: int, *, quiet: bool):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    with Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("{task.fields[ok]}"),
-        TimeElapsedColumn(),
-        console=err_console(),
-        transient=True,
-        disable=quiet,
-    ) as bar:
-        task = bar.add_task(
-            f"{robot}: preparing the controller (an arm pair's first run compiles it)",
-            total=count,
-            ok="",
-        )
-        try:
-            prob = LoopProblem(robot, sc, law, settings)
-        except KeyboardInterrupt:
-            fail("while preparing the controller; nothing written", 130, "interrupted")
+    with progress_bar("m/n", "{task.fields[ok]}", quiet=quiet) as bar:
+        task = bar.add_task(PREPARING.format(robot=robot), total=count, ok="")
+        prob = prepared_problem(robot, sc, law, settings)
         bar.update(task, description=f"sweep {robot}")
         draws = StartDraws(prob, seed=seed)
         successes = 0

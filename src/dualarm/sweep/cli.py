@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from dualarm.console import err_console, fail, plain
+from dualarm.console import err_console, fail, plain, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.laws.registry import resolve_law
 from dualarm.outputs import FIGURE_SUFFIXES, check_dir, check_file
@@ -66,18 +66,7 @@ def _run(
     )
     if quiet:
         return run_sweep(scenario, vary or [], **kwargs)
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    with Progress(
-        TextColumn("[bold]sweep"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("runs"),
-        TimeElapsedColumn(),
-        console=Console(stderr=True),
-        transient=True,
-    ) as bar:
+    with progress_bar("m/n", "runs") as bar:
         task = bar.add_task("sweep", total=None)
         return run_sweep(
             scenario,
