@@ -346,3 +346,16 @@ def test_a_single_run_computes_the_same_run_in_every_lane():
         assert (one.inputs(0) == vector[:, None]).all()
     with pytest.raises(ValueError, match="set"):
         native("single-lanes-int", lambda i: i + 1, (), np.int64(3)).single_run().lane(0)
+
+
+def test_output_shapes_are_traced_once_and_then_read_from_disk(monkeypatch):
+    def f(x, c):
+        return x * c["k"], {"sum": jnp.sum(x), "pair": jnp.stack([x, x])}
+
+    args = (np.zeros(3), {"k": np.float64(2.0)})
+    want = jax.eval_shape(f, *args)
+    assert native_build.output_shapes("shapes-once", f, (), *args) == want
+    monkeypatch.setattr(jax, "eval_shape", lambda *a: pytest.fail("traced again"))
+    assert native_build.output_shapes("shapes-once", f, (), *args) == want
+    with pytest.raises(pytest.fail.Exception, match="traced again"):  # other shapes: traced
+        native_build.output_shapes("shapes-once", f, (), np.zeros(4), args[1])

@@ -2,9 +2,16 @@
 vector loop per block of runs (:mod:`~dualarm.native.codegen`), compiled by the system's C
 compiler and cached on disk (:mod:`~dualarm.native.build`)."""
 
-from dualarm.native.build import NativeUnavailableError, native, preferred, unavailable_reason
+from dualarm.native.build import (
+    NativeUnavailableError,
+    native,
+    output_shapes,
+    preferred,
+    unavailable_reason,
+)
 from dualarm.native.codegen import LANES, c_kernel
 
 __all__ = [
-    "LANES", "NativeUnavailableError", "c_kernel", "native", "preferred", "unavailable_reason",
+    "LANES", "NativeUnavailableError", "c_kernel", "native", "output_shapes", "preferred",
+    "unavailable_reason",
 ]  # fmt: skip

@@ -155,7 +155,7 @@ class _CompileJob:
             os.replace(self._lib, self.target)  # atomic: no reader sees half a library
             if self.meta_path is not None:
                 with contextlib.suppress(OSError):  # the library still serves this process
-                    _write_meta(self.meta_path, self.meta)
+                    _write_pickle(self.meta_path, self.meta)
         finally:
             self._abandon()  # the folder, whatever happened (KeyboardInterrupt included)
         return self.target
@@ -416,7 +416,7 @@ def _generate_or_load(name, fn, static, example_args, in_tree, shapes, signature
     }
     if library.exists():
         with contextlib.suppress(OSError):
-            _write_meta(meta_path, meta)
+            _write_pickle(meta_path, meta)
         return NativeFunction(meta, library, signature)
     return NativeFunction(meta, _start_compile(kernel, library, meta, meta_path), signature)
 
@@ -432,10 +432,32 @@ def _read_meta(path: Path, in_tree) -> dict | None:
     return meta if meta.get("in_tree") == in_tree else None
 
 
-def _write_meta(path: Path, meta: dict) -> None:
+def _write_pickle(path: Path, value: Any) -> None:
     import pickle
 
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     with os.fdopen(fd, "wb") as fh:
-        pickle.dump(meta, fh)
+        pickle.dump(value, fh)
     os.replace(tmp, path)
+
+
+def output_shapes(name: str, fn: Callable, static: tuple, *example_args) -> Any:
+    """``jax.eval_shape(fn, *example_args)``, kept on disk beside the kernels and keyed as they
+    are (``name`` and ``static`` must determine ``fn``; the arguments' shapes; the package's
+    source): a warm process learns a large function's outputs without tracing it (the Panda's
+    closed-loop tick: 3.4 s of a 10 s command)."""
+    import pickle
+
+    leaves, in_tree = jax.tree.flatten(example_args)
+    shapes = tuple((np.shape(x), np.dtype(jax.numpy.result_type(x)).str) for x in leaves)
+    path = _cache_dir() / f"{_key(name + ':outputs', static, (str(in_tree), shapes))}.shapes"
+    try:
+        with path.open("rb") as fh:
+            return pickle.load(fh)
+    except Exception:  # missing or unreadable: traced again
+        pass
+    out = jax.eval_shape(fn, *example_args)
+    with contextlib.suppress(OSError):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _write_pickle(path, out)
+    return out

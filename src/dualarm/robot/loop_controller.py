@@ -26,7 +26,7 @@ from dualarm.fields.dipolar import agent_goals, with_structure
 from dualarm.fields.obstacles import ShapeSet
 from dualarm.laws.feedback import feedback
 from dualarm.laws.gradient import finger_velocities
-from dualarm.native import NativeUnavailableError, native, preferred
+from dualarm.native import NativeUnavailableError, native, output_shapes, preferred
 from dualarm.robot.chains import orientation_error
 from dualarm.robot.link_clearance import arm_capsules, clearance_terms
 from dualarm.robot.loop_settings import EVALUATIONS
@@ -294,7 +294,9 @@ class Controller:
         fn = tick_function(shape)
         self._in_sizes = [int(np.size(v)) for v in example]
         self._in_shapes = [np.shape(v) for v in example]
-        buf_shape, outs = jax.eval_shape(fn, _as_float(example), constants)
+        buf_shape, outs = output_shapes(
+            "closed_loop_tick", fn, (repr(shape),), _as_float(example), constants
+        )
         self._buf_shape = tuple(buf_shape.shape)
         self._n_buf = at = int(np.prod(self._buf_shape))
         self._out_slices: dict[str, tuple[int, int, tuple[int, ...]]] = {}
