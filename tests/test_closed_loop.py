@@ -169,6 +169,52 @@ def test_ctrl_c_ends_the_run_with_the_ticks_so_far(planar):
     assert res.summary()["interrupted"] is True
 
 
+class _OutputsThatStopAt(dict):
+    """A tick's outputs that raise Ctrl-C's KeyboardInterrupt when ``key`` is read."""
+
+    def __init__(self, out, key: str):
+        super().__init__()
+        self._out, self._key = out, key
+
+    def __getitem__(self, key):
+        if key == self._key:
+            raise KeyboardInterrupt
+        return self._out[key]
+
+
+@pytest.mark.slow
+def test_ctrl_c_in_the_middle_of_a_tick_keeps_only_whole_ticks(planar, monkeypatch):
+    """Interrupted while tick 60 is being recorded (its last record, the filtered joint
+    velocities): the 59 whole ticks are kept, every record the same length."""
+    real, calls = planar.tick, []
+
+    class Interrupting:
+        def start(self, constants):
+            real.start(constants)
+
+        def __call__(self, x):
+            buf, out = real(x)
+            calls.append(1)
+            return (buf, _OutputsThatStopAt(out, "qdot")) if len(calls) == 60 else (buf, out)
+
+    monkeypatch.setattr(planar, "tick", Interrupting())
+    res = planar.run(planar.start_configuration())
+    assert res.interrupted and res.metrics["ticks"] == 59
+    assert {len(v) for v in res.records.values()} == {59} and len(res.qpos) == 59
+
+
+@pytest.mark.slow
+def test_a_scenario_with_the_left_arm_first_grasps():
+    """The agents listed follower (left arm) first: its joints come second in the MJCF."""
+    sc = load_scenario("grasp")
+    arms = sc.arms.model_copy(update={"agents": list(reversed(sc.arms.agents))})
+    prob = LoopProblem("mujoco", sc.model_copy(update={"arms": arms}), "hybrid",
+                       LoopSettings(record=False))  # fmt: skip
+    assert prob.sides == ("left", "right")
+    res = prob.run(prob.start_configuration())
+    assert res.success, res.reason
+
+
 @pytest.mark.slow
 def test_ctrl_c_on_the_command_line_writes_the_run_so_far(tmp_path, monkeypatch):
     import xarray as xr
@@ -188,6 +234,21 @@ def test_ctrl_c_on_the_command_line_writes_the_run_so_far(tmp_path, monkeypatch)
         assert ds.sizes["time"] == 75
     res = CliRunner().invoke(app, ["run", "grasp", "--robot", "mujoco"])
     assert res.exit_code == 130 and "nothing written (give --out DIR" in res.output
+
+
+@pytest.mark.slow
+def test_ctrl_c_before_the_first_tick_writes_nothing(tmp_path, monkeypatch):
+    run = LoopProblem.run
+
+    def at_once(self, q0, *, settings=None, report=None):
+        return run(self, q0, settings=settings, report=_interrupt_at(0.0))
+
+    monkeypatch.setattr(LoopProblem, "run", at_once)
+    out = tmp_path / "run"
+    res = CliRunner().invoke(app, ["run", "grasp", "--robot", "mujoco", "--out", str(out)])
+    assert res.exit_code == 130, res.output
+    assert "before its first tick finished; nothing written" in " ".join(res.output.split())
+    assert not (out / "robot.nc").exists()
 
 
 def test_an_unreachable_goal_is_refused_before_the_loop():
@@ -340,10 +401,14 @@ def test_the_safety_filter_keeps_the_links_apart_where_they_once_met(robot, star
 
 @given(st.lists(st.integers(1, 4), min_size=1, max_size=3), st.integers(0, 5), st.data())
 def test_a_grid_of_indices_is_viewed_in_place(shape, start, data):
-    steps, span = [], 1  # row-major, each axis's step past the span of the axes inside it
+    steps, span = [], 1  # each axis's step past the span of the axes inside it, either sign
     for n in reversed(shape):
         steps.insert(0, span * data.draw(st.integers(1, 3)))
         span = steps[0] * n
+    signs = [data.draw(st.sampled_from([1, -1])) for _ in shape]
+    start += sum((n - 1) * step for n, step, sign in zip(shape, steps, signs, strict=True)
+                 if sign < 0)  # fmt: skip
+    steps = [step * sign for step, sign in zip(steps, signs, strict=True)]
     index = start + sum(
         np.arange(n).reshape([-1 if a == ax else 1 for a in range(len(shape))]) * step
         for ax, (n, step) in enumerate(zip(shape, steps, strict=True))
@@ -359,4 +424,8 @@ def test_indices_that_are_no_grid_are_refused():
     with pytest.raises(ValueError, match="evenly spaced"):
         grid_view(np.zeros(10), np.array([[0, 1], [3, 5]]))
     with pytest.raises(ValueError, match="evenly spaced"):
-        grid_view(np.zeros(10), np.array([[0, 1], [1, 2]]))
+        grid_view(np.zeros(10), np.array([[0, 1], [1, 2]]))  # overlapping
+    with pytest.raises(ValueError, match="evenly spaced"):
+        grid_view(np.zeros(10), np.array([8, 10, 12]))  # beyond the buffer
+    np.testing.assert_array_equal(grid_view(np.arange(30.0), np.array([[20, 21], [7, 8]])),
+                                  [[20, 21], [7, 8]])  # the left arm first  # fmt: skip

@@ -344,6 +344,7 @@ def test_a_single_run_computes_the_same_run_in_every_lane():
         want_n, want_v = jax.jit(f)(np.array([x0, 0.0]), 2.0)
         assert int(n[0]) == int(want_n) and v[0] == float(want_v)
         assert (one.inputs(0) == vector[:, None]).all()
+        assert np.float64(1e-310) * np.float64(3.0) != 0.0  # the caller's MXCSR is restored
     with pytest.raises(ValueError, match="set"):
         native("single-lanes-int", lambda i: i + 1, (), np.int64(3)).single_run().lane(0)
 

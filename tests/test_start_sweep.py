@@ -20,8 +20,8 @@ from dualarm.robot.sweep_command import MAX_STARTS  # noqa: E402
 STUDY = Path(__file__).resolve().parents[1] / "studies" / "results"
 
 
-def _sweep(*args: str):
-    return CliRunner().invoke(app, ["sweep", "grasp", *args])
+def _sweep(*args: str, scenario: str = "grasp"):
+    return CliRunner().invoke(app, ["sweep", scenario, *args])
 
 
 @pytest.mark.parametrize(
@@ -38,8 +38,11 @@ def _sweep(*args: str):
         (["--robot", "mujoco", "--random-starts", "3", "--loop", "noise_position=-1"],
          "--loop noise_position"),
         (["--robot", "mujoco", "--random-starts", "3", "--loop", "colour=red"], "unknown key"),
-        (["--robot", "mujoco", "--random-starts", "3", "--set", "agents.leader.start=[9,9,0]"],
-         "agents"),
+        (["--robot", "mujoco", "--random-starts", "3", "--set",
+          "arms.agents.leader.start=[9,9,0]"], "outside the right planar arm's reach"),
+        (["--robot", "mujoco", "--random-starts", "3", "--seed", "-1"], "--seed: -1"),
+        (["--robot", "mujoco", "--random-starts", "3", "--law", "nonsense"],
+         "--law: 'nonsense' is not one of"),
         (["--random-starts", "3", "--loop", "delay_ticks=2"], "--loop: needs --robot"),
     ],
 )  # fmt: skip
@@ -49,11 +52,18 @@ def test_bad_sweep_options_exit_2_with_one_line_before_running(args, words):
     assert words in " ".join(res.output.split()) and "Traceback" not in res.output, res.output
 
 
+def test_a_scenario_that_is_no_grasp_is_refused():
+    res = _sweep("--robot", "mujoco", "--random-starts", "3", scenario="fig4")
+    assert res.exit_code == 2 and "runs grasp scenarios" in res.output, res.output
+
+
 def test_an_output_folder_that_cannot_be_written_is_refused_first(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
     res = _sweep("--robot", "mujoco", "--random-starts", "2", "--out", str(blocker / "x"))
     assert res.exit_code == 2 and "--out" in res.output and "not a directory" in res.output
+    res = _sweep("--robot", "mujoco", "--random-starts", "2", "--out", str(blocker))
+    assert res.exit_code == 2 and "not a directory" in res.output
 
 
 @pytest.mark.slow

@@ -363,6 +363,8 @@ def grid_view(base: np.ndarray, index: np.ndarray) -> np.ndarray:
     array that is an evenly spaced grid (every arm's joints, actuators and fingers are laid out
     alike in the MJCF): a tick then reads the joints without a gather."""
     index = np.asarray(index)
+    if not index.size:
+        raise ValueError("no indices to view")
     start = int(index.flat[0])
     steps = [int(np.take(index, 1, axis=ax).flat[0]) - start if n > 1 else 0
              for ax, n in enumerate(index.shape)]  # fmt: skip
@@ -370,9 +372,12 @@ def grid_view(base: np.ndarray, index: np.ndarray) -> np.ndarray:
         np.arange(n).reshape([-1 if a == ax else 1 for a in range(index.ndim)]) * step
         for ax, (n, step) in enumerate(zip(index.shape, steps, strict=True))
     )
-    distinct = np.unique(index).size == index.size and min(steps, default=0) >= 0
-    if base.ndim != 1 or not distinct or not np.array_equal(grid, index):
+    inside = index.min() >= 0 and index.max() < base.size
+    distinct = np.unique(index).size == index.size
+    if base.ndim != 1 or not inside or not distinct or not np.array_equal(grid, index):
         raise ValueError(f"indices {index.tolist()} are not an evenly spaced grid")
+    # steps may be negative (a scenario whose first agent is the left arm: its joints come
+    # second in the MJCF); every entry the view reaches is one of base's, checked above
     return np.lib.stride_tricks.as_strided(
         base[start:], shape=index.shape, strides=[step * base.strides[0] for step in steps]
     )

@@ -150,9 +150,19 @@ def run_closed_loop_command(
         if out is None:
             keep = "nothing written (give --out DIR to keep it)"
             fail(f"{when}; {keep}", 130, "interrupted")
+        if not result.metrics["ticks"]:
+            fail(f"{when}, before its first tick finished; nothing written", 130, "interrupted")
         written = write_loop_outputs(result, summary, out)
         kept = written.get("robot", written["summary"])
         fail(f"{when}; the run so far is in {kept}", 130, "interrupted")
+    try:
+        return _report(result, prob, summary, out=out, plot=plot, animate=animate, json_=json_,
+                       allow_failure=allow_failure)  # fmt: skip
+    except KeyboardInterrupt:  # the run is done: writing its files and pictures was stopped
+        fail("after the run, while writing its outputs and figures", 130, "interrupted")
+
+
+def _report(result, prob, summary, *, out, plot, animate, json_, allow_failure) -> int:
     if out is not None:
         write_loop_outputs(result, summary, out)
     if plot is not None or animate is not None:

@@ -76,19 +76,19 @@ def run_starts(
     for i in range(count):
         if budget_s and time.perf_counter() - t0 > budget_s:
             break
-        try:
+        try:  # Ctrl-C anywhere in a run (drawing its start, its ticks, its report) ends here
             q0, pose0 = draws[i]
+            res = prob.run(q0, settings=replace(s, seed=s.seed + i))
+            if res.interrupted:
+                return StartSweep(rows, interrupted=True)
+            row = res.summary()
+            row.pop("settings")
+            row.update(sensing=sensing, start=i, q0=q0.tolist(), pose0=pose0.tolist())
+            rows.append(row)
+            if on_row is not None:
+                on_row(row)
         except KeyboardInterrupt:
             return StartSweep(rows, interrupted=True)
-        res = prob.run(q0, settings=replace(s, seed=s.seed + i))
-        if res.interrupted:
-            return StartSweep(rows, interrupted=True)
-        row = res.summary()
-        row.pop("settings")
-        row.update(sensing=sensing, start=i, q0=q0.tolist(), pose0=pose0.tolist())
-        rows.append(row)
-        if on_row is not None:
-            on_row(row)
     return StartSweep(rows)
 
 

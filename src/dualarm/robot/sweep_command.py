@@ -13,6 +13,7 @@ from typing import Any
 
 from dualarm.console import err_console, fail, progress_bar
 from dualarm.errors import ScenarioError
+from dualarm.laws.registry import resolve_law
 from dualarm.outputs import check_dir, write_text_atomic
 from dualarm.robot.closed_loop import CLOSED_LOOP_ROBOTS, LoopProblem
 from dualarm.robot.loop_command import PREPARING, prepared_problem
@@ -29,7 +30,9 @@ CSV_METRICS = (
 )  # fmt: skip
 
 
-def check_start_sweep(robot: str, count: int | None, yes: bool, out: Path | None) -> None:
+def check_start_sweep(
+    robot: str, count: int | None, seed: int, yes: bool, out: Path | None
+) -> None:
     """The options of a sweep of random arm starts, before anything is built."""
     if robot not in CLOSED_LOOP_ROBOTS:
         raise ScenarioError(
@@ -40,6 +43,8 @@ def check_start_sweep(robot: str, count: int | None, yes: bool, out: Path | None
         raise ScenarioError("--random-starts", "with --robot, give the number of arm starts: N")
     if count < 1:
         raise ScenarioError("--random-starts", f"{count}: give at least 1 start")
+    if seed < 0:
+        raise ScenarioError("--seed", f"{seed}: a seed is a whole number ≥ 0")
     if count > MAX_STARTS and not yes:
         raise ScenarioError(
             "--random-starts",
@@ -69,7 +74,8 @@ def run_start_sweep_command(
     from dualarm.scenario_kind import load_scenario
 
     try:
-        check_start_sweep(robot, count, yes, out)
+        check_start_sweep(robot, count, seed, yes, out)
+        law = resolve_law(law)
         assert count is not None  # checked above
         sc = load_scenario(scenario, set_ or [])
         plan_robot(sc, robot)  # a grasp scenario whose goals the arms reach

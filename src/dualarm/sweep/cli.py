@@ -140,7 +140,7 @@ def sweep(
         from dualarm.robot.sweep_command import run_start_sweep_command
 
         run_start_sweep_command(
-            scenario, robot=robot, count=random_starts, seed=seed, law=resolve_law(law),
+            scenario, robot=robot, count=random_starts, seed=seed, law=law,
             set_=set_, loop=loop, out=out, json_=json_, yes=yes,
         )  # fmt: skip
         return
