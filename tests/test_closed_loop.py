@@ -169,6 +169,15 @@ def test_ctrl_c_ends_the_run_with_the_ticks_so_far(planar):
     assert res.summary()["interrupted"] is True
 
 
+def _every_run_interrupted_at(t_stop: float, monkeypatch) -> None:
+    run = LoopProblem.run
+
+    def interrupted(self, q0, *, settings=None, report=None):
+        return run(self, q0, settings=settings, report=_interrupt_at(t_stop))
+
+    monkeypatch.setattr(LoopProblem, "run", interrupted)
+
+
 class _OutputsThatStopAt(dict):
     """A tick's outputs that raise Ctrl-C's KeyboardInterrupt when ``key`` is read."""
 
@@ -219,12 +228,7 @@ def test_a_scenario_with_the_left_arm_first_grasps():
 def test_ctrl_c_on_the_command_line_writes_the_run_so_far(tmp_path, monkeypatch):
     import xarray as xr
 
-    run = LoopProblem.run
-
-    def interrupted(self, q0, *, settings=None, report=None):
-        return run(self, q0, settings=settings, report=_interrupt_at(0.3))
-
-    monkeypatch.setattr(LoopProblem, "run", interrupted)
+    _every_run_interrupted_at(0.3, monkeypatch)
     out = tmp_path / "run"
     res = CliRunner().invoke(app, ["run", "grasp", "--robot", "mujoco", "--out", str(out)])
     assert res.exit_code == 130, res.output
@@ -238,12 +242,7 @@ def test_ctrl_c_on_the_command_line_writes_the_run_so_far(tmp_path, monkeypatch)
 
 @pytest.mark.slow
 def test_ctrl_c_before_the_first_tick_writes_nothing(tmp_path, monkeypatch):
-    run = LoopProblem.run
-
-    def at_once(self, q0, *, settings=None, report=None):
-        return run(self, q0, settings=settings, report=_interrupt_at(0.0))
-
-    monkeypatch.setattr(LoopProblem, "run", at_once)
+    _every_run_interrupted_at(0.0, monkeypatch)
     out = tmp_path / "run"
     res = CliRunner().invoke(app, ["run", "grasp", "--robot", "mujoco", "--out", str(out)])
     assert res.exit_code == 130, res.output
