@@ -169,13 +169,18 @@ def test_ctrl_c_ends_the_run_with_the_ticks_so_far(planar):
     assert res.summary()["interrupted"] is True
 
 
-def _every_run_interrupted_at(t_stop: float, monkeypatch) -> None:
+def _run_interrupted_at(t_stop: float, monkeypatch, out=None):
+    """``dualarm run grasp --robot mujoco [--out out]`` with Ctrl-C at ``t_stop`` (exit 130)."""
     run = LoopProblem.run
 
     def interrupted(self, q0, *, settings=None, report=None):
         return run(self, q0, settings=settings, report=_interrupt_at(t_stop))
 
     monkeypatch.setattr(LoopProblem, "run", interrupted)
+    args = ["run", "grasp", "--robot", "mujoco"] + ([] if out is None else ["--out", str(out)])
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 130 and "Traceback" not in res.output, res.output
+    return " ".join(res.output.split())
 
 
 class _OutputsThatStopAt(dict):
@@ -228,25 +233,19 @@ def test_a_scenario_with_the_left_arm_first_grasps():
 def test_ctrl_c_on_the_command_line_writes_the_run_so_far(tmp_path, monkeypatch):
     import xarray as xr
 
-    _every_run_interrupted_at(0.3, monkeypatch)
     out = tmp_path / "run"
-    res = CliRunner().invoke(app, ["run", "grasp", "--robot", "mujoco", "--out", str(out)])
-    assert res.exit_code == 130, res.output
-    assert "interrupted: at t = 0.300 s, in phase approach; the run so far is in" in res.output
-    assert "Traceback" not in res.output
+    said = _run_interrupted_at(0.3, monkeypatch, out)
+    assert "interrupted: at t = 0.300 s, in phase approach; the run so far is in" in said
     with xr.open_dataset(out / "robot.nc", engine="h5netcdf") as ds:
         assert ds.sizes["time"] == 75
-    res = CliRunner().invoke(app, ["run", "grasp", "--robot", "mujoco"])
-    assert res.exit_code == 130 and "nothing written (give --out DIR" in res.output
+    assert "nothing written (give --out DIR" in _run_interrupted_at(0.3, monkeypatch)
 
 
 @pytest.mark.slow
 def test_ctrl_c_before_the_first_tick_writes_nothing(tmp_path, monkeypatch):
-    _every_run_interrupted_at(0.0, monkeypatch)
     out = tmp_path / "run"
-    res = CliRunner().invoke(app, ["run", "grasp", "--robot", "mujoco", "--out", str(out)])
-    assert res.exit_code == 130, res.output
-    assert "before its first tick finished; nothing written" in " ".join(res.output.split())
+    said = _run_interrupted_at(0.0, monkeypatch, out)
+    assert "before its first tick finished; nothing written" in said
     assert not (out / "robot.nc").exists()
 
 

@@ -304,7 +304,7 @@ class SingleRun:
         self._in_ptrs = (ctypes.c_void_p * len(self._ins))(*(a.ctypes.data for a in self._ins))
         self._out_ptrs = (ctypes.c_void_p * len(self._outs))(*(a.ctypes.data for a in self._outs))
         self.outputs = [a[:, 0] for a in self._outs]
-        self._per_call: list[tuple[np.ndarray, np.ndarray]] = []  # (every lane, the vector)
+        self._per_call: dict[int, np.ndarray] = {}  # input → the vector copied into its lanes
 
     def set(self, k: int, value) -> None:
         flat = np.asarray(value).reshape(-1)
@@ -315,12 +315,9 @@ class SingleRun:
     def lane(self, k: int) -> np.ndarray:
         if self._kinds[k] != "f":
             raise ValueError(f"input {k} is not floating point: write it with set()")
-        for lanes, vector in self._per_call:
-            if lanes is self._ins[k]:
-                return vector
-        vector = self._ins[k][:, 0].copy()
-        self._per_call.append((self._ins[k], vector))
-        return vector
+        if k not in self._per_call:
+            self._per_call[k] = self._ins[k][:, 0].copy()
+        return self._per_call[k]
 
     def inputs(self, k: int) -> np.ndarray:
         """Input ``k`` as the kernel last read it, every lane: (size, LANES), read-only."""
@@ -329,8 +326,8 @@ class SingleRun:
         return view
 
     def __call__(self) -> list[np.ndarray]:
-        for lanes, vector in self._per_call:
-            lanes[...] = vector[:, None]
+        for k, vector in self._per_call.items():
+            self._ins[k][...] = vector[:, None]
         self._fn(0, LANES, LANES, self._in_ptrs, self._out_ptrs)
         return self.outputs
 
