@@ -65,15 +65,18 @@ def shape_rows(prefix: str) -> list[tuple[str, str]]:
     """The keys of every registered obstacle shape, the default (circle) first; a key that
     only some shapes have says which."""
     kinds = [DEFAULT_SHAPE] + [k for k in shape_names() if k != DEFAULT_SHAPE]
-    out: dict[str, tuple[str, list[str]]] = {}
+    out: dict[str, dict[str, list[str]]] = {}  # key → its default → the shapes with it
     for kind in kinds:
         for name, info in shape_class(kind).model_fields.items():
             default = f'"{DEFAULT_SHAPE}"' if name == "shape" else _show(info.default)
-            out.setdefault(name, (default, []))[1].append(kind)
+            out.setdefault(name, {}).setdefault(default, []).append(kind)
     out = {"name": out.pop("name"), **out}
     shown = {
-        name: default if len(have) == len(kinds) else f"{default} ({', '.join(have)})"
-        for name, (default, have) in out.items()
+        name: "; ".join(
+            default if len(have) == len(kinds) else f"{default} ({', '.join(have)})"
+            for default, have in defaults.items()
+        )
+        for name, defaults in out.items()
     }
     return [(f"{prefix}{name}", value) for name, value in shown.items()]
 

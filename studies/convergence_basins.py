@@ -1,7 +1,7 @@
 """The basin table of docs/convergence.md: every built-in end-effector scenario, every law,
 over random feasible starts (every agent, any heading), at the coarse step dt = 1e-3.
 
-    python studies/convergence_basins.py [--starts 1000] [--seed 1] [SCENARIO ...]
+    python studies/convergence_basins.py [--starts 1000] [--seed 1] [--laws L,…] [SCENARIO ...]
 
 Each cell is one ``dualarm sweep SCENARIO --law LAW --random-starts N --seed S --set
 solver.dt=1e-3 --set solver.t_max=30`` (plus the per-scenario settings below). Writes
@@ -43,6 +43,24 @@ CELLS = [
     ("fig4_first", "first", []),
     ("fig4_first", "first-z", []),
     ("fig4_first", "hybrid", []),
+    # the modulated law (the default): law and k left to it, on every built-in and a mixed world
+    *(
+        (name, "modulated", [])
+        for name in (
+            "fig4",
+            "fig5",
+            "fig6",
+            "fig7",
+            "robust",
+            "ring3",
+            "ring4",
+            "fig4_first",
+            "arm_link",
+            "cluttered",
+        )
+    ),  # fmt: skip
+    ("arm_link", "hybrid", ["field.k=6"]),
+    ("cluttered", "hybrid", []),
 ]
 
 
@@ -98,13 +116,20 @@ def main() -> None:
     parser.add_argument("names", nargs="*")
     parser.add_argument("--starts", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--laws", help="only these laws' cells (comma-separated)")
     args = parser.parse_args()
-    picked = [c for c in CELLS if not args.names or c[0] in args.names]
+    laws = args.laws.split(",") if args.laws else None
+    picked = [
+        c
+        for c in CELLS
+        if (not args.names or c[0] in args.names) and (laws is None or c[1] in laws)
+    ]
     rows = [cell(name, law, extra, args.starts, args.seed) for name, law, extra in picked]
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / "convergence_basins.json"
     # a partial rerun (named scenarios) replaces those rows and keeps the others
-    kept = json.loads(path.read_text()) if args.names and path.exists() else []
+    partial = bool(args.names or laws)
+    kept = json.loads(path.read_text()) if partial and path.exists() else []
     key = lambda r: (r["scenario"], r["law"], tuple(r["settings"]))  # noqa: E731
     fresh = {key(r) for r in rows}
     rows = [r for r in kept if key(r) not in fresh] + rows

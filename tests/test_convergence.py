@@ -99,6 +99,7 @@ def test_lone_agent_steered_field_never_increases():
             {"name": "object", "center": [0.0, 0.0], "radius": 0.1},
             {"name": "post", "center": [0.45, 0.3], "radius": 0.05},
         ],
+        "law": "hybrid",
         "field": {"k": 6.0},
         "solver": {"dt": 1e-3, "t_max": 20.0},
     }

@@ -38,7 +38,7 @@ from dualarm.trajectory import Trajectory
 
 
 def test_builtin_laws_and_kinds_are_registered():
-    assert set(law_names()) == {"first", "first-z", "second", "hybrid"}
+    assert set(law_names()) == {"first", "first-z", "second", "hybrid", "modulated", "cbf_qp"}
     assert law_aliases()["2"] == "second" and law_aliases()["1z"] == "first-z"
     assert {"end_effectors", "fingers", "network", "grasp"} <= set(registered_kinds())
     assert branch_name(0) == "turn_to_heading" and branch_name(4) == "arrive"

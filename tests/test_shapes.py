@@ -181,7 +181,7 @@ def test_capsule_survives_the_stored_toml(arm_link):
     [
         ({"agents.leader.start": [0.0, 0.36, 0.0]}, "agents.leader.start", "obstacles.link"),
         ({"agents.leader.goal": [0.3, 0.36, 0.0]}, "scenario", "agents.leader.goal lies inside"),
-        ({"obstacles.link.shape": "box"}, "obstacles.link.shape", "known: capsule, circle"),
+        ({"obstacles.link.shape": "cone"}, "obstacles.link.shape", "known: box, capsule, circle"),
         ({"obstacles.link.a": [0.0, 0.3, 0.2]}, "obstacles.link", "b: has 2 coordinates"),
         ({"obstacles.link.a": [0, 0, 1], "obstacles.link.b": [0, 0, 2]}, "obstacles.link", "2D"),
         ({"obstacles.link.b": [0.0, "x"]}, "obstacles.link.b.1", ""),

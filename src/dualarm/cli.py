@@ -126,7 +126,10 @@ def run(
         str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")
     ],
     law: Annotated[
-        str | None, typer.Option(help="1 (4.1), 2 (4.4), first-z or hybrid (from anywhere)")
+        str | None,
+        typer.Option(
+            help="1 (4.1), 2 (4.4), first-z, hybrid, modulated (default: any world) or cbf_qp"
+        ),
     ] = None,
     set_: Annotated[
         list[str] | None, typer.Option("--set", help="Override a field: key=value")

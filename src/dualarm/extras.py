@@ -18,6 +18,8 @@ EXTRAS: dict[str, tuple[str, str]] = {
     "distributed": ("cluster", "Dask distributed"),
     "plotly": ("view", "plotly (the interactive page)"),
     "imageio_ffmpeg": ("video", "imageio-ffmpeg (MP4 output)"),
+    "qpsolvers": ("baseline", "qpsolvers (the QP of the cbf_qp law)"),
+    "daqp": ("baseline", "DAQP (the QP solver of the cbf_qp law)"),
 }
 
 

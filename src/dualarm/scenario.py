@@ -224,7 +224,7 @@ class Scenario(StrictModel):
     kind: Literal["end_effectors"] = "end_effectors"
     name: str = "scenario"
     description: str = ""
-    law: Annotated[str, AfterValidator(registered_law)] = "hybrid"
+    law: Annotated[str, AfterValidator(registered_law)] = "modulated"
     theta_nh: ThetaNhReading = "dipole"
     field: FieldParams = FieldParams()
     gains: Gains = Gains()

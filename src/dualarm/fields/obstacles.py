@@ -96,6 +96,15 @@ class ObstacleShape(BaseModel):
         """A closed polygon (n', 2) of its boundary (first point repeated at the end)."""
         raise NotImplementedError
 
+    # --- optional ---------------------------------------------------------------------------
+    @staticmethod
+    def reference_point(p: dict[str, Any], xp: Any = np) -> Any | None:
+        """A point inside the core from which the whole shape is star-shaped (its centre),
+        for one obstacle's :meth:`parameters` ``p``; None: not known. The modulated law
+        (:mod:`dualarm.laws.modulated`) bends its flow around it; without one it bends
+        along the nearest point's normal, which can hold an agent on a flat face."""
+        return None
+
     def bounding_circle(self) -> tuple[np.ndarray, float]:
         """``(centre, radius)`` of a circle that contains it."""
         raise NotImplementedError

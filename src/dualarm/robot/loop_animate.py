@@ -84,6 +84,9 @@ def _scene(prob: LoopProblem, result: ClosedLoopResult, idx: np.ndarray, size: i
     right.set_aspect("equal")
     right.tick_params(labelsize=6)
     right.set_title("the agents as the controller sees them", fontsize=8)
+    for other in prob.grasp.arms.obstacles:  # the field's other obstacles, any shape
+        if other.name != ob.name:
+            right.fill(*other.outline()[:, :2].T, fc=(0.2, 0.4, 0.9, 0.12), ec=(0.2, 0.4, 0.9))
     right.add_patch(plt.Circle(ob.center, ob.radius, fc="none", ec="0.6", ls="--", lw=0.8))
     obj = plt.Circle(ob.center, ob.radius, fc=(0.2, 0.4, 0.9, 0.25), ec=(0.2, 0.4, 0.9), lw=1)
     right.add_patch(obj)

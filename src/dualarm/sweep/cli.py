@@ -20,7 +20,9 @@ Vary = Annotated[
     typer.Option("--vary", help="key=start:stop:count[:log] or key=a,b,c (repeatable)"),
 ]
 Set = Annotated[list[str] | None, typer.Option("--set", help="Override a field in every run")]
-Law = Annotated[str | None, typer.Option(help="1 (4.1), 2 (4.4), first-z or hybrid")]
+Law = Annotated[
+    str | None, typer.Option(help="1 (4.1), 2 (4.4), first-z, hybrid, modulated or cbf_qp")
+]
 Workers = Annotated[
     int | None, typer.Option(help="Run on a local Dask cluster of N processes (extra: cluster)")
 ]

@@ -25,7 +25,8 @@ def circle_tuples(obstacles: list[Any]) -> list[tuple[float, float, float, str]]
 
 def shape_outlines(obstacles: list[Any], n: int = 96) -> list[tuple[np.ndarray, np.ndarray, str]]:
     """``(xs, ys, name)``: the closed outline of every obstacle that is not a circle."""
-    return [(*o.outline(n).T, o.name) for o in others_of(obstacle_models(obstacles))]
+    polygons = [(o.outline(n), o.name) for o in others_of(obstacle_models(obstacles))]
+    return [(poly[:, 0], poly[:, 1], name) for poly, name in polygons]
 
 
 def obstacle_extent(obstacles: list[Any]) -> tuple[list[list[float]], list[list[float]]]:

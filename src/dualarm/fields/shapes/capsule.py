@@ -53,6 +53,10 @@ class Capsule(ObstacleShape):
         t = xp.where(length_sq > 0, xp.clip(along / safe, 0.0, 1.0), 0.0)
         return xp.sum((q - (a + t[..., None] * ab)) ** 2, axis=-1)
 
+    @staticmethod
+    def reference_point(p: dict[str, Any], xp: Any = np) -> Any:
+        return (p["a"] + p["b"]) / 2.0
+
     def outline(self, n: int = 96) -> np.ndarray:
         """The stadium in the plane (x, y): two half circles joined by the sides."""
         a, b = np.asarray(self.a[:2], float), np.asarray(self.b[:2], float)

@@ -1,0 +1,151 @@
+"""The modulated law (laws/modulated.py): its attractor, its modulation at a boundary, its barrier,
+scale invariance, and arrival without collision from random starts in a mixed world."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dualarm.assemble import assemble_system, initial_poses
+from dualarm.batch import run_batch
+from dualarm.laws.feedback import feedback
+from dualarm.laws.modulated import (
+    Surroundings,
+    barrier_interval,
+    dipolar_attractor,
+    modulate,
+    surroundings,
+)
+from dualarm.scenario_kind import load_scenario
+from dualarm.sweep.axes import random_starts
+
+finite = st.floats(-5.0, 5.0, allow_nan=False)
+angle = st.floats(-np.pi, np.pi, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None)
+@given(x=finite, y=finite, gx=finite, gy=finite, th=angle, scale=st.floats(0.01, 100.0))
+def test_the_attractor_shrinks_the_distance_everywhere_and_is_homogeneous(x, y, gx, gy, th, scale):
+    q = jnp.array([[x, y]])
+    goal = jnp.array([[gx, gy, th]])
+    gain = jnp.array([8.0])
+    f = dipolar_attractor(q, goal, gain)
+    e = q - goal[:, :2]
+    dist = float(jnp.linalg.norm(e))
+    if dist > 1e-9:
+        # d‖e‖/dt = −Kv c ‖e‖ exactly (the turning part is perpendicular to e)
+        np.testing.assert_allclose(float(jnp.sum(e * f)) / dist, -8.0 * 0.5 * dist, rtol=1e-9)
+    scaled_q = goal[:, :2] + scale * e
+    np.testing.assert_allclose(
+        dipolar_attractor(scaled_q, goal, gain), scale * f, rtol=1e-9, atol=1e-12
+    )
+
+
+def test_the_attractor_arrives_from_behind_the_goal():
+    """Integrated alone, the flow from the front of the goal swings round and arrives along +n_d."""
+    goal = jnp.array([[0.0, 0.0, 0.0]])  # n_d = +x: arrival from x < 0, moving +x
+    q = jnp.array([[1.0, 0.01]])
+    gain = jnp.array([1.0])
+    q = jax.lax.fori_loop(0, 20000, lambda _, q: q + 1e-3 * dipolar_attractor(q, goal, gain), q)
+    f = dipolar_attractor(q, goal, gain)
+    assert float(jnp.linalg.norm(q)) < 1e-3
+    assert float(q[0, 0]) < 0 and float(f[0, 0]) > 0
+    assert abs(float(f[0, 1])) < 0.05 * abs(float(f[0, 0]))
+
+
+def _one_column(clearance, normal, reference, agent=False):
+    return Surroundings(
+        clearance=jnp.array([[clearance]]),
+        normal=jnp.array([[normal]]),
+        reference=jnp.array([[reference]]),
+        agent=jnp.array([[agent]]),
+        used=jnp.array([[True]]),
+        goal_clearance=jnp.array([[1.0]]),
+    )
+
+
+@settings(max_examples=80, deadline=None)
+@given(vx=finite, vy=finite, a=angle, tilt=st.floats(-1.1, 1.1), agent=st.booleans())
+def test_at_a_boundary_the_modulated_flow_never_points_inside(vx, vy, a, tilt, agent):
+    normal = np.array([np.cos(a), np.sin(a)])
+    tangent = np.array([-normal[1], normal[0]])
+    reference = normal + np.tan(tilt) * tangent
+    reference = reference / np.linalg.norm(reference)
+    s = _one_column(0.0, normal, reference, agent)
+    v = modulate(jnp.array([[vx, vy]]), s, jnp.array([1.0]))
+    assert float(jnp.dot(v[0], jnp.asarray(normal))) >= -1e-9 * (1 + abs(vx) + abs(vy))
+
+
+@settings(max_examples=60, deadline=None)
+@given(u=st.floats(-10, 10), th=angle, c=st.floats(0.0, 1.0), a=angle, agent=st.booleans())
+def test_the_barrier_interval_holds_and_contains_zero(u, th, c, a, agent):
+    normal = np.array([np.cos(a), np.sin(a)])
+    s = _one_column(c, normal, normal, agent)
+    heading = jnp.array([[np.cos(th), np.sin(th)]])
+    out = float(barrier_interval(jnp.array([u]), heading, s, jnp.array([8.0]))[0])
+    rate = 8.0 * (0.5 if agent else 1.0)
+    assert out * float(heading[0] @ normal) >= -rate * c - 1e-12
+    assert abs(out) <= abs(u) + 1e-12 and out * u >= 0  # clipped towards 0, never reversed
+    assert float(barrier_interval(jnp.array([0.0]), heading, s, jnp.array([8.0]))[0]) == 0.0
+
+
+def test_the_law_is_the_default_and_needs_no_k():
+    sc = load_scenario("cluttered")
+    assert sc.law == "modulated"
+    assert "k" not in sc.field.model_fields_set
+
+
+def test_commands_are_scale_free():
+    """Every length ×10: the same ω, ten times the u (no bound on u by default)."""
+    sc = load_scenario("cluttered", {"agents.leader.start": [0.3, 0.2, 1.0]})
+    sys1 = jax.tree.map(jnp.asarray, assemble_system(sc))
+    P = jnp.asarray(initial_poses(sc))
+    scale = 10.0
+
+    def scaled(x):
+        return x * scale
+
+    sys10 = sys1._replace(
+        goal=sys1.goal.at[:, :2].multiply(scale),
+        obstacle_center=scaled(sys1.obstacle_center),
+        obstacle_radius=scaled(sys1.obstacle_radius),
+        edge_b=scaled(sys1.edge_b),
+        shapes=jax.tree.map(scaled, sys1.shapes),  # every shape parameter is a length here
+    )
+    # the box's rotation (cos, sin of its angle) is not a length: restore it
+    groups = dict(sys10.shapes.groups)
+    groups["box"] = {**groups["box"], "rotation": sys1.shapes.groups["box"]["rotation"]}
+    sys10 = sys10._replace(shapes=type(sys1.shapes)(groups))
+    out1 = feedback(sys1, P, "modulated", "dipole")
+    out10 = feedback(sys10, P.at[:, :2].multiply(scale), "modulated", "dipole")
+    np.testing.assert_allclose(out10.u, scale * out1.u, rtol=1e-9)
+    np.testing.assert_allclose(out10.omega, out1.omega, rtol=1e-9, atol=1e-12)
+
+
+def test_surroundings_see_every_shape_with_unit_normals():
+    sc = load_scenario("cluttered")
+    sys = jax.tree.map(jnp.asarray, assemble_system(sc))
+    P = jnp.asarray(initial_poses(sc))
+    s = surroundings(sys, P, jnp.asarray([[0.105, 0.0, -np.pi], [-0.105, 0.0, 0.0]]))
+    assert s.clearance.shape == (2, 2 + len(sc.obstacles))
+    norms = jnp.linalg.norm(s.normal, axis=-1)
+    np.testing.assert_allclose(jnp.where(s.used, norms, 1.0), 1.0, rtol=1e-12)
+    assert bool(jnp.all(jnp.sum(s.normal * s.reference, axis=-1)[s.used] > 0))
+
+
+@settings(max_examples=2, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_arrives_without_collision_from_random_starts_in_a_mixed_world(seed):
+    """32 random feasible starts per draw in `cluttered` (circles, capsules, boxes; the law and k
+    left out): 512 of 512 arrive in docs/convergence.md, so a second failure would be a
+    regression."""
+    base = load_scenario("cluttered")
+    rows = random_starts(base, 32, seed=seed)
+    out = run_batch([load_scenario("cluttered", r) for r in rows])
+    reasons = [r["reason"] for r in out]
+    assert reasons.count("converged") >= 31, reasons
+    assert all(r not in ("numerical_fault", "left_feasible_set") for r in reasons)
+    assert min(r["min_clearance"] for r in out) > 0
