@@ -1,6 +1,9 @@
 """Benchmark 1: batched throughput, agent-steps per second against batch size.
 
-    python benchmarks/bench_throughput.py [--sizes 1,16,256,1024] [--t-end 0.2]
+    python benchmarks/bench_throughput.py [--sizes 1,16,256,1024] [--t-end 0.2] [--law LAW]
+
+``--law`` (default: fig4's own, the second law) measures another law on the same runs and
+writes results/throughput_<law>.json.
 
 Two measurements per batch size B, on fig4 variants (leader start jittered, fixed-step RK4,
 dt = 2e-4, every run still running at ``t_end`` so no lane idles):
@@ -53,11 +56,11 @@ def variants(b: int, t_end: float) -> list:
     ]
 
 
-@functools.partial(jax.jit, static_argnames=("structure", "elementwise"))
-def _rk4_only(numbers, P, dt, n, structure, elementwise):
+@functools.partial(jax.jit, static_argnames=("structure", "elementwise", "law"))
+def _rk4_only(numbers, P, dt, n, structure, elementwise, law="second"):
     """Bare vmapped RK4 of the closed loop: the array code, or entry by entry (batch_minor)."""
-    array_rate = functools.partial(closed_loop_rate, law="second", reading="dipole")
-    rate = batchable_rate("second", "dipole", structure) if elementwise else None
+    array_rate = functools.partial(closed_loop_rate, law=law, reading="dipole")
+    rate = batchable_rate(law, "dipole", structure) if elementwise else None
 
     def one(P):
         def f(y):
@@ -75,18 +78,20 @@ def main() -> None:
     ap.add_argument("--sizes", default="1,16,256,1024,4096")
     ap.add_argument("--t-end", type=float, default=0.2)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--law", default="second")
     args = ap.parse_args()
     rows = []
     for b in map(int, args.sizes.split(",")):
         scs = variants(b, args.t_end)
         agent_steps, per_evaluation = 0, {}
         for evaluation in ("native", "elementwise"):
-            rows_out = run_batch(scs, evaluation=evaluation)  # compile + count the real steps
+            # compile + count the real steps
+            rows_out = run_batch(scs, evaluation=evaluation, law=args.law)
             agent_steps = sum(r["steps"] for r in rows_out) * len(scs[0].agents)
             loop_walls: list[float] = []
             timing = best_of(
                 lambda scs=scs, w=loop_walls, e=evaluation: w.append(
-                    run_batch(scs, evaluation=e)[0]["batch_wall_s"]
+                    run_batch(scs, evaluation=e, law=args.law)[0]["batch_wall_s"]
                 ),
                 args.repeats,
             )
@@ -97,13 +102,13 @@ def main() -> None:
                 "loop_wall_s": min(loop_walls),
                 "loop_agent_steps_per_s": agent_steps / min(loop_walls),
             }
-        numbers, structure = split_structure(assemble_system(scs[0]))
+        numbers, structure = split_structure(assemble_system(scs[0], args.law))
         P = jnp.asarray(np.stack([initial_poses(s) for s in scs]))
         n = int(round(args.t_end / scs[0].solver.dt))
         raw = {}
         for mode in ("array", "elementwise"):
             bare = functools.partial(
-                _rk4_only, structure=structure, elementwise=mode == "elementwise"
+                _rk4_only, structure=structure, elementwise=mode == "elementwise", law=args.law
             )
             bare(numbers, P, 2e-4, n).block_until_ready()
             raw[mode] = best_of(
@@ -133,7 +138,9 @@ def main() -> None:
             f"{row['rk4_only_elementwise_agent_steps_per_s']:.3g}/s  load {os.getloadavg()[0]:.1f}",
             flush=True,
         )
-    path = write("throughput", {"scenario": "fig4", "t_end": args.t_end, "rows": rows})
+    name = "throughput" if args.law == "second" else f"throughput_{args.law}"
+    result = {"scenario": "fig4", "law": args.law, "t_end": args.t_end, "rows": rows}
+    path = write(name, result)
     print(path)
 
 

@@ -85,11 +85,16 @@ def test_the_barrier_interval_holds_and_contains_zero(u, th, c, a, agent):
     normal = np.array([np.cos(a), np.sin(a)])
     s = _one_column(c, normal, normal, agent)
     heading = jnp.array([[np.cos(th), np.sin(th)]])
-    out = float(barrier_interval(jnp.array([u]), heading, s, jnp.array([8.0]))[0])
-    rate = 8.0 * (0.5 if agent else 1.0)
-    assert out * float(heading[0] @ normal) >= -rate * c - 1e-12
+    floor = jnp.array([[0.3 * c]])
+    rate = jnp.array([8.0])
+    out = float(barrier_interval(jnp.array([u]), heading, s, rate, floor)[0])
+    alpha = 8.0 * (0.5 if agent else 1.0)
+    assert out * float(heading[0] @ normal) >= -alpha * 0.7 * c - 1e-12
     assert abs(out) <= abs(u) + 1e-12 and out * u >= 0  # clipped towards 0, never reversed
-    assert float(barrier_interval(jnp.array([0.0]), heading, s, jnp.array([8.0]))[0]) == 0.0
+    assert float(barrier_interval(jnp.array([0.0]), heading, s, rate, floor)[0]) == 0.0
+    # below its floor no approach at all
+    below = float(barrier_interval(jnp.array([u]), heading, s, rate, jnp.array([[2 * c]]))[0])
+    assert below * float(heading[0] @ normal) >= -1e-12
 
 
 def test_the_law_is_the_default_and_needs_no_k():
@@ -149,3 +154,46 @@ def test_arrives_without_collision_from_random_starts_in_a_mixed_world(seed):
     assert reasons.count("converged") >= 31, reasons
     assert all(r not in ("numerical_fault", "left_feasible_set") for r in reasons)
     assert min(r["min_clearance"] for r in out) > 0
+
+
+def _causes(scenario, finals):
+    from dualarm.fields.dipolar import split_structure
+    from dualarm.outcome import stall_causes
+
+    sys = assemble_system(scenario)
+    numbers, structure = split_structure(
+        jax.tree.map(lambda x: np.asarray(x)[None], sys), batched=True
+    )
+    n = len(scenario.agents)
+    return stall_causes(
+        numbers, structure, np.asarray(finals)[None], scenario.law, scenario.theta_nh,
+        np.array([scenario.stop.position_tol]), np.array([scenario.stop.heading_tol]),
+        np.zeros((1, n), dtype=bool),
+    )[0]  # fmt: skip
+
+
+def test_an_agent_at_its_goal_position_is_not_a_local_minimum():
+    sc = load_scenario("fig4", {"law": "modulated"})
+    # the leader on its goal's position with the heading off; the follower at its goal
+    finals = [[0.105, 0.0, -np.pi + 0.5], [-0.105, 0.0, np.pi - 0.5 - np.pi]]
+    causes = _causes(sc, finals)
+    assert causes[0] == "heading_only"
+
+
+def test_stall_causes_do_not_depend_on_the_length_scale():
+    """The same stalled state with every length ×10: the same causes (thresholds are relative)."""
+    finals = np.array([[-0.3, 0.02, 0.0], [-0.31, 0.03, np.pi]])
+    small = load_scenario("fig4", {"law": "modulated"})
+    big = load_scenario(
+        "fig4",
+        {
+            "law": "modulated",
+            "agents.leader.goal": [1.05, 0.0, -np.pi],
+            "obstacles.object.radius": 1.0,
+            "stop.position_tol": 1e-2,
+        },
+    )
+    big_finals = finals.copy()
+    big_finals[:, :2] *= 10
+    assert _causes(small, finals) == _causes(big, big_finals)
+    assert _causes(small, finals)[0] == "mutual_deadlock"

@@ -8,14 +8,17 @@ first cause that fits:
   robustness case of Section 4.3: the leader's goal inside the object, and the follower's, its
   mirror image, on its boundary); *declared* when an agent of the scenario says
   ``goal_in_obstacle = true``;
-* ``mutual_deadlock`` — another agent is nearer to it than its own goal is, within
-  ``DEADLOCK_DISTANCE``: they block each other (the crossing of fig7);
+* ``heading_only`` — it is at its goal position (within ``position_tol``) and only its heading
+  is off: it is turning, or held from turning;
+* ``mutual_deadlock`` — another agent is nearer to it than its own goal is: they block each other
+  (the crossing of fig7);
 * ``sliding_set`` — the second law's Δ ≥ 0 branch holds its heading while its heading is
   nearly perpendicular to ∇_q φ_i (``|S_ii| < SLIDING_ALIGNMENT |∇_q φ_i|``), or a thesis
   law's ``u = −sgn(S_ii)·…`` is large without net motion: the chattering on S = 0 of
   docs/convergence.md;
-* ``drifting`` — it still moves (``|u_i| > DRIFT_SPEED``) without getting nearer: circling its
-  goal, or a formation running away together (k below the number of factors of H·G);
+* ``drifting`` — it still moves (``|u_i| > DRIFT_RATE × its distance to the goal``) without
+  getting nearer: circling its goal, or a formation running away together (k below the number
+  of factors of H·G);
 * ``local_minimum`` — none of these: the field's descent is balanced where it stands.
 
 A run *arrives* when it converged, or when it stalled with every stalled agent ``goal_blocked``
@@ -38,10 +41,11 @@ from dualarm.laws.feedback import feedback
 from dualarm.laws.registry import law_named
 from dualarm.laws.second import BRANCH_DESCEND_THETA
 
+# every threshold is relative to the scene (a tolerance, or the agent's own distance to its goal),
+# so that the same scenario at another length scale gets the same causes
 BOUNDARY_TOLERANCE = 3.0  # × position_tol: "at the boundary" (the thesis goals stand off 5 mm)
-DEADLOCK_DISTANCE = 0.1  # m
 SLIDING_ALIGNMENT = 0.1
-DRIFT_SPEED = 0.05  # m/s
+DRIFT_RATE = 0.25  # 1/s: |u| above this × the distance to the goal is still moving
 
 
 @functools.lru_cache(maxsize=16)
@@ -104,17 +108,20 @@ def stall_causes(
                 goal_gap = np.concatenate([goal_gap, shape_goal_gap[i]])
                 own_gap = np.concatenate([own_gap, shape_own_gap[i]])
             near = BOUNDARY_TOLERANCE * position_tol[run]
+            drift = DRIFT_RATE * pos_err[run, i]
             holding = (goal_gap <= near) & (own_gap <= near)
             if holding.any():
                 causes.append("goal_blocked" + ("" if declared[run].any() else "_undeclared"))
-            elif gaps[i].min(initial=np.inf) < min(DEADLOCK_DISTANCE, pos_err[run, i]):
+            elif pos_err[run, i] <= position_tol[run]:
+                causes.append("heading_only")
+            elif gaps[i].min(initial=np.inf) < pos_err[run, i]:
                 causes.append("mutual_deadlock")
             elif law_named(law).switching and (
                 (branch[run, i] == BRANCH_DESCEND_THETA and sliding[run, i])
-                or speed[run, i] > DRIFT_SPEED  # u = ±Z (or ±K_u Q) switching, no net motion
+                or speed[run, i] > drift  # u = ±Z (or ±K_u Q) switching, no net motion
             ):
                 causes.append("sliding_set")
-            elif speed[run, i] > DRIFT_SPEED:
+            elif speed[run, i] > drift:
                 causes.append("drifting")
             else:
                 causes.append("local_minimum")

@@ -11,18 +11,20 @@ obstacle by construction and has no spurious attractor around a convex one:
 For agent i at ``q`` with heading θ, goal ``p_d = (q_d, θ_d)`` (a follower's from the sensed pose
 of its source), ``e = q − q_d``, ``n_d = (cos θ_d, sin θ_d)``, ``a = e·n_d``:
 
-* **Dipolar attractor** ``f(e) = Kv (a n_d − (2 a²/‖e‖² + c) e)``, homogeneous of degree 1 (the
-  same flow at any length scale). Along it ``d‖e‖/dt = −Kv (cos²ψ + c) ‖e‖`` and
-  ``dψ/dt = −Kv sin(2ψ)/2`` (ψ the angle between e and n_d): the distance shrinks at every point,
-  the goal is its only equilibrium, and every flow line arrives tangent to the goal's axis —
-  the dipole of (3.3) without its ridge (no sign flip, no ε_nh, no k).
-* **Modulation** by every obstacle and every other agent m, in turn:
-  ``v ← λ_n (v·n_m) n_m + λ_t (v·t_m) t_m`` with ``n_m`` the outward normal of m's grown
-  boundary at its nearest point, ``Γ_m = 1 + c_m / ‖e‖`` (``c_m`` the clearance: scale-free,
-  and the modulation fades as the agent nears its goal, which may lie next to an object),
-  ``λ_n = 1 − w_m/Γ_m`` when v points into m (else 1: no tail effect), ``λ_t = 1 + w_m/Γ_m``,
-  weights ``w_m = (1/(Γ_m−1)) / Σ_j 1/(Γ_j−1)`` (1 at m's boundary, 0 at the others').
-  At m's boundary the normal component is zero: the flow is tangent there.
+* **One-sided dipolar attractor** ``f = Kv (−c e + (b/‖e‖)(−b n_d + a m_d))`` (``m_d`` = n_d
+  turned +90°, ``b = e·m_d``, c = ``RADIAL``): ``d‖e‖/dt = −Kv c ‖e‖`` and ψ = atan2(b, a) turns
+  to π at the rate ``Kv sin ψ`` — the goal is the only equilibrium, the flow is the same at any
+  length scale (degree 1 in e), and every flow line arrives from behind the goal along +n_d,
+  tangent to its axis. The line in front of the goal (through the object an end effector
+  faces) repels; a two-sided dipole led agents onto the object's back (:func:`dipolar_attractor`).
+* **Modulation** by every obstacle and every other agent m, in turn, on the reference direction
+  r (from the shape's centre, ``ObstacleShape.reference_point``; the normal n for circles and
+  agents) and the boundary's tangent t: ``v = α r + β t → λ_r α r + λ_t β t``, with
+  ``λ_r = 1 − w_m/Γ_m`` when v points into m (else 1: no tail effect), ``λ_t = 1 + w_m/Γ_m``,
+  ``Γ_m = 1 + (c_m − δ)₊/‖e‖`` (``c_m`` the clearance, δ = ``MARGIN`` ‖e‖ and 0 around an
+  obstacle that holds the goal: scale-free, and fading as the agent nears a goal that may lie
+  next to an object), ``w_m ∝ 1/c_m`` (1 at m's boundary, 0 at the others'). At m's boundary
+  the flow has no inward component (:func:`modulate`).
 * **Keep right.** Where two agents head into each other (v·n_ij < 0) the agent adds
   ``κ w_ij/Γ_ij (−v·n_ij) t_ij`` with ``t_ij`` the normal turned +90°: each passes the other on
   its own right, which breaks the head-on saddle of two agents (and the mirror symmetry of a
@@ -31,11 +33,11 @@ of its source), ``e = q − q_d``, ``n_d = (cos θ_d, sin θ_d)``, ``a = e·n_d`
   (forwards or backwards, as the hybrid law), ``u = v·(cos θ, sin θ)``, ``ω = sat(K_ω e_θ, ω_max)``;
   inside ``arrive_radius`` the heading turns to θ_d instead.
 * **Barrier on the speed.** A unicycle lags the flow it follows, so the speed is clipped to the
-  interval where every clearance obeys ``ċ_m ≥ −α c_m`` under the agent's own motion (α = Kv;
-  the agents' shared clearance gets α/2 from each, so ``ċ_ij ≥ −α c_ij`` when both do). The
-  interval always contains u = 0: it is never infeasible, and in continuous time no clearance
-  reaches zero (``c(t) ≥ c(0) e^{−αt}``). The clip is Lipschitz, closed-form, and one scalar:
-  no QP.
+  interval where every clearance obeys ``ċ_m ≥ −α (c_m − c_f)₊`` under the agent's own motion
+  (α = Kv; the agents' shared clearance gets α/2 from each, so the pair obeys it when both do;
+  ``c_f`` a floor of 1e-6 of the flow's margin, against round-off). The interval always
+  contains u = 0: it is never infeasible, and in continuous time no clearance falls below
+  ``min(c(0), c_f) > 0``. The clip is Lipschitz, closed-form, and one scalar: no QP.
 
 The thesis's k, λ, ε_nh and h are not used: nothing to tune.
 """
@@ -61,6 +63,12 @@ KEEP_RIGHT = 1.0  # κ: the sidestep of two agents heading into each other
 SIDE_GAIN = 5.0  # how strongly the sidestep turns away from a side where other things are near
 MARGIN = 0.03  # the flow keeps this fraction of its distance to the goal from every boundary
 MAX_OBLIQUITY = 2.0  # largest |tan| of the angle between the reference direction and the normal
+# the barrier keeps this fraction of the margin (or of the goal's clearance): a floor for round-off
+# (an agent pressed for seconds would otherwise creep to 1e-17 m and through); larger floors
+# were measured to hold agents that must slide past a seated one (docs/convergence.md)
+FLOOR = 1e-6
+AGENT_FLOOR = 1e-6  # the same for a pair of agents
+UNROLLED_COLUMNS = 8  # up to this many agents + obstacles the modulation is unrolled
 TINY = 1e-300
 
 
@@ -182,26 +190,33 @@ def bounded_reference(n: jax.Array, r: jax.Array) -> jax.Array:
     return _unit(n + slope[..., None] * tangent)[0]
 
 
+def modulation_strength(s: Surroundings, length: jax.Array) -> jax.Array:
+    """``w_m / Γ_m`` of every column, (N, K): ``Γ_m = 1 + (c_m − δ)₊ / ‖e‖`` with the margin
+    δ = ``MARGIN`` ‖e‖ (none around an obstacle that holds i's goal: i is to rest on its
+    boundary) and ``w_m ∝ 1/c_m`` from the clearance itself, so that inside one margin the
+    others are still seen."""
+    margin = jnp.where(s.goal_clearance <= 0, 0.0, MARGIN * length[:, None])
+    gap = jnp.maximum(s.clearance - margin, 0.0) / length[:, None]  # Γ − 1
+    inverse = jnp.where(s.used, length[:, None] / jnp.maximum(s.clearance, TINY), 0.0)
+    weight = inverse / jnp.maximum(jnp.sum(inverse, axis=1, keepdims=True), TINY)
+    return jnp.where(s.used, weight / (1.0 + gap), 0.0)
+
+
 def modulate(v: jax.Array, s: Surroundings, length: jax.Array) -> jax.Array:
     """``v`` (N, 2) bent around every used column (the modulation of the module docstring):
     decomposed on the reference direction r and the tangent t of the boundary,
     ``v = α r + β t`` with ``α = (v·n)/(r·n)``, ``β = (r × v)/(r·n)``, then
-    ``v ← λ_r α r + λ_t β t``."""
-    # Γ − 1 ≥ 0, measured to the boundary grown by MARGIN · ‖e‖ (0 at the goal); the weights
-    # from the clearance itself, so that inside one margin the others are still seen
-    # no margin around an obstacle that holds i's goal: i is to rest on its boundary
-    margin = jnp.where(s.goal_clearance <= 0, 0.0, MARGIN * length[:, None])
-    gap = jnp.maximum(s.clearance - margin, 0.0) / length[:, None]
-    inverse = jnp.where(s.used, length[:, None] / jnp.maximum(s.clearance, TINY), 0.0)
-    weight = inverse / jnp.maximum(jnp.sum(inverse, axis=1, keepdims=True), TINY)
-    strength = jnp.where(s.used, weight / (1.0 + gap), 0.0)  # w_m / Γ_m
+    ``v ← λ_r α r + λ_t β t``. Columns in turn: unrolled for a few, a loop for many."""
+    strength = modulation_strength(s, length)
     # the outward normals of everything near, weighted: where a sidestep would lead into
     near = jnp.sum(strength[:, :, None] * s.normal, axis=1)
-    for m in range(s.clearance.shape[1]):
+
+    def bend(m, v):
         nx, ny = s.normal[:, m, 0], s.normal[:, m, 1]
         rx, ry = s.reference[:, m, 0], s.reference[:, m, 1]
         w = strength[:, m]
-        r_n = jnp.where(s.used[:, m], rx * nx + ry * ny, 1.0)
+        used = s.used[:, m]
+        r_n = jnp.where(used, rx * nx + ry * ny, 1.0)
         vn = v[:, 0] * nx + v[:, 1] * ny
         alpha = vn / r_n
         beta = (rx * v[:, 1] - ry * v[:, 0]) / r_n
@@ -216,15 +231,33 @@ def modulate(v: jax.Array, s: Surroundings, length: jax.Array) -> jax.Array:
         alpha = lam_r * alpha
         beta = (1.0 + w) * beta + side
         bent = jnp.stack([alpha * rx - beta * ny, alpha * ry + beta * nx], axis=1)
-        v = jnp.where(s.used[:, m, None], bent, v)  # i itself, or unsensed: nothing to bend on
-    return v
+        return jnp.where(used[:, None], bent, v)  # i itself, or unsensed: nothing to bend on
+
+    columns = s.clearance.shape[1]
+
+    if columns <= UNROLLED_COLUMNS:
+        for k in range(columns):
+            v = bend(k, v)
+        return v
+    return jax.lax.fori_loop(0, columns, bend, v)
 
 
-def barrier_interval(u, heading, s: Surroundings, rate):
-    """``u`` clipped to where ``u (h·n_m) ≥ −α_m c_m`` for every used column m."""
+def barrier_floor(s: Surroundings, length: jax.Array) -> jax.Array:
+    """The clearance each column's barrier keeps, (N, K): ``FLOOR`` (``AGENT_FLOOR`` for an
+    agent) of the flow's margin ``MARGIN ‖e‖``, and of the goal's own clearance to an obstacle
+    where that is smaller (0 where the goal is inside it); 0 at the goal."""
+    margin = MARGIN * length[:, None]
+    limit = jnp.where(s.agent, margin, jnp.minimum(margin, jnp.maximum(s.goal_clearance, 0.0)))
+    return jnp.where(s.agent, AGENT_FLOOR, FLOOR) * limit
+
+
+def barrier_interval(u, heading, s: Surroundings, rate, floor):
+    """``u`` clipped to where ``u (h·n_m) ≥ −α_m (c_m − c_floor,m)₊`` for every used column m:
+    no approach at all below a floor, ``ċ ≥ −α (c − c_floor)`` above it (α = Kv; a pair of
+    agents shares it, α/2 each). The interval always contains 0."""
     along = jnp.sum(heading[:, None, :] * s.normal, axis=-1)  # h·n_m
     alpha = jnp.where(s.agent, 0.5, 1.0) * rate[:, None]
-    room = alpha * jnp.maximum(s.clearance, 0.0)
+    room = alpha * jnp.maximum(s.clearance - floor, 0.0)
     safe = jnp.where(jnp.abs(along) > 0, jnp.abs(along), 1.0)
     lower = jnp.where(s.used & (along > 0), -room / safe, -jnp.inf)
     upper = jnp.where(s.used & (along < 0), room / safe, jnp.inf)
@@ -239,12 +272,13 @@ def modulated_law(sys: DipolarSystem, P: jax.Array):
     around = surroundings(sys, P, goal)
     f = dipolar_attractor(q, goal, sys.Kv)
     length = jnp.maximum(distance, TINY)
+    floor = barrier_floor(around, length)
     v = modulate(f, around, length)
     speed = jnp.sqrt(jnp.sum(v**2, axis=1))
     v = v * (soft_saturation(speed, sys.u_max) / jnp.where(speed > 0, speed, 1.0))[:, None]
     cos_t, sin_t = cos_sin(P[:, 2])
     heading = jnp.stack([cos_t, sin_t], axis=1)
-    u = barrier_interval(v[:, 0] * cos_t + v[:, 1] * sin_t, heading, around, sys.Kv)
+    u = barrier_interval(v[:, 0] * cos_t + v[:, 1] * sin_t, heading, around, sys.Kv, floor)
     theta_v = safe_atan2(v[:, 1], v[:, 0])
     arrive = distance < sys.arrive_radius
     err = jnp.where(
