@@ -121,12 +121,15 @@ def _formation_rest_points(sc) -> list[np.ndarray]:
 
 
 def scaled(raw: dict, s: float) -> dict:
-    """Every length ×s (positions, radii, sizes, formation centres and axes)."""
+    """Every length ×s (positions, radii, sizes, formation centres and axes) of a raw scenario
+    (numbers, not ``pi`` expressions, in its positions)."""
     out = json.loads(json.dumps(raw))
     for a in out["agents"]:
         for key in ("start", "goal"):
-            if key in a:
+            if a.get(key) is not None:
                 a[key] = [a[key][0] * s, a[key][1] * s, a[key][2]]
+        if "radius" in a:
+            a["radius"] = a["radius"] * s
     for o in out["obstacles"]:
         for key in ("center", "a", "b", "size"):
             if key in o:

@@ -9,40 +9,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mixed_worlds import scaled  # a sibling script: run as `python studies/scaled_worlds.py`
+
 from dualarm.scenario_files import load_raw, scenario_to_toml
 from dualarm.scenario_kind import load_scenario
-
-LENGTH_KEYS = {"center", "radius", "a", "b", "size", "axis_x", "offset"}
-
-
-def scaled(raw: dict, s: float) -> dict:
-    """``raw`` with every length ×s: poses' positions, obstacles, formation offsets/axes."""
-    out = dict(raw)
-    out["agents"] = []
-    for agent in raw["agents"]:
-        a = dict(agent)
-        for key in ("start", "goal"):
-            if key in a:
-                x, y, th = a[key]
-                a[key] = [float(x) * s, float(y) * s, th]
-        if "radius" in a:
-            a["radius"] = a["radius"] * s
-        out["agents"].append(a)
-    out["obstacles"] = [
-        {k: (_scale(v, s) if k in LENGTH_KEYS else v) for k, v in o.items()}
-        for o in raw.get("obstacles", [])
-    ]
-    out["formation"] = [
-        {k: (_scale(v, s) if k in ("axis_x", "center") else v) for k, v in e.items()}
-        for e in raw.get("formation", [])
-    ]
-    return out
-
-
-def _scale(v, s):
-    if isinstance(v, list):
-        return [float(x) * s for x in v]
-    return float(v) * s
 
 
 def main() -> None:
