@@ -14,6 +14,8 @@ for robot in planar spatial mujoco-replay; do
   dualarm run --allow-unconverged grasp --robot "$robot" --plot "docs/figures/robot_grasp_$robot.png" --json \
     > "docs/figures/robot_grasp_$robot.json"
 done
+# the modulated law (the default) in a cluttered cell (docs/convergence.md)
+dualarm run cluttered --plot docs/figures/cluttered.png --json > /dev/null
 # the animations and field pictures shown in README.md, docs/visualization.md and docs/robot.md
 dualarm animate grasp --out docs/figures/grasp.gif --size 720 --max-frames 100
 dualarm run grasp --robot planar --animate docs/figures/robot_grasp_planar.gif --json > /dev/null

@@ -315,6 +315,7 @@ def box_run():
     return load_scenario(raw, {"solver.t_max": 0.3})
 
 
+@pytest.mark.slow  # the default run covers boxes end to end in test_modulated_law (cluttered)
 def test_run_past_a_box_keeps_clear_of_it(box_run):
     traj = simulate(box_run, evaluation="array")
     gap = traj.data.clearance.sel(other="crate").values

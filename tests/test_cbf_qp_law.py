@@ -207,6 +207,7 @@ def _rk4_runs(sys_, starts, steps, dt):
     return jax.jit(jax.vmap(run))(starts)
 
 
+@pytest.mark.slow  # 6 s cold; the QP's rows and their solutions are checked in the default run
 def test_a_short_batch_of_runs_keeps_every_clearance_positive():
     """Four random starts around the object and the link, RK4 at dt = 1e-3 for 1.5 s:
     the real clearance (agent to agent, to the circle, to the capsule) stays positive."""

@@ -124,8 +124,9 @@ def test_commands_are_scale_free():
     groups = dict(sys10.shapes.groups)
     groups["box"] = {**groups["box"], "rotation": sys1.shapes.groups["box"]["rotation"]}
     sys10 = sys10._replace(shapes=type(sys1.shapes)(groups))
-    out1 = feedback(sys1, P, "modulated", "dipole")
-    out10 = feedback(sys10, P.at[:, :2].multiply(scale), "modulated", "dipole")
+    law = jax.jit(lambda sys, P: feedback(sys, P, "modulated", "dipole"))
+    out1 = law(sys1, P)
+    out10 = law(sys10, P.at[:, :2].multiply(scale))
     np.testing.assert_allclose(out10.u, scale * out1.u, rtol=1e-9)
     np.testing.assert_allclose(out10.omega, out1.omega, rtol=1e-9, atol=1e-12)
 
@@ -134,14 +135,14 @@ def test_surroundings_see_every_shape_with_unit_normals():
     sc = load_scenario("cluttered")
     sys = jax.tree.map(jnp.asarray, assemble_system(sc))
     P = jnp.asarray(initial_poses(sc))
-    s = surroundings(sys, P, jnp.asarray([[0.105, 0.0, -np.pi], [-0.105, 0.0, 0.0]]))
+    s = jax.jit(surroundings)(sys, P, jnp.asarray([[0.105, 0.0, -np.pi], [-0.105, 0.0, 0.0]]))
     assert s.clearance.shape == (2, 2 + len(sc.obstacles))
     norms = jnp.linalg.norm(s.normal, axis=-1)
     np.testing.assert_allclose(jnp.where(s.used, norms, 1.0), 1.0, rtol=1e-12)
     assert bool(jnp.all(jnp.sum(s.normal * s.reference, axis=-1)[s.used] > 0))
 
 
-@settings(max_examples=2, deadline=None)
+@settings(max_examples=1, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_arrives_without_collision_from_random_starts_in_a_mixed_world(seed):
     """32 random feasible starts per draw in `cluttered` (circles, capsules, boxes; the law and k

@@ -64,6 +64,7 @@ def test_planar_gif_has_bounded_frames_and_the_arms_move(planar_run, tmp_path):
     assert rows[1] > rows[0] + 20
 
 
+@pytest.mark.slow  # 12 s cold; the arms' GIF test above covers the animation in the default run
 def test_cli_writes_an_mp4_of_the_arms(planar_run, tmp_path, monkeypatch):
     import imageio_ffmpeg
 
