@@ -128,7 +128,7 @@ def test_field_with_capsule_gradient_by_hand_equals_autodiff_and_fd(arm_link, p0
 # Runs
 
 
-@pytest.mark.slow  # 10 s cold; the factor-level identity is in test_box_shape (stadium, circle)
+@pytest.mark.slow  # 10 s cold; the capsule factor against its oracles stays in the default run
 def test_degenerate_capsule_is_the_circle_over_a_whole_run():
     base = load_scenario("fig4", {"solver.t_max": 0.4})
     raw = with_obstacles("fig4", [capsule((0.0, 0.0), (0.0, 0.0), 0.1, name="object")])
