@@ -13,9 +13,12 @@ from dualarm.assemble import assemble_system, initial_poses
 from dualarm.batch import run_batch
 from dualarm.laws.feedback import feedback
 from dualarm.laws.modulated import (
+    MARGIN,
+    STANDOFF,
     Surroundings,
     barrier_interval,
     dipolar_attractor,
+    heading_target,
     modulate,
     surroundings,
 )
@@ -95,6 +98,25 @@ def test_the_barrier_interval_holds_and_contains_zero(u, th, c, a, agent):
     # below its floor no approach at all
     below = float(barrier_interval(jnp.array([u]), heading, s, rate, jnp.array([[2 * c]]))[0])
     assert below * float(heading[0] @ normal) >= -1e-12
+
+
+@settings(max_examples=60, deadline=None)
+@given(vx=finite, vy=finite, a=angle, depth=st.floats(0.0, 2.0), agent=st.booleans())
+def test_the_heading_turns_outwards_only_within_the_standoff(vx, vy, a, depth, agent):
+    """Within STANDOFF of the margin the heading's target leans out of the boundary (so that a
+    heading lagging the tangent flow cannot slide along at round-off distance); beyond, it is
+    the flow itself."""
+    normal = np.array([np.cos(a), np.sin(a)])
+    band = STANDOFF * MARGIN * 1.0
+    s = _one_column(depth * band, normal, normal, agent)
+    v = jnp.array([[vx, vy]])
+    aim = heading_target(v, s, jnp.array([1.0]))
+    if depth >= 1.0:
+        np.testing.assert_array_equal(aim, v)
+    else:
+        speed = float(jnp.linalg.norm(v))
+        lean = float(jnp.dot(aim[0] - v[0], jnp.asarray(normal)))
+        np.testing.assert_allclose(lean, (1.0 - depth) * speed, rtol=1e-9, atol=1e-12)
 
 
 def test_the_law_is_the_default_and_needs_no_k():

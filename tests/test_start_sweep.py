@@ -97,9 +97,11 @@ def test_ctrl_c_keeps_the_sweeps_rows_so_far(tmp_path, monkeypatch):
     def second_interrupted(self, q0, *, settings=None, report=None):
         calls.append(1)
         if len(calls) == 2:
+
             def stop(t, _t_max):
                 if t >= 0.2:
                     raise KeyboardInterrupt
+
             return run(self, q0, settings=settings, report=stop)
         return run(self, q0, settings=settings, report=report)
 

@@ -29,8 +29,9 @@ of its source), ``e = q − q_d``, ``n_d = (cos θ_d, sin θ_d)``, ``a = e·n_d`
   ``κ w_ij/Γ_ij (−v·n_ij) t_ij`` with ``t_ij`` the normal turned +90°: each passes the other on
   its own right, which breaks the head-on saddle of two agents (and the mirror symmetry of a
   mirror formation, where both would otherwise turn the same way and meet).
-* **Unicycle.** ``v`` softly saturated to ``u_max``; the heading turns to the axis of v
-  (forwards or backwards, as the hybrid law), ``u = v·(cos θ, sin θ)``, ``ω = sat(K_ω e_θ, ω_max)``;
+* **Unicycle.** ``v`` softly saturated to ``u_max``, ``u = v·(cos θ, sin θ)``; the heading turns
+  to the axis (forwards or backwards, as the hybrid law) of v tilted outwards from whatever is
+  within ``STANDOFF`` of its margin (:func:`heading_target`), ``ω = sat(K_ω e_θ, ω_max)``;
   inside ``arrive_radius`` the heading turns to θ_d instead.
 * **Barrier on the speed.** A unicycle lags the flow it follows, so the speed is clipped to the
   interval where every clearance obeys ``ċ_m ≥ −α (c_m − c_f)₊`` under the agent's own motion
@@ -59,7 +60,9 @@ from dualarm.laws.registry import Law, LawOutput, register_law
 BRANCH_DRIVE, BRANCH_ARRIVE = 5, 6
 MODULATED_LIMITS = (float("inf"), 10.0)  # (u_max, ω_max): speed bounded by Kv‖e‖ alone
 RADIAL = 0.5  # c: the attractor's radial rate, against its turning rate 1 (tangent arrival)
-KEEP_RIGHT = 1.0  # κ: the sidestep of two agents heading into each other
+# κ: the sidestep of two agents heading into each other (1 jammed 64-agent crowds at the
+# centre; 4 makes a roundabout of them: docs/convergence.md)
+KEEP_RIGHT = 4.0
 SIDE_GAIN = 5.0  # how strongly the sidestep turns away from a side where other things are near
 MARGIN = 0.03  # the flow keeps this fraction of its distance to the goal from every boundary
 MAX_OBLIQUITY = 2.0  # largest |tan| of the angle between the reference direction and the normal
@@ -68,6 +71,7 @@ MAX_OBLIQUITY = 2.0  # largest |tan| of the angle between the reference directio
 # were measured to hold agents that must slide past a seated one (docs/convergence.md)
 FLOOR = 1e-6
 AGENT_FLOOR = 1e-6  # the same for a pair of agents
+STANDOFF = 0.1  # the heading turns outwards within this fraction of the margin
 UNROLLED_COLUMNS = 8  # up to this many agents + obstacles the modulation is unrolled
 TINY = 1e-300
 
@@ -264,6 +268,20 @@ def barrier_interval(u, heading, s: Surroundings, rate, floor):
     return jnp.clip(u, jnp.max(lower, axis=1), jnp.min(upper, axis=1))
 
 
+def heading_target(v: jax.Array, s: Surroundings, length: jax.Array) -> jax.Array:
+    """Where the heading turns: the flow, tilted outwards from whatever is within ``STANDOFF`` of
+    the margin (by ``|v| (1 − c_m / (STANDOFF δ_m))₊ n_m``). The flow at a boundary is tangent
+    to it; a heading that lags it from the inside keeps closing in at the rate the barrier
+    allows, and would slide along for seconds at round-off distance."""
+    margin = jnp.where(s.goal_clearance <= 0, 0.0, MARGIN * length[:, None])
+    band = STANDOFF * margin
+    push = jnp.where(
+        s.used & (band > 0), jnp.maximum(1.0 - s.clearance / jnp.maximum(band, TINY), 0.0), 0.0
+    )
+    speed = jnp.sqrt(jnp.sum(v**2, axis=1))
+    return v + speed[:, None] * jnp.sum(push[:, :, None] * s.normal, axis=1)
+
+
 def modulated_law(sys: DipolarSystem, P: jax.Array):
     """``(u, ω, branch, θ_v, goal, v)`` of every agent under the modulated law."""
     goal = agent_goals(sys, P)
@@ -279,7 +297,8 @@ def modulated_law(sys: DipolarSystem, P: jax.Array):
     cos_t, sin_t = cos_sin(P[:, 2])
     heading = jnp.stack([cos_t, sin_t], axis=1)
     u = barrier_interval(v[:, 0] * cos_t + v[:, 1] * sin_t, heading, around, sys.Kv, floor)
-    theta_v = safe_atan2(v[:, 1], v[:, 0])
+    aim = heading_target(v, around, length)
+    theta_v = safe_atan2(aim[:, 1], aim[:, 0])
     arrive = distance < sys.arrive_radius
     err = jnp.where(
         arrive, wrap_angle(goal[:, 2] - P[:, 2]), fold_to_axis(wrap_angle(theta_v - P[:, 2]))
