@@ -22,7 +22,7 @@ from dualarm.closed_loop import (
     native_runner,
     segment_runner,
 )
-from dualarm.config import configure
+from dualarm.config import apply_settings
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import agent_goals, split_structure
 from dualarm.outcome import arrived, stall_causes
@@ -176,7 +176,7 @@ def run_batch(
     with the same replays it bit for bit). ``batch_wall_s`` is the wall time of the batched
     computation alone.
     """
-    configure()
+    apply_settings()
     first = scenarios[0]
     law = law or first.law
     for s in scenarios[1:]:  # these choose the compiled code, so they must agree

@@ -274,16 +274,6 @@ def _batch_of_one(runner):
     return run
 
 
-def _one_of_batch(batched):
-    """A batched native function called on one run."""
-
-    def run(*args):
-        out = batched(*jax.tree.map(lambda x: np.asarray(x)[None], args))
-        return jax.tree.map(lambda x: x[0], out)
-
-    return run
-
-
 def simulate_end_effectors(
     scenario: Scenario,
     *,
@@ -368,7 +358,7 @@ def simulate_end_effectors(
     if evaluation == "elementwise":
         runner = _batch_of_one(runner)
     elif evaluation == "native":
-        runner = _one_of_batch(native_run)
+        runner = native_run.repeated_run()  # type: ignore[union-attr]  # set above
 
     tol = (np.array(scenario.stop.position_tol), np.array(scenario.stop.heading_tol))
 

@@ -1,10 +1,14 @@
 """dualarm's process-wide JAX settings, applied by one explicit, idempotent call: :func:`configure`.
 
-Importing dualarm changes nothing in the process. The entry points call :func:`configure`
-before they compute: the command line (every command), :func:`dualarm.simulate`, the sweeps
-(:func:`dualarm.sweep.run.run_sweep`, a Dask worker's chunk), :func:`dualarm.batch.run_batch`
-and the field pictures; the test suite calls it in ``tests/conftest.py``. A program that uses
-the lower layers directly (fields, laws, solvers) calls ``dualarm.configure()`` first.
+Importing dualarm changes nothing in the process. The command line calls :func:`configure`
+first; every public entry point that computes applies the same settings silently before it
+runs (:func:`apply_settings`, or the decorator :func:`computes_in_float64`):
+:func:`dualarm.simulate`, the sweeps (:func:`dualarm.sweep.run.run_sweep`, a Dask worker's
+chunk), :func:`dualarm.batch.run_batch`, the field pictures, the robots' kinematics
+(``Chain``) and the closed loop (``LoopProblem``, ``plan_robot``, ``drive``, the random arm
+starts), so each computes in float64 whatever the caller did first. The test suite calls
+:func:`configure` in ``tests/conftest.py``. A program that uses the lower layers directly
+(fields, laws, solvers) calls ``dualarm.configure()`` first.
 
 What it sets, for the whole process (JAX has no narrower scope for these):
 
@@ -27,9 +31,12 @@ What it sets, for the whole process (JAX has no narrower scope for these):
 
 from __future__ import annotations
 
+import functools
 import os
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import ParamSpec, TypeVar
 
 import jax
 
@@ -38,38 +45,64 @@ from jax._src import xla_bridge
 
 REPRODUCIBLE_ISA_FLAG = "--xla_cpu_max_isa=AVX"
 
-_configured = False
+_isa_decided = False
+P = ParamSpec("P")
+R = TypeVar("R")
 
 
 def configure(*, compilation_cache: bool | str | os.PathLike[str] = False) -> Path | None:
     """Apply dualarm's JAX settings to this process (idempotent; cheap after the first call).
 
-    ``compilation_cache``: also turn on the persistent caches, in the given directory or
-    (``True``) in ``$DUALARM_CACHE_DIR`` or ``~/.cache/dualarm/jax``; returns that directory
-    (``None`` when not asked). Raises ``OSError`` when the directory cannot be made.
+    Warns when JAX's CPU backend started before the first call (the instruction-set cap can no
+    longer apply; float64 still does). ``compilation_cache``: also turn on the persistent
+    caches, in the given directory or (``True``) in ``$DUALARM_CACHE_DIR`` or
+    ``~/.cache/dualarm/jax``; returns that directory (``None`` when not asked). Raises
+    ``OSError`` when the directory cannot be made.
     """
-    global _configured
-    if not _configured:
-        _cap_isa()
-        jax.config.update("jax_enable_x64", True)
-        _configured = True
+    apply_settings(warn=True)
     if compilation_cache is False:
         return None
     return enable_compilation_cache(None if compilation_cache is True else compilation_cache)
 
 
-def _cap_isa() -> None:
+def apply_settings(*, warn: bool = False) -> None:
+    """float64 on (again, if the caller turned it off since), and the instruction-set cap the
+    first time, while it can still apply; ``warn``: say so when it no longer can."""
+    global _isa_decided
+    if not _isa_decided:
+        _cap_isa(warn)
+        _isa_decided = True
+    if not jax.config.jax_enable_x64:
+        jax.config.update("jax_enable_x64", True)
+
+
+def computes_in_float64(fn: Callable[P, R]) -> Callable[P, R]:
+    """Decorator of every public entry point that computes: :func:`apply_settings` first, so
+    the result is float64 whatever the caller did before (imported JAX, computed with it,
+    turned x64 off), with no warning (a too-late instruction-set cap shows in
+    :func:`reproducible_isa`)."""
+
+    @functools.wraps(fn)
+    def in_float64(*args: P.args, **kwargs: P.kwargs) -> R:
+        apply_settings()
+        return fn(*args, **kwargs)
+
+    return in_float64
+
+
+def _cap_isa(warn: bool) -> None:
     flags = os.environ.get("XLA_FLAGS", "")
     if os.environ.get("DUALARM_NATIVE_ISA") == "1" or "xla_cpu_max_isa" in flags:
         return
     if xla_bridge.backends_are_initialized():  # too late: XLA has read its flags
-        warnings.warn(
-            "dualarm.configure() ran after JAX started its CPU backend: XLA keeps its default "
-            "instruction set, so batched and single runs may round differently (call "
-            "dualarm.configure() before any JAX computation)",
-            RuntimeWarning,
-            stacklevel=3,
-        )
+        if warn:
+            warnings.warn(
+                "dualarm.configure() ran after JAX started its CPU backend: XLA keeps its "
+                "default instruction set, so batched and single runs may round differently "
+                "(call dualarm.configure() before any JAX computation)",
+                RuntimeWarning,
+                stacklevel=4,
+            )
         return
     os.environ["XLA_FLAGS"] = f"{flags} {REPRODUCIBLE_ISA_FLAG}".strip()
 

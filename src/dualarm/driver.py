@@ -106,7 +106,9 @@ def drive(
             budget = budget.carried(out)
         try:
             end = np.array(plan.ends[seg])
-            out = jax.device_get(call(y, budget, np.array(t), end, dt, context))
+            out = call(y, budget, np.array(t), end, dt, context)
+            if isinstance(out.y_final, jax.Array):  # XLA's; generated C's are NumPy already
+                out = jax.device_get(out)
         except KeyboardInterrupt:  # Ctrl-C: keep the segments integrated so far
             if not times:
                 raise

@@ -9,11 +9,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from dualarm.config import configure
+from dualarm.config import computes_in_float64
 from dualarm.scenario_kind import ProgressCallback, kind_of, load_scenario
 from dualarm.trajectory import Trajectory
 
 
+@computes_in_float64
 def simulate(
     scenario: Any | str | Path | dict[str, Any],
     *,
@@ -30,8 +31,6 @@ def simulate(
     :func:`dualarm.closed_loop.simulate_end_effectors` (kinds that take none of them refuse
     them with a clear error). ``progress`` is called as ``progress(t, t_max)``.
     """
-    configure()
-    configure()
     if isinstance(scenario, str | Path | dict):
         scenario = load_scenario(scenario)
     kind = kind_of(scenario)

@@ -275,6 +275,13 @@ class NativeFunction:
             )
         )
 
+    def repeated_run(self) -> RepeatedRun:
+        """A callable for ONE run called again and again with its pytree of arguments (the
+        segments of a simulation): the buffers are allocated once and an argument that is the
+        same object as in the previous call is not copied again."""
+        self.ready()
+        return RepeatedRun(self)
+
     def single_run(self) -> SingleRun:
         """Buffers for calling the kernel on ONE run again and again (a control loop's tick):
         allocated once, so a call costs the kernel and no conversions."""
@@ -330,6 +337,35 @@ class SingleRun:
             self._ins[k][...] = vector[:, None]
         self._fn(0, LANES, LANES, self._in_ptrs, self._out_ptrs)
         return self.outputs
+
+
+class RepeatedRun:
+    """:meth:`NativeFunction.__call__` for one run, without its per-call conversions: the
+    arguments' leaves are written into :class:`SingleRun`'s lanes (those that are the same
+    objects as in the previous call are skipped: a run's constants), and the outputs come back
+    as a copy, shaped as the kernel's outputs. A call of a short segment cost about as much
+    Python as kernel time through ``__call__`` (fig4: 0.25 ms each, 1 681 segments)."""
+
+    def __init__(self, fn: NativeFunction):
+        self._meta = fn.meta
+        self._single = SingleRun(fn)
+        self._last: list = []
+
+    def __call__(self, *args):
+        leaves, tree = jax.tree.flatten(args)
+        if tree != self._meta["in_tree"]:
+            raise ValueError("arguments do not match the compiled kernel's tree")
+        last = self._last
+        for k, leaf in enumerate(leaves):
+            if k >= len(last) or leaf is not last[k]:
+                self._single.set(k, leaf)
+        self._last = leaves
+        outputs = self._single()
+        results = [
+            np.array(a, dtype=np.dtype(dtype)).reshape(shape)
+            for a, (shape, dtype) in zip(outputs, self._meta["outputs"], strict=True)
+        ]
+        return jax.tree.unflatten(self._meta["out_tree"], results)
 
 
 @functools.lru_cache(maxsize=1)

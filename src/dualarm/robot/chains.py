@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from dualarm.config import computes_in_float64
 from dualarm.robot.small_spd import spd_det
 
 
@@ -75,9 +76,11 @@ class Chain:
         rows = np.array([(j.a, j.alpha, j.d, j.theta0) for j in self.joints])
         return rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3]
 
+    @computes_in_float64
     def joint_transforms(self, q: jax.Array | np.ndarray) -> list[jnp.ndarray]:
         """``T_i(q_i)`` of every joint (the modified-DH row, above)."""
         a, alpha, d, theta0 = self._dh()
+        q = jnp.asarray(q, dtype=float)  # float64: a float32 q is the caller's precision only
         out = []
         for i in range(self.n):
             ca, sa = np.cos(alpha[i]), np.sin(alpha[i])
@@ -95,6 +98,7 @@ class Chain:
             )
         return out
 
+    @computes_in_float64
     def frames(self, q: jax.Array | np.ndarray) -> jnp.ndarray:
         """World poses (n + 2, 4, 4): base, every joint frame, then the tool point."""
         T = jnp.asarray(self.base)
@@ -105,10 +109,12 @@ class Chain:
         out.append(T @ jnp.asarray(self.tool))
         return jnp.stack(out)
 
+    @computes_in_float64
     def fk(self, q: jax.Array | np.ndarray) -> jnp.ndarray:
         """The tool pose (4, 4) in the world."""
         return self.frames(q)[-1]
 
+    @computes_in_float64
     def jacobian(self, q: jnp.ndarray) -> jnp.ndarray:
         """Geometric Jacobian (6, n): ``[ṗ; ω] = J q̇``, by forward-mode autodiff of :meth:`fk`."""
         T = self.fk(q)

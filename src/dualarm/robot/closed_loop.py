@@ -35,6 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dualarm.assemble import assemble_system
+from dualarm.config import computes_in_float64
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import split_structure
 from dualarm.fingers.run import finger_system
@@ -226,6 +227,7 @@ class LoopProblem:
     sides: tuple[str, ...] = field(init=False)
     lm: LoopModel = field(init=False)
 
+    @computes_in_float64
     def __post_init__(self):
         sc = self.grasp.arms
         if self.robot not in CLOSED_LOOP_ROBOTS:
@@ -274,6 +276,7 @@ class LoopProblem:
         )
         self.tick = controller(shape, self.tick_inputs(), self.constants(s), s.evaluate)
 
+    @computes_in_float64
     def start_configuration(self) -> np.ndarray:
         """(A, n) joint angles that put each hand at its agent's start (reachability IK)."""
         from dualarm.robot.reach import check_pose
@@ -287,6 +290,7 @@ class LoopProblem:
             )
         return np.stack(out)
 
+    @computes_in_float64
     def tick_inputs(self, q=None, **values) -> TickInputs:
         """The tick's per-tick inputs, zeros (q: the start configuration) unless given."""
         A, n = len(self.agents), self.pair.arms[self.sides[0]].n
@@ -300,6 +304,7 @@ class LoopProblem:
         base.update(values)
         return TickInputs(**base)
 
+    @computes_in_float64
     def constants(self, s: LoopSettings, numbers=None) -> TickConstants:
         """The tick's constants for a run with settings ``s`` (``numbers``: the law's, if not
         the scenario's)."""
@@ -320,6 +325,7 @@ class LoopProblem:
             windup=np.float64(s.windup),
         )  # fmt: skip
 
+    @computes_in_float64
     def avoidance(self, s: LoopSettings) -> tuple:
         """The tick's ``avoid`` argument: the object's capsule, the obstacles' weights (the
         other arm; the object, for the Panda only: the planar links pass above it), d₀, k_c."""
@@ -330,10 +336,12 @@ class LoopProblem:
         return ob_ends, ob_radii, weights, s.link_clearance or 1.0, gain
 
     @functools.cached_property
+    @computes_in_float64
     def retreat_posture(self) -> np.ndarray:
         """(A, n): where a retreating arm goes, the scenario's start posture (its IK)."""
         return self.start_configuration()
 
+    @computes_in_float64
     def run(
         self,
         q0: np.ndarray,

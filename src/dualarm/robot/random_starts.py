@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dualarm.config import computes_in_float64
 from dualarm.robot.closed_loop import COLLISION, LIMIT_MARGIN, LoopProblem, import_mujoco
 from dualarm.robot.loop_mjcf import FINGER_RAISE
 from dualarm.robot.reach import solve_ik
@@ -89,6 +90,7 @@ def iter_starts(prob: LoopProblem, seed: int = 0):
         yield q, pose, draws
 
 
+@computes_in_float64
 def random_starts(prob: LoopProblem, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, int]:
     """``(q0 (n, A, joints), poses (n, A, 3), draws)``: n accepted starts and how many draws
     (pairs of arms) it took."""

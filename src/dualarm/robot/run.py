@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from dualarm.assemble import edge_map
-from dualarm.config import configure
+from dualarm.config import apply_settings, computes_in_float64
 from dualarm.errors import ScenarioError
 from dualarm.extras import require
 from dualarm.robot.models import arm_pair
@@ -39,7 +39,7 @@ def _sources(scenario) -> tuple[Any, str]:
 
 def plan_robot(scenario, robot: str) -> RobotPlan:
     """Validate reachability and solve the start configurations (before any simulation)."""
-    configure()
+    apply_settings()
     if robot not in ROBOTS:
         raise ScenarioError("--robot", f"{robot!r} is not one of {', '.join(ROBOTS)}")
     sc, prefix = _sources(scenario)
@@ -105,6 +105,7 @@ def summary_lines(r: dict[str, Any]) -> list[str]:
     return lines
 
 
+@computes_in_float64
 def drive(plan: RobotPlan, traj) -> RobotRun:
     """Slow the agents' trajectory to the arms' speed and run the arms on it (kinematics, or
     the MuJoCo replay)."""

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from dualarm.config import configure
+from dualarm.config import apply_settings, enable_compilation_cache
 from dualarm.errors import ScenarioError
 from dualarm.scenario_kind import kind_named, load_scenario
 
@@ -48,7 +48,9 @@ def _validate(task: ChunkTask):
 def run_chunk(task: ChunkTask) -> dict[str, Any]:
     """Outcome of every row of the chunk (invalid rows get status −1 and their message)."""
     # a Dask worker's entry point; it shares the caller's compilation cache
-    configure(compilation_cache=task.options.get("cache_dir") or False)
+    apply_settings()
+    if task.options.get("cache_dir"):
+        enable_compilation_cache(task.options["cache_dir"])
     scenarios, messages = _validate(task)
     kind = task.base.get("kind", "end_effectors")
     n = len(task.rows)

@@ -12,7 +12,7 @@ import numpy as np
 import xarray as xr
 
 from dualarm.batch import BATCH_EVALUATIONS
-from dualarm.config import configure
+from dualarm.config import apply_settings
 from dualarm.errors import ScenarioError
 from dualarm.extras import require
 from dualarm.scenario_files import apply_overrides, load_raw
@@ -58,7 +58,7 @@ def run_sweep(
     The work (runs × steps × bodies, :mod:`dualarm.work`) is estimated before any row is
     built and refused past its limits unless ``yes``; ``on_estimate(work)`` is told it.
     """
-    configure()
+    apply_settings()
     if chunk_size < 1:
         raise ScenarioError("--chunk-size", f"must be ≥ 1, got {chunk_size}")
     if workers is not None and scheduler is not None:

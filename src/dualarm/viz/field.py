@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
 
-from dualarm.config import configure
+from dualarm.config import apply_settings
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import agent_goals, field_parts
 from dualarm.fields.holonomic import finger_parts
@@ -377,7 +377,7 @@ def slice_at(
     sc, traj, agent: str, t: float, n: int = 160, extent=None, hand_frame: bool = False
 ) -> FieldSlice:
     """The field of ``agent`` at time ``t`` (``traj`` None means t = 0, from the starts)."""
-    configure()
+    apply_settings()
     from dualarm.assemble import initial_poses
 
     kind = scenario_kind(sc)
