@@ -2,6 +2,7 @@
 
     python studies/crowds.py [--agents 2,4,8,16,32,64] [--starts 64] [--seed 2]
                              [--laws modulated,hybrid,cbf_qp] [--out studies/results/crowds.json]
+    python studies/crowds.py --figure docs/figures/crowd64.png [--agents 64] [--laws modulated]
 
 The standard crossing benchmark of multi-robot collision avoidance: agent i starts near angle
 2πi/N on a ring of radius R = 1 m (angle jittered by ±30 % of the spacing, radius by ±10 %,
@@ -109,6 +110,38 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def figure(n: int, law: str, seed: int, path: Path) -> None:
+    """The first random start of the N-agent swap under ``law``: every path, and the agents
+    at four instants (a picture of how the crowd passes the centre)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import dualarm
+
+    traj = dualarm.simulate(feasible_crowds(n, 1, seed + n)[0], law=law)
+    d = traj.data
+    x, y, t = d.x.values, d.y.values, d.time.values
+    moments = [int(k) for k in np.linspace(0, len(t) - 1, 4)]
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4.4), constrained_layout=True)
+    colours = plt.cm.hsv(np.linspace(0, 1, n, endpoint=False))
+    for ax, k in zip(axes, moments, strict=True):
+        for i in range(n):
+            ax.plot(x[: k + 1, i], y[: k + 1, i], lw=0.6, color=colours[i])
+            ax.add_patch(plt.Circle((x[k, i], y[k, i]), AGENT_RADIUS, color=colours[i]))
+        ax.set_aspect("equal")
+        ax.set_xlim(-1.2, 1.2)
+        ax.set_ylim(-1.2, 1.2)
+        ax.set_title(f"t = {t[k]:.2f} s")
+    fig.suptitle(
+        f"{n} agents swap to the antipodal ring points, {law} law: {d.attrs['reason']} at "
+        f"t = {t[-1]:.2f} s, smallest clearance {float(np.nanmin(d.min_clearance)):.1e} m"
+    )
+    fig.savefig(path, dpi=90)
+    print(f"figure: {path}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--agents", default="2,4,8,16,32,64")
@@ -116,7 +149,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=2)
     parser.add_argument("--laws", default="modulated,hybrid,cbf_qp")
     parser.add_argument("--out", type=Path, default=RESULTS / "crowds.json")
+    parser.add_argument("--figure", type=Path, help="draw one run instead (the first N, law)")
     args = parser.parse_args()
+    if args.figure is not None:
+        figure(int(args.agents.split(",")[-1]), args.laws.split(",")[0], args.seed, args.figure)
+        return
     rows = []
     for n in (int(x) for x in args.agents.split(",")):
         scenarios = feasible_crowds(n, args.starts, args.seed + n)

@@ -25,6 +25,7 @@ from dualarm.closed_loop import (
 from dualarm.config import apply_settings
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import agent_goals, split_structure
+from dualarm.laws.registry import Law, law_name_of
 from dualarm.outcome import arrived, stall_causes
 from dualarm.rows import pad_rows, stack_trees
 from dualarm.scenario import Scenario
@@ -167,7 +168,7 @@ def run_end_effector_rows(
 
 
 def run_batch(
-    scenarios: list[Scenario], *, law: str | None = None, evaluation: str = "auto"
+    scenarios: list[Scenario], *, law: str | Law | None = None, evaluation: str = "auto"
 ) -> list[dict[str, Any]]:
     """Final outcome of each scenario: reason, t_final, steps, per-agent final errors.
 
@@ -178,7 +179,7 @@ def run_batch(
     """
     apply_settings()
     first = scenarios[0]
-    law = law or first.law
+    law = law_name_of(law) or first.law
     for s in scenarios[1:]:  # these choose the compiled code, so they must agree
         if (s.theta_nh, s.solver.method) != (first.theta_nh, first.solver.method):
             raise ValueError("all scenarios of a batch need the same theta_nh and solver.method")

@@ -22,8 +22,9 @@ from dualarm.config import configure
 from dualarm.console import err_console, fail, plain, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.fallback import EvaluationFallbackWarning
-from dualarm.laws.registry import resolve_law
+from dualarm.laws.registry import law_choices, resolve_law
 from dualarm.outputs import FIGURE_SUFFIXES, check_dir, check_file
+from dualarm.plugins import load_plugin_file
 from dualarm.work import Work, check_size, choose_evaluation, estimate
 
 if TYPE_CHECKING:
@@ -80,6 +81,14 @@ def _main(
             "--version", callback=_print_version, is_eager=True, help="Print the version and exit"
         ),
     ] = False,
+    plugin: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--plugin",
+            help="Load FILE.py first: a module that registers laws, obstacle shapes or scenario "
+            "kinds (dualarm.extend; repeatable; docs/extending.md)",
+        ),
+    ] = None,
 ) -> None:
     """Dual-arm navigation-function control (Vizins, KTH 2011) in JAX."""
     configure()  # every command: float64 and the reproducible ISA before any computation
@@ -87,6 +96,11 @@ def _main(
     # matplotlib is first imported; an MPLBACKEND of the user's own wins)
     os.environ.setdefault("MPLBACKEND", "Agg")
     warnings.formatwarning = _format_warning
+    try:
+        for file in plugin or []:
+            load_plugin_file(file)
+    except ScenarioError as exc:
+        _fail(str(exc))
 
 
 # `dualarm run` exit status when the run did not arrive (see --allow-unconverged)
@@ -128,7 +142,8 @@ def run(
     law: Annotated[
         str | None,
         typer.Option(
-            help="1 (4.1), 2 (4.4), first-z, hybrid, modulated (default: any world) or cbf_qp"
+            help=f"A law by name or alias: {law_choices()}, or a plugin's (default: the "
+            "scenario's law, else modulated)"
         ),
     ] = None,
     set_: Annotated[

@@ -72,7 +72,7 @@ def apply_settings(*, warn: bool = False) -> None:
     if not _isa_decided:
         _cap_isa(warn)
         _isa_decided = True
-    if not jax.config.jax_enable_x64:
+    if not jax.config.read("jax_enable_x64"):
         jax.config.update("jax_enable_x64", True)
 
 

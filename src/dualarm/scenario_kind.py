@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from dualarm.errors import ScenarioError
+from dualarm.plugins import load_entry_points
 from dualarm.scenario_files import (
     apply_overrides,
     check_nesting,
@@ -173,6 +174,7 @@ def registered_kinds() -> dict[str, ScenarioKind]:
         for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda i: i.name):
             if not info.name.startswith("_"):
                 importlib.import_module(f"dualarm.kinds.{info.name}")
+    load_entry_points()
     return _KINDS
 
 
@@ -180,6 +182,8 @@ def kind_named(name: str) -> ScenarioKind:
     module = f"dualarm.kinds.{name}"
     if name not in _KINDS and name.isidentifier() and importlib.util.find_spec(module):
         importlib.import_module(module)
+    if name not in _KINDS:
+        load_entry_points()
     if name not in _KINDS:
         kinds = registered_kinds()
         raise ScenarioError("kind", f"unknown kind {name!r}: use one of {', '.join(kinds)}")

@@ -48,6 +48,7 @@ from pydantic_core import InitErrorDetails
 from dualarm.arrays import Array
 from dualarm.expressions import evaluate_number
 from dualarm.fields.neighbours import clipped_factor, pair_rho
+from dualarm.plugins import load_entry_points
 
 DEFAULT_SHAPE = "circle"
 COORDINATE_LIMIT = 1e6  # as dualarm.scenario.COORDINATE_LIMIT (fields/ sits below scenario)
@@ -164,12 +165,15 @@ def shape_class(kind: str) -> type[ObstacleShape]:
     """The registered shape ``kind``; ValueError naming the known ones otherwise."""
     _discover()
     if kind not in SHAPES:
+        load_entry_points()
+    if kind not in SHAPES:
         raise ValueError(f"unknown obstacle shape {kind!r}; known: {', '.join(sorted(SHAPES))}")
     return SHAPES[kind]
 
 
 def shape_names() -> list[str]:
     _discover()
+    load_entry_points()
     return sorted(SHAPES)
 
 

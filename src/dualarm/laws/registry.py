@@ -17,6 +17,7 @@ import jax
 
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import DipolarSystem, OwnGradient
+from dualarm.plugins import load_entry_points
 
 
 class LawOutput(NamedTuple):
@@ -79,6 +80,8 @@ def unregister_law(name: str) -> None:
 
 def law_named(name: str) -> Law:
     """The registered law called ``name`` (a name, not an alias)."""
+    if name not in _LAWS:
+        load_entry_points()
     try:
         return _LAWS[name]
     except KeyError:
@@ -86,13 +89,33 @@ def law_named(name: str) -> Law:
 
 
 def law_names() -> tuple[str, ...]:
-    """Every registered law's name, in registration order."""
+    """Every registered law's name, in registration order (the installed plugins' included)."""
+    load_entry_points()
     return tuple(_LAWS)
 
 
 def law_aliases() -> dict[str, str]:
     """Every spelling ``--law`` accepts (names and aliases) → the law's name."""
+    load_entry_points()
     return {alias: name for name, law in _LAWS.items() for alias in (name, *law.aliases)}
+
+
+def law_choices() -> str:
+    """The registered laws as ``--law`` help shows them: ``"second (2), …, modulated (mod)"``
+    (the installed plugins are not loaded for it: a help text must not fail)."""
+    return ", ".join(
+        f"{name} ({', '.join(law.aliases)})" if law.aliases else name for name, law in _LAWS.items()
+    )
+
+
+def law_name_of(law: str | Law | None) -> str | None:
+    """What the Python API takes where it takes a law: a name (passed on as it is), None, or
+    a :class:`Law` instance, which is registered (once) and named."""
+    if isinstance(law, Law):
+        if _LAWS.get(law.name) is not law:
+            register_law(law)
+        return law.name
+    return law
 
 
 def resolve_law(text: str | None, option: str = "--law") -> str | None:

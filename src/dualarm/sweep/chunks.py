@@ -15,6 +15,7 @@ import numpy as np
 
 from dualarm.config import apply_settings, enable_compilation_cache
 from dualarm.errors import ScenarioError
+from dualarm.plugins import load_plugin_file
 from dualarm.scenario_kind import kind_named, load_scenario
 
 INVALID = -1  # status of a row whose scenario failed validation (it is not run)
@@ -49,6 +50,8 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
     """Outcome of every row of the chunk (invalid rows get status −1 and their message)."""
     # a Dask worker's entry point; it shares the caller's compilation cache
     apply_settings()
+    for plugin in task.options.get("plugins", ()):
+        load_plugin_file(plugin)
     if task.options.get("cache_dir"):
         enable_compilation_cache(task.options["cache_dir"])
     scenarios, messages = _validate(task)

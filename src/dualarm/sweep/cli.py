@@ -11,7 +11,7 @@ import typer
 
 from dualarm.console import err_console, fail, plain, progress_bar
 from dualarm.errors import ScenarioError
-from dualarm.laws.registry import resolve_law
+from dualarm.laws.registry import law_choices, resolve_law
 from dualarm.outputs import FIGURE_SUFFIXES, check_dir, check_file
 
 Scenario = Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")]
@@ -21,7 +21,7 @@ Vary = Annotated[
 ]
 Set = Annotated[list[str] | None, typer.Option("--set", help="Override a field in every run")]
 Law = Annotated[
-    str | None, typer.Option(help="1 (4.1), 2 (4.4), first-z, hybrid, modulated or cbf_qp")
+    str | None, typer.Option(help=f"A law by name or alias: {law_choices()}, or a plugin's")
 ]
 Workers = Annotated[
     int | None, typer.Option(help="Run on a local Dask cluster of N processes (extra: cluster)")

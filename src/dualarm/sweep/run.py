@@ -15,6 +15,8 @@ from dualarm.batch import BATCH_EVALUATIONS
 from dualarm.config import apply_settings
 from dualarm.errors import ScenarioError
 from dualarm.extras import require
+from dualarm.laws.registry import Law, law_name_of
+from dualarm.plugins import plugin_files
 from dualarm.scenario_files import apply_overrides, load_raw
 from dualarm.scenario_kind import build_scenario, kind_of, load_scenario
 from dualarm.sweep.axes import Axis, grid_rows, parse_axis, random_starts
@@ -33,7 +35,7 @@ def run_sweep(
     overrides: Sequence[str] = (),
     random_start_count: int | None = None,
     seed: int = 0,
-    law: str | None = None,
+    law: str | Law | None = None,
     chunk_size: int = 64,
     workers: int | None = None,
     scheduler: str | None = None,
@@ -59,6 +61,7 @@ def run_sweep(
     built and refused past its limits unless ``yes``; ``on_estimate(work)`` is told it.
     """
     apply_settings()
+    law = law_name_of(law)
     if chunk_size < 1:
         raise ScenarioError("--chunk-size", f"must be ≥ 1, got {chunk_size}")
     if workers is not None and scheduler is not None:
@@ -100,7 +103,11 @@ def run_sweep(
             law=law,
             chunk_size=min(chunk_size, len(rows)),
             index=i,
-            options={"evaluation": evaluation, **({"cache_dir": cache_dir} if cache_dir else {})},
+            options={
+                "evaluation": evaluation,
+                "plugins": plugin_files(),  # a Dask worker loads them before the rows
+                **({"cache_dir": cache_dir} if cache_dir else {}),
+            },
         )
         for i, chunk in chunked(rows, chunk_size)
     ]

@@ -1,0 +1,116 @@
+"""Plugins from outside the package (dualarm.extend): a law and an obstacle shape defined in a
+user's file (tests/plugin_examples/demo_plugin.py), loaded with ``--plugin`` and as an installed
+package's entry point, through ``run``, ``sweep``, ``--out`` and ``--plot``; the Python API
+taking a Law instance; bad plugins refused with exit status 2."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import jax.numpy as jnp
+from typer.testing import CliRunner
+
+import dualarm as da
+from dualarm.cli import app
+from dualarm.extend import Law, LawOutput, desired_heading, own_gradients, unregister_law
+from dualarm.trajectory import Trajectory
+
+PLUGIN = Path(__file__).parent / "plugin_examples" / "demo_plugin.py"
+CRATE = """
+description = "one agent past a plugin's square crate"
+[[agents]]
+name = "a"
+start = [-1.0, 0.05, 0.0]
+goal = [1.0, 0.0, 0.0]
+[[obstacles]]
+name = "crate"
+shape = "demo_square"
+center = [0.0, 0.0]
+half = 0.2
+radius = 0.05
+[solver]
+dt = 1e-3
+t_max = 10.0
+"""
+
+
+def _last_json(text: str) -> dict:
+    return json.loads(text.strip().splitlines()[-1])
+
+
+def test_a_plugin_file_adds_a_shape_and_a_law_to_run_sweep_out_and_plot(tmp_path):
+    scenario = tmp_path / "crate.toml"
+    scenario.write_text(CRATE)
+    cli = CliRunner()
+    out, picture = tmp_path / "run", tmp_path / "run.png"
+    res = cli.invoke(app, ["--plugin", str(PLUGIN), "run", str(scenario), "--out", str(out),
+                           "--plot", str(picture), "--json"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    summary = _last_json(res.stdout)
+    assert summary["reason"] == "converged" and summary["min_clearance"] > 0  # round the crate
+    assert picture.stat().st_size > 10_000
+    assert Trajectory.load(out / "trajectory.nc").summary()["reason"] == "converged"
+    # the plugin's law by its alias: it ignores obstacles, and the run says where it ended
+    res = cli.invoke(app, ["--plugin", str(PLUGIN), "run", str(scenario), "--law", "demo-p",
+                           "--json", "--allow-unconverged"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    summary = _last_json(res.stdout)
+    assert summary["law"] == "demo_proportional" and summary["reason"] == "left_feasible_set"
+    sweep = tmp_path / "sweep"
+    res = cli.invoke(app, ["--plugin", str(PLUGIN), "sweep", str(scenario), "--random-starts",
+                           "4", "--seed", "1", "--out", str(sweep), "--json"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert _last_json(res.stdout)["converged"] == 4
+    assert (sweep / "sweep.nc").exists()
+
+
+def test_an_installed_packages_entry_point_is_loaded_without_an_option(tmp_path):
+    site = tmp_path / "site"
+    info = site / "dualarm_demo-0.1.dist-info"
+    info.mkdir(parents=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: dualarm-demo\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text("[dualarm.plugins]\ndemo = demo_plugin\n")
+    shutil.copy(PLUGIN, site / "demo_plugin.py")
+    scenario = tmp_path / "crate.toml"
+    scenario.write_text(CRATE)
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    res = subprocess.run(
+        [sys.executable, "-m", "dualarm", "run", str(scenario), "--law", "demo-p", "--json",
+         "--allow-unconverged", "--set", "solver.t_max=0.2", "--evaluation", "array"],
+        capture_output=True, text=True, env=env, timeout=300,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert _last_json(res.stdout)["law"] == "demo_proportional"
+
+
+def test_bad_plugins_are_refused_with_status_2(tmp_path):
+    cli = CliRunner()
+    res = cli.invoke(app, ["--plugin", str(tmp_path / "missing.py"), "list"])
+    assert res.exit_code == 2 and "--plugin" in res.output and "no such file" in res.output
+    (tmp_path / "notes.txt").write_text("x")
+    res = cli.invoke(app, ["--plugin", str(tmp_path / "notes.txt"), "list"])
+    assert res.exit_code == 2 and "not a Python file" in res.output
+    broken = tmp_path / "broken.py"
+    broken.write_text("raise RuntimeError('half written')\n")
+    res = cli.invoke(app, ["--plugin", str(broken), "list"])
+    assert res.exit_code == 2 and "RuntimeError: half written" in res.output
+
+
+def test_the_python_api_takes_a_law_instance(request):
+    def evaluate(sys, P, reading):
+        f = own_gradients(sys, P)
+        theta_nh = desired_heading(f.bracket, P, f.goal, reading)
+        return LawOutput(0.0 * P[:, 0], jnp.sin(theta_nh - P[:, 2]), jnp.full(P.shape[0], 62),
+                         theta_nh, f)  # fmt: skip
+
+    law = Law(name="turn_only", title="turn only (test)", evaluate=evaluate, branches={62: "turn"})
+    request.addfinalizer(lambda: unregister_law("turn_only"))
+    sc = da.load_scenario("fig4", {"solver.t_max": 0.1})
+    traj = da.simulate(sc, law=law, evaluation="array")
+    assert traj.summary()["law"] == "turn_only"
+    assert set(traj.summary()["agents"][0]["branch_share"]) == {"turn"}
