@@ -26,8 +26,8 @@ from dualarm.cli import app
 from dualarm.errors import ScenarioError
 from dualarm.outputs import atomic_file, check_dir, check_file, output_dir
 from dualarm.scenario_files import parse_toml
-from dualarm.scenario_kind import load_scenario
-from dualarm.work import check_size, choose_evaluation, estimate
+from dualarm.scenario_kind import kind_of, load_scenario
+from dualarm.work import check_size, choose_evaluation
 
 runner = CliRunner()
 SHORT = ["--set", "solver.t_max=0.2", "--set", "solver.record_dt=0.02"]
@@ -279,20 +279,28 @@ def test_runaway_sizes_refused_without_yes(args):
 
 def test_estimates():
     fig4 = load_scenario("fig4")
-    work = estimate(fig4, runs=10)
+    kind = kind_of(fig4)
+    work = kind.work(fig4, runs=10)
     assert work.steps == pytest.approx(fig4.solver.t_max / fig4.solver.dt)
     assert work.bodies == len(fig4.agents) + len(fig4.obstacles)
     check_size(work, yes=False)
     with pytest.raises(ScenarioError, match="--yes"):
-        check_size(estimate(fig4, runs=10**9), yes=False)
-    check_size(estimate(fig4, runs=10**9), yes=True)
+        check_size(kind.work(fig4, runs=10**9), yes=False)
+    check_size(kind.work(fig4, runs=10**9), yes=True)
+    grasp = load_scenario("grasp")  # its end effectors carry their fingers
+    fingers = sum(len(h.fingers) for h in grasp.hands)
+    assert kind_of(grasp).work(grasp).bodies == len(grasp.arms.agents) + fingers + len(
+        grasp.arms.obstacles
+    )
 
 
 def test_large_systems_choose_the_array_code():
     swarm = load_scenario("swarm", {"swarm.n": 25})
-    assert choose_evaluation(swarm, "auto") == "array"
-    assert choose_evaluation(swarm, "native") == "native"
-    assert choose_evaluation(load_scenario("fig4"), "auto") == "auto"
+    kind = kind_of(swarm)
+    assert kind.evaluation(swarm, "auto") == "array"
+    assert kind.evaluation(swarm, "native") == "native"
+    assert kind.evaluation(load_scenario("fig4"), "auto") == "auto"
+    assert choose_evaluation((25, 0), "auto") == "array"
 
 
 def test_a_large_sweep_runs_as_arrays():

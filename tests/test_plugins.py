@@ -1,7 +1,8 @@
-"""Plugins from outside the package (dualarm.extend): a law and an obstacle shape defined in a
-user's file (tests/plugin_examples/demo_plugin.py), loaded with ``--plugin`` and as an installed
-package's entry point, through ``run``, ``sweep``, ``--out`` and ``--plot``; the Python API
-taking a Law instance; bad plugins refused with exit status 2."""
+"""Plugins from outside the package (dualarm.extend): a law and an obstacle shape
+(tests/plugin_examples/demo_plugin.py) and a scenario kind (demo_kind.py) defined in a user's
+files, loaded with ``--plugin`` and as an installed package's entry points, through ``run``,
+``sweep``, ``--out`` and ``--plot``; the Python API taking a Law instance; bad plugins refused
+with exit status 2."""
 
 from __future__ import annotations
 
@@ -21,6 +22,8 @@ from dualarm.extend import Law, LawOutput, desired_heading, own_gradients, unreg
 from dualarm.trajectory import Trajectory
 
 PLUGIN = Path(__file__).parent / "plugin_examples" / "demo_plugin.py"
+KIND = Path(__file__).parent / "plugin_examples" / "demo_kind.py"
+DECAY = "kind = 'decay'\nname = 'half-life'\nstart = 2.0\nrate = 1.5\n"
 CRATE = """
 description = "one agent past a plugin's square crate"
 [[agents]]
@@ -69,23 +72,56 @@ def test_a_plugin_file_adds_a_shape_and_a_law_to_run_sweep_out_and_plot(tmp_path
     assert (sweep / "sweep.nc").exists()
 
 
-def test_an_installed_packages_entry_point_is_loaded_without_an_option(tmp_path):
+def test_a_plugin_kind_runs_through_run_out_plot_and_sweep(tmp_path):
+    """A kind the command line never saw: its own model, record, summary lines, figure and
+    sweep rows; no [solver] table, no agents."""
+    scenario = tmp_path / "decay.toml"
+    scenario.write_text(DECAY)
+    cli = CliRunner()
+    out, picture = tmp_path / "run", tmp_path / "decay.png"
+    res = cli.invoke(app, ["--plugin", str(KIND), "run", str(scenario), "--out", str(out),
+                           "--plot", str(picture)])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert "half-life: converged at t = 3.53 s" in res.output and "x: 0.01" in res.output
+    assert picture.stat().st_size > 5_000
+    saved = json.loads((out / "summary.json").read_text())
+    assert saved["kind"] == "decay" and abs(saved["x_final"] - 0.01) < 1e-12
+    assert Trajectory.load(out / "trajectory.nc").summary() == saved
+    res = cli.invoke(app, ["--plugin", str(KIND), "run", str(scenario), "--csv", "--out",
+                           str(tmp_path / "csv")])  # fmt: skip
+    assert res.exit_code == 2 and "--csv" in res.output  # no CSV form: said, not a traceback
+    res = cli.invoke(app, ["--plugin", str(KIND), "sweep", str(scenario), "--vary",
+                           "rate=0.5:2:4", "--out", str(tmp_path / "sweep"), "--json"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    summary = _last_json(res.stdout)
+    assert summary["runs"] == 4 and summary["converged"] == 2  # rate 0.5 and 1 reach t_max
+    assert all(str(KIND) in w["command"] for w in summary["worst"])  # replayable
+
+
+def test_installed_packages_entry_points_are_loaded_without_an_option(tmp_path):
     site = tmp_path / "site"
     info = site / "dualarm_demo-0.1.dist-info"
     info.mkdir(parents=True)
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: dualarm-demo\nVersion: 0.1\n")
-    (info / "entry_points.txt").write_text("[dualarm.plugins]\ndemo = demo_plugin\n")
+    (info / "entry_points.txt").write_text(
+        "[dualarm.plugins]\ndemo = demo_plugin\ndecay = demo_kind\n"
+    )
     shutil.copy(PLUGIN, site / "demo_plugin.py")
-    scenario = tmp_path / "crate.toml"
-    scenario.write_text(CRATE)
+    shutil.copy(KIND, site / "demo_kind.py")
+    (tmp_path / "crate.toml").write_text(CRATE)
+    (tmp_path / "decay.toml").write_text(DECAY)
     env = {**os.environ, "PYTHONPATH": str(site)}
-    res = subprocess.run(
-        [sys.executable, "-m", "dualarm", "run", str(scenario), "--law", "demo-p", "--json",
-         "--allow-unconverged", "--set", "solver.t_max=0.2", "--evaluation", "array"],
-        capture_output=True, text=True, env=env, timeout=300,
-    )  # fmt: skip
-    assert res.returncode == 0, res.stderr[-2000:]
-    assert _last_json(res.stdout)["law"] == "demo_proportional"
+    for args, key, value in [
+        (["crate.toml", "--law", "demo-p", "--allow-unconverged", "--set", "solver.t_max=0.2",
+          "--evaluation", "array"], "law", "demo_proportional"),
+        (["decay.toml"], "kind", "decay"),
+    ]:  # fmt: skip
+        res = subprocess.run(
+            [sys.executable, "-m", "dualarm", "run", *args, "--json"],
+            capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path,
+        )  # fmt: skip
+        assert res.returncode == 0, res.stderr[-2000:]
+        assert _last_json(res.stdout)[key] == value
 
 
 def test_bad_plugins_are_refused_with_status_2(tmp_path):

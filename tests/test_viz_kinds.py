@@ -14,10 +14,9 @@ from typer.testing import CliRunner
 
 from dualarm.cli import app
 from dualarm.scenario_files import builtin_names
-from dualarm.scenario_kind import load_scenario
+from dualarm.scenario_kind import kind_named, load_scenario
 from dualarm.trajectory import Trajectory
 from dualarm.viz.common import kind_of, scenario_kind
-from dualarm.work import choose_evaluation
 
 runner = CliRunner()
 BUILTINS = builtin_names()
@@ -60,7 +59,7 @@ def saved(tmp_path_factory):
         if name not in cache:
             sc = load_scenario(name)
             sc = load_scenario(name, AS_IN_TEST_VIZ.get(name) or SHORT[scenario_kind(sc)])
-            cache[name] = simulate(sc, evaluation=choose_evaluation(sc, "auto")).save(
+            cache[name] = simulate(sc, evaluation=kind_named(sc.kind).evaluation(sc, "auto")).save(
                 root / f"{name}.nc"
             )  # the evaluation the command line picks (the array code for large systems)
         return cache[name]

@@ -139,7 +139,7 @@ def run_end_effector_rows(
     except ValueError as exc:
         raise ScenarioError("--vary", f"{exc} (leaders, formation edges)") from None
     args = batch_arguments(numbers, padded)
-    large = choose_evaluation(first, "auto") == "array"
+    large = choose_evaluation((len(first.agents), len(first.obstacles)), "auto") == "array"
     evaluation, runner = end_effector_runner(
         law,
         first.theta_nh,
@@ -186,7 +186,7 @@ def run_batch(
     systems = assemble_systems(scenarios, law)
     numbers, structure = split_structure(systems, batched=True)
     args = batch_arguments(numbers, scenarios)
-    large = choose_evaluation(first, "auto") == "array"
+    large = choose_evaluation((len(first.agents), len(first.obstacles)), "auto") == "array"
     used, runner = end_effector_runner(
         law, first.theta_nh, first.solver.method, structure, evaluation, args, large
     )

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import gc
 import json
-import math
 import os
 import sys
 import warnings
@@ -25,7 +24,7 @@ from dualarm.fallback import EvaluationFallbackWarning
 from dualarm.laws.registry import law_choices, resolve_law
 from dualarm.outputs import FIGURE_SUFFIXES, check_dir, check_file
 from dualarm.plugins import load_plugin_file
-from dualarm.work import Work, check_size, choose_evaluation, estimate
+from dualarm.work import Work, check_size
 
 if TYPE_CHECKING:
     from dualarm.robot.run import RobotRun
@@ -211,7 +210,7 @@ def run(
     numerical fault; 0 with --allow-unconverged), 2 on bad input, 130 when interrupted.
     """
     from dualarm.config import enable_compilation_cache
-    from dualarm.scenario_kind import load_scenario
+    from dualarm.scenario_kind import kind_of, load_scenario
     from dualarm.simulate import simulate
 
     try:
@@ -223,8 +222,9 @@ def run(
             check_animate_option(animate, robot)
             check_file(animate, "--animate")
         sc = load_scenario(scenario, set_ or [])
-        evaluation = choose_evaluation(sc, evaluation)
-        _announce(estimate(sc), yes, quiet=json_)
+        kind = kind_of(sc)
+        evaluation = kind.evaluation(sc, evaluation)
+        _announce(kind.work(sc), yes, quiet=json_)
         try:  # compiled code (XLA's and the generated C) kept across runs
             enable_compilation_cache()
         except OSError as exc:
@@ -259,7 +259,7 @@ def run(
         else:
             with progress_bar("t = {task.completed:.3g} / {task.total:.3g} s") as bar:
                 # compiling (seconds, cold) until the first segment reports
-                task = bar.add_task(f"{plain(sc.name)} (compiling)", total=sc.solver.t_max)
+                task = bar.add_task(f"{plain(sc.name)} (compiling)", total=kind.t_max(sc))
                 traj = simulate(
                     sc,
                     **choices,
@@ -287,12 +287,14 @@ def run(
             traj.write_outputs(out, csv=csv)
         if plot is not None:
             traj.plot(plot)
+    except ScenarioError as exc:  # an output this kind cannot give (--csv of a plugin kind)
+        _fail(str(exc))
     except OSError as exc:
         _fail(f"cannot write {exc.filename or out or plot}: {exc.strerror or exc}")
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:
-        _print_summary(summary, out, plot)
+        _print_summary(kind.summary_lines(summary), summary, out, plot)
         if animate is not None:
             w, h = anim.size
             print(f"animation: {anim.path}: {anim.frames} frames, {w}×{h} px, {anim.fps:g} fps")
@@ -336,57 +338,14 @@ def _check_outputs(out: Path | None, plot: Path | None, csv: bool) -> None:
         check_file(plot, "--plot")
 
 
-def _g(value: float | None, spec: str = ".4g") -> str:
-    return "n/a" if value is None else format(value, spec)
-
-
-def _coords(values: list) -> str:
-    return "(" + ", ".join(_g(x, ".3f") for x in values) + ")"
-
-
-def agent_rows(agents: list[dict]) -> list[str]:
-    """One aligned plain line per agent (header first): columns as wide as their widest
-    entry, so nothing is cut off at any terminal width. Points (fingers) have no heading."""
-    poses = any(a["heading_error"] is not None for a in agents)
-    dim = len(agents[0]["final"]) if agents else 3
-    axes = "(x, y, θ)" if poses else ("(x, y, z)" if dim == 3 else "(x, y)")
-    rows = [["agent", f"final {axes}", f"goal {axes}", "|Δq| (m)"] + (["|Δθ| (rad)"] * poses)]
-    for a in agents:
-        row = [a["name"], _coords(a["final"]), _coords(a["goal"]), _g(a["position_error"], ".2e")]
-        rows.append(row + [_g(a["heading_error"], ".2e")] * poses)
-    widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
-    return ["  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)).rstrip() for r in rows]
-
-
-TABLE_AGENTS, TABLE_SHOWN = 20, 10  # more agents than this: the table shows the worst ones
-
-
-def _print_summary(s: dict, out: Path | None, plot: Path | None) -> None:
+def _print_summary(lines: list[str], s: dict, out: Path | None, plot: Path | None) -> None:
+    """The kind's summary lines, the verdict coloured; then the arms' and the outputs."""
     from rich.console import Console
 
-    console = Console()
-    colour = "green" if s["converged"] else "yellow"
-    console.print(
-        f"[bold]{plain(s['scenario'])}[/] law={plain(s['law'])} solver={s['solver']}: "
-        f"[{colour}]{plain(s['reason'])}[/] at t = {s['t_final']:.4g} s "
-        f"({s['steps']} steps, {s['rejected_steps']} refused, {s['wall_s']:.2f} s wall)",
-        soft_wrap=True,
-    )
-    if s.get("stalled_agents"):
-        stalled = ", ".join(f"{k}: {v}" for k, v in s["stalled_agents"].items())
-        verdict = "arrived as declared" if s.get("arrived") else "did not arrive"
-        print(f"stalled agents ({verdict}): {stalled}")
-    agents = s["agents"]
-    if len(agents) > TABLE_AGENTS:  # a swarm: the agents farthest from their goals
-        agents = sorted(agents, key=lambda a: -(a["position_error"] or math.inf))
-        agents = agents[:TABLE_SHOWN]
-        print(
-            f"{TABLE_SHOWN} of {len(s['agents'])} agents, farthest from the goal first "
-            "(all of them: --json or --out DIR)"
-        )
-    for line in agent_rows(agents):
+    colour = "green" if s.get("converged", s.get("arrived")) else "yellow"
+    Console().print(plain(lines[0]), style=colour, soft_wrap=True, highlight=False)
+    for line in lines[1:]:
         print(line)
-    print(f"V: {_g(s['V_initial'])} → {_g(s['V_final'])}; min clearance {_g(s['min_clearance'])} m")
     if "robot" in s:
         from dualarm.robot.run import summary_lines
 

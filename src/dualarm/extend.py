@@ -21,12 +21,16 @@ a :class:`Law` instance wherever it takes a law's name: ``dualarm.simulate(sc, l
   decorate it with :func:`register_shape`; a scenario then writes ``shape = "<kind>"``
   (:data:`Length` and :data:`Vector`: the validated field types of the built-in shapes).
 * **Scenario kinds**: subclass :class:`ScenarioKind` (its model — a :class:`StrictModel` —
-  ``simulate``, ``trajectory_class`` and the hooks it supports) and :func:`register_kind` an
-  instance; runs are :class:`Trajectory` objects.
+  ``simulate``, ``trajectory_class`` and the hooks it supports: ``solver``/``bodies`` (its
+  work estimate), ``t_max``, ``summary_lines``, ``plot``, the sweep hooks) and
+  :func:`register_kind` an instance; its runs are :class:`RunRecord` objects (the end
+  effectors' :class:`Trajectory` is one), its sweep rows' ``status`` the solvers' codes
+  (:data:`CONVERGED`, :data:`TIME_LIMIT`, … of :data:`REASONS`).
 """
 
 from __future__ import annotations
 
+from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import DipolarSystem, OwnGradient, own_gradients
 from dualarm.fields.obstacles import Length, ObstacleShape, Vector, register_shape, unregister_shape
 from dualarm.laws.heading import desired_heading
@@ -35,19 +39,25 @@ from dualarm.laws.registry import Law, LawOutput, register_law, unregister_law
 from dualarm.plugins import ENTRY_POINT_GROUP, load_entry_points, load_plugin_file
 from dualarm.scenario import StrictModel
 from dualarm.scenario_kind import ScenarioKind, SweepColumns, register_kind, unregister_kind
-from dualarm.trajectory import Trajectory
+from dualarm.solvers import CONVERGED, REASONS, TIME_LIMIT
+from dualarm.trajectory import RunRecord, Trajectory
 
 __all__ = [
+    "CONVERGED",
     "ENTRY_POINT_GROUP",
+    "REASONS",
+    "TIME_LIMIT",
     "DipolarSystem",
     "Law",
     "LawOutput",
     "Length",
     "ObstacleShape",
     "OwnGradient",
+    "ScenarioError",
     "ScenarioKind",
     "StrictModel",
     "SweepColumns",
+    "RunRecord",
     "Trajectory",
     "Vector",
     "desired_heading",

@@ -28,6 +28,7 @@ from dualarm.scenario_files import (
     named_path,
     validate_model,
 )
+from dualarm.work import Work, choose_evaluation, estimate
 
 # a run of the kind (dualarm.trajectory.Trajectory or a subclass; the trajectory module
 # imports this one, so it is not named here)
@@ -62,9 +63,44 @@ class ScenarioKind:
         self.check(scenario)
         return scenario
 
-    def t_max(self, scenario: Any) -> float:
-        """The time limit the progress bar counts towards."""
-        return float(scenario.solver.t_max)
+    def solver(self, scenario: Any) -> Any | None:
+        """The run's ``[solver]`` settings (``t_max``, ``dt``, ``record_dt``, ``max_steps``), or
+        None for a kind whose runs have none (its work is then not estimated)."""
+        return getattr(scenario, "solver", None)
+
+    def bodies(self, scenario: Any) -> tuple[int, int]:
+        """``(agents, obstacles)``: what a step's cost grows with (:mod:`dualarm.work`)."""
+        return 1, 0
+
+    def work(self, scenario: Any, runs: int = 1) -> Work:
+        """The size of ``runs`` runs, checked against the limits before any starts."""
+        s = self.solver(scenario)
+        if s is None:
+            return Work(runs, 0.0, sum(self.bodies(scenario)), 0.0)
+        return estimate(s, self.bodies(scenario), runs)
+
+    def evaluation(self, scenario: Any, requested: str) -> str:
+        """The evaluation a run of ``scenario`` uses when ``requested`` (``"auto"``: the array
+        code for systems too large for the generated C)."""
+        return choose_evaluation(self.bodies(scenario), requested)
+
+    def t_max(self, scenario: Any) -> float | None:
+        """The time limit the progress bar counts towards (None: no bar total)."""
+        s = self.solver(scenario)
+        return None if s is None else float(s.t_max)
+
+    def summary_lines(self, summary: Mapping[str, Any]) -> list[str]:
+        """The terminal's lines for a run's summary (``dualarm run``), the verdict first; by
+        default ``scenario: reason at t = …`` and then every other plain value."""
+        head = f"{summary.get('scenario', self.name)}: {summary.get('reason', 'finished')}"
+        if isinstance(summary.get("t_final"), int | float):
+            head += f" at t = {summary['t_final']:.4g} s"
+        skip = {"scenario", "reason", "t_final"}
+        return [head] + [
+            f"{key}: {value}"
+            for key, value in summary.items()
+            if key not in skip and isinstance(value, str | int | float | bool | type(None))
+        ]
 
     # ------------------------------------------------------------------ runs
     def check_options(self, options: Mapping[str, Any]) -> None:

@@ -10,7 +10,7 @@ import json
 import math
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, TypeVar
 
 import numpy as np
 
@@ -43,16 +43,16 @@ class Columns(NamedTuple):
         return data
 
 
-class Trajectory:
-    """Time series of one run. ``.data`` is the :class:`xarray.Dataset`.
+RecordT = TypeVar("RecordT", bound="RunRecord")
 
-    Variables (dims): ``x, y, theta, goal_x, goal_y, goal_theta, phi, u, omega, branch,
-    theta_nh`` (time, agent); ``V, V_dot, min_clearance`` (time); ``clearance``
-    (time, agent, other) where ``other`` lists the agents then the obstacles. With cell lists
-    (a sensing radius, ``neighbours = "cells"``: many agents) ``clearance`` is (time, agent),
-    the nearest sensed agent or obstacle, and ``nearest`` (time, agent) says which (an index
-    into ``other``; -1 and an infinite clearance where nothing is within the sensing radius).
-    Run facts (reason, law, solver, steps, wall time, the scenario as TOML) are attributes.
+
+class RunRecord:
+    """One run of any scenario kind, kind-neutral: its Dataset (``.data``: a ``time``
+    dimension, the run's facts as attributes — ``kind``, ``reason``, the scenario as TOML),
+    the reason it ended, its final time, a summary, save/load and the pictures (each kind
+    draws its own). Every kind's trajectory derives from it; the end effectors' is
+    :class:`Trajectory`. A kind's own record overrides :meth:`summary` (what ``--json``
+    prints and ``summary.json`` holds) and, for ``--csv``, :meth:`_write`.
     """
 
     _data: xr.Dataset | None  # exactly one of the two is set
@@ -87,6 +87,119 @@ class Trajectory:
     @property
     def _attrs(self) -> dict[str, Any]:
         return self._data.attrs if self._columns is None else self._columns.attrs  # type: ignore[union-attr]
+
+    @classmethod
+    def load(cls: type[RecordT], path: str | Path) -> RecordT:
+        """Read what :meth:`save` (``dualarm run --out DIR``) wrote. Called on this base class,
+        it returns the kind the file holds: Trajectory, FingerTrajectory, NetworkTrajectory,
+        GraspTrajectory or a plugin kind's record."""
+        import xarray as xr
+
+        from dualarm.errors import ScenarioError
+
+        path = Path(path)
+        if not path.is_file():
+            raise ScenarioError(
+                "trajectory", f"{path} is not a file (write one with dualarm run NAME --out DIR)"
+            )
+        try:
+            with xr.open_dataset(path, engine="h5netcdf") as ds:
+                data = ds.load()
+        except Exception as exc:  # h5py/h5netcdf raise OSError, ValueError, KeyError …
+            _collect_quietly()  # a half-opened h5netcdf File complains when collected
+            raise ScenarioError(
+                "trajectory", f"{path} is not a readable NetCDF file ({type(exc).__name__})"
+            ) from None
+        if "scenario_toml" not in data.attrs or "time" not in data.dims:
+            raise ScenarioError("trajectory", f"{path} was not written by dualarm run --out")
+        check_loaded(data, path)
+        if cls in (RunRecord, Trajectory):
+            return kind_of_data(data.attrs).trajectory_class()(data)
+        return cls(data)
+
+    # ------------------------------------------------------------------ views
+    @property
+    def reason(self) -> str:
+        return str(self._attrs["reason"])
+
+    @property
+    def converged(self) -> bool:
+        return self.reason == "converged"
+
+    @property
+    def t_final(self) -> float:
+        return float(self._values("time")[-1])
+
+    def summary(self) -> dict[str, Any]:
+        """The run's facts as plain JSON-able values: kind, scenario, reason, final time."""
+        return {
+            "kind": str(self._attrs.get("kind", "")),
+            "scenario": str(self._attrs.get("scenario", self._attrs.get("kind", ""))),
+            "reason": self.reason,
+            "converged": self.converged,
+            "t_final": self.t_final,
+        }
+
+    # ------------------------------------------------------------------ export
+    def save(self, path: str | Path) -> Path:
+        """NetCDF (``.nc``) or CSV (``.csv``, one row per time × agent)."""
+        path = Path(path)
+        with atomic_file(path) as tmp:
+            self._write(tmp, path.suffix)
+        return path
+
+    def _write(self, path: Path, suffix: str) -> None:
+        if suffix == ".csv":
+            raise ScenarioError("--csv", "runs of this kind have no CSV form; use the .nc file")
+        with_checksum(self.data).to_netcdf(path, engine="h5netcdf")
+
+    def write_outputs(self, out_dir: str | Path, csv: bool = False) -> dict[str, Path]:
+        with output_dir(out_dir) as out:  # a folder made here is removed if nothing is written
+            written = {"trajectory": self.save(out / "trajectory.nc")}
+            if csv:
+                written["csv"] = self.save(out / "trajectory.csv")
+            summary_path = out / "summary.json"
+            write_text_atomic(summary_path, json.dumps(self.summary(), indent=2) + "\n")
+            written["summary"] = summary_path
+        return written
+
+    # the pictures: each kind draws its own runs (dualarm.kinds)
+    def plot(self, path: str | Path | None = None, **kwargs):
+        """The thesis-style figure of the run (for end effectors: paths, poses, obstacles with
+        V(t) and distances to goal)."""
+        return kind_of_data(self._attrs).plot(self, path, **kwargs)
+
+    def animate(self, path: str | Path, **kwargs):
+        """Write the run as a GIF or MP4 (see :func:`dualarm.viz.animate.animate`); the returned
+        object shows the animation inline in a Jupyter notebook."""
+        return kind_of_data(self._attrs).animate(self, path, **kwargs)
+
+    def view(self, path: str | Path, **kwargs):
+        """Write the interactive HTML page (see :func:`dualarm.viz.view.write_view`); the
+        returned object shows it inline in a Jupyter notebook."""
+        return kind_of_data(self._attrs).view(self, path, **kwargs)
+
+    def scenario(self) -> Any:
+        """The validated scenario stored with the run (for a grasp, the grasp scenario)."""
+        kind = kind_of_data(self._attrs)
+        return build_scenario(parse_toml(self._attrs[kind.scenario_attr], kind.scenario_attr))
+
+    def __repr__(self) -> str:
+        s = self.summary()
+        return f"<{type(self).__name__} {s['scenario']} {s['reason']} t={s['t_final']:.3g}s>"
+
+
+class Trajectory(RunRecord):
+    """Time series of one run. ``.data`` is the :class:`xarray.Dataset`.
+
+    Variables (dims): ``x, y, theta, goal_x, goal_y, goal_theta, phi, u, omega, branch,
+    theta_nh`` (time, agent); ``V, V_dot, min_clearance`` (time); ``clearance``
+    (time, agent, other) where ``other`` lists the agents then the obstacles. With cell lists
+    (a sensing radius, ``neighbours = "cells"``: many agents) ``clearance`` is (time, agent),
+    the nearest sensed agent or obstacle, and ``nearest`` (time, agent) says which (an index
+    into ``other``; -1 and an infinite clearance where nothing is within the sensing radius).
+    Run facts (reason, law, solver, steps, wall time, the scenario as TOML) are attributes.
+    """
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -164,49 +277,12 @@ class Trajectory:
         )
         return cls(columns)
 
-    @classmethod
-    def load(cls, path: str | Path) -> Trajectory:
-        """Read what :meth:`save` (``dualarm run --out DIR``) wrote. Called on this base class,
-        it returns the kind the file holds: Trajectory, FingerTrajectory, NetworkTrajectory or
-        GraspTrajectory."""
-        import xarray as xr
-
-        from dualarm.errors import ScenarioError
-
-        path = Path(path)
-        if not path.is_file():
-            raise ScenarioError(
-                "trajectory", f"{path} is not a file (write one with dualarm run NAME --out DIR)"
-            )
-        try:
-            with xr.open_dataset(path, engine="h5netcdf") as ds:
-                data = ds.load()
-        except Exception as exc:  # h5py/h5netcdf raise OSError, ValueError, KeyError …
-            _collect_quietly()  # a half-opened h5netcdf File complains when collected
-            raise ScenarioError(
-                "trajectory", f"{path} is not a readable NetCDF file ({type(exc).__name__})"
-            ) from None
-        if "scenario_toml" not in data.attrs or "time" not in data.dims:
-            raise ScenarioError("trajectory", f"{path} was not written by dualarm run --out")
-        check_loaded(data, path)
-        if cls is Trajectory:
-            cls = kind_of_data(data.attrs).trajectory_class()
-        return cls(data)
-
     # ------------------------------------------------------------------ views
     def _stall_report(self) -> dict[str, Any]:
         """``arrived`` and ``stalled_agents`` (name → cause) of :mod:`dualarm.outcome`."""
         text = self._attrs.get("stall_causes")  # older files: none recorded
         causes = json.loads(text) if text else [None] * len(self.agents)
         return cause_summary(self.reason, self.agents, causes)
-
-    @property
-    def reason(self) -> str:
-        return str(self._attrs["reason"])
-
-    @property
-    def converged(self) -> bool:
-        return self.reason == "converged"
 
     @property
     def agents(self) -> list[str]:
@@ -287,14 +363,6 @@ class Trajectory:
             "agents": agents,
         }
 
-    # ------------------------------------------------------------------ export
-    def save(self, path: str | Path) -> Path:
-        """NetCDF (``.nc``) or CSV (``.csv``, one row per time × agent)."""
-        path = Path(path)
-        with atomic_file(path) as tmp:
-            self._write(tmp, path.suffix)
-        return path
-
     def _write(self, path: Path, suffix: str) -> None:
         if suffix == ".csv":
             cols = [
@@ -315,37 +383,6 @@ class Trajectory:
             frame.to_csv(path, index=False)
         else:
             with_checksum(self.data).to_netcdf(path, engine="h5netcdf")
-
-    def write_outputs(self, out_dir: str | Path, csv: bool = False) -> dict[str, Path]:
-        with output_dir(out_dir) as out:  # a folder made here is removed if nothing is written
-            written = {"trajectory": self.save(out / "trajectory.nc")}
-            if csv:
-                written["csv"] = self.save(out / "trajectory.csv")
-            summary_path = out / "summary.json"
-            write_text_atomic(summary_path, json.dumps(self.summary(), indent=2) + "\n")
-            written["summary"] = summary_path
-        return written
-
-    # the pictures: each kind draws its own runs (dualarm.kinds)
-    def plot(self, path: str | Path | None = None, **kwargs):
-        """The thesis-style figure of the run (for end effectors: paths, poses, obstacles with
-        V(t) and distances to goal)."""
-        return kind_of_data(self._attrs).plot(self, path, **kwargs)
-
-    def animate(self, path: str | Path, **kwargs):
-        """Write the run as a GIF or MP4 (see :func:`dualarm.viz.animate.animate`); the returned
-        object shows the animation inline in a Jupyter notebook."""
-        return kind_of_data(self._attrs).animate(self, path, **kwargs)
-
-    def view(self, path: str | Path, **kwargs):
-        """Write the interactive HTML page (see :func:`dualarm.viz.view.write_view`); the
-        returned object shows it inline in a Jupyter notebook."""
-        return kind_of_data(self._attrs).view(self, path, **kwargs)
-
-    def scenario(self) -> Any:
-        """The validated scenario stored with the run (for a grasp, the grasp scenario)."""
-        kind = kind_of_data(self._attrs)
-        return build_scenario(parse_toml(self._attrs[kind.scenario_attr], kind.scenario_attr))
 
     def __repr__(self) -> str:
         s = self.summary()

@@ -48,27 +48,13 @@ class Work:
         )
 
 
-def _solver(scenario: Any) -> Any:
-    arms = getattr(scenario, "arms", None)
-    return arms.solver if arms is not None else scenario.solver
-
-
-def bodies_of(scenario: Any) -> tuple[int, int]:
-    """``(agents, obstacles)`` of any scenario kind (fingers count as agents)."""
-    arms = getattr(scenario, "arms", None)
-    if arms is not None:  # a grasp: end effectors carrying fingers
-        fingers = sum(len(h.fingers) for h in getattr(scenario, "hands", []))
-        return len(arms.agents) + fingers, len(arms.obstacles)
-    agents = getattr(scenario, "agents", None) or getattr(scenario, "fingers", [])
-    return len(agents), len(getattr(scenario, "obstacles", []) or [])
-
-
-def estimate(scenario: Any, runs: int = 1) -> Work:
-    """The :class:`Work` of ``runs`` runs of ``scenario`` (validated)."""
-    s = _solver(scenario)
-    steps = min(float(s.max_steps), math.ceil(s.t_max / s.dt))
-    agents, obstacles = bodies_of(scenario)
-    records = min(steps, s.t_max / s.record_dt) * agents
+def estimate(solver: Any, bodies: tuple[int, int], runs: int = 1) -> Work:
+    """The :class:`Work` of ``runs`` runs under the ``[solver]`` settings ``solver`` (``t_max``,
+    ``dt``, ``record_dt``, ``max_steps``) over ``bodies = (agents, obstacles)``; each scenario
+    kind says which are its own (``ScenarioKind.work``)."""
+    steps = min(float(solver.max_steps), math.ceil(solver.t_max / solver.dt))
+    agents, obstacles = bodies
+    records = min(steps, solver.t_max / solver.record_dt) * agents
     return Work(runs, steps, agents + obstacles, records)
 
 
@@ -94,10 +80,11 @@ def check_size(work: Work, yes: bool, option: str = "work") -> None:
         )
 
 
-def choose_evaluation(scenario: Any, requested: str) -> str:
-    """``requested``, except that ``"auto"`` becomes ``"array"`` for systems so large that the
-    generated C (every agent and obstacle unrolled) is slower than XLA."""
-    agents, obstacles = bodies_of(scenario)
+def choose_evaluation(bodies: tuple[int, int], requested: str) -> str:
+    """``requested``, except that ``"auto"`` becomes ``"array"`` for systems of ``bodies =
+    (agents, obstacles)`` so large that the generated C (every agent and obstacle unrolled) is
+    slower than XLA."""
+    agents, obstacles = bodies
     if requested == "auto" and (agents >= AUTO_ARRAY_AGENTS or obstacles >= AUTO_ARRAY_OBSTACLES):
         return "array"
     return requested

@@ -14,6 +14,7 @@ from dualarm.batch import run_end_effector_rows
 from dualarm.closed_loop import simulate_end_effectors
 from dualarm.errors import ScenarioError
 from dualarm.laws.registry import law_names
+from dualarm.run_summary import run_summary_lines
 from dualarm.scenario import Scenario, check_feasible_start, check_well_posed
 from dualarm.scenario_kind import ScenarioKind, SweepColumns, register_kind
 from dualarm.swarm import expand_swarm
@@ -33,6 +34,12 @@ class EndEffectors(ScenarioKind):
     def check(self, scenario: Scenario) -> None:
         check_well_posed(scenario)
         check_feasible_start(scenario)
+
+    def bodies(self, scenario: Scenario) -> tuple[int, int]:
+        return len(scenario.agents), len(scenario.obstacles)
+
+    def summary_lines(self, summary) -> list[str]:
+        return run_summary_lines(summary)
 
     def simulate(self, scenario: Scenario, progress=None, **options: Any) -> Trajectory:
         return simulate_end_effectors(scenario, progress=progress, **options)

@@ -8,6 +8,7 @@ from typing import Any
 
 from dualarm.fingers.model import FingerScenario
 from dualarm.fingers.run import CONSTRAINTS, FingerTrajectory, run_finger_rows, simulate_fingers
+from dualarm.run_summary import run_summary_lines
 from dualarm.scenario_kind import ScenarioKind, SweepColumns, register_kind
 
 
@@ -16,6 +17,12 @@ class Fingers(ScenarioKind):
     model = FingerScenario
     required_variables = ("position", "V")
     sweepable = True
+
+    def bodies(self, scenario: FingerScenario) -> tuple[int, int]:
+        return len(scenario.fingers), len(scenario.obstacles)
+
+    def summary_lines(self, summary) -> list[str]:
+        return run_summary_lines(summary)
 
     def simulate(self, scenario: FingerScenario, progress=None, **options: Any):
         return simulate_fingers(scenario, progress=progress)

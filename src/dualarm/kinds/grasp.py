@@ -9,6 +9,7 @@ from dualarm.fingers.run import CONSTRAINTS
 from dualarm.grasp.model import GraspScenario
 from dualarm.grasp.run import run_grasp_rows, simulate_grasp
 from dualarm.grasp.trajectory import GraspTrajectory
+from dualarm.run_summary import run_summary_lines
 from dualarm.scenario import check_feasible_start, check_well_posed
 from dualarm.scenario_kind import ScenarioKind, SweepColumns, register_kind
 
@@ -25,8 +26,16 @@ class Grasp(ScenarioKind):
         check_well_posed(scenario.arms)
         check_feasible_start(scenario.arms)
 
-    def t_max(self, scenario: GraspScenario) -> float:
-        return float(scenario.arms.solver.t_max)
+    def solver(self, scenario: GraspScenario):
+        return scenario.arms.solver
+
+    def bodies(self, scenario: GraspScenario) -> tuple[int, int]:
+        """The end effectors carrying their fingers, and the arms' obstacles."""
+        fingers = sum(len(h.fingers) for h in scenario.hands)
+        return len(scenario.arms.agents) + fingers, len(scenario.arms.obstacles)
+
+    def summary_lines(self, summary) -> list[str]:
+        return run_summary_lines(summary)
 
     def simulate(self, scenario: GraspScenario, progress=None, **options: Any):
         return simulate_grasp(scenario, progress=progress, **options)

@@ -13,6 +13,7 @@ from dualarm.network.run import (
     run_network_rows,
     simulate_network,
 )
+from dualarm.run_summary import run_summary_lines
 from dualarm.scenario_kind import ScenarioKind, SweepColumns, register_kind
 
 
@@ -21,6 +22,12 @@ class Network(ScenarioKind):
     model = NetworkScenario
     required_variables = ("position", "V")
     sweepable = True
+
+    def bodies(self, scenario: NetworkScenario) -> tuple[int, int]:
+        return len(scenario.agents), 0
+
+    def summary_lines(self, summary) -> list[str]:
+        return run_summary_lines(summary)
 
     def simulate(self, scenario: NetworkScenario, progress=None, **options: Any):
         return simulate_network(scenario, progress=progress)

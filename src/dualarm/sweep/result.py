@@ -34,7 +34,8 @@ class SweepResult:
 
     def command(self, run: int) -> str:
         """The ``dualarm run`` command that replays row ``run`` alone."""
-        parts = ["dualarm", "run", self.source]
+        plugins = json.loads(self.data.attrs.get("plugins", "[]"))  # the files it loaded
+        parts = ["dualarm", *(x for f in plugins for x in ("--plugin", f)), "run", self.source]
         if self.law:
             parts += ["--law", self.law]
         for item in self.fixed:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -23,7 +24,7 @@ from dualarm.sweep.axes import Axis, grid_rows, parse_axis, random_starts
 from dualarm.sweep.chunks import INVALID, ChunkTask
 from dualarm.sweep.executors import chunked, run_in_process, run_on_dask
 from dualarm.sweep.result import REASON_NAMES, SweepResult
-from dualarm.work import Work, check_size, estimate
+from dualarm.work import Work, check_size
 
 Progress = Callable[[int, int], None]  # (runs done, runs in all)
 
@@ -85,7 +86,7 @@ def run_sweep(
         )
     axes = [a if isinstance(a, Axis) else parse_axis(a) for a in vary]
     runs = math.prod(len(a.values) for a in axes) * max(random_start_count or 1, 1)
-    work = estimate(base, runs)
+    work = kind.work(base, runs)
     check_size(work, yes)
     extra = None
     if random_start_count is not None:
@@ -134,6 +135,7 @@ def run_sweep(
         law=law or getattr(base, "law", ""),
         chunk_size=tasks[0].chunk_size,
         chunks=len(tasks),
+        plugins=json.dumps(plugin_files()),
         wall_s=wall,
         executor="in-process"
         if len(tasks) and workers is None and scheduler is None and client is None

@@ -23,7 +23,7 @@ from dualarm.viz.common import (
     scenario_of,
 )
 from dualarm.viz.field import SUFFIXES, FieldSlice, check_agent, plot_field, slice_at, time_index
-from dualarm.work import check_size, choose_evaluation, estimate
+from dualarm.work import check_size
 
 
 def simulate_with_progress(sc: Any, quiet: bool = False, yes: bool = False) -> Trajectory:
@@ -36,11 +36,12 @@ def simulate_with_progress(sc: Any, quiet: bool = False, yes: bool = False) -> T
         enable_compilation_cache()
     except OSError as exc:
         raise ScenarioError("DUALARM_CACHE_DIR", f"cannot use it as a directory: {exc}") from exc
-    check_size(estimate(sc), yes)
-    evaluation = choose_evaluation(sc, "auto")  # large systems: the array code
+    kind = kind_of(sc)
+    check_size(kind.work(sc), yes)
+    evaluation = kind.evaluation(sc, "auto")  # large systems: the array code
     if quiet:
         return simulate(sc, evaluation=evaluation)
-    t_max = kind_of(sc).t_max(sc)
+    t_max = kind.t_max(sc)
     with Progress(
         TextColumn("[bold]simulate {task.description}"),
         BarColumn(),
@@ -108,7 +109,7 @@ def field_picture(
         kind = scenario_kind(sc)
         check_drawable(sc)
         t_max = kind_of(sc).t_max(sc)
-        if t > t_max:
+        if t_max is not None and t > t_max:
             raise ScenarioError("--time", f"{t:g} s is after the run's t_max = {t_max:g} s")
         needs_run = t > 0 or (kind == "grasp3d" and "." in agent)  # fields placed by the run
         traj = simulate_with_progress(sc, quiet=quiet, yes=yes) if needs_run else None
