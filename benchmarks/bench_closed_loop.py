@@ -24,8 +24,8 @@ import numpy as np
 from _common import best_of, write
 
 from dualarm.config import configure
-from dualarm.robot.closed_loop import LoopProblem, import_mujoco
 from dualarm.robot.loop_settings import LoopSettings
+from dualarm.robot.physics_loop import LoopProblem, import_mujoco
 from dualarm.scenario_kind import load_scenario
 
 

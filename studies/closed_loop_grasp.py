@@ -22,8 +22,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from dualarm.config import configure
-from dualarm.robot.closed_loop import LoopProblem
 from dualarm.robot.loop_settings import LoopSettings, parse_loop
+from dualarm.robot.physics_loop import LoopProblem
 from dualarm.robot.start_sweep import StartDraws, run_starts, table
 from dualarm.scenario_kind import load_scenario
 

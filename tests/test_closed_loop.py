@@ -18,7 +18,7 @@ from dualarm.scenario_kind import load_scenario
 
 pytest.importorskip("mujoco")
 
-from dualarm.robot.closed_loop import CHECKS, LoopProblem, grid_view
+from dualarm.robot.physics_loop import CHECKS, LoopProblem, grid_view
 
 # ------------------------------------------------------------------------------ settings
 

@@ -140,7 +140,7 @@ with warnings.catch_warnings(record=True) as caught:
         jax.config.update("jax_enable_x64", False)
         out["batch"] = np.array(run_batch([sc], evaluation="elementwise")[0]["final"])
     if "loop" in parts:
-        from dualarm.robot.closed_loop import LoopProblem
+        from dualarm.robot.physics_loop import LoopProblem
         from dualarm.robot.loop_settings import LoopSettings
         jax.config.update("jax_enable_x64", False)
         grasp = dualarm.load_scenario("grasp")
@@ -172,8 +172,8 @@ def _same_as_this_process(got: dict) -> None:
         final = run_batch([sc], evaluation="elementwise")[0]["final"]
         np.testing.assert_allclose(got["batch"], final, rtol=0, atol=1e-12)
     if "q0" in got:
-        from dualarm.robot.closed_loop import LoopProblem
         from dualarm.robot.loop_settings import LoopSettings
+        from dualarm.robot.physics_loop import LoopProblem
 
         prob = LoopProblem("mujoco", load_scenario("grasp"), "hybrid", LoopSettings())
         np.testing.assert_allclose(got["q0"], prob.start_configuration(), rtol=0, atol=1e-12)

@@ -14,7 +14,7 @@ from dualarm.cli import app
 
 pytest.importorskip("mujoco")
 
-from dualarm.robot.closed_loop import LoopProblem  # noqa: E402
+from dualarm.robot.physics_loop import LoopProblem  # noqa: E402
 from dualarm.robot.sweep_command import MAX_STARTS  # noqa: E402
 
 STUDY = Path(__file__).resolve().parents[1] / "studies" / "results"

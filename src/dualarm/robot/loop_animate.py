@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from dualarm.errors import ScenarioError
-from dualarm.robot.closed_loop import PHASES, ClosedLoopResult, LoopProblem, import_mujoco
+from dualarm.robot.physics_loop import PHASES, ClosedLoopResult, LoopProblem, import_mujoco
 from dualarm.viz.animate import check_settings, write_frames
 from dualarm.viz.plot import AGENT_COLOURS
 

@@ -14,8 +14,8 @@ import numpy as np
 from dualarm.console import fail, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.outputs import atomic_file, write_text_atomic
-from dualarm.robot.closed_loop import ClosedLoopResult, LoopProblem
 from dualarm.robot.loop_settings import parse_loop
+from dualarm.robot.physics_loop import ClosedLoopResult, LoopProblem
 
 EXIT_FAILED = 3  # as a run that did not arrive
 

@@ -1,4 +1,4 @@
-"""MJCF models of both arm pairs for the closed loop (:mod:`dualarm.robot.closed_loop`).
+"""MJCF models of both arm pairs for the closed loop (:mod:`dualarm.robot.physics_loop`).
 
 Written from the project's own kinematic rows (:mod:`dualarm.robot.models`): every chain
 joint a hinge about its body's z axis with the chain's limits, joint damping and armature, and
@@ -27,7 +27,7 @@ and what the fingers carry are not.
 Contact classes (contype/conaffinity bits): 1 environment (floor, pedestal, object), 2
 fingertips, 4 right arm, 8 left arm. Fingertips touch only the object; arm links touch the
 object, the pedestal and the other arm. Every contact other than object–floor/pedestal and
-fingertip–object is an unintended collision (:func:`dualarm.robot.closed_loop` checks).
+fingertip–object is an unintended collision (:func:`dualarm.robot.physics_loop` checks).
 Self-collision within one arm is not modelled (adjacent DH capsules overlap by construction).
 """
 

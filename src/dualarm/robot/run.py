@@ -24,7 +24,7 @@ from dualarm.robot.resolved_rate import retime, track
 from dualarm.robot.result import RobotPlan, RobotResult
 
 ROBOTS = ("planar", "spatial", "mujoco", "mujoco-panda", "mujoco-replay")
-# the laws in MuJoCo's physics loop (dualarm.robot.closed_loop), arm pair of each
+# the laws in MuJoCo's physics loop (dualarm.robot.physics_loop), arm pair of each
 CLOSED_LOOP = {"mujoco": "planar", "mujoco-panda": "spatial"}
 PHYSICS = ("mujoco", "mujoco-panda", "mujoco-replay")
 

@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from dualarm.robot.closed_loop import CHECKS, LoopProblem
 from dualarm.robot.loop_settings import LoopSettings
+from dualarm.robot.physics_loop import CHECKS, LoopProblem
 from dualarm.robot.random_starts import iter_starts
 
 

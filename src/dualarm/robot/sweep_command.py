@@ -15,9 +15,9 @@ from dualarm.console import err_console, fail, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.laws.registry import resolve_law
 from dualarm.outputs import check_dir, write_text_atomic
-from dualarm.robot.closed_loop import CLOSED_LOOP_ROBOTS, LoopProblem
 from dualarm.robot.loop_command import PREPARING, prepared_problem
 from dualarm.robot.loop_settings import LoopSettings, parse_loop
+from dualarm.robot.physics_loop import CLOSED_LOOP_ROBOTS, LoopProblem
 from dualarm.robot.start_sweep import StartDraws, StartSweep, run_starts, sensing_label, table
 
 START_SWEEP_FILES = ("summary.json", "sweep.csv", "runs.json")
