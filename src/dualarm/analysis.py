@@ -21,7 +21,7 @@ from dualarm.fields.dipolar import (
 from dualarm.fields.neighbours import Sensing, candidates, cell_overflow
 from dualarm.fields.obstacles import shape_clearances
 from dualarm.laws.feedback import feedback
-from dualarm.laws.hybrid import steering_system
+from dualarm.laws.registry import law_named
 
 
 def clearances(sys: DipolarSystem, P: jax.Array) -> jax.Array:
@@ -199,8 +199,10 @@ def _diagnostics_call(sys: DipolarSystem, law: str, reading: str):
 def _diagnostics_kernel(numbers, poses, law: str, reading: str, structure) -> dict:
     sys = with_structure(numbers, structure)
 
-    # the hybrid law steers on its own slice of the field (λ = 0, weaker dipole): V, V̇ of that
-    vsys = steering_system(sys) if law == "hybrid" else sys
+    # a law may steer on its own slice of the field (the hybrid law: λ = 0, a weaker dipole):
+    # V, V̇ of that
+    steering = law_named(law).steering_field
+    vsys = steering(sys) if steering is not None else sys
 
     if per_agent_clearance(sys):  # one pose at a time: vmapped gathers cost twice as much
         return jax.lax.map(lambda P: _diagnostics_on_list(sys, vsys, P, law, reading), poses)

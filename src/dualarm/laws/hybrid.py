@@ -95,5 +95,6 @@ register_law(
         clipped=False,
         default_limits=HYBRID_LIMITS,
         equation="not in the thesis (docs/convergence.md)",
+        steering_field=steering_system,  # λ = 0, a weaker dipole: V and V̇ of that field
     )
 )

@@ -41,7 +41,8 @@ class Law:
     chatters on the sliding set ``S_ii = 0`` (what the stall diagnosis looks for).
     ``clipped``: its inputs are clipped to ``|u| ≤ u_max``, ``|ω| ≤ ω_max`` after evaluation
     (laws that saturate themselves set False). ``default_limits``: ``(u_max, ω_max)`` where the
-    scenario sets none.
+    scenario sets none. ``steering_field``: the system whose field the law steers on, when it
+    is not the scenario's own (the records' V and V̇ are of that field; None: the scenario's).
     """
 
     name: str
@@ -53,6 +54,7 @@ class Law:
     clipped: bool = True
     default_limits: tuple[float, float] = (float("inf"), float("inf"))
     equation: str = ""
+    steering_field: Callable[[DipolarSystem], DipolarSystem] | None = None
     extra: Mapping[str, object] = field(default_factory=dict)
 
 
