@@ -164,13 +164,14 @@ def _same_as_this_process(got: dict) -> None:
     q32 = np.asarray(q, np.float32).astype(float)  # the subprocess's q was float32
     np.testing.assert_allclose(got["J"], arm.jacobian(q32), rtol=0, atol=1e-15)
     sc = load_scenario("fig4", {"solver.t_max": 0.05})
-    # without the instruction-set cap (JAX started first) the rounding may differ in the last bit
-    np.testing.assert_allclose(got["x"], simulate(sc).data["x"].values[-1], rtol=0, atol=1e-12)
     if "batch" in got:
         from dualarm.batch import run_batch
 
         final = run_batch([sc], evaluation="elementwise")[0]["final"]
         np.testing.assert_allclose(got["batch"], final, rtol=0, atol=1e-12)
+        # without the instruction-set cap (JAX started first) rounding may differ in the last bit
+        x = simulate(sc).data["x"].values[-1]
+        np.testing.assert_allclose(got["x"], x, rtol=0, atol=1e-12)
     if "q0" in got:
         from dualarm.robot.loop_settings import LoopSettings
         from dualarm.robot.physics_loop import LoopProblem

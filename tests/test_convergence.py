@@ -44,6 +44,7 @@ def test_stall_is_detected_while_it_happens_with_its_cause():
     )
 
 
+@pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_segments_do_not_change_where_a_run_stalls():
     sc = load_scenario("fig4", {**COARSE, **STALLING})
     quiet = da.simulate(sc, law="second", evaluation="array")
@@ -110,6 +111,7 @@ def test_lone_agent_steered_field_never_increases():
     assert phi[-1] < 1e-3 * phi[0]
 
 
+@pytest.mark.slow  # cold: 5–8 s; the default suite's 5 minutes
 def test_thesis_law_is_clipped_only_when_asked():
     P = jnp.asarray([[0.8, 0.8, -np.pi / 2], [-0.8, 0.8, -np.pi / 2]])
     unbounded = feedback(assemble_system(load_scenario("fig4")), P, "second")

@@ -38,6 +38,7 @@ def _compiled(n_agents, law, reading):
     return _CASES[key]
 
 
+@pytest.mark.slow  # cold: 8 s; the default suite's 5 minutes (native vs array stays in it)
 @SETTINGS
 @given(
     data=st.data(),

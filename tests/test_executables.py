@@ -136,6 +136,7 @@ else:
 """
 
 
+@pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_entries_written_after_a_jax_cache_hit_still_run(tmp_path):
     """An executable that JAX loaded from its persistent cache re-serializes incompletely
     (reloaded: "Function call_kernel not found"); entries must come from a fresh compile."""

@@ -303,6 +303,7 @@ def test_large_systems_choose_the_array_code():
     assert choose_evaluation((25, 0), "auto") == "array"
 
 
+@pytest.mark.slow  # cold: 5–8 s; the default suite's 5 minutes
 def test_a_large_sweep_runs_as_arrays():
     """Sweeps too: 24 agents are not unrolled into C (or entry by entry) under auto."""
     from dualarm.sweep import run_sweep

@@ -111,8 +111,8 @@ def test_the_heading_turns_outwards_only_within_the_standoff(vx, vy, a, depth, a
     s = _one_column(depth * band, normal, normal, agent)
     v = jnp.array([[vx, vy]])
     aim = heading_target(v, s, jnp.array([1.0]))
-    if depth >= 1.0:
-        np.testing.assert_array_equal(aim, v)
+    if depth >= 1.0:  # (at depth 1 exactly, the band's rounding may leave ~1e-16 of a lean)
+        np.testing.assert_allclose(aim, v, rtol=1e-12, atol=1e-300)
     else:
         speed = float(jnp.linalg.norm(v))
         lean = float(jnp.dot(aim[0] - v[0], jnp.asarray(normal)))

@@ -195,6 +195,7 @@ def test_fig4_native_takes_the_same_steps_as_the_array_code():
         np.testing.assert_allclose(a["final"], b["final"], rtol=0, atol=1e-9)
 
 
+@pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_without_a_compiler_auto_falls_back_and_native_says_why(monkeypatch):
     from dualarm.batch import run_batch
     from dualarm.scenario_kind import load_scenario
@@ -217,6 +218,7 @@ def test_without_a_compiler_auto_falls_back_and_native_says_why(monkeypatch):
     native_build._compiler_version.cache_clear()
 
 
+@pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_a_scenario_without_a_c_translation_falls_back():
     from dualarm.batch import run_batch
     from dualarm.scenario_kind import load_scenario

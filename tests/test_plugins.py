@@ -19,6 +19,7 @@ from typer.testing import CliRunner
 import dualarm as da
 from dualarm.cli import app
 from dualarm.extend import Law, LawOutput, desired_heading, own_gradients, unregister_law
+from dualarm.laws.registry import law_name_of, law_named
 from dualarm.trajectory import Trajectory
 
 PLUGIN = Path(__file__).parent / "plugin_examples" / "demo_plugin.py"
@@ -138,6 +139,8 @@ def test_bad_plugins_are_refused_with_status_2(tmp_path):
 
 
 def test_the_python_api_takes_a_law_instance(request):
+    """Registered on first use, once; then simulated by it (a one-agent scenario of 20 steps)."""
+
     def evaluate(sys, P, reading):
         f = own_gradients(sys, P)
         theta_nh = desired_heading(f.bracket, P, f.goal, reading)
@@ -146,7 +149,10 @@ def test_the_python_api_takes_a_law_instance(request):
 
     law = Law(name="turn_only", title="turn only (test)", evaluate=evaluate, branches={62: "turn"})
     request.addfinalizer(lambda: unregister_law("turn_only"))
-    sc = da.load_scenario("fig4", {"solver.t_max": 0.1})
-    traj = da.simulate(sc, law=law, evaluation="array")
+    assert law_name_of(law) == "turn_only" and law_named("turn_only") is law
+    assert law_name_of(law) == "turn_only"  # a second use does not register it again
+    one = {"agents": [{"name": "a", "start": [-1.0, 0.0, 1.0], "goal": [1.0, 0.0, 0.0]}],
+           "solver": {"t_max": 0.02, "dt": 1e-3, "record_dt": 1e-3}}  # fmt: skip
+    traj = da.simulate(one, law=law, evaluation="array")
     assert traj.summary()["law"] == "turn_only"
     assert set(traj.summary()["agents"][0]["branch_share"]) == {"turn"}

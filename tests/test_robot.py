@@ -232,6 +232,7 @@ def test_mujoco_grasp_holds(grasp_run, tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["robot"]["physics"]["held"]
 
 
+@pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_mujoco_fingers_that_stop_short_do_not_hold(grasp_run, monkeypatch):
     from dualarm.robot import mujoco_model
 

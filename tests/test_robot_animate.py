@@ -46,6 +46,7 @@ def _links(rgb: np.ndarray) -> np.ndarray:
     return np.abs(left - LINK_GREY).sum(axis=2) < 30
 
 
+@pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_planar_gif_has_bounded_frames_and_the_arms_move(planar_run, tmp_path):
     run, _ = planar_run
     anim = run.animate(tmp_path / "arms.gif")  # the defaults

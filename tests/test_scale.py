@@ -47,7 +47,7 @@ def moved_poses(sc, seed=0, scale=0.08):
     return jnp.asarray(P + rng.uniform(-scale, scale, P.shape))
 
 
-@pytest.mark.parametrize("neighbours", ["cells", "dense"])
+@pytest.mark.parametrize("neighbours", [pytest.param("cells", marks=pytest.mark.slow), "dense"])
 def test_radius_beyond_the_domain_is_all_pairs(neighbours):
     sc = swarm(12, **{"field.sensing_radius": 50.0, "field.neighbours": neighbours})
     P = moved_poses(sc)
@@ -124,6 +124,7 @@ def run_swarm(sc, t_end):
 RUN_SWARM = {"field.cell_capacity": 6}
 
 
+@pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_overflow_is_reported_not_silent():
     # 20 agents in one column of 3 cells × 6 slots
     sc = swarm(20, **RUN_SWARM, **{"field.sensing_radius": 50.0})

@@ -28,7 +28,7 @@ def test_thesis_scenario_converges_with_the_second_law(name):
     assert_reached(traj)
 
 
-@pytest.mark.parametrize("name", ["ring3", "ring4"])
+@pytest.mark.parametrize("name", ["ring3", pytest.param("ring4", marks=pytest.mark.slow)])
 def test_hybrid_scenario_converges_at_the_coarse_step(name):
     assert da.load_scenario(name).law == "hybrid"
     assert_reached(da.simulate(name))

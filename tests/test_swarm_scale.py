@@ -93,7 +93,8 @@ def diagnostics_of(sc, poses, law="hybrid"):
     return sys, diagnostics(sys, poses, law, "dipole")
 
 
-@pytest.mark.parametrize("law", ["hybrid", pytest.param("second", marks=pytest.mark.slow)])
+@pytest.mark.slow  # cold: 8 s per law; the default suite's 5 minutes
+@pytest.mark.parametrize("law", ["hybrid", "second"])
 def test_list_diagnostics_equal_the_all_pairs_ones(law):
     radius = {"field.sensing_radius": 0.15}  # lattice neighbours (0.2 apart) sensed or not
     cells, dense = swarm(16, **radius), swarm(16, **radius, **{"field.neighbours": "dense"})

@@ -105,6 +105,7 @@ def test_each_row_equals_its_single_run(k_sweep):
     )
 
 
+@pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_a_sweep_over_other_values_reuses_the_compiled_code():
     from dualarm.assemble import assemble_system
     from dualarm.fields.dipolar import split_structure
@@ -302,6 +303,7 @@ def test_stacked_assembly_equals_assembling_each_run():
             np.testing.assert_array_equal(g, w)
 
 
+@pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_network_sweep_rows_equal_their_single_runs():
     """Networks sweep through the same segment runner as their single runs (vmapped)."""
     res = run_sweep("consensus", ["field.K=0.005,0.01"], chunk_size=2)
