@@ -101,6 +101,7 @@ def test_a_killed_workers_chunk_is_retried(cluster, in_process, cache_dir):
     )
 
 
+@pytest.mark.slow  # 5 s of a connection timeout; the default suite's 5 minutes
 def test_unreachable_scheduler_names_the_option():
     with pytest.raises(ScenarioError) as err:
         run_sweep("fig4_first", ["field.k=4,6"], overrides=CHEAP, scheduler="tcp://127.0.0.1:9")

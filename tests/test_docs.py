@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -49,6 +51,7 @@ def test_numbers_the_docs_quote_are_those_of_the_committed_summaries():
     assert {n for n in committed if not n.startswith("robot_")} == set(s.RUNS)
 
 
+@pytest.mark.slow  # CI runs every one (`python docs/summaries.py --check`); 7 s cold here
 def test_committed_summaries_are_what_the_code_gives_now():
     """A cheap sample here (one end-effector run, fingers, a network); CI runs every one with
     `python docs/summaries.py --check`."""
