@@ -408,7 +408,15 @@ def test_random_toml_documents_fail_cleanly(doc):
 
 
 # ------------------------------------------------------------------------- interrupt
-def test_sigint_keeps_the_partial_run(tmp_path):
+@pytest.mark.parametrize(
+    "sent, status, label",
+    [
+        (signal.SIGINT, 130, "interrupted: "),
+        # the same run ended as a scheduler or `timeout` ends it (slow: 15 s more)
+        pytest.param(signal.SIGTERM, 143, "interrupted (SIGTERM): ", marks=pytest.mark.slow),
+    ],
+)
+def test_sigint_keeps_the_partial_run(tmp_path, sent, status, label):
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [
@@ -423,13 +431,13 @@ def test_sigint_keeps_the_partial_run(tmp_path):
     started = time.monotonic()
     while time.monotonic() - started < INTERRUPT_AFTER_S and proc.poll() is None:
         time.sleep(0.2)  # compile (cached after the first time) and integrate a few segments
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sent)
     _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
+    assert proc.returncode == status, err
     # (a machine without a C compiler adds one "warning: generated C cannot run here" line)
     lines = [line for line in err.splitlines() if line.strip() and not line.startswith("warning:")]
     assert len(lines) == 1 and "Traceback" not in err, err
-    assert lines[0].startswith("interrupted: at t = ") and "trajectory.nc" in lines[0], err
+    assert lines[0].startswith(f"{label}at t = ") and "trajectory.nc" in lines[0], err
     from dualarm.trajectory import Trajectory
 
     traj = Trajectory.load(out / "trajectory.nc")
@@ -439,6 +447,34 @@ def test_sigint_keeps_the_partial_run(tmp_path):
 
 
 INTERRUPT_AFTER_S = 12.0
+
+TERMINATED = """
+import os, signal, sys, time
+import typer
+from dualarm.console import Terminated, fail, handle_termination
+handle_termination()
+try:
+    os.kill(os.getpid(), getattr(signal, sys.argv[1]))
+    time.sleep(30)
+    print("not interrupted")
+except KeyboardInterrupt as exc:  # where every command keeps its partial run
+    assert isinstance(exc, Terminated), exc
+    try:
+        fail("at t = 1 s; the run so far is in out/trajectory.nc", 130, "interrupted")
+    except typer.Exit as done:
+        sys.exit(done.exit_code)
+"""
+
+
+@pytest.mark.parametrize("name, status", [("SIGTERM", 143), ("SIGHUP", 129)])
+def test_termination_signals_take_the_ctrl_c_path_with_their_own_status(name, status):
+    """SIGTERM and SIGHUP raise where Ctrl-C would (so every command keeps what Ctrl-C keeps),
+    and the one line and the exit status say which signal it was."""
+    out = subprocess.run(
+        [sys.executable, "-c", TERMINATED, name], capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == status, out.stderr
+    assert f"interrupted ({name}): at t = 1 s" in out.stderr and "Traceback" not in out.stderr
 
 
 def _write(text: str) -> str:

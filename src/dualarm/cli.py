@@ -18,7 +18,14 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from dualarm.config import configure
-from dualarm.console import err_console, fail, plain, progress_bar
+from dualarm.console import (
+    err_console,
+    fail,
+    handle_termination,
+    interrupted_status,
+    plain,
+    progress_bar,
+)
 from dualarm.errors import ScenarioError
 from dualarm.fallback import EvaluationFallbackWarning
 from dualarm.laws.registry import law_choices, resolve_law
@@ -207,7 +214,8 @@ def run(
 
     Exit status: 0 when the run arrived (converged, or stopped where the scenario declares its
     goal blocked), 3 when an end-effector or grasp run did not (stalled, time or step limit, a
-    numerical fault; 0 with --allow-unconverged), 2 on bad input, 130 when interrupted.
+    numerical fault; 0 with --allow-unconverged), 2 on bad input, 130 when interrupted (143 on
+    SIGTERM, 129 on SIGHUP: the run so far kept with --out, as for Ctrl-C).
     """
     from dualarm.config import enable_compilation_cache
     from dualarm.scenario_kind import kind_of, load_scenario
@@ -373,6 +381,7 @@ def main() -> None:
     # what the imports built lives as long as the process: keep the collector from rescanning
     # it in every collection during the run (~50 ms of garbage collection in `run fig4`)
     gc.freeze()
+    handle_termination()  # SIGTERM, SIGHUP: as Ctrl-C, with their own exit status
     try:
         app()
     except ScenarioError as exc:  # raised outside a command (should not happen)
@@ -383,7 +392,7 @@ def main() -> None:
         sys.exit(2)
     except KeyboardInterrupt:  # outside a command's own handling
         err_console().print("interrupted")
-        sys.exit(130)
+        sys.exit(interrupted_status())
     except RecursionError:
         err_console().print("error: input nested too deeply to read")
         sys.exit(2)

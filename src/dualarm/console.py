@@ -8,6 +8,7 @@ first: ``[/x]`` in a name is shown, not interpreted.
 from __future__ import annotations
 
 import functools
+import signal
 from typing import TYPE_CHECKING, NoReturn
 
 import typer
@@ -50,8 +51,51 @@ def plain(text: object) -> str:
     return escape(str(text))
 
 
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as a shell reports Ctrl-C
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM or SIGHUP (a scheduler, ``timeout``, ``kill``, a closed terminal), raised where
+    Ctrl-C would be: every command's Ctrl-C path keeps what it computed the same way, and the
+    exit status is 128 + the signal's number (143, 129) as a shell reports it."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+_received: list[int] = []  # the termination signal this process received, if any
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    if not _received:
+        _received.append(signum)
+    raise Terminated(signum)
+
+
+def handle_termination() -> None:
+    """SIGTERM and SIGHUP end the command line's commands as Ctrl-C does (:class:`Terminated`,
+    a KeyboardInterrupt), in the main thread; elsewhere (an embedding program) nothing changes."""
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            try:
+                signal.signal(getattr(signal, name), _raise_terminated)
+            except ValueError:  # not the main thread
+                return
+
+
+def interrupted_status() -> int:
+    """The exit status of a command that was interrupted: 130 for Ctrl-C, 143 for SIGTERM, 129
+    for SIGHUP."""
+    return 128 + _received[0] if _received else EXIT_INTERRUPTED
+
+
 def fail(message: str, code: int = 2, label: str = "error") -> NoReturn:
-    """Print ``label: message`` as one line on stderr and exit with ``code``."""
+    """Print ``label: message`` as one line on stderr and exit with ``code`` (an interruption's
+    130 becomes the status of the termination signal received, labelled with its name)."""
+    if code == EXIT_INTERRUPTED and _received:
+        code = interrupted_status()
+        label = f"{label} ({signal.Signals(_received[0]).name})"
     one_line = " ".join(str(message).split())
     err_console().print(f"[bold red]{label}:[/] {plain(one_line)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code=code)
