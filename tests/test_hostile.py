@@ -506,3 +506,17 @@ def test_an_interrupted_sweep_keeps_the_chunks_that_finished(monkeypatch):
     assert reasons[2:] == ["interrupted", "interrupted"]
     assert all(r != "interrupted" for r in reasons[:2])
     assert result.summary()["interrupted"] == 2
+
+
+@pytest.mark.parametrize(
+    "args, field",
+    [
+        (["sweep", "fig4", "--random-starts", "4", "--seed", "-1"], "--seed"),
+        (["run", "fig4", "--set", "agents.leader.start.-1=1"], "agents.leader.start.-1"),
+        (["run", "fig4", "--set", "agents.-1.start=[0, 1, 0]"], "agents.-1"),
+    ],
+)
+def test_negative_seeds_and_list_indices_are_refused(args, field):
+    """A negative list index would silently count from the end (θ for ``start.-1``)."""
+    line = one_line_error(cli(*args))
+    assert line.startswith(f"error: {field}:"), line

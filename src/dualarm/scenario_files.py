@@ -153,7 +153,7 @@ def _split(item: str) -> tuple[str, str]:
 def _list_index(node: list, part: str, path: str) -> int:
     if part.lstrip("-").isdigit():
         idx = int(part)
-        if not -len(node) <= idx < len(node):
+        if not 0 <= idx < len(node):  # a negative index would silently count from the end
             raise ScenarioError(path, f"index {idx} out of range (0..{len(node) - 1})")
         return idx
     names = [item.get("name") for item in node if isinstance(item, dict)]

@@ -99,6 +99,8 @@ def random_starts(scenario: Any, count: int, seed: int, *, margin: float = 0.01)
     """
     if count < 1:
         raise ScenarioError("--random-starts", f"must be ≥ 1, got {count}")
+    if not 0 <= seed < 2**63:
+        raise ScenarioError("--seed", f"must be a whole number from 0 to 2^63 − 1, got {seed}")
     if count > MAX_RUNS:
         raise ScenarioError("--random-starts", f"must be ≤ {MAX_RUNS}, got {count}")
     agents = scenario.agents
