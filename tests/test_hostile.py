@@ -520,3 +520,30 @@ def test_negative_seeds_and_list_indices_are_refused(args, field):
     """A negative list index would silently count from the end (θ for ``start.-1``)."""
     line = one_line_error(cli(*args))
     assert line.startswith(f"error: {field}:"), line
+
+
+def test_an_interrupted_map_exits_130_and_draws_unfinished_cells_as_not_run(tmp_path, monkeypatch):
+    """Ctrl-C during the second chunk of a map: exit 130 with one line; the map says how many
+    cells were not run and counts only the finished ones."""
+    import dualarm.sweep.executors as executors
+    from dualarm.sweep.maps import OUTCOMES, outcome_class
+
+    real, calls = executors.run_chunk, []
+
+    def interrupt_second(task):
+        calls.append(task.index)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(task)
+
+    monkeypatch.setattr(executors, "run_chunk", interrupt_second)
+    picture, data = tmp_path / "map.png", tmp_path / "table"
+    res = cli("map", "fig4", "--x", "field.k=4:8:2", "--y", "field.lam=0.01,0.02",
+              "--set", "solver.t_max=0.05", "--chunk-size", "2", "--out", str(picture),
+              "--data", str(data))  # fmt: skip
+    assert res.exit_code == 130 and "Traceback" not in res.output, res.output
+    lines = [x for x in res.output.splitlines() if x.strip() and not x.startswith("work:")]
+    assert len(lines) == 1 and lines[0].startswith("interrupted: after 2 of 4 runs;"), lines
+    assert picture.stat().st_size > 10_000 and (data / "sweep.nc").exists()
+    assert OUTCOMES[outcome_class("interrupted")] == "not run"
+    assert OUTCOMES[outcome_class("stalled")] == "stalled"  # not "fault"

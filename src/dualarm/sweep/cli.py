@@ -219,14 +219,20 @@ def map_(
         from dualarm.sweep.maps import plot_map
 
         keys = [k for k in result.rows[0]]
-        plot_map(result, keys[0], keys[1], out)
+        plot_map(result, keys[0], keys[1], out)  # interrupted cells drawn as "not run"
     except ScenarioError as exc:
         _fail(str(exc))
         return
+    except KeyboardInterrupt:  # during the first chunk: nothing finished to draw
+        fail("before the first chunk finished; nothing written", 130, "interrupted")
     summary = result.summary()
     summary["figure"] = str(out)
     if data is not None:
         _save(result, data)
+    if summary.get("interrupted"):
+        done = summary["runs"] - summary["interrupted"]
+        kept = f"the map of those is {out}" + (f", the table {data}" if data is not None else "")
+        fail(f"after {done} of {summary['runs']} runs; {kept}", 130, "interrupted")
     if json_:
         sys.stdout.write(json.dumps(summary) + "\n")
     else:

@@ -15,20 +15,25 @@ from dualarm.sweep.result import SweepResult
 from dualarm.viz.obstacle_outlines import circle_tuples, shape_outlines
 from dualarm.viz.plot import finish_figure, plt
 
-# outcome classes, in colour order
-OUTCOMES = ("converged", "time limit", "fault", "invalid")
-OUTCOME_COLOURS = ("#2ca02c", "#ffbf00", "#d62728", "#d9d9d9")
+# outcome classes, in colour order ("not run": interrupted before its chunk finished)
+OUTCOMES = ("converged", "stalled", "time limit", "fault", "invalid", "not run")
+OUTCOME_COLOURS = ("#2ca02c", "#1f77b4", "#ffbf00", "#d62728", "#d9d9d9", "#e6dcf0")
 _START_KEY = re.compile(r"^agents\.(?P<agent>[^.]+)\.start\.(?P<coord>[01])$")
 
 
 def outcome_class(reason: str) -> int:
+    """The index in :data:`OUTCOMES` of a run's reason."""
     if reason == "converged":
         return 0
-    if reason in ("time_limit", "step_limit", "running"):
+    if reason == "stalled":
         return 1
+    if reason in ("time_limit", "step_limit", "running"):
+        return 2
     if reason == "invalid":
-        return 3
-    return 2  # numerical_fault, left_feasible_set
+        return 4
+    if reason == "interrupted":
+        return 5
+    return 3  # numerical_fault, left_feasible_set
 
 
 def grid(result: SweepResult, x_key: str, y_key: str, name: str) -> np.ndarray:
@@ -56,8 +61,11 @@ def plot_map(
     (xe, x_log), (ye, y_log) = _edges(xs), _edges(ys)
     fig, axes = plt.subplots(1, 2, figsize=(11.5, 5.4))
     cmap = ListedColormap(OUTCOME_COLOURS)
-    axes[0].pcolormesh(xe, ye, outcome, cmap=cmap, norm=BoundaryNorm(np.arange(-0.5, 4), cmap.N))
-    counts = [(outcome == i).sum() for i in range(4)]
+    classes = len(OUTCOMES)
+    axes[0].pcolormesh(
+        xe, ye, outcome, cmap=cmap, norm=BoundaryNorm(np.arange(-0.5, classes), cmap.N)
+    )
+    counts = [(outcome == i).sum() for i in range(classes)]
     axes[0].legend(
         handles=[
             Patch(color=c, label=f"{o} ({n})")
@@ -66,7 +74,7 @@ def plot_map(
         ],
         loc="upper center",
         bbox_to_anchor=(0.5, -0.13),
-        ncol=4,
+        ncol=classes,
         fontsize=8,
         frameon=False,
     )
@@ -90,11 +98,13 @@ def plot_map(
         _overlay_scene(ax, result, x_key, y_key)
         ax.set_xlim(xe[0], xe[-1])
         ax.set_ylim(ye[0], ye[-1])
-    rate = 100 * counts[0] / max(sum(counts[:3]), 1)
+    ran = sum(counts[:4])  # invalid and not-run cells are no outcome of the law
+    rate = 100 * counts[0] / max(ran, 1)
     fixed = ", ".join(result.fixed)
+    unfinished = f", interrupted: {counts[5]} not run" if counts[5] else ""
     fig.suptitle(
         title
-        or f"{result.source}: {rate:.0f} % of {sum(counts[:3])} runs converge"
+        or f"{result.source}: {rate:.0f} % of {ran} runs converge{unfinished}"
         + (f"  [{fixed}]" if fixed else ""),
         fontsize=11,
     )
