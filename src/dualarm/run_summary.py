@@ -16,7 +16,10 @@ def number(value: float | None, spec: str = ".4g") -> str:
     return "n/a" if value is None else format(value, spec)
 
 
-def _coords(values: list) -> str:
+def _coords(values: list, heading: bool = False) -> str:
+    """``(x, y, θ)``, θ wrapped to (−π, π] where ``heading`` (a goal of 3π/2 is −π/2)."""
+    if heading and values and values[-1] is not None:
+        values = [*values[:-1], math.remainder(values[-1], 2 * math.pi)]
     return "(" + ", ".join(number(x, ".3f") for x in values) + ")"
 
 
@@ -29,7 +32,7 @@ def agent_rows(agents: list[dict]) -> list[str]:
     rows = [["agent", f"final {axes}", f"goal {axes}", "|Δq| (m)"] + (["|Δθ| (rad)"] * poses)]
     for a in agents:
         error = number(a["position_error"], ".2e")
-        row = [a["name"], _coords(a["final"]), _coords(a["goal"]), error]
+        row = [a["name"], _coords(a["final"], poses), _coords(a["goal"], poses), error]
         rows.append(row + [number(a["heading_error"], ".2e")] * poses)
     widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
     return ["  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)).rstrip() for r in rows]
@@ -58,4 +61,14 @@ def run_summary_lines(s: Mapping[str, Any]) -> list[str]:
         f"V: {number(s['V_initial'])} → {number(s['V_final'])}; "
         f"min clearance {number(s['min_clearance'])} m"
     )
+    if "grasp" in s:  # a grasp's verdict, in words
+        g = s["grasp"]
+        held = "held" if g.get("held") else "not held"
+        parts = [
+            f"hands {'arrived' if g.get('hands_converged') else 'did not arrive'}",
+            f"fingers {'closed' if g.get('fingers_closed') else 'did not close'}",
+        ]
+        if not g.get("fingers_never_inside_object", True):
+            parts.append("a fingertip entered the object")
+        lines.append(f"grasp: the object is {held} ({', '.join(parts)})")
     return lines
