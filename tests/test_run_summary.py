@@ -1,0 +1,34 @@
+"""The terminal's summary lines (run_summary.py): headings wrapped, a grasp's verdict in words."""
+
+from __future__ import annotations
+
+import math
+
+from dualarm.run_summary import run_summary_lines
+
+
+def _summary(**extra):
+    agent = {"name": "leader", "final": [0.1, 0.0, -math.pi / 2],
+             "goal": [0.1, 0.0, 3 * math.pi / 2], "position_error": 1e-4,
+             "heading_error": 1e-6}  # fmt: skip
+    return {"scenario": "s", "law": "hybrid", "solver": "rk4", "reason": "converged",
+            "t_final": 1.0, "steps": 10, "rejected_steps": 0, "wall_s": 0.1, "agents": [agent],
+            "V_initial": 1.0, "V_final": 0.0, "min_clearance": 0.01, **extra}  # fmt: skip
+
+
+def test_goal_headings_print_wrapped_like_the_final_ones():
+    row = run_summary_lines(_summary())[2]
+    assert row.count("-1.571") == 2 and "4.712" not in row, row
+
+
+def test_a_grasp_says_whether_the_object_is_held():
+    held = {"held": True, "hands_converged": True, "fingers_closed": True}
+    assert run_summary_lines(_summary(grasp=held))[-1] == (
+        "grasp: the object is held (hands arrived, fingers closed)"
+    )
+    dropped = {"held": False, "hands_converged": True, "fingers_closed": False,
+               "fingers_never_inside_object": False}  # fmt: skip
+    assert run_summary_lines(_summary(grasp=dropped))[-1] == (
+        "grasp: the object is not held (hands arrived, fingers did not close, "
+        "a fingertip entered the object)"
+    )
