@@ -9,6 +9,7 @@ simulation, so the file runs in seconds.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -547,3 +548,19 @@ def test_an_interrupted_map_exits_130_and_draws_unfinished_cells_as_not_run(tmp_
     assert picture.stat().st_size > 10_000 and (data / "sweep.nc").exists()
     assert OUTCOMES[outcome_class("interrupted")] == "not run"
     assert OUTCOMES[outcome_class("stalled")] == "stalled"  # not "fault"
+
+
+@pytest.mark.parametrize(
+    "name, why",
+    [("a\x1b[2J", "printable"), ("two\nlines", "printable"), ("x" * 65, "at most 64")],
+)
+def test_names_are_printable_and_bounded(tmp_path, name, why):
+    """An escape code in a name could rewrite the terminal, a newline break the table; the
+    error names the item by its index (the name itself is never echoed raw)."""
+    path = tmp_path / "s.toml"
+    path.write_text(
+        f"[[agents]]\nname = {json.dumps(name)}\nstart = [0.5, 0.5, 0]\ngoal = [0, 0, 0]\n"
+    )
+    line = one_line_error(cli("run", str(path)))
+    assert line.startswith("error: agents.0.name:") and why in line, line
+    assert "\x1b" not in line

@@ -29,6 +29,7 @@ from dualarm.fields.obstacles import AnyObstacle, circles_of, is_circle, overlap
 from dualarm.fields.shapes.circle import Circle
 from dualarm.laws.heading import ThetaNhReading
 from dualarm.laws.registry import law_names
+from dualarm.names import Name
 from dualarm.solvers import SolverName
 
 
@@ -130,7 +131,7 @@ class HybridParams(StrictModel):
 
 
 class Agent(StrictModel):
-    name: str = Field(min_length=1)
+    name: Name
     start: Pose
     goal: Pose | None = None
     radius: NonNegative = 0.0
@@ -222,7 +223,7 @@ class StopRule(StrictModel):
 
 class Scenario(StrictModel):
     kind: Literal["end_effectors"] = "end_effectors"
-    name: str = "scenario"
+    name: Name = "scenario"
     description: str = ""
     law: Annotated[str, AfterValidator(registered_law)] = "modulated"
     theta_nh: ThetaNhReading = "dipole"

@@ -14,6 +14,7 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from dualarm.errors import ScenarioError
+from dualarm.names import MAX_NAME
 from dualarm.scenario import EDGE_KEYS, EDGE_KEYS_BY_KIND, StrictModel
 
 
@@ -228,7 +229,13 @@ def named_path(raw: dict[str, Any], field: str) -> str:
             item = node[int(part)]
             name = item.get("name") if isinstance(item, dict) else None
             names = [i.get("name") for i in node if isinstance(i, dict)]
-            ok = isinstance(name, str) and name and "." not in name and not name.isdigit()
+            ok = (
+                isinstance(name, str)
+                and 0 < len(name) <= MAX_NAME
+                and name.isprintable()  # an invalid name is shown by its index, never raw
+                and "." not in name
+                and not name.isdigit()
+            )
             # ok holds isinstance(name, str): the checker does not narrow through the flag
             out.append(name if ok and names.count(name) == 1 else part)  # type: ignore[arg-type]
             node = item

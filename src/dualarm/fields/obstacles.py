@@ -48,6 +48,7 @@ from pydantic_core import InitErrorDetails
 from dualarm.arrays import Array
 from dualarm.expressions import evaluate_number
 from dualarm.fields.neighbours import clipped_factor, pair_rho
+from dualarm.names import Name
 from dualarm.plugins import load_entry_points
 
 DEFAULT_SHAPE = "circle"
@@ -80,7 +81,7 @@ class ObstacleShape(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     kind: ClassVar[str]
 
-    name: str = Field(min_length=1)
+    name: Name
 
     # --- what a shape defines -----------------------------------------------------------------
     def parameters(self) -> dict[str, np.ndarray]:

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike
 from pydantic import Field, field_validator, model_validator
 
 from dualarm.fields.obstacles import AnyObstacle, overlap_depth
+from dualarm.names import Name
 from dualarm.scenario import (
     Coordinate,
     Distance,
@@ -56,7 +57,7 @@ class Hand(StrictModel):
 
 
 class Finger(StrictModel):
-    name: str = Field(min_length=1)
+    name: Name
     start: Vector  # in the hand frame
     goal: Vector  # c_i0, in the hand frame
     d_min: NonNegativeDistance
@@ -113,7 +114,7 @@ class FingerField(StrictModel):
 
 class FingerScenario(StrictModel):
     kind: Literal["fingers"]
-    name: str = "fingers"
+    name: Name = "fingers"
     description: str = ""
     notes: str = ""
     law: Literal["gradient"] = "gradient"

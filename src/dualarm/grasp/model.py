@@ -18,6 +18,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from dualarm.fields.obstacles import CircleObstacle, circles_of
 from dualarm.fingers.model import Finger, FingerField, FingerScenario
+from dualarm.names import Name
 from dualarm.scenario import Flag, Number, Positive, Scenario, SolverSettings, StrictModel
 from dualarm.scenario_files import format_validation_error
 
@@ -56,7 +57,7 @@ def hand_rotation(theta: np.ndarray, pitch: float, dim: int) -> np.ndarray:
 
 class GraspScenario(StrictModel):
     kind: Literal["grasp"]
-    name: str = "grasp"
+    name: Name = "grasp"
     description: str = ""
     notes: str = ""
     arms: Scenario

@@ -21,6 +21,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from dualarm.fingers.model import FingerField, Hand, Vector
+from dualarm.names import Name
 from dualarm.network.system import network_of, start_margins
 from dualarm.scenario import (
     Coordinate,
@@ -38,11 +39,11 @@ KINDS = ("max distance", "min distance", "angle")
 
 
 class NetworkHand(Hand):
-    name: str = Field(default="hand", min_length=1)
+    name: Name = "hand"
 
 
 class NetworkAgent(StrictModel):
-    name: str = Field(min_length=1)
+    name: Name
     start: Vector = Field(min_length=2, max_length=3)
     center: Number = 0.0  # θ_n,i of (3.11), relative to the hand's heading (2D)
 
@@ -72,7 +73,7 @@ class NetworkEdge(StrictModel):
 
 class NetworkScenario(StrictModel):
     kind: Literal["network"]
-    name: str = "network"
+    name: Name = "network"
     description: str = ""
     notes: str = ""
     law: Literal["gradient"] = "gradient"
