@@ -487,13 +487,11 @@ def _write(text: str) -> str:
     return name
 
 
-def test_an_interrupted_sweep_keeps_the_chunks_that_finished(monkeypatch):
-    """Ctrl-C during the second chunk: the first chunk's rows are kept, the rest are marked."""
+def _interrupt_the_second_chunk(monkeypatch) -> None:
+    """Ctrl-C, as a user presses it, while a sweep's second chunk runs."""
     import dualarm.sweep.executors as executors
-    from dualarm.sweep import run_sweep
 
-    real = executors.run_chunk
-    calls = []
+    real, calls = executors.run_chunk, []
 
     def interrupt_second(task):
         calls.append(task.index)
@@ -502,6 +500,13 @@ def test_an_interrupted_sweep_keeps_the_chunks_that_finished(monkeypatch):
         return real(task)
 
     monkeypatch.setattr(executors, "run_chunk", interrupt_second)
+
+
+def test_an_interrupted_sweep_keeps_the_chunks_that_finished(monkeypatch):
+    """Ctrl-C during the second chunk: the first chunk's rows are kept, the rest are marked."""
+    from dualarm.sweep import run_sweep
+
+    _interrupt_the_second_chunk(monkeypatch)
     result = run_sweep("fig4", ["field.k=4:8:4"], overrides=["solver.t_max=0.05"], chunk_size=2)
     reasons = result.data["reason"].values.tolist()
     assert reasons[2:] == ["interrupted", "interrupted"]
@@ -526,18 +531,9 @@ def test_negative_seeds_and_list_indices_are_refused(args, field):
 def test_an_interrupted_map_exits_130_and_draws_unfinished_cells_as_not_run(tmp_path, monkeypatch):
     """Ctrl-C during the second chunk of a map: exit 130 with one line; the map says how many
     cells were not run and counts only the finished ones."""
-    import dualarm.sweep.executors as executors
     from dualarm.sweep.maps import OUTCOMES, outcome_class
 
-    real, calls = executors.run_chunk, []
-
-    def interrupt_second(task):
-        calls.append(task.index)
-        if len(calls) == 2:
-            raise KeyboardInterrupt
-        return real(task)
-
-    monkeypatch.setattr(executors, "run_chunk", interrupt_second)
+    _interrupt_the_second_chunk(monkeypatch)
     picture, data = tmp_path / "map.png", tmp_path / "table"
     res = cli("map", "fig4", "--x", "field.k=4:8:2", "--y", "field.lam=0.01,0.02",
               "--set", "solver.t_max=0.05", "--chunk-size", "2", "--out", str(picture),
