@@ -62,6 +62,7 @@ def test_run_json_summary_has_the_contract_keys(tmp_path):
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["steps"] == summary["steps"]
 
 
+@pytest.mark.slow  # cold: 6 s; the default suite's 5 minutes (--plot: test_viz_kinds)
 def test_run_law_one_and_plot(tmp_path):
     png = tmp_path / "f.png"
     res = dualarm("run", "--allow-unconverged", "fig4", "--law", "1", *SHORT, "--plot", str(png))

@@ -28,6 +28,12 @@ EVERY_BUILTIN = [
     name if name in DRAWN_BY_DEFAULT else pytest.param(name, marks=pytest.mark.slow)
     for name in BUILTINS
 ]
+# animations: ring3 draws as fig4 does (one kind, one path), and costs 5 s cold
+ANIMATED_BY_DEFAULT = DRAWN_BY_DEFAULT - {"ring3"}
+EVERY_BUILTIN_ANIMATED = [
+    name if name in ANIMATED_BY_DEFAULT else pytest.param(name, marks=pytest.mark.slow)
+    for name in BUILTINS
+]
 # a few records of each run: enough for the pictures, cheap to simulate. The overrides are those
 # of the suite's other short runs of the same built-ins (test_output: ring3, fig8, consensus,
 # grasp; test_viz: fig4, fig11): the same shapes, so the session compiles each solver once
@@ -73,7 +79,7 @@ def _agent(name: str) -> str:
     return agent_names(load_scenario(name))[0]
 
 
-@pytest.mark.parametrize("name", EVERY_BUILTIN)
+@pytest.mark.parametrize("name", EVERY_BUILTIN_ANIMATED)
 def test_animate_every_builtin(saved, name, tmp_path):
     nc = saved(name)
     assert kind_of(Trajectory.load(nc)) == scenario_kind(load_scenario(name))
