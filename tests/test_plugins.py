@@ -14,12 +14,16 @@ import sys
 from pathlib import Path
 
 import jax.numpy as jnp
+import pytest
 from typer.testing import CliRunner
 
 import dualarm as da
 from dualarm.cli import app
 from dualarm.extend import Law, LawOutput, desired_heading, own_gradients, unregister_law
-from dualarm.laws.registry import law_name_of, law_named
+from dualarm.fields.obstacles import shape_names, unregister_shape
+from dualarm.laws.registry import law_name_of, law_named, law_names
+from dualarm.plugins import unload_plugin_files
+from dualarm.scenario_kind import registered_kinds, unregister_kind
 from dualarm.trajectory import Trajectory
 
 PLUGIN = Path(__file__).parent / "plugin_examples" / "demo_plugin.py"
@@ -41,6 +45,21 @@ radius = 0.05
 dt = 1e-3
 t_max = 10.0
 """
+
+
+@pytest.fixture(autouse=True)
+def registries_as_before():
+    """What a test's plugins register leaves with it: the other tests of this worker see the
+    built-in registries only (and a later plugin test loads its files afresh)."""
+    laws, shapes, kinds = set(law_names()), set(shape_names()), set(registered_kinds())
+    yield
+    for name in set(law_names()) - laws:
+        unregister_law(name)
+    for name in set(shape_names()) - shapes:
+        unregister_shape(name)
+    for name in set(registered_kinds()) - kinds:
+        unregister_kind(name)
+    unload_plugin_files()
 
 
 def _last_json(text: str) -> dict:

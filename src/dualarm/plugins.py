@@ -108,6 +108,15 @@ def load_plugin_file(path: str | Path) -> ModuleType:
         return module
 
 
+def unload_plugin_files() -> None:
+    """Forget the plugin files loaded in this process, so the next :func:`load_plugin_file`
+    executes them again (tests and notebooks; what they registered stays registered)."""
+    with _lock:
+        for module in _files.values():
+            sys.modules.pop(module.__name__, None)
+        _files.clear()
+
+
 def plugin_files() -> list[str]:
     """The plugin files loaded in this process (absolute paths), in load order."""
     return [str(p) for p in _files]
