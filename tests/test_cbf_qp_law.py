@@ -65,7 +65,7 @@ def direct_qp(A, b, z_nom, lb, ub):
 
 def test_registered_with_codes_7_and_8():
     assert law_aliases()["cbf_qp"] == "cbf_qp" and law_aliases()["cbf"] == "cbf_qp"
-    assert branch_name(7) == "cbf_drive" and branch_name(8) == "cbf_arrive"
+    assert branch_name("cbf_qp", 7) == "cbf_drive" and branch_name("cbf_qp", 8) == "cbf_arrive"
 
 
 unit = st.floats(-1.0, 1.0, allow_nan=False)

@@ -175,3 +175,22 @@ def test_the_python_api_takes_a_law_instance(request):
     traj = da.simulate(one, law=law, evaluation="array")
     assert traj.summary()["law"] == "turn_only"
     assert set(traj.summary()["agents"][0]["branch_share"]) == {"turn"}
+
+
+def test_list_reads_the_registries_plugins_included():
+    cli = CliRunner()
+    laws = cli.invoke(app, ["--plugin", str(PLUGIN), "list", "laws"])
+    assert laws.exit_code == 0, laws.output
+    names = [line.split()[0] for line in laws.stdout.splitlines()]
+    assert {"second", "modulated", "cbf_qp", "demo_proportional"} <= set(names)
+    assert "(also demo-p)" in laws.stdout
+    shapes = cli.invoke(app, ["--plugin", str(PLUGIN), "list", "shapes"])
+    assert [line.split()[0] for line in shapes.stdout.splitlines()] == [
+        "box", "capsule", "circle", "demo_square"
+    ]  # fmt: skip
+    kinds = cli.invoke(app, ["--plugin", str(KIND), "list", "kinds"])
+    assert {"end_effectors", "fingers", "grasp", "network", "decay"} <= {
+        line.split()[0] for line in kinds.stdout.splitlines()
+    }
+    refused = cli.invoke(app, ["list", "robots"])
+    assert refused.exit_code == 2 and "not one of scenarios, laws, shapes, kinds" in refused.output

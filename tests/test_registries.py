@@ -41,8 +41,8 @@ def test_builtin_laws_and_kinds_are_registered():
     assert set(law_names()) == {"first", "first-z", "second", "hybrid", "modulated", "cbf_qp"}
     assert law_aliases()["2"] == "second" and law_aliases()["1z"] == "first-z"
     assert {"end_effectors", "fingers", "network", "grasp"} <= set(registered_kinds())
-    assert branch_name(0) == "turn_to_heading" and branch_name(4) == "arrive"
-    assert branch_name(99) == "branch_99"  # a code no law claims is named, not a KeyError
+    assert branch_name("second", 0) == "turn_to_heading" and branch_name("hybrid", 4) == "arrive"
+    assert branch_name("second", 99) == "branch_99"  # a code the law lacks is named, no KeyError
 
 
 def test_a_new_law_is_one_registration_and_runs_everywhere(tmp_path, request):
@@ -79,9 +79,11 @@ def test_a_new_law_is_one_registration_and_runs_everywhere(tmp_path, request):
     assert Trajectory.load(tmp_path / "run.nc").summary()["law"] == "proportional"
 
 
-def test_law_registry_refuses_clashes_and_unknown_names():
-    with pytest.raises(ValueError, match="already used"):
-        register_law(Law("second-copy", "x", law_named("second").evaluate, {0: "x"}))
+def test_law_registry_refuses_clashes_and_unknown_names(request):
+    # branch codes are each law's own: a second law may use code 0 for its own branch
+    register_law(Law("second-copy", "x", law_named("second").evaluate, {0: "x"}))
+    request.addfinalizer(lambda: unregister_law("second-copy"))
+    assert branch_name("second-copy", 0) == "x" and branch_name("second", 0) == "turn_to_heading"
     with pytest.raises(ValueError, match="alias '2'"):
         register_law(Law("other", "x", law_named("second").evaluate, {}, aliases=("2",)))
     with pytest.raises(ScenarioError, match="--law: 'third' is not one of"):
@@ -138,5 +140,5 @@ def test_a_new_kind_is_one_registration(request):
 
 
 def test_unknown_kind_names_the_known_ones():
-    with pytest.raises(ScenarioError, match="kind: unknown kind 'hands'.*end_effectors"):
+    with pytest.raises(ScenarioError, match="kind: unknown scenario kind 'hands'.*end_effectors"):
         da.load_scenario({"kind": "hands"})

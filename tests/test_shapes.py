@@ -21,7 +21,6 @@ from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import navigation_function, own_gradients, own_gradients_autodiff
 from dualarm.fields.holonomic import finger_navigation_function
 from dualarm.fields.obstacles import (
-    SHAPES,
     Length,
     ObstacleShape,
     Point,
@@ -182,7 +181,7 @@ def test_capsule_survives_the_stored_toml(arm_link):
     [
         ({"agents.leader.start": [0.0, 0.36, 0.0]}, "agents.leader.start", "obstacles.link"),
         ({"agents.leader.goal": [0.3, 0.36, 0.0]}, "scenario", "agents.leader.goal lies inside"),
-        ({"obstacles.link.shape": "cone"}, "obstacles.link.shape", "known: box, capsule, circle"),
+        ({"obstacles.link.shape": "cone"}, "obstacles.link.shape", "one of box, capsule, circle"),
         ({"obstacles.link.a": [0.0, 0.3, 0.2]}, "obstacles.link", "b: has 2 coordinates"),
         ({"obstacles.link.a": [0, 0, 1], "obstacles.link.b": [0, 0, 2]}, "obstacles.link", "2D"),
         ({"obstacles.link.b": [0.0, "x"]}, "obstacles.link.b.1", ""),
@@ -257,7 +256,7 @@ def test_a_registered_throwaway_shape_loads_runs_and_draws(box_shape):
     box = {"name": "crate", "shape": "test_box", "center": [0.0, 0.45], "half": 0.1, "radius": 0.02}
     raw = with_obstacles("fig4", [load_raw("fig4")["obstacles"][0], box])
     sc = load_scenario(raw)
-    assert "test_box" in shape_names() and SHAPES["test_box"] is Box
+    assert "test_box" in shape_names() and shape_class("test_box") is Box
     sys = jax.tree.map(jnp.asarray, assemble_system(sc))
     P = jnp.asarray([[0.3, 0.5, 0.2], [-0.2, 0.7, -1.0]])
     np.testing.assert_allclose(own_j(sys, P).bracket, auto_j(sys, P).bracket, rtol=1e-9)
@@ -279,9 +278,9 @@ def test_registering_needs_a_kind_and_no_duplicates():
     class Other(Box):
         kind: ClassVar[str] = "capsule"
 
-    with pytest.raises(ValueError, match="registered twice"):
+    with pytest.raises(ValueError, match="already registered"):
         register_shape(Other)
-    assert SHAPES["capsule"].__name__ == "Capsule"
+    assert shape_class("capsule").__name__ == "Capsule"
 
 
 def test_circle_by_autodiff_equals_the_closed_form():

@@ -12,15 +12,12 @@ the first time the kind is asked for (a summary of end effectors loads no finger
 from __future__ import annotations
 
 import copy
-import importlib
-import importlib.util
-import pkgutil
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, NamedTuple
 
 from dualarm.errors import ScenarioError
-from dualarm.plugins import load_entry_points
+from dualarm.registry import Registry
 from dualarm.scenario_files import (
     apply_overrides,
     check_nesting,
@@ -183,47 +180,31 @@ class SweepColumns(NamedTuple):
     coords: dict[str, Any]
 
 
-_KINDS: dict[str, ScenarioKind] = {}
-_DISCOVERED: list[bool] = []  # set once the modules of dualarm.kinds are imported
+KINDS: Registry[ScenarioKind] = Registry(
+    "scenario kind", "dualarm.kinds", replaces=lambda old, new: type(old) is type(new)
+)
 DEFAULT_KIND = "end_effectors"  # a file without `kind`
 
 
 def register_kind(kind: ScenarioKind) -> ScenarioKind:
-    if not kind.name:
-        raise ValueError("a scenario kind needs a name")
-    if kind.name in _KINDS and type(_KINDS[kind.name]) is not type(kind):
-        raise ValueError(f"scenario kind {kind.name!r} is already registered")
-    _KINDS[kind.name] = kind
-    return kind
+    return KINDS.register(kind.name, kind)
 
 
 def unregister_kind(name: str) -> None:
     """Remove a kind registered at run time (tests, notebooks); unknown names are ignored."""
-    _KINDS.pop(name, None)
+    KINDS.unregister(name)
 
 
 def registered_kinds() -> dict[str, ScenarioKind]:
     """Every kind, the built-in modules of :mod:`dualarm.kinds` imported on first use."""
-    if not _DISCOVERED:
-        _DISCOVERED.append(True)
-        package = importlib.import_module("dualarm.kinds")
-        for info in sorted(pkgutil.iter_modules(package.__path__), key=lambda i: i.name):
-            if not info.name.startswith("_"):
-                importlib.import_module(f"dualarm.kinds.{info.name}")
-    load_entry_points()
-    return _KINDS
+    return dict(KINDS.items())
 
 
 def kind_named(name: str) -> ScenarioKind:
-    module = f"dualarm.kinds.{name}"
-    if name not in _KINDS and name.isidentifier() and importlib.util.find_spec(module):
-        importlib.import_module(module)
-    if name not in _KINDS:
-        load_entry_points()
-    if name not in _KINDS:
-        kinds = registered_kinds()
-        raise ScenarioError("kind", f"unknown kind {name!r}: use one of {', '.join(kinds)}")
-    return _KINDS[name]
+    try:
+        return KINDS.get(name)
+    except ValueError as exc:
+        raise ScenarioError("kind", str(exc)) from None
 
 
 def kind_of(scenario: Any) -> ScenarioKind:

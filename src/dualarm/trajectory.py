@@ -272,7 +272,7 @@ class Trajectory(RunRecord):
                 "position_tol": scenario.stop.position_tol,
                 "heading_tol": scenario.stop.heading_tol,
                 "scenario_toml": scenario_to_toml(scenario),
-                "branch_codes": branch_legend(),
+                "branch_codes": branch_legend(law),
             },
         )
         return cls(columns)
@@ -329,7 +329,7 @@ class Trajectory(RunRecord):
                     "heading_error": finite_or_none(head_err[i]),
                     "path_length": float(np.sum(seg)),
                     "min_clearance": closest,
-                    "branch_share": _branch_share(branch[:, i]),
+                    "branch_share": _branch_share(attrs["law"], branch[:, i]),
                 }
             )
         V = v("V")
@@ -491,5 +491,5 @@ def finite_or_none(value) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def _branch_share(branch: np.ndarray) -> dict[str, float]:
-    return {branch_name(int(c)): float(np.mean(branch == c)) for c in np.unique(branch)}
+def _branch_share(law: str, branch: np.ndarray) -> dict[str, float]:
+    return {branch_name(law, int(c)): float(np.mean(branch == c)) for c in np.unique(branch)}

@@ -26,9 +26,7 @@ once for every shape.
 
 from __future__ import annotations
 
-import importlib
 import math
-import pkgutil
 from typing import Annotated, Any, ClassVar, Protocol, cast
 
 import jax
@@ -49,7 +47,7 @@ from dualarm.arrays import Array
 from dualarm.expressions import evaluate_number
 from dualarm.fields.neighbours import clipped_factor, pair_rho
 from dualarm.names import Name
-from dualarm.plugins import load_entry_points
+from dualarm.registry import Registry
 
 DEFAULT_SHAPE = "circle"
 COORDINATE_LIMIT = 1e6  # as dualarm.scenario.COORDINATE_LIMIT (fields/ sits below scenario)
@@ -133,49 +131,28 @@ class ObstacleShape(BaseModel):
         return beta <= 0
 
 
-SHAPES: dict[str, type[ObstacleShape]] = {}
-_discovered = False
+SHAPES: Registry[type[ObstacleShape]] = Registry("obstacle shape", "dualarm.fields.shapes")
 
 
 def register_shape(cls: type[ObstacleShape]) -> type[ObstacleShape]:
     """Class decorator: make ``cls`` the shape named ``cls.kind`` (``shape = "<kind>"``)."""
     if not isinstance(getattr(cls, "kind", None), str) or not cls.kind:
         raise TypeError(f"{cls.__name__}: a shape needs a class attribute kind = '<name>'")
-    if cls.kind in SHAPES and SHAPES[cls.kind] is not cls:
-        raise ValueError(f"obstacle shape {cls.kind!r} is registered twice")
-    SHAPES[cls.kind] = cls
-    return cls
+    return SHAPES.register(cls.kind, cls)
 
 
 def unregister_shape(kind: str) -> None:
     """Remove a registered shape (for tests that register a throwaway one)."""
-    SHAPES.pop(kind, None)
-
-
-def _discover() -> None:
-    """Import every module of :mod:`dualarm.fields.shapes` once (each registers itself)."""
-    global _discovered
-    if not _discovered:
-        package = importlib.import_module("dualarm.fields.shapes")  # named, not imported
-        for info in pkgutil.iter_modules(package.__path__):  # above: the shapes import this
-            importlib.import_module(f"{package.__name__}.{info.name}")
-        _discovered = True
+    SHAPES.unregister(kind)
 
 
 def shape_class(kind: str) -> type[ObstacleShape]:
     """The registered shape ``kind``; ValueError naming the known ones otherwise."""
-    _discover()
-    if kind not in SHAPES:
-        load_entry_points()
-    if kind not in SHAPES:
-        raise ValueError(f"unknown obstacle shape {kind!r}; known: {', '.join(sorted(SHAPES))}")
-    return SHAPES[kind]
+    return SHAPES.get(kind)
 
 
 def shape_names() -> list[str]:
-    _discover()
-    load_entry_points()
-    return sorted(SHAPES)
+    return list(SHAPES.names())
 
 
 def parse_obstacle(value: Any) -> ObstacleShape:
@@ -286,7 +263,7 @@ def shape_factors(shapes: ShapeSet, q: jax.Array, agent_radius: jax.Array) -> ja
     """β of (3.4) of one agent at ``q`` (d,) to every obstacle of ``shapes``, (M',)."""
     out = []
     for kind, p in shapes.groups.items():
-        cls = SHAPES[kind]
+        cls = shape_class(kind)
         d_sq = jax.vmap(lambda one, cls=cls: cls.core_distance_sq(one, q, jnp))(p)
         out.append(d_sq - (agent_radius + p["radius"]) ** 2)
     return jnp.concatenate(out)

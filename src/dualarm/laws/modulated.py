@@ -53,7 +53,7 @@ import jax.numpy as jnp
 from dualarm.angles import cos_sin, safe_atan2, wrap_angle
 from dualarm.arrays import Array
 from dualarm.fields.dipolar import DipolarSystem, OwnGradient, agent_goals
-from dualarm.fields.obstacles import SHAPES, ShapeSet, shape_clearances, shape_radii
+from dualarm.fields.obstacles import ShapeSet, shape_class, shape_clearances, shape_radii
 from dualarm.laws.hybrid import fold_to_axis, soft_saturation
 from dualarm.laws.registry import Law, LawOutput, register_law
 
@@ -114,7 +114,7 @@ def shape_normals(shapes: ShapeSet, Q: jax.Array, agent_radius: Array):
     def one(q, r):
         out_c, out_n, out_r = [], [], []
         for kind, p in shapes.groups.items():
-            cls = SHAPES[kind]
+            cls = shape_class(kind)
 
             def d_sq(point, one_p, cls=cls):
                 return cls.core_distance_sq(one_p, point, jnp)

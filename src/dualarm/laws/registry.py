@@ -17,7 +17,7 @@ import jax
 
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import DipolarSystem, OwnGradient
-from dualarm.plugins import load_entry_points
+from dualarm.registry import Registry
 
 
 class LawOutput(NamedTuple):
@@ -36,9 +36,10 @@ Evaluate = Callable[[DipolarSystem, jax.Array, str], LawOutput]
 class Law:
     """One feedback law for unicycle agents.
 
-    ``branches`` maps the law's branch codes (recorded per agent and step) to names; codes are
-    unique across laws. ``switching``: the speed is ``−sgn(S_ii)·(a magnitude)``, which
-    chatters on the sliding set ``S_ii = 0`` (what the stall diagnosis looks for).
+    ``branches`` maps the law's branch codes (recorded per agent and step) to names; the codes
+    are the law's own (two laws may use the same integers). ``switching``: the speed is
+    ``−sgn(S_ii)·(a magnitude)``, which chatters on the sliding set ``S_ii = 0`` (what the stall
+    diagnosis looks for).
     ``clipped``: its inputs are clipped to ``|u| ≤ u_max``, ``|ω| ≤ ω_max`` after evaluation
     (laws that saturate themselves set False). ``default_limits``: ``(u_max, ω_max)`` where the
     scenario sets none. ``steering_field``: the system whose field the law steers on, when it
@@ -58,63 +59,44 @@ class Law:
     extra: Mapping[str, object] = field(default_factory=dict)
 
 
-_LAWS: dict[str, Law] = {}
+LAWS: Registry[Law] = Registry("law", "dualarm.laws", replaces=lambda old, new: True)
 
 
 def register_law(law: Law) -> Law:
-    """Add ``law``; its name, aliases and branch codes must not clash with a registered one."""
-    taken = {alias: name for name, other in _LAWS.items() for alias in (name, *other.aliases)}
-    for alias in (law.name, *law.aliases):
-        if alias in taken and taken[alias] != law.name:
-            raise ValueError(f"law alias {alias!r} is already used by {taken[alias]!r}")
-    codes = {code: name for name, other in _LAWS.items() for code in other.branches}
-    for code in law.branches:
-        if code in codes and codes[code] != law.name:
-            raise ValueError(f"branch code {code} is already used by law {codes[code]!r}")
-    _LAWS[law.name] = law
-    return law
+    """Add ``law`` (a law of the same name is replaced); its aliases must not be another's."""
+    return LAWS.register(law.name, law, law.aliases)
 
 
 def unregister_law(name: str) -> None:
     """Remove a law registered at run time (tests, notebooks); unknown names are ignored."""
-    _LAWS.pop(name, None)
+    LAWS.unregister(name)
 
 
 def law_named(name: str) -> Law:
-    """The registered law called ``name`` (a name, not an alias)."""
-    if name not in _LAWS:
-        load_entry_points()
-    try:
-        return _LAWS[name]
-    except KeyError:
-        raise ValueError(f"law must be one of {law_names()}, got {name!r}") from None
+    """The registered law called ``name`` (a name or an alias)."""
+    return LAWS.get(name)
 
 
 def law_names() -> tuple[str, ...]:
-    """Every registered law's name, in registration order (the installed plugins' included)."""
-    load_entry_points()
-    return tuple(_LAWS)
+    """Every registered law's name, sorted (the installed plugins' included)."""
+    return LAWS.names()
 
 
 def law_aliases() -> dict[str, str]:
     """Every spelling ``--law`` accepts (names and aliases) → the law's name."""
-    load_entry_points()
-    return {alias: name for name, law in _LAWS.items() for alias in (name, *law.aliases)}
+    return LAWS.aliases()
 
 
 def law_choices() -> str:
-    """The registered laws as ``--law`` help shows them: ``"second (2), …, modulated (mod)"``
-    (the installed plugins are not loaded for it: a help text must not fail)."""
-    return ", ".join(
-        f"{name} ({', '.join(law.aliases)})" if law.aliases else name for name, law in _LAWS.items()
-    )
+    """The registered laws as ``--law`` help shows them: ``"second (2), …, modulated (mod)"``."""
+    return LAWS.choices()
 
 
 def law_name_of(law: str | Law | None) -> str | None:
     """What the Python API takes where it takes a law: a name (passed on as it is), None, or
     a :class:`Law` instance, which is registered (once) and named."""
     if isinstance(law, Law):
-        if _LAWS.get(law.name) is not law:
+        if law.name not in LAWS or LAWS.get(law.name) is not law:
             register_law(law)
         return law.name
     return law
@@ -130,15 +112,12 @@ def resolve_law(text: str | None, option: str = "--law") -> str | None:
     return aliases[text]
 
 
-def branch_name(code: int) -> str:
-    """The name of a branch code of any registered law (``branch_<code>`` if none has it)."""
-    for law in _LAWS.values():
-        if code in law.branches:
-            return law.branches[code]
-    return f"branch_{code}"
+def branch_name(law: str, code: int) -> str:
+    """The name of ``law``'s branch ``code`` (``branch_<code>`` where the law has none)."""
+    return law_named(law).branches.get(code, f"branch_{code}") if law in LAWS else f"branch_{code}"
 
 
-def branch_legend() -> str:
-    """``"0: name; 1: name; …"`` over every registered law (a trajectory attribute)."""
-    codes = sorted((code, name) for law in _LAWS.values() for code, name in law.branches.items())
+def branch_legend(law: str) -> str:
+    """``"0: name; 1: name; …"``: ``law``'s branch codes (a trajectory attribute)."""
+    codes = sorted(law_named(law).branches.items()) if law in LAWS else []
     return "; ".join(f"{code}: {name}" for code, name in codes)

@@ -56,17 +56,19 @@ class Rows(NamedTuple):
     ll: jnp.ndarray
 
 
-def solve_qp(x0, G, g, lo, hi, iterations: int = ITERATIONS):
-    """``(x, Newton steps taken)``, x = ``argmin ½‖x − x0‖²`` s.t. ``G x ≤ g`` (m, n) and
-    ``lo ≤ x ≤ hi``: the solution of a feasible problem within :data:`TOLERANCE` (x0 itself,
+def solve_qp(x0, G, g, lo, hi, iterations: int = ITERATIONS, metric=None):
+    """``(x, Newton steps taken)``, x = ``argmin ½ (x − x0)ᵀ M (x − x0)`` s.t. ``G x ≤ g``
+    (m, n) and ``lo ≤ x ≤ hi``, M = ``metric`` (symmetric positive definite, n × n; the
+    identity when None): the solution of a feasible problem within :data:`TOLERANCE` (x0 itself,
     exactly, where it is feasible); for an infeasible one (not the filter's: the box holds 0
     and ``g ≥ 0``) the last iterate, clipped into the box. The Newton steps are a ``while``
     loop (one compiled body for XLA and the generated C alike)."""
     m, n = G.shape
     count = m + 2 * n
+    M = jnp.eye(n) if metric is None else metric
 
     def residuals(x, r: Rows):
-        dual = x - x0 + G.T @ r.lam + r.lu - r.ll
+        dual = M @ (x - x0) + G.T @ r.lam + r.lu - r.ll
         return dual, G @ x + r.s - g, x + r.su - hi, lo - x + r.sl
 
     def mean_gap(r: Rows):
@@ -74,7 +76,7 @@ def solve_qp(x0, G, g, lo, hi, iterations: int = ITERATIONS):
 
     def direction(L, r: Rows, res, comp):
         """The Newton step for complementarity targets ``comp`` (s∘λ − target, per row set):
-        (I + Gᵀ W G + W_u + W_l) dx = −r_d + Aᵀ S⁻¹ (comp − Λ r_p), the slacks and multipliers
+        (M + Gᵀ W G + W_u + W_l) dx = −r_d + Aᵀ S⁻¹ (comp − Λ r_p), the slacks and multipliers
         recovered row by row."""
         rd, rg, ru, rl = res
         cg, cu, cl = comp
@@ -116,7 +118,7 @@ def solve_qp(x0, G, g, lo, hi, iterations: int = ITERATIONS):
         k, x_prev, r_prev, _ = state
         x, r = x_prev, r_prev
         res = residuals(x, r)
-        H = jnp.eye(n) + G.T @ ((r.lam / r.s)[:, None] * G) + jnp.diag(r.lu / r.su + r.ll / r.sl)
+        H = M + G.T @ ((r.lam / r.s)[:, None] * G) + jnp.diag(r.lu / r.su + r.ll / r.sl)
         L = cholesky(H)
         mu = mean_gap(r)
         # predictor: the affine-scaling step (targets 0)
@@ -155,9 +157,9 @@ def solve_qp(x0, G, g, lo, hi, iterations: int = ITERATIONS):
     return jnp.where(inside, x0, jnp.clip(x, lo, hi)), k
 
 
-def project(x0, G, g, lo, hi, iterations: int = ITERATIONS):
+def project(x0, G, g, lo, hi, iterations: int = ITERATIONS, metric=None):
     """The filter's answer: :func:`solve_qp`'s x."""
-    return solve_qp(x0, G, g, lo, hi, iterations)[0]
+    return solve_qp(x0, G, g, lo, hi, iterations, metric)[0]
 
 
 __all__ = ["GAP", "ITERATIONS", "TOLERANCE", "project", "solve_qp"]
