@@ -321,10 +321,10 @@ def test_an_unexpected_exception_is_one_line(monkeypatch, capsys):
     def broken():
         raise RuntimeError("something\nbroke")
 
-    monkeypatch.setattr(cli_module, "app", broken)
+    monkeypatch.setattr(cli_module.application, "app", broken)
     monkeypatch.delenv("DUALARM_DEBUG", raising=False)
     with pytest.raises(SystemExit) as exit_info:
-        cli_module.main()
+        cli_module.application.main()
     assert exit_info.value.code == 2
     err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
     assert len(err) == 1 and "unexpected RuntimeError: something broke" in err[0]

@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     from dualarm.sweep.run import run_sweep
 
 __all__ = ["Axis", "SweepResult", "parse_axis", "run_sweep"]
-# loaded on first use, so that `dualarm run` (which imports dualarm.sweep.cli) skips xarray
+# loaded on first use, so that `dualarm run` (which imports dualarm.cli.sweep) skips xarray
 _HOMES = {"Axis": "axes", "parse_axis": "axes", "SweepResult": "result", "run_sweep": "run"}
 
 

@@ -1,4 +1,4 @@
-"""``dualarm sweep`` and ``dualarm map`` (registered on the main typer app)."""
+"""``dualarm sweep`` and ``dualarm map``: many runs of one scenario, as a table or a picture."""
 
 from __future__ import annotations
 
@@ -9,19 +9,15 @@ from typing import Annotated
 
 import typer
 
+from dualarm.cli.options import Json, Law, Loop, Scenario, Set, Yes
 from dualarm.console import err_console, fail, plain, progress_bar
 from dualarm.errors import ScenarioError
-from dualarm.laws.registry import law_choices, resolve_law
+from dualarm.laws.registry import resolve_law
 from dualarm.outputs import FIGURE_SUFFIXES, check_dir, check_file
 
-Scenario = Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`) or a TOML file")]
 Vary = Annotated[
     list[str] | None,
     typer.Option("--vary", help="key=start:stop:count[:log] or key=a,b,c (repeatable)"),
-]
-Set = Annotated[list[str] | None, typer.Option("--set", help="Override a field in every run")]
-Law = Annotated[
-    str | None, typer.Option(help=f"A law by name or alias: {law_choices()}, or a plugin's")
 ]
 Workers = Annotated[
     int | None, typer.Option(help="Run on a local Dask cluster of N processes (extra: cluster)")
@@ -30,8 +26,6 @@ Scheduler = Annotated[
     str | None, typer.Option(help="Run on a Dask scheduler, e.g. tcp://host:8786 (extra: cluster)")
 ]
 ChunkSize = Annotated[int, typer.Option(help="Runs per batched computation (bounds memory)")]
-Json = Annotated[bool, typer.Option("--json", help="Print the summary as one JSON object")]
-Yes = Annotated[bool, typer.Option("--yes", help="Run even past the work limits (docs/sweeps.md)")]
 Evaluation = Annotated[
     str,
     typer.Option(
@@ -123,10 +117,7 @@ def sweep(
             "arm starts (docs/robot.md)"
         ),
     ] = None,
-    loop: Annotated[
-        list[str] | None,
-        typer.Option("--loop", help="With --robot: a closed-loop setting KEY=VALUE (repeatable)"),
-    ] = None,
+    loop: Loop = None,
     json_: Json = False,
     yes: Yes = False,
 ) -> None:

@@ -1,5 +1,5 @@
-"""``dualarm animate``, ``dualarm field`` and ``dualarm view`` (registered on the typer app of
-:mod:`dualarm.cli`). Bad input exits with status 2 and one line, like ``dualarm run``."""
+"""``dualarm animate``, ``dualarm field`` and ``dualarm view``. Bad input exits with status 2
+and one line, like ``dualarm run``."""
 
 from __future__ import annotations
 
@@ -122,9 +122,3 @@ def view_cmd(
         _fail(str(exc))
         return
     print(f"{out}: {page.frames} frames, field of {page.agent}, {page.size_mb:.1f} MB")
-
-
-def register(app: typer.Typer) -> None:
-    app.command("animate")(animate_cmd)
-    app.command("field")(field_cmd)
-    app.command("view")(view_cmd)

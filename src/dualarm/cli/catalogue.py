@@ -1,0 +1,80 @@
+"""``dualarm list`` and ``dualarm show``: what is built in and registered."""
+
+from __future__ import annotations
+
+import sys
+from typing import Annotated
+
+import typer
+
+from dualarm.console import fail
+
+LISTS = ("scenarios", "laws", "shapes", "kinds")
+
+
+def list_scenarios(
+    what: Annotated[
+        str, typer.Argument(help=f"What to list: {', '.join(LISTS)} (with the plugins')")
+    ] = "scenarios",
+) -> None:
+    """The built-in scenarios, or the registered laws, obstacle shapes or scenario kinds.
+
+    One per line: wrapped to a terminal's width; into a pipe, one plain line each (tools parse
+    it)."""
+    if what not in LISTS:
+        fail(f"list: {what!r} is not one of {', '.join(LISTS)}")
+    entries = _catalogue(what)
+    width = max(len(name) for name, _ in entries)
+    for name, text in entries:
+        print(_entry(name, text, width).rstrip())
+
+
+def _catalogue(what: str) -> list[tuple[str, str]]:
+    """``(name, description)`` of every item of one list."""
+    if what == "laws":
+        from dualarm.laws.registry import LAWS
+
+        return [
+            (name, f"{law.title}" + (f" (also {', '.join(law.aliases)})" if law.aliases else ""))
+            for name, law in LAWS.items()
+        ]
+    if what == "shapes":
+        from dualarm.fields.obstacles import SHAPES
+
+        return [(name, _module_summary(cls)) for name, cls in SHAPES.items()]
+    if what == "kinds":
+        from dualarm.scenario_kind import KINDS
+
+        return [(name, _module_summary(type(kind))) for name, kind in KINDS.items()]
+    from dualarm.scenario_files import builtin_names, load_raw
+
+    return [(name, str(load_raw(name).get("description", ""))) for name in builtin_names()]
+
+
+def _module_summary(cls: type) -> str:
+    """The first paragraph of the docstring of the module defining ``cls``, on one line."""
+    doc = cls.__doc__ or sys.modules[cls.__module__].__doc__ or ""
+    return " ".join(doc.strip().split("\n\n")[0].replace("``", "").split())
+
+
+def _entry(name: str, text: str, width: int) -> str:
+    """``name  text``, the text wrapped under itself to the terminal's width on a terminal."""
+    import shutil
+    import textwrap
+
+    head = f"{name:<{width}}  "
+    if not sys.stdout.isatty():
+        return head + text
+    columns = max(40, shutil.get_terminal_size().columns)
+    return textwrap.fill(text, columns, initial_indent=head, subsequent_indent=" " * len(head))
+
+
+def show(
+    scenario: Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`)")],
+) -> None:
+    """Print a built-in scenario's TOML: `dualarm show fig4 > mine.toml` starts your own."""
+    from dualarm.scenario_files import builtin_names, builtin_path
+
+    if scenario not in builtin_names():
+        fail(f"scenario: {scenario!r} is not a built-in scenario ({', '.join(builtin_names())})")
+    sys.stdout.write(builtin_path(scenario).read_text(encoding="utf-8"))
