@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from dualarm.angles import wrap_angle, wrap_angle_np
 from dualarm.scenario_kind import load_scenario
@@ -117,3 +118,27 @@ def test_numpy_wrap_angle_is_the_jax_one_bit_for_bit():
     )
     ours, theirs = wrap_angle_np(a), np.asarray(wrap_angle(a))
     np.testing.assert_array_equal(ours.view(np.int64), theirs.view(np.int64))  # signed zeros too
+
+
+def test_the_package_face_is_curated_and_loads_on_use():
+    """``import dualarm`` imports nothing of its own until a name is used; every public name
+    resolves to its defining module's object; an unknown one is an AttributeError."""
+    child = (
+        "import sys, json, dualarm as da\n"
+        "before = sorted(m for m in sys.modules if m.startswith('dualarm.'))\n"
+        "names = {n: getattr(da, n).__module__ for n in da.__all__}\n"
+        "print(json.dumps({'before': before, 'names': names, 'dir': dir(da)}))\n"
+    )
+    res = subprocess.run(
+        [sys.executable, "-c", child], capture_output=True, text=True, timeout=120, check=True
+    )
+    out = json.loads(res.stdout)
+    assert out["before"] == []
+    assert out["names"]["simulate"] == "dualarm.simulate"
+    assert out["names"]["load_scenario"] == "dualarm.scenario_kind"
+    assert {"load_run", "run_sweep", "run_batch", "law_names", "Trajectory"} <= set(out["names"])
+    assert out["dir"] == sorted([*out["names"], "__version__"])
+    import dualarm
+
+    with pytest.raises(AttributeError, match="no attribute 'simulat'"):
+        dualarm.simulat  # noqa: B018

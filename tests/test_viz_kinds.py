@@ -16,7 +16,7 @@ from dualarm.cli import app
 from dualarm.scenario_files import builtin_names
 from dualarm.scenario_kind import kind_named, load_scenario
 from dualarm.trajectory import Trajectory
-from dualarm.viz.common import kind_of, scenario_kind
+from dualarm.viz.common import drawing_of, scenario_drawing
 
 runner = CliRunner()
 BUILTINS = builtin_names()
@@ -43,7 +43,6 @@ SHORT = {
     "network": ["solver.t_max=0.3"],
     "grasp": ["arms.solver.t_max=0.3", "finger_solver.t_max=0.3"],
 }
-SHORT["grasp3d"] = SHORT["grasp"]
 AS_IN_TEST_VIZ = {"fig4": ["solver.t_max=0.4", "solver.segments=1"], "fig11": ["solver.t_max=0.6"]}
 
 
@@ -64,7 +63,7 @@ def saved(tmp_path_factory):
     def get(name: str) -> Path:
         if name not in cache:
             sc = load_scenario(name)
-            sc = load_scenario(name, AS_IN_TEST_VIZ.get(name) or SHORT[scenario_kind(sc)])
+            sc = load_scenario(name, AS_IN_TEST_VIZ.get(name) or SHORT[sc.kind])
             cache[name] = simulate(sc, evaluation=kind_named(sc.kind).evaluation(sc, "auto")).save(
                 root / f"{name}.nc"
             )  # the evaluation the command line picks (the array code for large systems)
@@ -82,7 +81,8 @@ def _agent(name: str) -> str:
 @pytest.mark.parametrize("name", EVERY_BUILTIN_ANIMATED)
 def test_animate_every_builtin(saved, name, tmp_path):
     nc = saved(name)
-    assert kind_of(Trajectory.load(nc)) == scenario_kind(load_scenario(name))
+    # the run's drawing is the one its scenario chose before it ran
+    assert type(drawing_of(Trajectory.load(nc))) is type(scenario_drawing(load_scenario(name)))
     out = tmp_path / "a.gif"
     res = cli("animate", nc, "--out", out, "--max-frames", 3, "--size", 200, "--dpi", 40)
     assert res.exit_code == 0, res.output

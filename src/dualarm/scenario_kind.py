@@ -119,13 +119,14 @@ class ScenarioKind:
         """Whether a saved run with these attributes is of this kind."""
         return attrs.get("kind") == self.name
 
-    def figure_kind(self, traj: Trajectory) -> str:
-        """The name the figures use for the run (a kind may draw several ways: grasp3d)."""
-        return self.name
+    def drawing(self, traj: Trajectory) -> Any:
+        """How the pictures draw a run of this kind: a :class:`dualarm.viz.drawings.Drawing`
+        (the built-in kinds import theirs when a picture is asked for)."""
+        raise ScenarioError("scenario", f"runs of kind {self.name!r} have no pictures")
 
-    def scenario_figure_kind(self, scenario: Any) -> str:
-        """:meth:`figure_kind` for a scenario, before it runs."""
-        return self.name
+    def scenario_drawing(self, scenario: Any) -> Any:
+        """:meth:`drawing` for a scenario, before it runs."""
+        raise ScenarioError("scenario", f"scenarios of kind {self.name!r} have no pictures")
 
     # ------------------------------------------------------------------ pictures
     def plot(self, traj: Trajectory, path: str | Path | None = None, **kwargs: Any):
@@ -198,6 +199,11 @@ def unregister_kind(name: str) -> None:
 def registered_kinds() -> dict[str, ScenarioKind]:
     """Every kind, the built-in modules of :mod:`dualarm.kinds` imported on first use."""
     return dict(KINDS.items())
+
+
+def kind_names() -> tuple[str, ...]:
+    """Every registered scenario kind's name (the plugins' included)."""
+    return KINDS.names()
 
 
 def kind_named(name: str) -> ScenarioKind:

@@ -485,6 +485,12 @@ def _closest_others(clearance: np.ndarray, nearest: np.ndarray | None):
     return closest
 
 
+def load_run(path: str | Path) -> RunRecord:
+    """A saved run of any kind (``dualarm run … --out DIR``'s ``trajectory.nc``), as its kind's
+    record: :meth:`RunRecord.load`."""
+    return RunRecord.load(path)
+
+
 def finite_or_none(value) -> float | None:
     """A float, or None (JSON null) where it is NaN or infinite."""
     v = float(value)

@@ -74,6 +74,14 @@ class EndEffectors(ScenarioKind):
             "agent", names, variables, {"agent": names, "pose": ["x", "y", "theta"]}
         )
 
+    def drawing(self, traj):
+        from dualarm.viz.drawings import Drawing
+
+        return Drawing()
+
+    def scenario_drawing(self, scenario):
+        return self.drawing(None)
+
     # the drawing modules load matplotlib / plotly: imported when a picture is asked for
     def plot(self, traj: Trajectory, path: str | Path | None = None, **kwargs: Any):
         from dualarm.viz.plot import plot_trajectory

@@ -43,6 +43,14 @@ class Fingers(ScenarioKind):
         coords = {"finger": names, "constraint": list(CONSTRAINTS)}
         return SweepColumns("finger", names, variables, coords)
 
+    def drawing(self, traj):
+        from dualarm.viz.drawings import FingerDrawing
+
+        return FingerDrawing()
+
+    def scenario_drawing(self, scenario):
+        return self.drawing(None)
+
     # the drawing modules load matplotlib / plotly: imported when a picture is asked for
     def plot(self, traj, path: str | Path | None = None, **kwargs: Any):
         from dualarm.viz.plot_fingers import plot_fingers

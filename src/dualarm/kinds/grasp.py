@@ -61,11 +61,15 @@ class Grasp(ScenarioKind):
     def owns(self, attrs) -> bool:
         return attrs.get("kind") == self.name or "grasp_toml" in attrs  # older files: no kind
 
-    def figure_kind(self, traj) -> str:
-        return "grasp3d" if traj.data.sizes.get("axis") == 3 else "grasp"
+    def drawing(self, traj):
+        from dualarm.viz.drawings import Grasp3dDrawing, GraspDrawing
 
-    def scenario_figure_kind(self, scenario: GraspScenario) -> str:
-        return "grasp3d" if scenario.hands[0].dim == 3 else "grasp"
+        return Grasp3dDrawing() if traj.data.sizes.get("axis") == 3 else GraspDrawing()
+
+    def scenario_drawing(self, scenario: GraspScenario):
+        from dualarm.viz.drawings import Grasp3dDrawing, GraspDrawing
+
+        return Grasp3dDrawing() if scenario.hands[0].dim == 3 else GraspDrawing()
 
     # the drawing modules load matplotlib / plotly: imported when a picture is asked for
     def plot(self, traj, path: str | Path | None = None, **kwargs: Any):

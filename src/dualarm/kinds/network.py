@@ -56,6 +56,14 @@ class Network(ScenarioKind):
 
         require_2d(scenario)
 
+    def drawing(self, traj):
+        from dualarm.viz.drawings import NetworkDrawing
+
+        return NetworkDrawing()
+
+    def scenario_drawing(self, scenario):
+        return self.drawing(None)
+
     # the drawing modules load matplotlib / plotly: imported when a picture is asked for
     def plot(self, traj, path: str | Path | None = None, **kwargs: Any):
         from dualarm.viz.plot_network import plot_network

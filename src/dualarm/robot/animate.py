@@ -29,7 +29,7 @@ from dualarm.viz.animate import (
     grasp_layer,
     write_frames,
 )
-from dualarm.viz.common import frame_indices, kind_of
+from dualarm.viz.common import drawing_of, frame_indices
 from dualarm.viz.plot import AGENT_COLOURS
 
 
@@ -73,7 +73,7 @@ def animate_robot(
         arms = _arms_layer(left, run, steps, idx, spatial, how)
     shown = steps.agents_at_frames(idx)  # the agents where the arms' reference has them
     agents = [arm_layer(shown, right)]
-    if kind_of(run.traj) == "grasp":
+    if drawing_of(run.traj).planar_fingers:
         agents.append(grasp_layer(shown, right, dots=False))
     right.set_title("the agents (end effectors)", fontsize=8)
     clock = dynamic(fig.text(0.5, 0.01, "", ha="center", va="bottom", fontsize=8))

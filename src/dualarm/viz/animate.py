@@ -27,9 +27,9 @@ from dualarm.viz.common import (
     FINGER_COLOURS,
     agent_colour,
     check_output,
+    drawing_of,
     frame_indices,
     grasp_finger_colour,
-    kind_of,
     leaders,
     motion_progress,
     obstacle_tables,
@@ -197,19 +197,14 @@ def _writer(path: Path, fps: float):
 
 
 def build_scene(traj, size: int = 800, dpi: int = 100):
-    """The figure and ``update(record_index)`` that moves it to that record."""
-    kind = kind_of(traj)
-    if kind == "fingers":
-        return _finger_scene(traj, size, dpi)
-    if kind == "network":
-        from dualarm.viz.animate_network import network_scene
+    """The figure and ``update(record_index)`` that moves it to that record (the run's
+    drawing, :class:`~dualarm.viz.drawings.Drawing`, chooses the scene)."""
+    return drawing_of(traj).animation_scene(traj, size, dpi)
 
-        return network_scene(traj, size, dpi)
-    if kind == "grasp3d":
-        from dualarm.viz.animate_grasp3d import grasp3d_scene
 
-        return grasp3d_scene(traj, size, dpi)
-    wide = kind == "grasp"
+def arm_scene(traj, size: int, dpi: int, wide: bool):
+    """End effectors in the plane with the time strip; ``wide``: a grasp, with the object
+    closer beside."""
     aspect = 0.5 if wide else 0.78
     fig = plt.figure(figsize=(size / dpi, size * aspect / dpi), dpi=dpi)
     grid = fig.add_gridspec(2, 2 if wide else 1, height_ratios=[4, 1], width_ratios=None)
@@ -326,7 +321,7 @@ def grasp_layer(traj, ax, dots: bool) -> Updater:
     return update
 
 
-def _finger_scene(traj, size: int, dpi: int):
+def finger_scene(traj, size: int, dpi: int):
     from dualarm.viz.plot_fingers import cone_3d, sector_2d
 
     sc = scenario_of(traj)

@@ -21,17 +21,9 @@ from dualarm.viz.plot import AGENT_COLOURS
 FINGER_COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta"]
 
 
-KINDS = ("end_effectors", "fingers", "grasp", "grasp3d", "network")
-
-
-def kind_of(traj: Trajectory) -> str:
-    """The figure kind of a run, from its kind (:mod:`dualarm.kinds`): one of :data:`KINDS`
-    (a grasp whose fingers have three axes is ``grasp3d``)."""
-    return kind_of_data(traj.data.attrs).figure_kind(traj)
-
-
-def is_grasp(kind: str) -> bool:
-    return kind in ("grasp", "grasp3d")
+def drawing_of(traj: Trajectory) -> Any:
+    """How the pictures draw a run: its kind's :class:`~dualarm.viz.drawings.Drawing`."""
+    return kind_of_data(traj.data.attrs).drawing(traj)
 
 
 def scenario_of(traj: Trajectory):
@@ -39,9 +31,9 @@ def scenario_of(traj: Trajectory):
     return traj.scenario()
 
 
-def scenario_kind(sc: Any) -> str:
-    """:func:`kind_of` for a scenario."""
-    return scenario_kind_of(sc).scenario_figure_kind(sc)
+def scenario_drawing(sc: Any) -> Any:
+    """:func:`drawing_of` for a scenario, before it runs."""
+    return scenario_kind_of(sc).scenario_drawing(sc)
 
 
 def check_drawable(sc: Any) -> None:

@@ -29,8 +29,7 @@ from dualarm.fields.dipolar import agent_goals, field_parts
 from dualarm.fields.holonomic import finger_parts
 from dualarm.fields.network import agent_parts
 from dualarm.viz.common import (
-    is_grasp,
-    scenario_kind,
+    scenario_drawing,
     sector_bounds,
     sector_outline,
 )
@@ -201,16 +200,8 @@ def network_slice(sc, q: np.ndarray, q_all: np.ndarray, agent: str, t: float, n:
 
 # ------------------------------------------------------------------------------- agents
 def agent_names(sc) -> list[str]:
-    kind = scenario_kind(sc)
-    if kind == "fingers":
-        return [f.name for f in sc.fingers]
-    if kind == "network":  # those with neighbours: the others (and the hand) have no φ
-        moving = {e.agent for _, e in sc.all_edges()}
-        return [a.name for a in sc.agents if a.name in moving]
-    if is_grasp(kind):
-        arms = [a.name for a in sc.arms.agents]
-        return arms + [f"{h.agent}.{f.name}" for h in sc.hands for f in h.fingers]
-    return [a.name for a in sc.agents]
+    """Whose fields can be drawn: the scenario's drawing (its kind's) says."""
+    return scenario_drawing(sc).agent_names(sc)
 
 
 def check_agent(sc, agent: str) -> None:
@@ -378,28 +369,41 @@ def slice_at(
 ) -> FieldSlice:
     """The field of ``agent`` at time ``t`` (``traj`` None means t = 0, from the starts)."""
     apply_settings()
-    from dualarm.assemble import initial_poses
-
-    kind = scenario_kind(sc)
     k = time_index(traj, t) if traj is not None else None
     if traj is not None:
         t = float(traj.data.time.values[k])
-    if kind == "fingers":
-        j = [f.name for f in sc.fingers].index(agent)
-        q0, R0 = np.asarray(sc.hand.position, float), sc.hand.rotation()
-        if traj is None:
-            pos = q0 + R0 @ np.asarray(sc.fingers[j].start, float)
-        else:
-            pos = traj.data.position.isel(time=k).sel(finger=agent).values
-        return finger_slice(sc, j, agent, t, q0, R0, pos, n, heading=sc.hand.heading)
-    if kind == "network":
-        if traj is None:
-            q, q_all = sc.positions(), sc.positions()[None]
-        else:
-            q_all = traj.data.position.values
-            q = q_all[k]
-        return network_slice(sc, q, q_all, agent, t, n)
-    arms = sc.arms if is_grasp(kind) else sc
+    return scenario_drawing(sc).field_slice(sc, traj, k, agent, t, n, extent, hand_frame)
+
+
+def finger_field_slice(sc, traj, k: int | None, agent: str, t: float, n: int) -> FieldSlice:
+    """A finger of a hand (kind fingers): its field in the hand's sector."""
+    j = [f.name for f in sc.fingers].index(agent)
+    q0, R0 = np.asarray(sc.hand.position, float), sc.hand.rotation()
+    if traj is None:
+        pos = q0 + R0 @ np.asarray(sc.fingers[j].start, float)
+    else:
+        pos = traj.data.position.isel(time=k).sel(finger=agent).values
+    return finger_slice(sc, j, agent, t, q0, R0, pos, n, heading=sc.hand.heading)
+
+
+def network_field_slice(sc, traj, k: int | None, agent: str, t: float, n: int) -> FieldSlice:
+    """An agent of a neighbour network, the others where they are at ``k``."""
+    if traj is None:
+        q, q_all = sc.positions(), sc.positions()[None]
+    else:
+        q_all = traj.data.position.values
+        q = q_all[k]
+    return network_slice(sc, q, q_all, agent, t, n)
+
+
+def arm_field_slice(
+    sc, arms, traj, k: int | None, agent: str, t: float, n: int, extent, hand_frame: bool,
+    fingers_3d: bool = False,
+) -> FieldSlice:  # fmt: skip
+    """An end effector of ``arms``, or (a grasp ``sc``) a finger named ``hand.finger`` — in
+    the plane, or (``fingers_3d``) in its hand's frame as the run placed the object."""
+    from dualarm.assemble import initial_poses
+
     if traj is None:
         P = initial_poses(arms)
     else:
@@ -413,7 +417,7 @@ def slice_at(
     h = [hd.agent for hd in sc.hands].index(hand_name)
     j = [f.name for f in sc.hands[h].fingers].index(finger_name)
     pose = P[names.index(hand_name)]
-    if kind == "grasp3d":  # in the hand's frame, the object placed as the run placed it
+    if fingers_3d:  # in the hand's frame, the object placed as the run placed it
         if traj is None:
             raise ScenarioError("--time", "a grasp3d finger's field needs the run; use --time > 0")
         last = traj.data.isel(time=-1).sel(agent=hand_name)

@@ -19,7 +19,7 @@ from dualarm.viz.common import (
     check_drawable,
     check_output,
     is_trajectory_file,
-    scenario_kind,
+    scenario_drawing,
     scenario_of,
 )
 from dualarm.viz.field import SUFFIXES, FieldSlice, check_agent, plot_field, slice_at, time_index
@@ -106,12 +106,11 @@ def field_picture(
     else:
         sc = load_scenario(source, overrides or [])
         check_agent(sc, agent)
-        kind = scenario_kind(sc)
         check_drawable(sc)
         t_max = kind_of(sc).t_max(sc)
         if t_max is not None and t > t_max:
             raise ScenarioError("--time", f"{t:g} s is after the run's t_max = {t_max:g} s")
-        needs_run = t > 0 or (kind == "grasp3d" and "." in agent)  # fields placed by the run
+        needs_run = t > 0 or scenario_drawing(sc).field_needs_run(agent)
         traj = simulate_with_progress(sc, quiet=quiet, yes=yes) if needs_run else None
     fsl = slice_at(sc, traj, agent, t, n=resolution)
     plot_field(fsl, out)

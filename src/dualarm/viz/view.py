@@ -24,9 +24,9 @@ from dualarm.viz.common import (
     FINGER_COLOURS,
     agent_colour,
     check_output,
+    drawing_of,
     frame_indices,
     grasp_finger_colour,
-    kind_of,
     obstacle_tables,
     obstacles,
     scenario_of,
@@ -121,17 +121,14 @@ def write_view(
     if not 1 <= field_times <= 60:
         raise ScenarioError("--field-times", "must be between 1 and 60")
     sc = scenario_of(traj)
-    kind = kind_of(traj)
+    drawing = drawing_of(traj)
     agent = agent or agent_names(sc)[0]
     check_agent(sc, agent)
     d = traj.data
     t = d.time.values
     idx = frame_indices(t, frames)
-    three_d = kind == "grasp3d" or (kind == "fingers" and sc.hand.dim == 3)
-    if kind == "network":
-        from dualarm.viz.network import require_2d
-
-        require_2d(sc)
+    three_d = drawing.three_d(sc)
+    drawing.check(sc)
 
     fig = make_subplots(
         rows=3,
@@ -149,20 +146,9 @@ def write_view(
     )
     sub = np.unique(np.linspace(0, len(t) - 1, min(TRAIL_POINTS, len(t))).astype(int))
     b = PageBuilder(fig, idx, sub)
-    if kind in ("end_effectors", "grasp"):
-        _arm_scene(b, traj, sc, d, kind)
-    elif kind == "network":
-        from dualarm.viz.view_network import network_scene
-
-        network_scene(fig, b.add, sc, d, b.upto)
-    elif kind == "grasp3d":
-        from dualarm.viz.view_grasp3d import grasp3d_scene
-
-        grasp3d_scene(fig, b.add, sc, d, b.upto)
-    else:
-        _finger_scene(fig, b.add, sc, d, b.upto, three_d)
-    field_t = _field_panel(b, traj, sc, kind, agent, field_times, field_resolution)
-    _time_panels(b, traj, kind)
+    drawing.view_scene(b, traj, sc, d, three_d)
+    field_t = _field_panel(b, traj, sc, drawing, agent, field_times, field_resolution)
+    _time_panels(b, traj, drawing)
     _animation_controls(b, traj, three_d)
     times = [float(t[k]) for k in idx]
     script = _PAGE_SCRIPT.replace("TIMES", json.dumps(times)).replace(
@@ -180,8 +166,9 @@ def write_view(
     return Page(path, len(idx), agent)
 
 
-def _arm_scene(b: PageBuilder, traj, sc, d, kind: str) -> None:
-    """The end effectors (and a grasp's fingertips with their sectors) in the plane."""
+def arm_view_scene(b: PageBuilder, traj, sc, d, with_fingers: bool) -> None:
+    """The end effectors (and, ``with_fingers``, a grasp's fingertips with their sectors) in
+    the plane."""
     import plotly.graph_objects as go
 
     for cx, cy, r, name in obstacles(traj):
@@ -227,7 +214,7 @@ def _arm_scene(b: PageBuilder, traj, sc, d, kind: str) -> None:
             ),
             frame_data=lambda n, k, gx=gx, gy=gy: {"x": [gx[k]], "y": [gy[k]]},
         )
-    if kind == "grasp":
+    if with_fingers:
         for h, hand in enumerate(sc.hands):
             pose = d.sel(agent=hand.agent)
             hx, hy, hth = pose.x.values, pose.y.values, pose.theta.values
@@ -262,7 +249,7 @@ def _arm_scene(b: PageBuilder, traj, sc, d, kind: str) -> None:
 
 
 def _field_panel(
-    b: PageBuilder, traj, sc, kind: str, agent: str, field_times: int, resolution: int
+    b: PageBuilder, traj, sc, drawing, agent: str, field_times: int, resolution: int
 ) -> list[float]:
     """φ of ``agent`` at ``field_times`` frames, coloured by rank; returns the field's time
     shown at every frame."""
@@ -274,11 +261,12 @@ def _field_panel(
     keys = np.unique(
         b.idx[np.linspace(0, len(b.idx) - 1, min(field_times, len(b.idx))).astype(int)]
     )
-    arms = None if kind in ("fingers", "network") else getattr(sc, "arms", sc)
+    arms = drawing.field_arms(sc)
     extent = None
     if arms is not None and agent in [a.name for a in arms.agents]:
         extent = arm_extent(arms, traj)
-    moving_hand = kind == "grasp" and extent is None  # a grasp finger: draw it in the hand frame
+    # a grasp's finger: drawn in its hand's frame
+    moving_hand = drawing.fingers_in_hand_frame and extent is None
     slices = [
         slice_at(sc, traj, agent, float(t[k]), resolution, extent, hand_frame=moving_hand)
         for k in keys
@@ -373,7 +361,7 @@ def _field_panel(
     return [float(slices[m].time) for m in nearest]
 
 
-def _time_panels(b: PageBuilder, traj, kind: str) -> None:
+def _time_panels(b: PageBuilder, traj, drawing) -> None:
     """V(t) and the margins (clearances, finger or edge margins) with a cursor at the frame."""
     import plotly.graph_objects as go
 
@@ -399,7 +387,7 @@ def _time_panels(b: PageBuilder, traj, kind: str) -> None:
         frame_data=lambda n, k: {"x": [t[k], t[k]], "y": [vmin, vmax]},
     )
     lo_m, hi_m = np.inf, -np.inf
-    for label, series, colour in _margins(traj, kind):
+    for label, series, colour in drawing.margins(traj):
         b.add(
             go.Scatter(
                 x=_f32(t[b.sub]),
@@ -489,7 +477,7 @@ def _animation_controls(b: PageBuilder, traj, three_d: bool) -> None:
         b.fig.update_scenes(aspectmode="data", row=1, col=1)
 
 
-def _finger_scene(fig, add, sc, d, upto, three_d: bool) -> None:
+def finger_view_scene(fig, add, sc, d, upto, three_d: bool) -> None:
     import plotly.graph_objects as go
 
     q0 = np.asarray(sc.hand.position, float)
@@ -577,20 +565,28 @@ def _joined(outlines) -> tuple[np.ndarray, np.ndarray]:
     return _f32(xs), _f32(ys)
 
 
-def _margins(traj, kind: str):
+def finger_margins(traj):
+    """Each finger's smallest constraint margin over time (kind fingers)."""
     d = traj.data
-    if kind == "fingers":
-        for j, name in enumerate(traj.agents):
-            yield name, d.margin.sel(finger=name).min("constraint").values, FINGER_COLOURS[j % 6]
-        return
-    if kind == "network":
-        names = list(d.agent.values)
-        for e, edge in enumerate(d.edge.values):
-            j = names.index(str(d.edge_agent.values[e]))
-            yield str(edge), d.margin.isel(edge=e).min("constraint").values, agent_colour(j)
-        return
+    for j, name in enumerate(traj.agents):
+        yield name, d.margin.sel(finger=name).min("constraint").values, FINGER_COLOURS[j % 6]
+
+
+def edge_margins(traj):
+    """Each neighbour edge's smallest margin over time (a network)."""
+    d = traj.data
+    names = list(d.agent.values)
+    for e, edge in enumerate(d.edge.values):
+        j = names.index(str(d.edge_agent.values[e]))
+        yield str(edge), d.margin.isel(edge=e).min("constraint").values, agent_colour(j)
+
+
+def clearance_margins(traj, with_fingers: bool):
+    """The end effectors' smallest clearance, and (``with_fingers``) a grasp's fingers'
+    margins."""
+    d = traj.data
     yield "min clearance", d.min_clearance.values, "black"
-    if kind in ("grasp", "grasp3d"):
+    if with_fingers:
         for j, name in enumerate(d.finger.values):
             yield (
                 str(name),
