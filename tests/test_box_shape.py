@@ -28,7 +28,7 @@ from dualarm.fields.obstacles import (
 from dualarm.native import unavailable_reason
 from dualarm.scenario_files import load_raw, scenario_to_toml
 from dualarm.scenario_kind import load_scenario
-from dualarm.simulate import simulate
+from dualarm.simulation import simulate
 from dualarm.viz.obstacle_outlines import obstacle_extent, shape_outlines
 
 FD_STEP = 1e-6

@@ -385,7 +385,7 @@ def test_the_safety_filter_keeps_the_links_apart_where_they_once_met(robot, star
     res = prob.run(np.array(COLLIDING_STARTS[robot, start]), settings=replace(s, seed=start))
     assert res.checks["no_collision"], res.reason
     assert res.checks["joint_limits"]
-    written = write_loop_outputs(res, loop_summary(res, "grasp"), tmp_path)
+    written = write_loop_outputs(res, loop_summary(res, load_scenario("grasp")), tmp_path)
     import xarray as xr
 
     with xr.open_dataset(written["robot"], engine="h5netcdf") as ds:

@@ -18,7 +18,7 @@ from dualarm.config import REPRODUCIBLE_ISA_FLAG
 IMPORTS_THEN_CONFIGURE = f"""
 import os, warnings
 import jax, matplotlib
-import dualarm, dualarm.simulate, dualarm.sweep.chunks, dualarm.viz.field, dualarm.viz.animate
+import dualarm, dualarm.simulation, dualarm.sweep.chunks, dualarm.viz.field, dualarm.viz.animate
 import dualarm.robot.chains, dualarm.robot.animate, dualarm.viz.plot, dualarm.viz.plot_grasp3d
 assert "XLA_FLAGS" not in os.environ, os.environ["XLA_FLAGS"]
 assert not jax.config.jax_enable_x64
@@ -156,7 +156,7 @@ def _same_as_this_process(got: dict) -> None:
     """The subprocess's numbers against this (configured) process's."""
     from dualarm.robot.models import panda_arm
     from dualarm.scenario_kind import load_scenario
-    from dualarm.simulate import simulate
+    from dualarm.simulation import simulate
 
     arm = panda_arm("right")
     q = np.array([0.1, -0.3, 0.2, -1.5, 0.1, 1.2, 0.3])

@@ -68,7 +68,7 @@ def test_a_missing_extra_exits_2_naming_it(monkeypatch, tmp_path, module, extra,
     def never(*a, **k):
         raise AssertionError("simulated before checking the extra")
 
-    monkeypatch.setattr(sys.modules["dualarm.simulate"], "simulate", never)
+    monkeypatch.setattr(sys.modules["dualarm.simulation"], "simulate", never)
     monkeypatch.setattr(dualarm.sweep.run, "run_on_dask", never)
     res = CliRunner().invoke(app, [a.format(tmp=tmp_path) for a in args])
     assert res.exit_code == 2, (res.stdout, res.stderr)

@@ -20,7 +20,7 @@ from dualarm.fallback import EvaluationFallbackWarning
 from dualarm.fields.dipolar import split_structure, with_structure
 from dualarm.native import LANES, c_kernel, native, unavailable_reason
 from dualarm.native import build as native_build
-from dualarm.simulate import simulate
+from dualarm.simulation import simulate
 
 pytestmark = pytest.mark.skipif(
     unavailable_reason() is not None, reason=f"native code cannot run: {unavailable_reason()}"

@@ -205,7 +205,7 @@ def test_beyond_limits_is_told_apart_from_out_of_reach():
 def grasp_run():
     from dualarm.robot.run import plan_robot
     from dualarm.scenario_kind import load_scenario
-    from dualarm.simulate import simulate
+    from dualarm.simulation import simulate
 
     sc = load_scenario("grasp")
     return plan_robot(sc, "mujoco-replay"), simulate(sc)

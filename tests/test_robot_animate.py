@@ -12,9 +12,7 @@ from typer.testing import CliRunner
 
 from dualarm.cli import app
 
-SIMULATE = importlib.import_module(
-    "dualarm.simulate"
-)  # the module (dualarm.simulate is the function)
+SIMULATE = importlib.import_module("dualarm.simulation")  # the module of dualarm.simulate
 LINK_GREY = np.array([64, 64, 64])  # the stick figures' links, "0.25" grey
 
 
@@ -23,7 +21,7 @@ def planar_run():
     from dualarm.config import enable_compilation_cache
     from dualarm.robot.run import drive, plan_robot
     from dualarm.scenario_kind import load_scenario
-    from dualarm.simulate import simulate
+    from dualarm.simulation import simulate
 
     enable_compilation_cache()
     sc = load_scenario("grasp")

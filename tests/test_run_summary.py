@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 from dualarm.run_summary import run_summary_lines
+from dualarm.scenario_kind import kind_named
 
 
 def _summary(**extra):
@@ -23,12 +24,13 @@ def test_goal_headings_print_wrapped_like_the_final_ones():
 
 def test_a_grasp_says_whether_the_object_is_held():
     held = {"held": True, "hands_converged": True, "fingers_closed": True}
-    assert run_summary_lines(_summary(grasp=held))[-1] == (
+    grasp_lines = kind_named("grasp").summary_lines  # the grasp kind adds its verdict
+    assert grasp_lines(_summary(grasp=held))[-1] == (
         "grasp: the object is held (hands arrived, fingers closed)"
     )
     dropped = {"held": False, "hands_converged": True, "fingers_closed": False,
                "fingers_never_inside_object": False}  # fmt: skip
-    assert run_summary_lines(_summary(grasp=dropped))[-1] == (
+    assert grasp_lines(_summary(grasp=dropped))[-1] == (
         "grasp: the object is not held (hands arrived, fingers did not close, "
         "a fingertip entered the object)"
     )

@@ -126,6 +126,8 @@ def test_the_package_face_is_curated_and_loads_on_use():
     child = (
         "import sys, json, dualarm as da\n"
         "before = sorted(m for m in sys.modules if m.startswith('dualarm.'))\n"
+        "import dualarm.simulation, dualarm.trajectory, dualarm.scenario_kind\n"  # no shadowing
+        "assert callable(da.simulate) and callable(da.load_run), (da.simulate, da.load_run)\n"
         "names = {n: getattr(da, n).__module__ for n in da.__all__}\n"
         "print(json.dumps({'before': before, 'names': names, 'dir': dir(da)}))\n"
     )
@@ -134,7 +136,7 @@ def test_the_package_face_is_curated_and_loads_on_use():
     )
     out = json.loads(res.stdout)
     assert out["before"] == []
-    assert out["names"]["simulate"] == "dualarm.simulate"
+    assert out["names"]["simulate"] == "dualarm.simulation"
     assert out["names"]["load_scenario"] == "dualarm.scenario_kind"
     assert {"load_run", "run_sweep", "run_batch", "law_names", "Trajectory"} <= set(out["names"])
     assert out["dir"] == sorted([*out["names"], "__version__"])

@@ -15,7 +15,7 @@ from dualarm.cli import app
 from dualarm.errors import ScenarioError
 from dualarm.native import unavailable_reason
 from dualarm.scenario_kind import load_scenario
-from dualarm.simulate import simulate
+from dualarm.simulation import simulate
 from dualarm.sweep import SweepResult, parse_axis, run_sweep
 from dualarm.sweep.axes import grid_rows, random_starts
 

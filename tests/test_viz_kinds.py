@@ -54,7 +54,7 @@ def cli(*args):
 def saved(tmp_path_factory):
     """``saved(name)``: the path of a short run of built-in ``name``, simulated once."""
     from dualarm.config import enable_compilation_cache
-    from dualarm.simulate import simulate
+    from dualarm.simulation import simulate
 
     enable_compilation_cache()  # as the command line does
     root = tmp_path_factory.mktemp("runs")

@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from dualarm.scenario import Scenario
     from dualarm.scenario_files import builtin_names
     from dualarm.scenario_kind import kind_names, load_scenario
-    from dualarm.simulate import simulate
+    from dualarm.simulation import simulate
     from dualarm.sweep.run import run_sweep
     from dualarm.trajectory import RunRecord, Trajectory, load_run
 
@@ -56,7 +56,7 @@ _HOMES = {
     "run_batch": "dualarm.batch",
     "run_sweep": "dualarm.sweep.run",
     "shape_names": "dualarm.fields.obstacles",
-    "simulate": "dualarm.simulate",
+    "simulate": "dualarm.simulation",
 }
 
 __all__ = [

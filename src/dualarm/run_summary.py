@@ -61,14 +61,4 @@ def run_summary_lines(s: Mapping[str, Any]) -> list[str]:
         f"V: {number(s['V_initial'])} → {number(s['V_final'])}; "
         f"min clearance {number(s['min_clearance'])} m"
     )
-    if "grasp" in s:  # a grasp's verdict, in words
-        g = s["grasp"]
-        held = "held" if g.get("held") else "not held"
-        parts = [
-            f"hands {'arrived' if g.get('hands_converged') else 'did not arrive'}",
-            f"fingers {'closed' if g.get('fingers_closed') else 'did not close'}",
-        ]
-        if not g.get("fingers_never_inside_object", True):
-            parts.append("a fingertip entered the object")
-        lines.append(f"grasp: the object is {held} ({', '.join(parts)})")
     return lines

@@ -99,6 +99,15 @@ class ScenarioKind:
             if key not in skip and isinstance(value, str | int | float | bool | type(None))
         ]
 
+    def end_effectors(self, scenario: Any) -> tuple[Any, str] | None:
+        """The end-effector scenario a robot's arms follow and the key prefix of its fields
+        in this kind's files (``"arms."`` in a grasp); None: no end effectors to drive."""
+        return None
+
+    def holds_object(self, scenario: Any) -> bool:
+        """Whether the scenario's hands grasp an object (what the physics loops need)."""
+        return False
+
     # ------------------------------------------------------------------ runs
     def check_options(self, options: Mapping[str, Any]) -> None:
         """Refuse a simulate() option this kind does not take (``evaluation`` may be auto)."""

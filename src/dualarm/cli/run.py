@@ -156,7 +156,7 @@ def _loaded(scenario: str, set_: list[str] | None, yes: bool, quiet: bool) -> tu
 
 def _simulated(sc: Any, kind: Any, choices: dict[str, Any], quiet: bool) -> Trajectory:
     """The run, with a progress bar over the kind's time limit on stderr unless ``quiet``."""
-    from dualarm.simulate import simulate
+    from dualarm.simulation import simulate
 
     if quiet:
         return simulate(sc, **choices)

@@ -74,6 +74,9 @@ class EndEffectors(ScenarioKind):
             "agent", names, variables, {"agent": names, "pose": ["x", "y", "theta"]}
         )
 
+    def end_effectors(self, scenario: Scenario) -> tuple[Scenario, str]:
+        return scenario, ""
+
     def drawing(self, traj):
         from dualarm.viz.drawings import Drawing
 

@@ -35,7 +35,13 @@ class Grasp(ScenarioKind):
         return len(scenario.arms.agents) + fingers, len(scenario.arms.obstacles)
 
     def summary_lines(self, summary) -> list[str]:
-        return run_summary_lines(summary)
+        return [*run_summary_lines(summary), grasp_verdict(summary["grasp"])]
+
+    def end_effectors(self, scenario: GraspScenario) -> tuple[Any, str]:
+        return scenario.arms, "arms."
+
+    def holds_object(self, scenario: GraspScenario) -> bool:
+        return True
 
     def simulate(self, scenario: GraspScenario, progress=None, **options: Any):
         return simulate_grasp(scenario, progress=progress, **options)
@@ -90,6 +96,18 @@ class Grasp(ScenarioKind):
         from dualarm.viz.view import write_view
 
         return write_view(traj, path, **kwargs)
+
+
+def grasp_verdict(g: dict[str, Any]) -> str:
+    """The grasp's verdict in words: held or not, and why."""
+    held = "held" if g.get("held") else "not held"
+    parts = [
+        f"hands {'arrived' if g.get('hands_converged') else 'did not arrive'}",
+        f"fingers {'closed' if g.get('fingers_closed') else 'did not close'}",
+    ]
+    if not g.get("fingers_never_inside_object", True):
+        parts.append("a fingertip entered the object")
+    return f"grasp: the object is {held} ({', '.join(parts)})"
 
 
 register_kind(Grasp())

@@ -20,11 +20,11 @@ from dualarm.robot.physics_loop import ClosedLoopResult, LoopProblem
 EXIT_FAILED = 3  # as a run that did not arrive
 
 
-def loop_summary(result: ClosedLoopResult, scenario_name: str) -> dict[str, Any]:
+def loop_summary(result: ClosedLoopResult, scenario: Any) -> dict[str, Any]:
     """The command line's JSON: ``arrived``/``converged`` are the grasp's success."""
     return {
-        "scenario": scenario_name,
-        "kind": "grasp",
+        "scenario": scenario.name,
+        "kind": scenario.kind,
         "law": result.law,
         "arrived": result.success,
         "converged": result.success,
@@ -144,7 +144,7 @@ def run_closed_loop_command(
         option = "--plot" if plot is not None else "--animate" if animate is not None else "--out"
         raise ScenarioError(option, "needs the run's ticks: drop --loop record=false")
     result, prob = _run(plan, sc, law or sc.arms.law, settings, quiet=json_)
-    summary = loop_summary(result, sc.name)
+    summary = loop_summary(result, sc)
     if result.interrupted:
         when = result.reason.removeprefix("interrupted ")  # "at t = … s, in phase …"
         if out is None:

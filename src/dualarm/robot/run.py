@@ -22,6 +22,7 @@ from dualarm.robot.models import arm_pair
 from dualarm.robot.reach import check_pose
 from dualarm.robot.resolved_rate import retime, track
 from dualarm.robot.result import RobotPlan, RobotResult
+from dualarm.scenario_kind import kind_of
 
 ROBOTS = ("planar", "spatial", "mujoco", "mujoco-panda", "mujoco-replay")
 # the laws in MuJoCo's physics loop (dualarm.robot.physics_loop), arm pair of each
@@ -30,11 +31,12 @@ PHYSICS = ("mujoco", "mujoco-panda", "mujoco-replay")
 
 
 def _sources(scenario) -> tuple[Any, str]:
-    if getattr(scenario, "kind", None) == "grasp":
-        return scenario.arms, "arms."
-    if getattr(scenario, "kind", None) == "end_effectors":
-        return scenario, ""
-    raise ScenarioError("--robot", "needs an end-effector or grasp scenario (not fingers alone)")
+    arms = kind_of(scenario).end_effectors(scenario)
+    if arms is None:
+        raise ScenarioError(
+            "--robot", "needs an end-effector or grasp scenario (not fingers alone)"
+        )
+    return arms
 
 
 def plan_robot(scenario, robot: str) -> RobotPlan:
@@ -43,7 +45,8 @@ def plan_robot(scenario, robot: str) -> RobotPlan:
     if robot not in ROBOTS:
         raise ScenarioError("--robot", f"{robot!r} is not one of {', '.join(ROBOTS)}")
     sc, prefix = _sources(scenario)
-    if robot in PHYSICS and getattr(scenario, "kind", None) != "grasp":
+    holds = kind_of(scenario).holds_object(scenario)
+    if robot in PHYSICS and not holds:
         raise ScenarioError(
             "--robot", f"{robot} runs grasp scenarios (kind = 'grasp'): the fingers"
         )
@@ -75,7 +78,7 @@ def plan_robot(scenario, robot: str) -> RobotPlan:
     for name, (goal, field) in goals.items():
         side = sides[name]
         check_pose(pair, side, goal, q0[side], field)
-    grasp = scenario if getattr(scenario, "kind", None) == "grasp" else None
+    grasp = scenario if holds else None
     return RobotPlan(robot, pair, sides, q0, grasp, sc)
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from dualarm.config import apply_settings, enable_compilation_cache
 from dualarm.errors import ScenarioError
 from dualarm.plugins import load_plugin_file
-from dualarm.scenario_kind import kind_named, load_scenario
+from dualarm.scenario_kind import DEFAULT_KIND, kind_named, load_scenario
 
 INVALID = -1  # status of a row whose scenario failed validation (it is not run)
 INTERRUPTED = -2  # status of a row left unrun because the sweep was interrupted (Ctrl-C)
@@ -55,7 +55,7 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
     if task.options.get("cache_dir"):
         enable_compilation_cache(task.options["cache_dir"])
     scenarios, messages = _validate(task)
-    kind = task.base.get("kind", "end_effectors")
+    kind = task.base.get("kind", DEFAULT_KIND)
     n = len(task.rows)
     if all(s is None for s in scenarios):
         return {"status": np.full(n, INVALID), "message": messages, "kind": kind}

@@ -13,7 +13,7 @@ from dualarm.config import enable_compilation_cache
 from dualarm.console import plain
 from dualarm.errors import ScenarioError
 from dualarm.scenario_kind import kind_of, load_scenario
-from dualarm.simulate import simulate
+from dualarm.simulation import simulate
 from dualarm.trajectory import Trajectory
 from dualarm.viz.common import (
     check_drawable,
