@@ -16,7 +16,7 @@ dt = 2e-4, every run still running at ``t_end`` so no lane idles):
 * ``rk4_only``: the vmapped closed-loop right-hand side under bare RK4 steps
   (``lax.fori_loop``), the upper bound for the integrator's per-step bookkeeping, twice: the
   array code under a plain ``vmap`` (``array``) and entry by entry with the runs on the minor
-  axis (``elementwise``, :mod:`dualarm.elementwise`, what ``run_batch`` and sweeps use).
+  axis (``elementwise``, :mod:`dualarm.native.elementwise`, what ``run_batch`` and sweeps use).
 
 Compilation is excluded (one warm-up call per size). Results: results/throughput.json.
 """

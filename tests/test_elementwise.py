@@ -1,4 +1,5 @@
-"""The entry-by-entry evaluation of jaxprs (dualarm.elementwise) against the array code."""
+"""The entry-by-entry evaluation of jaxprs (dualarm.native.elementwise) against the array
+code."""
 
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ from systems import is_feasible, make_system, poses
 
 from dualarm.closed_loop import closed_loop_rate
 from dualarm.config import reproducible_isa
-from dualarm.elementwise import NotUnrollableError, batch_minor, unrolled
 from dualarm.fields.dipolar import own_gradients, split_structure, with_structure
+from dualarm.native.elementwise import NotUnrollableError, batch_minor, unrolled
 
 SETTINGS = settings(max_examples=25, deadline=None)
 

@@ -11,9 +11,9 @@ import pytest
 
 from dualarm import fallback
 from dualarm.closed_loop import native_if_possible
-from dualarm.elementwise import NotUnrollableError, batch_minor
 from dualarm.fallback import EvaluationFallbackWarning
 from dualarm.native import NativeUnavailableError
+from dualarm.native.elementwise import NotUnrollableError, batch_minor
 
 
 @pytest.fixture(autouse=True)

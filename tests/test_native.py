@@ -14,12 +14,12 @@ from typer.testing import CliRunner
 from dualarm import fallback
 from dualarm.cli import app
 from dualarm.closed_loop import closed_loop_rate
-from dualarm.elementwise import NotUnrollableError
 from dualarm.errors import ScenarioError
 from dualarm.fallback import EvaluationFallbackWarning
 from dualarm.fields.dipolar import split_structure, with_structure
 from dualarm.native import LANES, c_kernel, native, unavailable_reason
 from dualarm.native import build as native_build
+from dualarm.native.elementwise import NotUnrollableError
 from dualarm.simulate import simulate
 
 pytestmark = pytest.mark.skipif(

@@ -23,7 +23,6 @@ from dualarm.angles import wrap_angle
 from dualarm.assemble import assemble_system, initial_poses, step_control
 from dualarm.driver import ProgressCallback, drive, segment_plan
 from dualarm.dynamics import unicycle
-from dualarm.elementwise import NotUnrollableError, batch_minor
 from dualarm.errors import ScenarioError
 from dualarm.fallback import warn_fallback
 from dualarm.fields import verlet
@@ -38,6 +37,7 @@ from dualarm.laws.feedback import feedback
 from dualarm.laws.heading import THETA_NH_READINGS
 from dualarm.laws.registry import law_names
 from dualarm.native import NativeUnavailableError, native, preferred
+from dualarm.native.elementwise import NotUnrollableError, batch_minor
 from dualarm.outcome import stall_causes
 from dualarm.scenario import Scenario
 from dualarm.solvers import REASONS, SOLVERS, STALLED, StepContext, integrate
@@ -58,8 +58,8 @@ def closed_loop_rate(sys: DipolarSystem, P: jax.Array, law: str, reading: str) -
 @functools.lru_cache(maxsize=64)
 def batchable_rate(law: str, reading: str, structure: Structure):
     """``(numbers, P) ↦ P'``; under ``vmap`` evaluated entry by entry with the runs on the minor
-    axis (:func:`dualarm.elementwise.batch_minor`): 2.5–3× the throughput of a plain ``vmap``
-    for a few agents, same equations."""
+    axis (:func:`dualarm.native.elementwise.batch_minor`): 2.5–3× the throughput of a plain
+    ``vmap`` for a few agents, same equations."""
 
     def rate(numbers, P):
         return closed_loop_rate(with_structure(numbers, structure), P, law, reading)
@@ -235,10 +235,11 @@ def native_runner(
 
     ``example`` is one run's arguments (shapes only). Raises
     :class:`~dualarm.native.NativeUnavailableError` or
-    :class:`~dualarm.elementwise.NotUnrollableError` where it cannot run (with ``wait=False``
-    a compiler failure is raised by ``.ready()``). ``functions=True`` (single runs): the
-    right-hand side as one C function called per stage, compiled in half the time; batches
-    inline it (≈ 4 % faster per step). Both round the same, so replays stay bit for bit.
+    :class:`~dualarm.native.elementwise.NotUnrollableError` where it cannot run (with
+    ``wait=False`` a compiler failure is raised by ``.ready()``). ``functions=True`` (single
+    runs): the right-hand side as one C function called per stage, compiled in half the time;
+    batches inline it (≈ 4 % faster per step). Both round the same, so replays stay bit for
+    bit.
     """
 
     static = (law, reading, method, max_records, structure)

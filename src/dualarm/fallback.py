@@ -1,11 +1,12 @@
 """Saying so when an evaluation cannot run here and a slower one computes instead.
 
 The evaluations fall back in one direction: generated C (:mod:`dualarm.native`) → XLA entry by
-entry (:mod:`dualarm.elementwise`) → XLA under a plain ``vmap``. Each step down is correct (the
-same equations, agreeing to round-off) but slower, so it is never silent: the first time a
-process takes a given step for a given reason it emits an :class:`EvaluationFallbackWarning`
-(Python ``warnings``; filter it like any other) naming both evaluations and the reason. The same
-step for the same reason warns once per process, not once per run or sweep chunk.
+entry (:mod:`dualarm.native.elementwise`) → XLA under a plain ``vmap``. Each step down is
+correct (the same equations, agreeing to round-off) but slower, so it is never silent: the first
+time a process takes a given step for a given reason it emits an
+:class:`EvaluationFallbackWarning` (Python ``warnings``; filter it like any other) naming both
+evaluations and the reason. The same step for the same reason warns once per process, not once
+per run or sweep chunk.
 
 Not a fallback, so not warned: choices made on purpose (``--evaluation array``, the array code
 for large systems, XLA when JAX computes on an accelerator).

@@ -29,8 +29,8 @@ from typing import Any
 import jax
 import numpy as np
 
-from dualarm.elementwise import NotUnrollableError
 from dualarm.native.codegen import LANES, Kernel, c_kernel
+from dualarm.native.elementwise import NotUnrollableError
 
 # IEEE arithmetic exactly as written: no contraction into FMA, no fast-math reassociation.
 # -fwrapv: integer overflow wraps as in XLA (C leaves it undefined).
@@ -401,7 +401,7 @@ def native(
 
     ``name`` and ``static`` must determine ``fn`` completely (they key the disk cache).
     Raises :class:`NativeUnavailableError` when no C can run here, and
-    :class:`~dualarm.elementwise.NotUnrollableError` when ``fn`` has no C translation.
+    :class:`~dualarm.native.elementwise.NotUnrollableError` when ``fn`` has no C translation.
     ``wait=False`` returns while the compiler still runs (its failure is raised by
     :meth:`NativeFunction.ready` or the first call). ``functions``: see
     :func:`~dualarm.native.codegen.c_kernel` (same results, smaller and slower code).

@@ -1,6 +1,6 @@
 """A jaxpr as straight-line C over a block of runs: one fused loop instead of many XLA kernels.
 
-:mod:`dualarm.elementwise` already evaluates a small-array program entry by entry; here the
+:mod:`dualarm.native.elementwise` already evaluates a small-array program entry by entry; here the
 same interpreter runs on *symbolic* entries: every operation that is not known at trace time
 appends one C statement on a vector of ``LANES`` runs (GCC vector extensions, AVX2), so the
 whole program — a closed loop, its integrator, its stopping rule — becomes one C function
@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from dualarm.elementwise import (
+from dualarm.native.elementwise import (
     NotUnrollableError,
     Unroller,
     is_concrete,

@@ -20,13 +20,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from dualarm.angles import wrap_angle
-from dualarm.elementwise import NotUnrollableError
 from dualarm.fallback import warn_fallback
 from dualarm.fields.dipolar import agent_goals, with_structure
 from dualarm.fields.obstacles import ShapeSet
 from dualarm.laws.feedback import feedback
 from dualarm.laws.gradient import finger_velocities
 from dualarm.native import NativeUnavailableError, native, output_shapes, preferred
+from dualarm.native.elementwise import NotUnrollableError
 from dualarm.robot.chains import orientation_error
 from dualarm.robot.link_clearance import arm_capsules, clearance_terms
 from dualarm.robot.loop_settings import EVALUATIONS
