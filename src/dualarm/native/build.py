@@ -29,7 +29,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from dualarm.native.codegen import LANES, Kernel, c_kernel
+from dualarm.native.codegen import LANES, PRELUDE, Kernel, c_kernel
 from dualarm.native.elementwise import NotUnrollableError
 
 # IEEE arithmetic exactly as written: no contraction into FMA, no fast-math reassociation.
@@ -109,7 +109,9 @@ def _key(name: str, static: tuple, shapes: tuple) -> str:
 
     cc = compiler() or ""
     text = repr((name, static, shapes, CFLAGS, LIBS, cc, _compiler_version(cc)))
-    return hashlib.sha256((environment_digest() + text).encode()).hexdigest()[:40]
+    # the prelude is source too, but a .h: the environment's digest covers the .py files only
+    prelude = hashlib.sha256(PRELUDE.encode()).hexdigest()
+    return hashlib.sha256((environment_digest() + prelude + text).encode()).hexdigest()[:40]
 
 
 class _CompileJob:
