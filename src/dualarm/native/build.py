@@ -29,8 +29,8 @@ from typing import Any
 import jax
 import numpy as np
 
-from dualarm.elementwise import NotUnrollableError
-from dualarm.native.codegen import LANES, Kernel, c_kernel
+from dualarm.native.codegen import LANES, PRELUDE, Kernel, c_kernel
+from dualarm.native.elementwise import NotUnrollableError
 
 # IEEE arithmetic exactly as written: no contraction into FMA, no fast-math reassociation.
 # -fwrapv: integer overflow wraps as in XLA (C leaves it undefined).
@@ -109,7 +109,9 @@ def _key(name: str, static: tuple, shapes: tuple) -> str:
 
     cc = compiler() or ""
     text = repr((name, static, shapes, CFLAGS, LIBS, cc, _compiler_version(cc)))
-    return hashlib.sha256((environment_digest() + text).encode()).hexdigest()[:40]
+    # the prelude is source too, but a .h: the environment's digest covers the .py files only
+    prelude = hashlib.sha256(PRELUDE.encode()).hexdigest()
+    return hashlib.sha256((environment_digest() + prelude + text).encode()).hexdigest()[:40]
 
 
 class _CompileJob:
@@ -401,7 +403,7 @@ def native(
 
     ``name`` and ``static`` must determine ``fn`` completely (they key the disk cache).
     Raises :class:`NativeUnavailableError` when no C can run here, and
-    :class:`~dualarm.elementwise.NotUnrollableError` when ``fn`` has no C translation.
+    :class:`~dualarm.native.elementwise.NotUnrollableError` when ``fn`` has no C translation.
     ``wait=False`` returns while the compiler still runs (its failure is raised by
     :meth:`NativeFunction.ready` or the first call). ``functions``: see
     :func:`~dualarm.native.codegen.c_kernel` (same results, smaller and slower code).
