@@ -25,7 +25,8 @@ from typer.testing import CliRunner
 
 from dualarm.cli import app
 from dualarm.errors import ScenarioError
-from dualarm.outputs import atomic_file, check_dir, check_file, output_dir
+from dualarm.output_sets import claim_folder, output_set, release_folder
+from dualarm.outputs import atomic_file, check_dir, check_file
 from dualarm.scenario_files import parse_toml
 from dualarm.scenario_kind import kind_of, load_scenario
 from dualarm.work import check_size, choose_evaluation
@@ -191,10 +192,35 @@ def test_atomic_file_leaves_nothing_on_failure(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["result.txt"]
 
 
-def test_output_dir_removed_when_nothing_is_written(tmp_path):
-    with pytest.raises(OSError), output_dir(tmp_path / "a" / "b"):
-        raise OSError("disk full")
-    assert not (tmp_path / "a").exists()
+def test_an_output_set_is_written_whole_or_not_at_all(tmp_path):
+    target = tmp_path / "a" / "b"
+    with pytest.raises(OSError, match="disk full"), output_set(target) as staging:
+        (staging / "summary.json").write_text("{}")
+        raise OSError(28, "disk full")  # the second file of the set fails
+    assert not target.exists() and sorted(p.name for p in (tmp_path / "a").iterdir()) == []
+    target.mkdir()
+    (target / "mine.txt").write_text("the user's")  # an existing folder keeps its other files
+    with output_set(target) as staging:
+        (staging / "summary.json").write_text("{}")
+        assert not (target / "summary.json").exists()  # nothing shows before the set is done
+    assert sorted(p.name for p in target.iterdir()) == ["mine.txt", "summary.json"]
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["b"]  # no lock, no staging
+
+
+def test_a_folder_another_process_writes_is_refused_at_once(tmp_path):
+    """Two processes with the same --out: the second is refused before it computes."""
+    out = tmp_path / "run"
+    claim_folder(out)
+    try:
+        res = subprocess.run(
+            [sys.executable, "-m", "dualarm", "run", "fig4", "--out", str(out)],
+            capture_output=True, text=True, timeout=120,
+        )  # fmt: skip
+    finally:
+        release_folder(out)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "being written by another dualarm process" in res.stderr, res.stderr
+    assert not out.exists()
 
 
 # -------------------------------------------------------------------- damaged files
@@ -216,8 +242,13 @@ def _damaged(saved: Path, tmp: Path, how: str) -> Path:
             data[i] ^= 0xFF
         target.write_bytes(bytes(data))
         return target
+    from dualarm.netcdf_files import with_checksum
+
     ds = xr.open_dataset(saved, engine="h5netcdf").load()
     ds.attrs.pop("content_sha256")
+    if how == "unchecked":  # intact, but no checksum to check it by
+        ds.to_netcdf(target, engine="h5netcdf")
+        return target
     if how == "no_samples":
         ds = ds.isel(time=slice(0, 0))
     elif how == "missing_variable":
@@ -229,14 +260,17 @@ def _damaged(saved: Path, tmp: Path, how: str) -> Path:
     elif how == "not_netcdf":
         target.write_bytes(b"\x89HDF\r\n" + os.urandom(2000))
         return target
-    ds.to_netcdf(target, engine="h5netcdf")
+    with_checksum(ds).to_netcdf(target, engine="h5netcdf")  # stamped: the damage is what shows
     return target
 
 
 @pytest.mark.parametrize(
     "how",
-    ["flipped", "no_samples", "missing_variable", "bad_scenario", "invalid_scenario", "not_netcdf"],
-)
+    [
+        "flipped", "no_samples", "missing_variable", "bad_scenario", "invalid_scenario",
+        "not_netcdf", "unchecked",
+    ],
+)  # fmt: skip
 @pytest.mark.parametrize("command", ["view", "field", "animate"])
 def test_damaged_trajectories(saved_run, tmp_path, how, command):
     bad = _damaged(saved_run, tmp_path, how)
@@ -245,6 +279,16 @@ def test_damaged_trajectories(saved_run, tmp_path, how, command):
     line = one_line_error(cli(command, str(bad), *extra, "--out", str(tmp_path / f"o.{suffix}")))
     assert bad.name in line
     assert not (tmp_path / f"o.{suffix}").exists()
+    if how == "unchecked":
+        assert "no checksum" in line and "--trust-unchecked" in line
+
+
+def test_an_unchecked_trajectory_is_read_when_trusted(saved_run, tmp_path):
+    bad = _damaged(saved_run, tmp_path, "unchecked")
+    out = tmp_path / "o.png"
+    res = cli("field", str(bad), "--agent", "leader", "--out", str(out), "--trust-unchecked")
+    assert res.exit_code == 0, res.output
+    assert out.stat().st_size > 1000
 
 
 # --------------------------------------------------------------------- runaway sizes

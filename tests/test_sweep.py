@@ -183,6 +183,13 @@ def test_save_writes_table_and_summary(k_sweep, tmp_path):
     summary = json.loads(paths["summary"].read_text())
     assert summary["runs"] == 6 and 0 < summary["success_rate"] <= 1
     assert "field.k" in paths["csv"].read_text().splitlines()[0]
+    # the table carries its checksum: a table without one is read only when trusted
+    ds = xr.open_dataset(paths["netcdf"], engine="h5netcdf").load()
+    ds.attrs.pop("content_sha256")
+    ds.to_netcdf(tmp_path / "unchecked.nc", engine="h5netcdf")
+    with pytest.raises(ScenarioError, match="sweep: .*carries no checksum"):
+        SweepResult.load(tmp_path / "unchecked.nc")
+    assert SweepResult.load(tmp_path / "unchecked.nc", trust_unchecked=True).rows == k_sweep.rows
 
 
 def test_fingers_sweep_keeps_every_margin_positive():

@@ -29,18 +29,20 @@ def err_console() -> Console:
 def progress_bar(*columns: str, quiet: bool = False) -> Progress:
     """A transient progress bar on stderr: the task's description, a bar, ``columns`` (text
     templates of the task, e.g. ``"{task.fields[when]}"``; ``"m/n"``: done of total), the time
-    elapsed. ``quiet``: shows nothing (``--json``)."""
+    elapsed. ``quiet``: shows nothing (``--json``); nor does a bar whose stderr is not a
+    terminal (a log file, a pipe: rich's transient bar left an empty line there)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     middle = [MofNCompleteColumn() if c == "m/n" else TextColumn(c) for c in columns]
+    console = err_console()
     return Progress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
         *middle,
         TimeElapsedColumn(),
-        console=err_console(),
+        console=console,
         transient=True,
-        disable=quiet,
+        disable=quiet or not console.is_terminal,
     )
 
 

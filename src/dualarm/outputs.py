@@ -4,8 +4,8 @@
 written (a parent that is a file, a folder with no write permission, ``/proc`` or ``/sys``, a
 file name taken by a directory), so no run is lost to its output. ``atomic_file`` yields a
 temporary name in the same folder (same suffix: writers choose the format by it) and renames it
-over the target only when the writer succeeded; ``output_dir`` creates a folder for a run's
-files and removes it again if nothing could be written into it.
+over the target only when the writer succeeded. A command's files as one set:
+:mod:`dualarm.output_sets`.
 """
 
 from __future__ import annotations
@@ -90,7 +90,8 @@ def _file_mode(path: Path) -> int:
 @contextlib.contextmanager
 def atomic_file(path: str | Path) -> Iterator[Path]:
     """A temporary path next to ``path`` (same suffix); renamed to ``path`` if the block
-    succeeds, removed if it fails. The folder is created if needed."""
+    succeeds, removed if it fails (an ``OSError`` that names no file then names ``path``). The
+    folder is created if needed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(
@@ -102,23 +103,15 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
         os.chmod(tmp, _file_mode(path))  # mkstemp's 0600 is for secrets, not results
         yield tmp
         os.replace(tmp, path)
+    except OSError as exc:
+        if exc.filename is not None:
+            raise
+        # a failed write (a full disk) names no file: name the one being written, and say why
+        # even where the library's error kept no text (PIL, plotly)
+        why = exc.strerror or (os.strerror(exc.errno) if exc.errno else "") or str(exc)
+        raise OSError(exc.errno, why or "the write failed", str(path)) from exc
     finally:
         tmp.unlink(missing_ok=True)
-
-
-@contextlib.contextmanager
-def output_dir(path: str | Path) -> Iterator[Path]:
-    """``path`` created for a run's files; if the block fails and the folder did not exist
-    before, it is removed again (no empty output folder is left behind)."""
-    path = Path(path)
-    created = [p for p in (path, *path.parents) if not p.exists()]
-    path.mkdir(parents=True, exist_ok=True)
-    try:
-        yield path
-    except BaseException:
-        if created:
-            shutil.rmtree(created[-1], ignore_errors=True)
-        raise
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:

@@ -18,8 +18,10 @@ from dualarm.angles import wrap_angle_np
 from dualarm.errors import ScenarioError
 from dualarm.fields.obstacles import field_order
 from dualarm.laws.registry import branch_legend, branch_name
+from dualarm.netcdf_files import check_checksum, write_netcdf
 from dualarm.outcome import cause_summary
-from dualarm.outputs import atomic_file, output_dir, write_text_atomic
+from dualarm.output_sets import output_set, published
+from dualarm.outputs import atomic_file, write_text_atomic
 from dualarm.scenario import Scenario
 from dualarm.scenario_files import parse_toml, scenario_to_toml
 from dualarm.scenario_kind import build_scenario, kind_of_data
@@ -89,10 +91,11 @@ class RunRecord:
         return self._data.attrs if self._columns is None else self._columns.attrs  # type: ignore[union-attr]
 
     @classmethod
-    def load(cls: type[RecordT], path: str | Path) -> RecordT:
+    def load(cls: type[RecordT], path: str | Path, trust_unchecked: bool = False) -> RecordT:
         """Read what :meth:`save` (``dualarm run --out DIR``) wrote. Called on this base class,
         it returns the kind the file holds: Trajectory, FingerTrajectory, NetworkTrajectory,
-        GraspTrajectory or a plugin kind's record."""
+        GraspTrajectory or a plugin kind's record. A file without a checksum is refused unless
+        ``trust_unchecked`` (:mod:`dualarm.netcdf_files`)."""
         import xarray as xr
 
         from dualarm.errors import ScenarioError
@@ -112,7 +115,7 @@ class RunRecord:
             ) from None
         if "scenario_toml" not in data.attrs or "time" not in data.dims:
             raise ScenarioError("trajectory", f"{path} was not written by dualarm run --out")
-        check_loaded(data, path)
+        check_loaded(data, path, trust_unchecked)
         if cls in (RunRecord, Trajectory):
             return kind_of_data(data.attrs).trajectory_class()(data)
         return cls(data)
@@ -144,23 +147,31 @@ class RunRecord:
     def save(self, path: str | Path) -> Path:
         """NetCDF (``.nc``) or CSV (``.csv``, one row per time × agent)."""
         path = Path(path)
+        if path.suffix != ".csv":
+            return write_netcdf(self.data, path)
         with atomic_file(path) as tmp:
-            self._write(tmp, path.suffix)
+            self.write_csv(tmp)
         return path
 
-    def _write(self, path: Path, suffix: str) -> None:
-        if suffix == ".csv":
-            raise ScenarioError("--csv", "runs of this kind have no CSV form; use the .nc file")
-        with_checksum(self.data).to_netcdf(path, engine="h5netcdf")
+    def write_csv(self, path: Path) -> None:
+        """The run as one CSV row per time (× item) at ``path``."""
+        raise ScenarioError("--csv", "runs of this kind have no CSV form; use the .nc file")
 
     def write_outputs(self, out_dir: str | Path, csv: bool = False) -> dict[str, Path]:
-        with output_dir(out_dir) as out:  # a folder made here is removed if nothing is written
-            written = {"trajectory": self.save(out / "trajectory.nc")}
-            if csv:
-                written["csv"] = self.save(out / "trajectory.csv")
-            summary_path = out / "summary.json"
-            write_text_atomic(summary_path, json.dumps(self.summary(), indent=2) + "\n")
-            written["summary"] = summary_path
+        """``trajectory.nc``, ``summary.json`` (and ``trajectory.csv``) into ``out_dir`` as one
+        set (:func:`~dualarm.output_sets.output_set`: all of them, or none)."""
+        with output_set(Path(out_dir)) as staging:
+            written = self.write_files(staging, csv=csv)
+        return published(written, staging, Path(out_dir))
+
+    def write_files(self, folder: Path, csv: bool = False) -> dict[str, Path]:
+        """The run's files written into an existing ``folder`` (each atomic; no set)."""
+        written = {"trajectory": self.save(folder / "trajectory.nc")}
+        if csv:
+            written["csv"] = self.save(folder / "trajectory.csv")
+        summary_path = folder / "summary.json"
+        write_text_atomic(summary_path, json.dumps(self.summary(), indent=2) + "\n")
+        written["summary"] = summary_path
         return written
 
     # the pictures: each kind draws its own runs (dualarm.kinds)
@@ -363,26 +374,11 @@ class Trajectory(RunRecord):
             "agents": agents,
         }
 
-    def _write(self, path: Path, suffix: str) -> None:
-        if suffix == ".csv":
-            cols = [
-                "x",
-                "y",
-                "theta",
-                "goal_x",
-                "goal_y",
-                "goal_theta",
-                "phi",
-                "u",
-                "omega",
-                "branch",
-                "theta_nh",
-            ]
-            frame = self.data[cols].to_dataframe().reset_index()
-            frame = frame.merge(self.data[["V", "min_clearance"]].to_dataframe().reset_index())
-            frame.to_csv(path, index=False)
-        else:
-            with_checksum(self.data).to_netcdf(path, engine="h5netcdf")
+    def write_csv(self, path: Path) -> None:
+        cols = ["x", "y", "theta", "goal_x", "goal_y", "goal_theta", "phi", "u", "omega"]
+        frame = self.data[[*cols, "branch", "theta_nh"]].to_dataframe().reset_index()
+        frame = frame.merge(self.data[["V", "min_clearance"]].to_dataframe().reset_index())
+        frame.to_csv(path, index=False)
 
     def __repr__(self) -> str:
         s = self.summary()
@@ -404,43 +400,15 @@ def _collect_quietly() -> None:
         sys.unraisablehook = hook
 
 
-CHECKSUM_ATTR = "content_sha256"
-
-
-def content_digest(data: xr.Dataset) -> str:
-    """SHA-256 over every variable's and coordinate's values and the text attributes: a saved
-    file's bytes flipped anywhere that matters change it."""
-    import hashlib
-
-    digest = hashlib.sha256()
-    for name in sorted(map(str, data.variables)):
-        values = np.asarray(data[name].values)
-        digest.update(f"{name}|{values.dtype.kind}|{values.shape}|".encode())
-        if values.dtype.kind in "biufc":
-            # an ndarray is a buffer; NumPy's stubs do not say so
-            digest.update(np.ascontiguousarray(values.astype(values.dtype.newbyteorder("<"))))  # type: ignore[arg-type]
-        else:
-            digest.update("\x00".join(map(str, values.ravel())).encode(errors="surrogatepass"))
-    for key in sorted(k for k, v in data.attrs.items() if isinstance(v, str)):
-        if key != CHECKSUM_ATTR:
-            digest.update(f"{key}={data.attrs[key]}".encode(errors="surrogatepass"))
-    return digest.hexdigest()
-
-
-def with_checksum(data: xr.Dataset) -> xr.Dataset:
-    """``data`` (a shallow copy) with its :func:`content_digest` as an attribute."""
-    stamped = data.copy()
-    stamped.attrs[CHECKSUM_ATTR] = content_digest(data)
-    return stamped
-
-
-def check_loaded(data: xr.Dataset, path: Path) -> None:
-    """Refuse a saved run that cannot be drawn: no samples, a missing variable, a checksum that
-    does not match (flipped bytes), a stored scenario that does not load."""
+def check_loaded(data: xr.Dataset, path: Path, trust_unchecked: bool = False) -> None:
+    """Refuse a saved run that cannot be drawn: a checksum that does not match (flipped bytes)
+    or is missing (unless ``trust_unchecked``), no samples, a missing variable, a stored
+    scenario that does not load."""
 
     def damaged(why: str) -> ScenarioError:
         return ScenarioError("trajectory", f"{path} is damaged: {why}; rerun with --out")
 
+    check_checksum(data, path, trust_unchecked)
     if data.sizes.get("time", 0) == 0:
         raise damaged("it holds no samples")
     try:
@@ -450,9 +418,6 @@ def check_loaded(data: xr.Dataset, path: Path) -> None:
     missing = [v for v in kind.required_variables if v not in data.variables]
     if missing:
         raise damaged(f"variables {sorted(set(missing))} are missing")
-    stored = data.attrs.get(CHECKSUM_ATTR)
-    if stored is not None and stored != content_digest(data):
-        raise damaged("its contents do not match the checksum written with it")
     key = kind.scenario_attr
     text = data.attrs.get(key)
     if not isinstance(text, str):

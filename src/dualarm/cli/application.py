@@ -131,10 +131,12 @@ def main() -> None:
     try:
         app()
     except ScenarioError as exc:  # raised outside a command (should not happen)
-        err_console().print(f"error: {plain(exc)}")
+        err_console().print(f"error: {plain(exc)}", highlight=False, soft_wrap=True)
         sys.exit(2)
     except OSError as exc:  # a disk that fills or fails mid-write: one line, not a traceback
-        err_console().print(f"error: {plain(exc.filename or '')}: {plain(exc.strerror or exc)}")
+        where = plain(exc.filename or "")
+        why = plain(exc.strerror or exc)
+        err_console().print(f"error: {where}: {why}", highlight=False, soft_wrap=True)
         sys.exit(2)
     except KeyboardInterrupt:  # outside a command's own handling
         err_console().print("interrupted")

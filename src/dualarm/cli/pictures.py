@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from dualarm.console import fail
+from dualarm.console import fail, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.extras import require
 
@@ -17,6 +17,13 @@ Source = Annotated[
 ]
 SetOpt = Annotated[list[str] | None, typer.Option("--set", help="Override a field: key=value")]
 Yes = Annotated[bool, typer.Option("--yes", help="Run even past the work limits (docs/sweeps.md)")]
+Trust = Annotated[
+    bool,
+    typer.Option(
+        "--trust-unchecked",
+        help="Read a trajectory.nc that carries no checksum (an older dualarm's, another tool's)",
+    ),
+]
 
 
 def _fail(message: str) -> None:
@@ -32,10 +39,9 @@ def animate_cmd(
     dpi: Annotated[int, typer.Option(help="Dots per inch (text size)")] = 100,
     set_: SetOpt = None,
     yes: Yes = False,
+    trust_unchecked: Trust = False,
 ) -> None:
     """Write the run as an animated GIF or MP4."""
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from dualarm.viz.animate import SUFFIXES, animate
     from dualarm.viz.common import check_drawable, check_output
@@ -45,16 +51,11 @@ def animate_cmd(
         check_output(out, SUFFIXES)
         if out.suffix.lower() == ".mp4":
             require("imageio_ffmpeg", "--out")
-        traj = obtain(scenario, set_, check=check_drawable, yes=yes)
-        with Progress(
-            TextColumn("[bold]render"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            console=Console(stderr=True),
-            transient=True,
-        ) as bar:
-            task = bar.add_task("frames", total=max_frames)
+        traj = obtain(
+            scenario, set_, check=check_drawable, yes=yes, trust_unchecked=trust_unchecked
+        )
+        with progress_bar("m/n") as bar:
+            task = bar.add_task("render", total=max_frames)
             anim = animate(
                 traj,
                 out,
@@ -79,12 +80,15 @@ def field_cmd(
     resolution: Annotated[int, typer.Option(help="Grid points across")] = 160,
     set_: SetOpt = None,
     yes: Yes = False,
+    trust_unchecked: Trust = False,
 ) -> None:
     """Draw one agent's navigation function over the plane at one instant, others frozen."""
     from dualarm.viz.sources import field_picture
 
     try:
-        fsl = field_picture(scenario, agent, time, out, set_, resolution, yes=yes)
+        fsl = field_picture(
+            scenario, agent, time, out, set_, resolution, yes=yes, trust_unchecked=trust_unchecked
+        )
     except ScenarioError as exc:
         _fail(str(exc))
         return
@@ -101,6 +105,7 @@ def view_cmd(
     field_times: Annotated[int, typer.Option(help="Instants at which the field is drawn")] = 12,
     set_: SetOpt = None,
     yes: Yes = False,
+    trust_unchecked: Trust = False,
 ) -> None:
     """Write one self-contained interactive HTML page (plotly, works offline)."""
     from dualarm.viz.common import check_drawable, check_output
@@ -116,7 +121,7 @@ def view_cmd(
     try:
         check_output(out, SUFFIXES)
         require("plotly", "view")
-        traj = obtain(scenario, set_, check=check, yes=yes)
+        traj = obtain(scenario, set_, check=check, yes=yes, trust_unchecked=trust_unchecked)
         page = write_view(traj, out, agent=agent, frames=frames, field_times=field_times)
     except ScenarioError as exc:
         _fail(str(exc))

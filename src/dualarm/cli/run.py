@@ -14,6 +14,7 @@ from dualarm.cli import options
 from dualarm.console import err_console, fail, plain, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.laws.registry import resolve_law
+from dualarm.output_sets import claim_folder
 from dualarm.outputs import FIGURE_SUFFIXES, check_dir, check_file
 from dualarm.work import Work, check_size
 
@@ -192,7 +193,7 @@ def _announce(work: Work, yes: bool, quiet: bool) -> None:
     """Refuse work past the limits without --yes; say the size of a long run on stderr."""
     check_size(work, yes)
     if not quiet and work.body_steps > ANNOUNCE_BODY_STEPS:
-        err_console().print(f"work: {plain(work.describe())}", highlight=False)
+        err_console().print(f"work: {plain(work.describe())}", highlight=False, soft_wrap=True)
 
 
 def _report_interrupt(traj, out: Path | None, csv: bool) -> None:
@@ -213,6 +214,7 @@ def _check_outputs(out: Path | None, plot: Path | None, csv: bool) -> None:
     if csv and out is None:
         raise ScenarioError("--csv", "needs --out DIR to write trajectory.csv into")
     check_dir(out, "--out", files=RUN_FILES)
+    claim_folder(out)
     if plot is not None:
         if plot.suffix.lower() not in FIGURE_SUFFIXES:
             raise ScenarioError("--plot", f"file name must end in {', '.join(FIGURE_SUFFIXES)}")

@@ -13,6 +13,7 @@ from dualarm.cli.options import Json, Law, Loop, Scenario, Set, Yes
 from dualarm.console import err_console, fail, plain, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.laws.registry import resolve_law
+from dualarm.output_sets import claim_folder
 from dualarm.outputs import FIGURE_SUFFIXES, check_dir, check_file
 
 Vary = Annotated[
@@ -73,7 +74,7 @@ def _run(
 
 
 def _say_work(work) -> None:
-    err_console().print(f"work: {plain(work.describe())}", highlight=False)
+    err_console().print(f"work: {plain(work.describe())}", highlight=False, soft_wrap=True)
 
 
 def _save(result, out: Path) -> None:
@@ -88,6 +89,7 @@ SWEEP_FILES = ("sweep.nc", "sweep.csv", "summary.json")
 
 def _check_dir(out: Path | None, option: str = "--out") -> None:
     check_dir(out, option, files=SWEEP_FILES)
+    claim_folder(out, option)
 
 
 def sweep(

@@ -24,11 +24,10 @@ from dualarm.fields.holonomic import (
 from dualarm.fields.obstacles import ShapeSet, shape_clearances, shape_factors
 from dualarm.fingers.model import FingerScenario
 from dualarm.laws.gradient import finger_velocities
-from dualarm.outputs import atomic_file
 from dualarm.rows import pad_rows, stack_trees
 from dualarm.scenario_files import scenario_to_toml
 from dualarm.solvers import REASONS, StepControl, integrate
-from dualarm.trajectory import Trajectory, finite_or_none, with_checksum
+from dualarm.trajectory import Trajectory, finite_or_none
 
 CONSTRAINTS = ("max_distance", "min_distance", "angle")
 OBJECT = "object"  # the margin to the grasped object's surface, where there is one
@@ -308,16 +307,8 @@ class FingerTrajectory(Trajectory):
             for f in fingers
         ]
 
-    def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        with atomic_file(path) as tmp:
-            if path.suffix == ".csv":
-                self.data[["offset", "position"]].to_dataframe().reset_index().to_csv(
-                    tmp, index=False
-                )
-            else:
-                with_checksum(self.data).to_netcdf(tmp, engine="h5netcdf")
-        return path
+    def write_csv(self, path: Path) -> None:
+        self.data[["offset", "position"]].to_dataframe().reset_index().to_csv(path, index=False)
 
 
 @functools.lru_cache(maxsize=8)

@@ -23,11 +23,10 @@ from dualarm.fields.network import (
 from dualarm.fingers.run import margin_run_summary
 from dualarm.laws.gradient import network_velocities
 from dualarm.network.system import edge_errors, network_of
-from dualarm.outputs import atomic_file
 from dualarm.rows import pad_rows, stack_trees
 from dualarm.scenario_files import scenario_to_toml
 from dualarm.solvers import REASONS, StepControl, integrate
-from dualarm.trajectory import Trajectory, finite_or_none, with_checksum
+from dualarm.trajectory import Trajectory, finite_or_none
 
 EXTENDED = ("max_distance", "min_distance", "angle")
 
@@ -207,14 +206,8 @@ class NetworkTrajectory(Trajectory):
             "edges": edges,
         }
 
-    def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        with atomic_file(path) as tmp:
-            if path.suffix == ".csv":
-                self.data[["position"]].to_dataframe().reset_index().to_csv(tmp, index=False)
-            else:
-                with_checksum(self.data).to_netcdf(tmp, engine="h5netcdf")
-        return path
+    def write_csv(self, path: Path) -> None:
+        self.data[["position"]].to_dataframe().reset_index().to_csv(path, index=False)
 
 
 @functools.lru_cache(maxsize=8)

@@ -284,18 +284,10 @@ def animate_with_progress(run: RobotResult, path: Path, quiet: bool = False) -> 
     """:func:`animate_robot` with a rich progress bar on stderr (none when ``quiet``)."""
     if quiet:
         return animate_robot(run, path)
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from dualarm.console import progress_bar
 
-    with Progress(
-        TextColumn("[bold]animate"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=Console(stderr=True),
-        transient=True,
-    ) as bar:
-        task = bar.add_task("frames", total=None)
+    with progress_bar("m/n") as bar:
+        task = bar.add_task("animate", total=None)
         return animate_robot(
             run, path, progress=lambda n, total: bar.update(task, completed=n, total=total)
         )

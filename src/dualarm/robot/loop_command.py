@@ -13,7 +13,9 @@ import numpy as np
 
 from dualarm.console import fail, progress_bar
 from dualarm.errors import ScenarioError
-from dualarm.outputs import atomic_file, write_text_atomic
+from dualarm.netcdf_files import write_netcdf
+from dualarm.output_sets import output_set, published
+from dualarm.outputs import write_text_atomic
 from dualarm.robot.loop_settings import parse_loop
 from dualarm.robot.physics_loop import ClosedLoopResult, LoopProblem
 
@@ -62,16 +64,21 @@ def summary_lines(r: dict[str, Any]) -> list[str]:
 
 
 def write_loop_outputs(result: ClosedLoopResult, summary: dict, out: Path) -> dict[str, Path]:
-    """``summary.json`` and ``robot.nc`` (every tick: poses, commanded and executed twists…)."""
+    """``summary.json`` and ``robot.nc`` (every tick: poses, commanded and executed twists…),
+    as one set (both or neither)."""
+    with output_set(Path(out)) as staging:
+        written = {"summary": staging / "summary.json"}
+        write_text_atomic(written["summary"], json.dumps(summary, indent=2) + "\n")
+        if result.records:
+            written["robot"] = write_netcdf(loop_dataset(result), staging / "robot.nc")
+    return published(written, staging, Path(out))
+
+
+def loop_dataset(result: ClosedLoopResult):
+    """Every recorded tick of a closed-loop run as a Dataset (``robot.nc``)."""
     import xarray as xr
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    written = {"summary": out / "summary.json"}
-    write_text_atomic(written["summary"], json.dumps(summary, indent=2) + "\n")
     rec = result.records
-    if not rec:
-        return written
     ds = xr.Dataset(coords={"time": rec["t"], "agent": result.agents, "pose": ["x", "y", "theta"]})
     ds["arm"] = (("agent",), list(result.sides))
     ds["phase"] = (("time",), rec["phase"])
@@ -91,11 +98,7 @@ def write_loop_outputs(result: ClosedLoopResult, summary: dict, out: Path) -> di
     ds["object"] = (("time", "xyz"), rec["object"])
     ds["finger_offset"] = (("time", "agent", "finger", "axis"), rec["fingers"])
     ds["retreating"] = (("time", "agent"), np.asarray(rec["retreat"], bool))
-    path = out / "robot.nc"
-    with atomic_file(path) as tmp:
-        ds.to_netcdf(tmp, engine="h5netcdf")
-    written["robot"] = path
-    return written
+    return ds
 
 
 def prepared_problem(robot: str, sc, law: str, settings) -> LoopProblem:

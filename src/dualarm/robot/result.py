@@ -10,7 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from dualarm.outputs import atomic_file, write_text_atomic
+from dualarm.netcdf_files import write_netcdf
+from dualarm.output_sets import output_set, published
+from dualarm.outputs import write_text_atomic
 from dualarm.robot.models import ArmPair
 from dualarm.robot.resolved_rate import Reference, Tracking
 
@@ -88,26 +90,26 @@ class RobotResult:
         return s
 
     def write_outputs(self, out: Path, csv: bool = False) -> dict[str, Path]:
-        """The agents' outputs, ``summary.json`` with the robot section, and ``robot.nc``."""
+        """The agents' outputs, ``summary.json`` with the robot section, and ``robot.nc``, as
+        one set (all or none)."""
         import json
 
         import xarray as xr
 
-        written = self.traj.write_outputs(out, csv=csv)
-        write_text_atomic(written["summary"], json.dumps(self.summary(), indent=2) + "\n")
-        ds = xr.Dataset(coords={"time": self.ref.t})
-        for side, tr in self.tracks.items():
-            ds[f"{side}_q"] = (("time", f"{side}_joint"), tr.q)
-            ds[f"{side}_pose"] = (("time", "pose"), tr.pose)
-            ds[f"{side}_ideal"] = (("time", "pose"), self.ref.pose[:, self._agent_index(side)])
-            ds[f"{side}_position_error"] = ("time", tr.position_error)
-            ds[f"{side}_manipulability"] = ("time", tr.manipulability)
-        ds = ds.assign_coords(pose=["x", "y", "theta"])
-        path = Path(out) / "robot.nc"
-        with atomic_file(path) as tmp:
-            ds.to_netcdf(tmp, engine="h5netcdf")
-        written["robot"] = path
-        return written
+        with output_set(Path(out)) as staging:
+            written = self.traj.write_files(staging, csv=csv)
+            write_text_atomic(written["summary"], json.dumps(self.summary(), indent=2) + "\n")
+            ds = xr.Dataset(coords={"time": self.ref.t})
+            for side, tr in self.tracks.items():
+                ds[f"{side}_q"] = (("time", f"{side}_joint"), tr.q)
+                ds[f"{side}_pose"] = (("time", "pose"), tr.pose)
+                ideal = self.ref.pose[:, self._agent_index(side)]
+                ds[f"{side}_ideal"] = (("time", "pose"), ideal)
+                ds[f"{side}_position_error"] = ("time", tr.position_error)
+                ds[f"{side}_manipulability"] = ("time", tr.manipulability)
+            ds = ds.assign_coords(pose=["x", "y", "theta"])
+            written["robot"] = write_netcdf(ds, staging / "robot.nc")
+        return published(written, staging, Path(out))
 
     def _agent_index(self, side: str) -> int:
         agents = [str(a) for a in self.traj.data.agent.values]

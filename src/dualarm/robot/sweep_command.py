@@ -14,6 +14,7 @@ from typing import Any
 from dualarm.console import err_console, fail, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.laws.registry import resolve_law
+from dualarm.output_sets import claim_folder, output_set
 from dualarm.outputs import check_dir, write_text_atomic
 from dualarm.robot.loop_command import PREPARING, prepared_problem
 from dualarm.robot.loop_settings import LoopSettings, parse_loop
@@ -53,6 +54,7 @@ def check_start_sweep(
             f"or at most {MAX_STARTS}",
         )
     check_dir(out, "--out", files=START_SWEEP_FILES)
+    claim_folder(out)
 
 
 def run_start_sweep_command(
@@ -196,8 +198,12 @@ def summary_lines(s: dict[str, Any]) -> list[str]:
 
 def write_start_sweep(done: StartSweep, summary: dict[str, Any], out: Path) -> None:
     """``summary.json``, ``runs.json`` (every row in full, start configurations included) and
-    ``sweep.csv`` (one line per start)."""
-    out = Path(out)
+    ``sweep.csv`` (one line per start), as one set (all or none)."""
+    with output_set(Path(out)) as staging:
+        _write_start_sweep_files(done, summary, staging)
+
+
+def _write_start_sweep_files(done: StartSweep, summary: dict[str, Any], out: Path) -> None:
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     write_text_atomic(out / "runs.json", json.dumps(done.rows, indent=1) + "\n")
     buf = io.StringIO()

@@ -11,7 +11,9 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from dualarm.outputs import atomic_file, output_dir, write_text_atomic
+from dualarm.netcdf_files import check_checksum, write_netcdf
+from dualarm.output_sets import output_set, published
+from dualarm.outputs import atomic_file, write_text_atomic
 from dualarm.solvers import REASONS
 from dualarm.sweep.chunks import INTERRUPTED, INVALID
 
@@ -121,11 +123,13 @@ class SweepResult:
         return report
 
     @classmethod
-    def load(cls, path: str | Path) -> SweepResult:
-        """Read back what :meth:`save` wrote (the folder or its ``sweep.nc``)."""
+    def load(cls, path: str | Path, trust_unchecked: bool = False) -> SweepResult:
+        """Read back what :meth:`save` wrote (the folder or its ``sweep.nc``); its checksum
+        must match, and a file without one is refused unless ``trust_unchecked``."""
         nc = Path(path) / "sweep.nc" if Path(path).is_dir() else Path(path)
         with xr.open_dataset(nc, engine="h5netcdf") as ds:
             ds = ds.load()
+        check_checksum(ds, nc, trust_unchecked, field="sweep")
         rows = json.loads(ds.attrs.pop("rows"))
         fixed = tuple(json.loads(ds.attrs.pop("fixed", "[]")))
         law = ds.attrs.pop("law_option", "") or None
@@ -134,8 +138,9 @@ class SweepResult:
 
     def save(self, out_dir: str | Path) -> dict[str, Path]:
         """``sweep.nc`` (the whole table), ``sweep.csv`` (scalar columns), ``summary.json``."""
-        with output_dir(out_dir) as out:  # a folder made here is removed if nothing is written
-            return self._write(out)
+        with output_set(Path(out_dir)) as staging:  # all three, or none
+            written = self._write(staging)
+        return published(written, staging, Path(out_dir))
 
     def _write(self, out: Path) -> dict[str, Path]:
         paths = {
@@ -150,8 +155,7 @@ class SweepResult:
         for name in ds.data_vars:  # NetCDF-4 has no boolean type
             if ds[name].dtype == bool:
                 ds[name] = ds[name].astype(np.int8)
-        with atomic_file(paths["netcdf"]) as tmp:
-            ds.to_netcdf(tmp, engine="h5netcdf")
+        write_netcdf(ds, paths["netcdf"])
         scalar = [v for v in ds.data_vars if ds[v].dims == ("run",)]
         with atomic_file(paths["csv"]) as tmp:
             ds[scalar].to_dataframe().to_csv(tmp)

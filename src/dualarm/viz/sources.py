@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from dualarm.config import enable_compilation_cache
-from dualarm.console import plain
+from dualarm.console import plain, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.scenario_kind import kind_of, load_scenario
 from dualarm.simulation import simulate
@@ -29,8 +29,6 @@ from dualarm.work import check_size
 def simulate_with_progress(sc: Any, quiet: bool = False, yes: bool = False) -> Trajectory:
     """``simulate(sc)`` with the rich progress bar of ``dualarm run`` (on stderr); refused past
     the work limits unless ``yes`` (docs/sweeps.md)."""
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     try:
         enable_compilation_cache()
@@ -42,15 +40,8 @@ def simulate_with_progress(sc: Any, quiet: bool = False, yes: bool = False) -> T
     if quiet:
         return simulate(sc, evaluation=evaluation)
     t_max = kind.t_max(sc)
-    with Progress(
-        TextColumn("[bold]simulate {task.description}"),
-        BarColumn(),
-        TextColumn("t = {task.completed:.3g} / {task.total:.3g} s"),
-        TimeElapsedColumn(),
-        console=Console(stderr=True),
-        transient=True,
-    ) as bar:
-        task = bar.add_task(plain(sc.name), total=t_max)
+    with progress_bar("t = {task.completed:.3g} / {task.total:.3g} s") as bar:
+        task = bar.add_task(f"simulate {plain(sc.name)}", total=t_max)
         return simulate(
             sc, evaluation=evaluation, progress=lambda t, _tmax: bar.update(task, completed=t)
         )
@@ -62,13 +53,15 @@ def obtain(
     quiet: bool = False,
     check: Callable[[Any], None] | None = None,
     yes: bool = False,
+    trust_unchecked: bool = False,
 ):
-    """A trajectory from ``trajectory.nc`` (read) or from a scenario name/file (simulated).
-    ``check(scenario)`` runs before any simulation time is spent."""
+    """A trajectory from ``trajectory.nc`` (read; one without a checksum only when
+    ``trust_unchecked``) or from a scenario name/file (simulated). ``check(scenario)`` runs
+    before any simulation time is spent."""
     if is_trajectory_file(source):
         if overrides:
             raise ScenarioError("--set", "applies to scenarios, not to a saved trajectory")
-        traj = Trajectory.load(source)
+        traj = Trajectory.load(source, trust_unchecked)
         if check is not None:
             check(scenario_of(traj))
         return traj
@@ -87,6 +80,7 @@ def field_picture(
     resolution: int = 160,
     quiet: bool = False,
     yes: bool = False,
+    trust_unchecked: bool = False,
 ) -> FieldSlice:
     """What ``dualarm field`` does: check, simulate up to ``t`` if needed, draw."""
     check_output(out, SUFFIXES)
@@ -98,7 +92,7 @@ def field_picture(
     if is_trajectory_file(source):
         if overrides:
             raise ScenarioError("--set", "applies to scenarios, not to a saved trajectory")
-        traj = Trajectory.load(source)
+        traj = Trajectory.load(source, trust_unchecked)
         sc = scenario_of(traj)
         check_drawable(sc)
         check_agent(sc, agent)
