@@ -10,6 +10,7 @@ reported, keeping the last good state).
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable
 from typing import Any, Literal, NamedTuple, cast, get_args
@@ -195,50 +196,141 @@ def integrate(
     ``stage_loop``: RK4's stages as a loop (:func:`rk4_step_looped`; compiles ``f`` once).
     """
     if context is None:
-        keep = _keep_context
-        context = StepContext(at_stage=keep, at_state=keep, initial=())
-        f, feasible = _ignoring_context(f), _ignoring_context(feasible)
-        monitor = None if monitor is None else _ignoring_context(monitor)
-        fault = None if fault is None else _ignoring_context(fault)
+        context, f, feasible, monitor, fault = _without_context(f, feasible, monitor, fault)
     t_end = control.t_max if t_end is None else t_end
     dt0 = cast(jax.Array, control.dt) if dt0 is None else dt0  # a tracer: called inside jit
     t0 = jnp.asarray(t0, dtype=jnp.float64)
     if method not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {method!r}")
-    times = jnp.zeros(max_records + 1).at[0].set(t0)
-    states = jnp.zeros((max_records + 1,) + y0.shape).at[0].set(y0)
-    status0 = jnp.where(stop(y0), CONVERGED, RUNNING)
+    loop = _StepLoop(
+        f=f,
+        feasible=feasible,
+        watch=monitor if monitor is not None else _no_monitor,
+        fault=fault,
+        stop=stop,
+        progress=progress,
+        context=context,
+        control=control,
+        method=method,
+        stage_loop=stage_loop,
+        t0=t0,
+        t_end=t_end,
+        max_records=max_records,
+    )
+    end = jax.lax.while_loop(_running, loop.step, loop.initial(y0, dt0))
+    return Integration(
+        end.times[:-1], end.states[:-1], end.n, end.t, end.y, end.dt, end.steps, end.rejected,
+        end.status, end.lowest, end.mark_t, end.mark_m, end.ctx,
+    )  # fmt: skip
 
-    def record(carry_t, carry_y, n, times, states, took, force):
-        # Rows that are not due go to a scratch row past the end, so every step is one in-place
-        # row update (a masked select of the whole buffer would cost O(max_records) per step).
-        due = force | (took & (carry_t - t0 >= n * control.record_dt))
-        idx = jnp.where(due, jnp.minimum(n, max_records - 1), max_records)
-        times = times.at[idx].set(carry_t)
-        states = states.at[idx].set(carry_y)
-        return times, states, jnp.where(due, jnp.minimum(n + 1, max_records), n)
 
-    watch = monitor if monitor is not None else (lambda y, c: jnp.array(jnp.inf))
+class _LoopState(NamedTuple):
+    """What the integration loop carries from step to step."""
 
-    def cond(c):
-        return c[6] == RUNNING
+    t: jax.Array
+    y: jax.Array
+    dt: jax.Array  # the step to try next
+    steps: jax.Array  # accepted
+    rejected: jax.Array
+    n: jax.Array  # rows recorded
+    status: jax.Array
+    times: jax.Array  # (max_records + 1,): the last row is scratch (see _StepLoop.record)
+    states: jax.Array
+    lowest: jax.Array  # the smallest monitor value so far
+    mark_t: jax.Array
+    mark_m: jax.Array
+    ctx: Any
 
-    def check_progress(took, t_new, y_next, mark_t, mark_m):
-        if progress is None:
-            return jnp.array(False), mark_t, mark_m
-        due = took & (t_new - mark_t >= control.stall_window)
-        m = progress(y_next)
-        stalled = due & (m > (1.0 - control.stall_progress) * mark_m)
-        return stalled, jnp.where(due, t_new, mark_t), jnp.where(due, m, mark_m)
 
-    def body(c):
-        t, y, dt, steps, rejected, n, status, times, states, lowest, mark_t, mark_m, ctx = c
-        rate = functools.partial(_at_stage, f, context.at_stage, ctx)
+class _Verdict(NamedTuple):
+    """What became of a tried step."""
+
+    accept: jax.Array  # the error control accepts it (always, for rk4)
+    finite: jax.Array  # finite and within the state bound
+    ok: jax.Array  # finite and feasible
+    can_shrink: jax.Array  # above dt_min: a refused step is retried smaller
+    faulty: jax.Array
+    take: jax.Array  # the new state becomes the state
+    dt_next: jax.Array
+    ctx: Any  # the context at the new state
+
+
+def _running(s: _LoopState) -> jax.Array:
+    return s.status == RUNNING
+
+
+@dataclasses.dataclass(frozen=True)
+class _StepLoop:
+    """One step of :func:`integrate`'s loop, with the functions and numbers it closes over."""
+
+    f: Callable[..., jax.Array]
+    feasible: Callable[..., jax.Array]
+    watch: Callable[..., jax.Array]
+    fault: Callable[..., jax.Array] | None
+    stop: Callable[[jax.Array], jax.Array]
+    progress: Callable[[jax.Array], jax.Array] | None
+    context: StepContext
+    control: StepControl
+    method: str
+    stage_loop: bool
+    t0: jax.Array
+    t_end: Any
+    max_records: int
+
+    def initial(self, y0: jax.Array, dt0: jax.Array) -> _LoopState:
+        """The loop's first state: ``y0`` at ``t0`` recorded as the first row."""
+        times = jnp.zeros(self.max_records + 1).at[0].set(self.t0)
+        states = jnp.zeros((self.max_records + 1,) + y0.shape).at[0].set(y0)
+        status0 = jnp.where(self.stop(y0), CONVERGED, RUNNING)
+        zero = jnp.array(0, dtype=jnp.int64)
+        mark_t = jnp.asarray(self.control.mark_t, jnp.float64)
+        mark_m = jnp.asarray(self.control.mark_m, jnp.float64)
+        ctx0 = self.context.at_state(y0, self.context.initial)
+        lowest0 = self.watch(y0, ctx0)
+        return _LoopState(
+            self.t0, y0, dt0, zero, zero, jnp.array(1), status0, times, states, lowest0,
+            mark_t, mark_m, ctx0,
+        )  # fmt: skip
+
+    def step(self, s: _LoopState) -> _LoopState:
+        """Try a step from ``s``: take it, or retry smaller, or end the run."""
+        rate = functools.partial(_at_stage, self.f, self.context.at_stage, s.ctx)
         # Only t_max clips a step: a segment end (t_end < t_max) is a pause after the step that
         # crosses it, so cutting a run into segments never changes the steps it takes.
-        h = jnp.minimum(dt, control.t_max - t)
-        if method == "rk4":
-            y_new = (rk4_step_looped if stage_loop else rk4_step)(rate, y, h)
+        h = jnp.minimum(s.dt, self.control.t_max - s.t)
+        y_new, accept, dt_next = self.trial_step(rate, s.y, s.dt, h)
+        verdict = self.judge(y_new, s.ctx, h, accept, dt_next)
+        take = verdict.take
+        t_new = jnp.where(take, s.t + h, s.t)
+        y_next = jnp.where(take, y_new, s.y)
+        steps_new = s.steps + take.astype(s.steps.dtype)
+        stalled, mark_t, mark_m = self.check_progress(take, t_new, y_next, s.mark_t, s.mark_m)
+        status = self.status_after(verdict, t_new, y_next, steps_new, stalled)
+        times, states, n = self.record(
+            t_new, y_next, s.n, s.times, s.states, take, status != RUNNING
+        )
+        return _LoopState(
+            t=t_new,
+            y=y_next,
+            dt=verdict.dt_next,
+            steps=steps_new,
+            rejected=s.rejected + (~take).astype(s.rejected.dtype),
+            n=n,
+            status=status,
+            times=times,
+            states=states,
+            lowest=jnp.where(take, jnp.minimum(s.lowest, self.watch(y_new, verdict.ctx)), s.lowest),
+            mark_t=mark_t,
+            mark_m=mark_m,
+            ctx=jax.tree.map(lambda a, b: jnp.where(take, a, b), verdict.ctx, s.ctx),
+        )
+
+    def trial_step(self, rate, y, dt, h) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """The new state of a step of length ``h``, whether the error control accepts it, and
+        the step to try next."""
+        control = self.control
+        if self.method == "rk4":
+            y_new = (rk4_step_looped if self.stage_loop else rk4_step)(rate, y, h)
             accept = jnp.array(True)
             dt_next = jnp.minimum(2.0 * dt, control.dt)  # regrow after a subdivided step
         else:
@@ -251,54 +343,75 @@ def integrate(
             factor = jnp.clip(0.9 * err_norm ** (-1 / 5), 0.2, 5.0)
             factor = jnp.where(err_norm == 0, 5.0, factor)
             dt_next = jnp.clip(h * factor, control.dt_min, control.dt_max)
+        return y_new, accept, dt_next
+
+    def judge(self, y_new, ctx, h, accept, dt_next) -> _Verdict:
+        """Whether the tried state ``y_new`` is taken, retried smaller or a fault."""
+        control = self.control
         # a state this large has diverged (an unstable step) even while still finite
         finite = jnp.all(jnp.isfinite(y_new) & (jnp.abs(y_new) < control.state_bound))
-        ctx_new = context.at_state(y_new, ctx)
-        ok = finite & feasible(y_new, ctx_new)
+        ctx_new = self.context.at_state(y_new, ctx)
+        ok = finite & self.feasible(y_new, ctx_new)
         # A step that lands outside the feasible set (or a stage that did, giving NaN) is
         # retried with a quarter of the step; only below dt_min is it reported as a fault.
         can_shrink = h > control.dt_min * (1 + 1e-12)
         retry = accept & ~ok & can_shrink
         dt_next = jnp.where(retry, jnp.maximum(0.25 * h, control.dt_min), dt_next)
+        fault = self.fault
         faulty = fault(y_new, ctx_new) & accept & ok if fault is not None else jnp.array(False)
         take = accept & ok & ~faulty
-        t_new = jnp.where(take, t + h, t)
-        y_next = jnp.where(take, y_new, y)
-        steps_new = steps + take.astype(steps.dtype)
-        stalled, mark_t, mark_m = check_progress(take, t_new, y_next, mark_t, mark_m)
-        new_status = jnp.select(
+        return _Verdict(accept, finite, ok, can_shrink, faulty, take, dt_next, ctx_new)
+
+    def check_progress(self, took, t_new, y_next, mark_t, mark_m):
+        """The stall detector: ``(stalled, mark_t, mark_m)`` after a step."""
+        if self.progress is None:
+            return jnp.array(False), mark_t, mark_m
+        due = took & (t_new - mark_t >= self.control.stall_window)
+        m = self.progress(y_next)
+        stalled = due & (m > (1.0 - self.control.stall_progress) * mark_m)
+        return stalled, jnp.where(due, t_new, mark_t), jnp.where(due, m, mark_m)
+
+    def status_after(self, v: _Verdict, t_new, y_next, steps_new, stalled) -> jax.Array:
+        """The run's status after a step: RUNNING, or why it ends (the first reason listed)."""
+        take, t_end = v.take, self.t_end
+        return jnp.select(
             [
-                faulty,
-                accept & ~finite & ~can_shrink,
-                accept & finite & ~ok & ~can_shrink,
-                take & stop(y_next),
+                v.faulty,
+                v.accept & ~v.finite & ~v.can_shrink,
+                v.accept & v.finite & ~v.ok & ~v.can_shrink,
+                take & self.stop(y_next),
                 stalled,
                 take & (t_new >= t_end - 1e-12 * jnp.maximum(1.0, jnp.abs(t_end))),
-                steps_new >= control.max_steps,
+                steps_new >= self.control.max_steps,
             ],
             [OVERFLOW, NON_FINITE, INFEASIBLE, CONVERGED, STALLED, TIME_LIMIT, STEP_LIMIT],
             default=RUNNING,
         )
-        times, states, n = record(t_new, y_next, n, times, states, take, new_status != RUNNING)
-        rejected = rejected + (~take).astype(rejected.dtype)
-        lowest = jnp.where(take, jnp.minimum(lowest, watch(y_new, ctx_new)), lowest)
-        ctx = jax.tree.map(lambda a, b: jnp.where(take, a, b), ctx_new, ctx)
-        return (
-            t_new, y_next, dt_next, steps_new, rejected, n, new_status, times, states, lowest,
-            mark_t, mark_m, ctx,
-        )  # fmt: skip
 
-    zero = jnp.array(0, dtype=jnp.int64)
-    marks = (jnp.asarray(control.mark_t, jnp.float64), jnp.asarray(control.mark_m, jnp.float64))
-    ctx0 = context.at_state(y0, context.initial)
-    lowest0 = watch(y0, ctx0)
-    carry = (t0, y0, dt0, zero, zero, jnp.array(1), status0, times, states, lowest0, *marks, ctx0)
-    t, y, dt, steps, rejected, n, status, times, states, lowest, mark_t, mark_m, ctx = (
-        jax.lax.while_loop(cond, body, carry)
-    )
-    return Integration(
-        times[:-1], states[:-1], n, t, y, dt, steps, rejected, status, lowest, mark_t, mark_m, ctx
-    )
+    def record(self, carry_t, carry_y, n, times, states, took, force):
+        """Write the state as row ``n`` when it is due (on the record grid, or ``force``)."""
+        # Rows that are not due go to a scratch row past the end, so every step is one in-place
+        # row update (a masked select of the whole buffer would cost O(max_records) per step).
+        max_records = self.max_records
+        due = force | (took & (carry_t - self.t0 >= n * self.control.record_dt))
+        idx = jnp.where(due, jnp.minimum(n, max_records - 1), max_records)
+        times = times.at[idx].set(carry_t)
+        states = states.at[idx].set(carry_y)
+        return times, states, jnp.where(due, jnp.minimum(n + 1, max_records), n)
+
+
+def _without_context(f, feasible, monitor, fault):
+    """A trivial context, and the functions of ``y`` as functions of ``(y, c)``."""
+    keep = _keep_context
+    context = StepContext(at_stage=keep, at_state=keep, initial=())
+    f, feasible = _ignoring_context(f), _ignoring_context(feasible)
+    monitor = None if monitor is None else _ignoring_context(monitor)
+    fault = None if fault is None else _ignoring_context(fault)
+    return context, f, feasible, monitor, fault
+
+
+def _no_monitor(y, c):
+    return jnp.array(jnp.inf)
 
 
 def _ignoring_context(fn):
