@@ -20,8 +20,9 @@ import numpy as np
 from dualarm import executables
 from dualarm.analysis import diagnostics, min_clearance, neighbour_overflow, prepare_diagnostics
 from dualarm.angles import wrap_angle
+from dualarm.arrays import Array
 from dualarm.assemble import assemble_system, initial_poses, step_control
-from dualarm.driver import ProgressCallback, drive, segment_plan
+from dualarm.driver import Driven, ProgressCallback, SegmentCall, drive, segment_plan
 from dualarm.dynamics import unicycle
 from dualarm.elementwise import NotUnrollableError, batch_minor
 from dualarm.errors import ScenarioError
@@ -40,7 +41,7 @@ from dualarm.laws.registry import law_names
 from dualarm.native import NativeUnavailableError, native, preferred
 from dualarm.outcome import stall_causes
 from dualarm.scenario import Scenario
-from dualarm.solvers import REASONS, SOLVERS, STALLED, StepContext, integrate
+from dualarm.solvers import REASONS, SOLVERS, STALLED, StepContext, StepControl, integrate
 from dualarm.trajectory import Trajectory
 
 
@@ -306,14 +307,7 @@ def simulate_end_effectors(
     progress
         Called as ``progress(t, t_max)`` after every segment.
     """
-    law = law or scenario.law
-    method = solver or scenario.solver.method
-    reading = theta_nh or scenario.theta_nh
-    check_choice("law", law, law_names())
-    check_choice("solver", method, SOLVERS)
-    check_choice("theta_nh", reading, THETA_NH_READINGS)
-    check_choice("evaluation", evaluation, EVALUATIONS)
-
+    law, method, reading = checked_choices(scenario, law, solver, theta_nh, evaluation)
     sys = assemble_system(scenario, law)
     control = step_control(scenario)
     s = scenario.solver
@@ -322,45 +316,85 @@ def simulate_end_effectors(
     native_run = None
     if evaluation in ("auto", "native"):
         plan = segment_plan(s, progress, native=True)
-        example = (numbers, P0, control, 0.0, 0.0, np.array(s.dt), 0.0, 0.0)
-        example = jax.tree.map(np.asarray, example)
-
-        def build():  # generates the C; the compiler then runs in its own process
-            return native_runner(
-                law,
-                reading,
-                method,
-                plan.max_records,
-                structure,
-                example,
-                wait=False,
-                functions=True,
-            )
-
-        if evaluation == "native":
-            native_run = native_or_error("evaluation", build)
-        else:
-            native_run = native_if_possible(build)
+        static: tuple = (law, reading, method, plan.max_records, structure)
+        native_run = start_native_segment(evaluation, static, numbers, P0, control, s.dt)
     # the diagnostics' XLA compile (cold: seconds) overlaps the C compiler
     prepared = _in_background(prepare_diagnostics, sys, law, reading)
     if evaluation in ("auto", "native"):
-        if evaluation == "native":
-            native_or_error("evaluation", native_run.ready)  # type: ignore[union-attr]  # set above
-        elif native_run is not None:
-            native_run = native_if_possible(native_run.ready)
+        native_run = finish_native_segment(evaluation, native_run)
         evaluation = "native" if native_run is not None else "array"
     if evaluation != "native":
         plan = segment_plan(s, progress)
     # native segments are short: report progress about solver.segments times, as asked
     report_every = max(1, math.ceil(plan.segments / s.segments)) if evaluation == "native" else 1
-    runner = segment_runner(law, reading, method, plan.max_records, structure)
+    tol = (np.array(scenario.stop.position_tol), np.array(scenario.stop.heading_tol))
     static = (law, reading, method, plan.max_records, structure, evaluation)
+    call = segment_call(static, native_run, numbers, tol)
+    # cell lists as a Verlet list, carried from segment to segment like P; not for the
+    # evaluations that replay a sweep's rows, which sort the cells at every evaluation
+    neighbours = initial_neighbours(sys) if evaluation == "array" else None
+    run = drive(call, P0, control, s, plan, progress, report_every, context=neighbours)
+    prepared.result()  # its exceptions, if any, are raised here
+    return end_effector_trajectory(
+        scenario, sys, run, numbers, structure, tol, law, method, reading, evaluation
+    )
+
+
+def checked_choices(
+    scenario: Scenario, law: str | None, solver: str | None, theta_nh: str | None, evaluation: str
+) -> tuple[str, str, str]:
+    """The law, solver and reading of (4.7) a run uses (the scenario's where not given), and
+    its evaluation, each checked against those there are."""
+    law = law or scenario.law
+    method = solver or scenario.solver.method
+    reading = theta_nh or scenario.theta_nh
+    check_choice("law", law, law_names())
+    check_choice("solver", method, SOLVERS)
+    check_choice("theta_nh", reading, THETA_NH_READINGS)
+    check_choice("evaluation", evaluation, EVALUATIONS)
+    return law, method, reading
+
+
+def start_native_segment(
+    evaluation: str,
+    static: tuple[str, str, str, int, Structure],
+    numbers: DipolarSystem,
+    P0: Array,
+    control: StepControl,
+    dt: float,
+) -> Any:
+    """The generated C of a run's segment (``static``: :func:`native_runner`'s law … structure),
+    its compiler started in its own process; None where ``"auto"`` cannot use it."""
+    example = (numbers, P0, control, 0.0, 0.0, np.array(dt), 0.0, 0.0)
+    example = jax.tree.map(np.asarray, example)
+
+    def build():  # generates the C; the compiler then runs in its own process
+        return native_runner(*static, example, wait=False, functions=True)
+
+    if evaluation == "native":
+        return native_or_error("evaluation", build)
+    return native_if_possible(build)
+
+
+def finish_native_segment(evaluation: str, native_run: Any) -> Any:
+    """:func:`start_native_segment`'s C once its compiler is done, or None where ``"auto"``
+    cannot use it."""
+    if evaluation == "native":
+        native_or_error("evaluation", native_run.ready)
+    elif native_run is not None:
+        native_run = native_if_possible(native_run.ready)
+    return native_run
+
+
+def segment_call(static: tuple, native_run: Any, numbers: DipolarSystem, tol: tuple) -> SegmentCall:
+    """The driver's call of one segment, ``static`` being (law, reading, method, max_records,
+    structure, evaluation): XLA's executable (kept on disk), a batch of one or the C."""
+    evaluation = static[-1]
+    runner = segment_runner(*static[:-1])
     if evaluation == "elementwise":
         runner = _batch_of_one(runner)
     elif evaluation == "native":
-        runner = native_run.repeated_run()  # type: ignore[union-attr]  # set above
-
-    tol = (np.array(scenario.stop.position_tol), np.array(scenario.stop.heading_tol))
+        runner = native_run.repeated_run()
 
     def call(P, budget, t0, t_end, dt, neighbours):
         args: tuple[Any, ...] = (numbers, P, budget, t0, t_end, dt, *tol)
@@ -370,12 +404,24 @@ def simulate_end_effectors(
             return runner(*args)
         return executables.call("segment", runner, static, *args)
 
-    # cell lists as a Verlet list, carried from segment to segment like P; not for the
-    # evaluations that replay a sweep's rows, which sort the cells at every evaluation
-    neighbours = initial_neighbours(sys) if evaluation == "array" else None
-    run = drive(call, P0, control, s, plan, progress, report_every, context=neighbours)
+    return call
+
+
+def end_effector_trajectory(
+    scenario: Scenario,
+    sys: DipolarSystem,
+    run: Driven,
+    numbers: DipolarSystem,
+    structure: Structure,
+    tol: tuple,
+    law: str,
+    method: str,
+    reading: str,
+    evaluation: str,
+) -> Trajectory:
+    """The trajectory of a driven run: its poses, their diagnostics and, for a stalled run,
+    why each agent stalled."""
     poses = run.states
-    prepared.result()  # its exceptions, if any, are raised here
     diag = diagnostics(sys, poses, law, reading)
     causes: list = [None] * len(scenario.agents)
     if run.status == STALLED:
