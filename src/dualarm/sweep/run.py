@@ -19,7 +19,7 @@ from dualarm.extras import require
 from dualarm.laws.registry import Law, law_name_of
 from dualarm.plugins import plugin_files
 from dualarm.scenario_files import apply_overrides, load_raw
-from dualarm.scenario_kind import build_scenario, kind_of, load_scenario
+from dualarm.scenario_kind import ScenarioKind, build_scenario, kind_of, load_scenario
 from dualarm.sweep.axes import Axis, grid_rows, parse_axis, random_starts
 from dualarm.sweep.chunks import INVALID, ChunkTask
 from dualarm.sweep.executors import chunked, run_in_process, run_on_dask
@@ -63,65 +63,19 @@ def run_sweep(
     """
     apply_settings()
     law = law_name_of(law)
-    if chunk_size < 1:
-        raise ScenarioError("--chunk-size", f"must be ≥ 1, got {chunk_size}")
-    if workers is not None and scheduler is not None:
-        raise ScenarioError("--workers", "give either --workers or --scheduler, not both")
-    if client is None and (workers is not None or scheduler is not None):
-        require("distributed", "--workers" if workers is not None else "--scheduler")
+    _check_executor_options(chunk_size, workers, scheduler, client)
     base_raw = load_raw(scenario) if not isinstance(scenario, dict) else dict(scenario)
     base_raw = apply_overrides(base_raw, list(overrides)) if overrides else base_raw
     base = build_scenario(base_raw)  # the base itself must be valid
     kind = kind_of(base)
-    if evaluation not in BATCH_EVALUATIONS:
-        raise ScenarioError(
-            "--evaluation", f"{evaluation!r} is not one of {', '.join(BATCH_EVALUATIONS)}"
-        )
-    kind.check_sweep(law, evaluation, random_start_count)
-    if random_start_count is not None and "swarm" in base_raw:
-        raise ScenarioError(
-            "--random-starts",
-            "a swarm generates its agents' starts from [swarm]: vary swarm.seed or "
-            "swarm.jitter instead (--vary swarm.seed=0:99:100)",
-        )
+    _check_sweep_options(base_raw, kind, law, evaluation, random_start_count)
     axes = [a if isinstance(a, Axis) else parse_axis(a) for a in vary]
-    runs = math.prod(len(a.values) for a in axes) * max(random_start_count or 1, 1)
-    work = kind.work(base, runs)
-    check_size(work, yes)
-    extra = None
-    if random_start_count is not None:
-        extra = random_starts(base, random_start_count, seed)
-    rows = grid_rows(axes, extra)
-    for key in rows[0]:  # an unknown key fails the same way in every row: say so once
-        _check_key(base_raw, key, rows[0][key])
-    if on_estimate is not None:
-        on_estimate(work)
-
-    tasks = [
-        ChunkTask(
-            base_raw,
-            chunk,
-            law=law,
-            chunk_size=min(chunk_size, len(rows)),
-            index=i,
-            options={
-                "evaluation": evaluation,
-                "plugins": plugin_files(),  # a Dask worker loads them before the rows
-                **({"cache_dir": cache_dir} if cache_dir else {}),
-            },
-        )
-        for i, chunk in chunked(rows, chunk_size)
-    ]
-    total, done_runs = len(rows), 0
-
-    def done(n: int) -> None:
-        nonlocal done_runs
-        done_runs += n
-        if progress is not None:
-            progress(done_runs, total)
-
+    rows = _planned_rows(base_raw, base, kind, axes, random_start_count, seed, yes, on_estimate)
+    tasks = _chunk_tasks(base_raw, rows, law, chunk_size, evaluation, cache_dir)
+    in_process = workers is None and scheduler is None and client is None
+    done = _progress_counter(progress, len(rows))
     wall0 = time.perf_counter()
-    if workers is None and scheduler is None and client is None:
+    if in_process:
         results = run_in_process(tasks, done)
     else:
         results = run_on_dask(tasks, workers=workers, scheduler=scheduler, client=client, done=done)
@@ -137,11 +91,109 @@ def run_sweep(
         chunks=len(tasks),
         plugins=json.dumps(plugin_files()),
         wall_s=wall,
-        executor="in-process"
-        if len(tasks) and workers is None and scheduler is None and client is None
-        else "dask",
+        executor="in-process" if len(tasks) and in_process else "dask",
     )
     return SweepResult(data, rows, str(scenario), law, tuple(overrides))
+
+
+def _check_executor_options(
+    chunk_size: int, workers: int | None, scheduler: str | None, client: Any
+) -> None:
+    """A chunk size of at least 1, at most one of workers and scheduler, and Dask's
+    ``distributed`` where they ask for it."""
+    if chunk_size < 1:
+        raise ScenarioError("--chunk-size", f"must be ≥ 1, got {chunk_size}")
+    if workers is not None and scheduler is not None:
+        raise ScenarioError("--workers", "give either --workers or --scheduler, not both")
+    if client is None and (workers is not None or scheduler is not None):
+        require("distributed", "--workers" if workers is not None else "--scheduler")
+
+
+def _check_sweep_options(
+    base_raw: dict,
+    kind: ScenarioKind,
+    law: str | None,
+    evaluation: str,
+    random_start_count: int | None,
+) -> None:
+    """The evaluation is one a batch has, and the scenario's kind can sweep with these
+    options (random starts: not for a swarm, whose starts come from ``[swarm]``)."""
+    if evaluation not in BATCH_EVALUATIONS:
+        raise ScenarioError(
+            "--evaluation", f"{evaluation!r} is not one of {', '.join(BATCH_EVALUATIONS)}"
+        )
+    kind.check_sweep(law, evaluation, random_start_count)
+    if random_start_count is not None and "swarm" in base_raw:
+        raise ScenarioError(
+            "--random-starts",
+            "a swarm generates its agents' starts from [swarm]: vary swarm.seed or "
+            "swarm.jitter instead (--vary swarm.seed=0:99:100)",
+        )
+
+
+def _planned_rows(
+    base_raw: dict,
+    base: Any,
+    kind: ScenarioKind,
+    axes: list[Axis],
+    random_start_count: int | None,
+    seed: int,
+    yes: bool,
+    on_estimate: Callable[[Work], None] | None,
+) -> list[dict[str, Any]]:
+    """The sweep's rows (every combination of ``axes`` × random starts), once its work is
+    estimated (refused past the limits unless ``yes``) and its varied keys are known."""
+    runs = math.prod(len(a.values) for a in axes) * max(random_start_count or 1, 1)
+    work = kind.work(base, runs)
+    check_size(work, yes)
+    extra = None
+    if random_start_count is not None:
+        extra = random_starts(base, random_start_count, seed)
+    rows = grid_rows(axes, extra)
+    for key in rows[0]:  # an unknown key fails the same way in every row: say so once
+        _check_key(base_raw, key, rows[0][key])
+    if on_estimate is not None:
+        on_estimate(work)
+    return rows
+
+
+def _chunk_tasks(
+    base_raw: dict,
+    rows: list[dict[str, Any]],
+    law: str | None,
+    chunk_size: int,
+    evaluation: str,
+    cache_dir: str | None,
+) -> list[ChunkTask]:
+    """The rows cut into chunks of ``chunk_size``, each a task for an executor."""
+    return [
+        ChunkTask(
+            base_raw,
+            chunk,
+            law=law,
+            chunk_size=min(chunk_size, len(rows)),
+            index=i,
+            options={
+                "evaluation": evaluation,
+                "plugins": plugin_files(),  # a Dask worker loads them before the rows
+                **({"cache_dir": cache_dir} if cache_dir else {}),
+            },
+        )
+        for i, chunk in chunked(rows, chunk_size)
+    ]
+
+
+def _progress_counter(progress: Progress | None, total: int) -> Callable[[int], None]:
+    """``done(n)``: ``n`` more runs are done; tells ``progress`` the runs done so far."""
+    done_runs = 0
+
+    def done(n: int) -> None:
+        nonlocal done_runs
+        done_runs += n
+        if progress is not None:
+            progress(done_runs, total)
+
+    return done
 
 
 def _check_key(base_raw: dict, key: str, value: Any) -> None:
