@@ -11,7 +11,7 @@ the probe warms up (the compile is not timed) and then times
 
 * a single run, ``dualarm.simulate("fig4")`` (the thesis's Figure 4, 134 428 RK4 steps): the
   simulation's own wall time (the trajectory's ``wall_s``) and µs per step;
-* a batch, ``dualarm.batch.run_batch`` of ``--batch`` copies of fig4 to t = 2 s: agent-steps
+* a batch, ``run_batch`` of ``--batch`` copies of fig4 to t = 2 s: agent-steps
   per second of the batched computation (``batch_wall_s``).
 
 The probe uses only the API both trees have. Writes ``results/NAME.json`` (every round of both
@@ -38,7 +38,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PROBE = r"""
 import json, sys
 import dualarm
-from dualarm.batch import run_batch
+try:  # the module of run_batch before the end effectors became a package (older refs)
+    from dualarm.end_effectors.batch import run_batch
+except ImportError:
+    from dualarm.batch import run_batch
 if hasattr(dualarm, "configure"):
     dualarm.configure(compilation_cache=True)
 batch = int(sys.argv[1])

@@ -27,9 +27,9 @@ import numpy as np
 from _common import best_of, lscpu, write
 
 import dualarm as da
-from dualarm.assemble import assemble_system, initial_poses
-from dualarm.closed_loop import batchable_rate, closed_loop_rate
 from dualarm.config import reproducible_isa
+from dualarm.end_effectors.assemble import assemble_system, initial_poses
+from dualarm.end_effectors.run import batchable_rate, closed_loop_rate
 from dualarm.fields.dipolar import split_structure, with_structure
 from dualarm.solvers import rk4_step
 

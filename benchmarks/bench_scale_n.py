@@ -25,8 +25,8 @@ import jax.numpy as jnp
 from _common import best_of, write
 
 import dualarm as da
-from dualarm.assemble import assemble_system, initial_poses, step_control
-from dualarm.closed_loop import initial_neighbours, segment_runner
+from dualarm.end_effectors.assemble import assemble_system, initial_poses, step_control
+from dualarm.end_effectors.run import initial_neighbours, segment_runner
 from dualarm.fields.dipolar import split_structure
 
 da.configure()  # float64 and the reproducible ISA: these use the lower layers directly

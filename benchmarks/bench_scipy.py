@@ -25,8 +25,8 @@ from _common import best_of, write
 from scipy.integrate import solve_ivp
 
 import dualarm as da
-from dualarm.assemble import assemble_system, initial_poses, step_control
-from dualarm.closed_loop import segment_runner
+from dualarm.end_effectors.assemble import assemble_system, initial_poses, step_control
+from dualarm.end_effectors.run import segment_runner
 from dualarm.fields.dipolar import split_structure
 
 da.configure()  # float64 and the reproducible ISA: these use the lower layers directly

@@ -21,8 +21,8 @@ import numpy as np
 from _common import best_of, write
 
 import dualarm as da
-from dualarm.assemble import assemble_system
 from dualarm.config import configure
+from dualarm.end_effectors.assemble import assemble_system
 from dualarm.fields.dipolar import own_gradients
 
 configure()  # float64 and the reproducible ISA: this uses the lower layers directly

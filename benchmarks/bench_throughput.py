@@ -8,7 +8,7 @@ writes results/throughput_<law>.json.
 Two measurements per batch size B, on fig4 variants (leader start jittered, fixed-step RK4,
 dt = 2e-4, every run still running at ``t_end`` so no lane idles):
 
-* ``run_batch``: the public :func:`dualarm.batch.run_batch` (the closed loop with the
+* ``run_batch``: the public :func:`dualarm.end_effectors.batch.run_batch` (the closed loop with the
   feasibility check, clearance monitor and stopping rule on every step), end to end (assembly,
   the batched loop, results) and the batched loop alone (``loop``, its ``batch_wall_s``), for
   both batch evaluations: ``native`` (generated C, :mod:`dualarm.native`, the default where a
@@ -33,9 +33,9 @@ import numpy as np
 from _common import best_of, write
 
 import dualarm as da
-from dualarm.assemble import assemble_system, initial_poses
-from dualarm.batch import run_batch
-from dualarm.closed_loop import batchable_rate, closed_loop_rate
+from dualarm.end_effectors.assemble import assemble_system, initial_poses
+from dualarm.end_effectors.batch import run_batch
+from dualarm.end_effectors.run import batchable_rate, closed_loop_rate
 from dualarm.fields.dipolar import split_structure, with_structure
 from dualarm.solvers import rk4_step
 

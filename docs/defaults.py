@@ -13,12 +13,12 @@ from typing import Any
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
+from dualarm.end_effectors.swarm import SwarmSpec
 from dualarm.fields.obstacles import DEFAULT_SHAPE, ObstacleShape, shape_class, shape_names
 from dualarm.fingers.model import FingerScenario
 from dualarm.grasp.model import GraspScenario
 from dualarm.network.model import NetworkScenario
 from dualarm.scenario import Scenario
-from dualarm.swarm import SwarmSpec
 
 KINDS: list[tuple[str, type[BaseModel]]] = [
     ('end effectors (`kind = "end_effectors"`, the default)', Scenario),

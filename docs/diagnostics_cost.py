@@ -13,8 +13,8 @@ import jax
 import jax.numpy as jnp
 
 import dualarm as da
-from dualarm.analysis import clearances, lyapunov_rate
-from dualarm.assemble import assemble_system, initial_poses
+from dualarm.end_effectors.analysis import clearances, lyapunov_rate
+from dualarm.end_effectors.assemble import assemble_system, initial_poses
 from dualarm.fields.dipolar import lyapunov, split_structure, with_structure
 from dualarm.laws.feedback import feedback
 

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm.batch import run_batch
+from dualarm.end_effectors.batch import run_batch
 from dualarm.scenario_kind import load_scenario
 
 RESULTS = Path(__file__).resolve().parent / "results"

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm.batch import run_batch
+from dualarm.end_effectors.batch import run_batch
 from dualarm.errors import ScenarioError
 from dualarm.scenario_files import load_raw
 from dualarm.scenario_kind import load_scenario
@@ -110,7 +110,7 @@ def random_world(base: dict, rng: np.random.Generator) -> dict:
 
 
 def _formation_rest_points(sc) -> list[np.ndarray]:
-    from dualarm.assemble import edge_map
+    from dualarm.end_effectors.assemble import edge_map
 
     leader = np.array(sc.agents[0].goal)
     out = []

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import dualarm as da
-from dualarm.batch import run_batch
+from dualarm.end_effectors.batch import run_batch
 
 RESULTS = Path(__file__).resolve().parent / "results"
 

@@ -78,6 +78,8 @@ def boundary_oracle(q, center, size, angle, radius) -> tuple[float, bool]:
         best = min(best, float(np.sqrt(np.min(np.sum((pts - q) ** 2, axis=1)))))
         edge, to_q = b - a, q - a
         inside &= bool(edge[0] * to_q[1] - edge[1] * to_q[0] >= 0)
+    if min(size) / 2 - radius <= 0:  # K a segment or a point (a stadium, a circle): no interior
+        inside = best == 0.0
     return best, inside
 
 

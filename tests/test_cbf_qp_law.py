@@ -16,9 +16,9 @@ from hypothesis import strategies as st
 from systems import make_system
 from typer.testing import CliRunner
 
-from dualarm.analysis import clearances
 from dualarm.cli import app
 from dualarm.dynamics import unicycle
+from dualarm.end_effectors.analysis import clearances
 from dualarm.fields.neighbours import make_sensing
 from dualarm.fields.obstacles import ShapeSet, parse_obstacle
 from dualarm.laws import cbf_qp

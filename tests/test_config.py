@@ -136,7 +136,7 @@ with warnings.catch_warnings(record=True) as caught:
     sc = dualarm.load_scenario("fig4", {"solver.t_max": 0.05})
     out["x"] = dualarm.simulate(sc).data["x"].values[-1]
     if "batch" in parts:
-        from dualarm.batch import run_batch
+        from dualarm.end_effectors.batch import run_batch
         jax.config.update("jax_enable_x64", False)
         out["batch"] = np.array(run_batch([sc], evaluation="elementwise")[0]["final"])
     if "loop" in parts:
@@ -165,7 +165,7 @@ def _same_as_this_process(got: dict) -> None:
     np.testing.assert_allclose(got["J"], arm.jacobian(q32), rtol=0, atol=1e-15)
     sc = load_scenario("fig4", {"solver.t_max": 0.05})
     if "batch" in got:
-        from dualarm.batch import run_batch
+        from dualarm.end_effectors.batch import run_batch
 
         final = run_batch([sc], evaluation="elementwise")[0]["final"]
         np.testing.assert_allclose(got["batch"], final, rtol=0, atol=1e-12)

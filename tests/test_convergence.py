@@ -14,9 +14,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import dualarm as da
-from dualarm.assemble import assemble_system
-from dualarm.batch import run_batch
 from dualarm.cli import EXIT_NOT_ARRIVED
+from dualarm.end_effectors.assemble import assemble_system
+from dualarm.end_effectors.batch import run_batch
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import own_gradients
 from dualarm.laws.feedback import feedback

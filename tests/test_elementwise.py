@@ -11,8 +11,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from systems import is_feasible, make_system, poses
 
-from dualarm.closed_loop import closed_loop_rate
 from dualarm.config import reproducible_isa
+from dualarm.end_effectors.run import closed_loop_rate
 from dualarm.fields.dipolar import own_gradients, split_structure, with_structure
 from dualarm.native.elementwise import NotUnrollableError, batch_minor, unrolled
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dualarm import fallback
-from dualarm.closed_loop import native_if_possible
+from dualarm.end_effectors.run import native_if_possible
 from dualarm.fallback import EvaluationFallbackWarning
 from dualarm.native import NativeUnavailableError
 from dualarm.native.elementwise import NotUnrollableError, batch_minor

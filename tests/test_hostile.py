@@ -483,7 +483,7 @@ def test_sigint_keeps_the_partial_run(tmp_path, sent, status, label):
     lines = [line for line in err.splitlines() if line.strip() and not line.startswith("warning:")]
     assert len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith(f"{label}at t = ") and "trajectory.nc" in lines[0], err
-    from dualarm.trajectory import Trajectory
+    from dualarm.end_effectors.trajectory import Trajectory
 
     traj = Trajectory.load(out / "trajectory.nc")
     assert traj.reason == "interrupted"

@@ -9,8 +9,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dualarm.assemble import assemble_system, initial_poses
-from dualarm.batch import run_batch
+from dualarm.end_effectors.assemble import assemble_system, initial_poses
+from dualarm.end_effectors.batch import run_batch
 from dualarm.laws.feedback import feedback
 from dualarm.laws.modulated import (
     MARGIN,
@@ -180,8 +180,8 @@ def test_arrives_without_collision_from_random_starts_in_a_mixed_world(seed):
 
 
 def _causes(scenario, finals):
+    from dualarm.end_effectors.outcome import stall_causes
     from dualarm.fields.dipolar import split_structure
-    from dualarm.outcome import stall_causes
 
     sys = assemble_system(scenario)
     numbers, structure = split_structure(

@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from dualarm import fallback
 from dualarm.cli import app
-from dualarm.closed_loop import closed_loop_rate
+from dualarm.end_effectors.run import closed_loop_rate
 from dualarm.errors import ScenarioError
 from dualarm.fallback import EvaluationFallbackWarning
 from dualarm.fields.dipolar import split_structure, with_structure
@@ -197,7 +197,7 @@ def test_fig4_native_takes_the_same_steps_as_the_array_code():
 
 @pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_without_a_compiler_auto_falls_back_and_native_says_why(monkeypatch):
-    from dualarm.batch import run_batch
+    from dualarm.end_effectors.batch import run_batch
     from dualarm.scenario_kind import load_scenario
 
     monkeypatch.setenv("DUALARM_CC", "/nonexistent/cc")
@@ -220,7 +220,7 @@ def test_without_a_compiler_auto_falls_back_and_native_says_why(monkeypatch):
 
 @pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_a_scenario_without_a_c_translation_falls_back():
-    from dualarm.batch import run_batch
+    from dualarm.end_effectors.batch import run_batch
     from dualarm.scenario_kind import load_scenario
 
     # a sensing radius builds cell lists (a sort): no C rule, so auto uses XLA

@@ -19,12 +19,12 @@ from typer.testing import CliRunner
 
 import dualarm as da
 from dualarm.cli import app
+from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.extend import Law, LawOutput, desired_heading, own_gradients, unregister_law
 from dualarm.fields.obstacles import shape_names, unregister_shape
 from dualarm.laws.registry import law_name_of, law_named, law_names
 from dualarm.plugins import unload_plugin_files
 from dualarm.scenario_kind import registered_kinds, unregister_kind
-from dualarm.trajectory import Trajectory
 
 PLUGIN = Path(__file__).parent / "plugin_examples" / "demo_plugin.py"
 KIND = Path(__file__).parent / "plugin_examples" / "demo_kind.py"

@@ -11,6 +11,7 @@ import xarray as xr
 from pydantic import Field
 
 import dualarm as da
+from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import own_gradients
 from dualarm.laws.heading import desired_heading
@@ -34,7 +35,6 @@ from dualarm.scenario_kind import (
     registered_kinds,
     unregister_kind,
 )
-from dualarm.trajectory import Trajectory
 
 
 def test_builtin_laws_and_kinds_are_registered():

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import dualarm as da
-from dualarm.analysis import clearances, min_clearance, neighbour_overflow
-from dualarm.assemble import assemble_system, initial_poses, step_control
-from dualarm.closed_loop import segment_runner
+from dualarm.end_effectors.analysis import clearances, min_clearance, neighbour_overflow
+from dualarm.end_effectors.assemble import assemble_system, initial_poses, step_control
+from dualarm.end_effectors.run import segment_runner
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import (
     navigation_function,

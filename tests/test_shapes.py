@@ -15,8 +15,8 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from dualarm.assemble import assemble_system
 from dualarm.cli import app
+from dualarm.end_effectors.assemble import assemble_system
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import navigation_function, own_gradients, own_gradients_autodiff
 from dualarm.fields.holonomic import finger_navigation_function

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import dualarm as da
-from dualarm.trajectory import Trajectory
+from dualarm.end_effectors.trajectory import Trajectory
 
 
 def assert_reached(traj: Trajectory, pos_tol=1e-3, head_tol=1e-2):

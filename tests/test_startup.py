@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from dualarm.angles import wrap_angle, wrap_angle_np
+from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.scenario_kind import load_scenario
-from dualarm.trajectory import Trajectory
 
 HEAVY = ("xarray", "pandas", "matplotlib", "dask", "distributed", "scipy", "plotly", "mujoco")
 

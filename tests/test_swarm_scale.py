@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 
 import dualarm as da
-from dualarm.analysis import clearances, diagnostics, per_agent_clearance
-from dualarm.assemble import assemble_system, initial_poses, step_control
-from dualarm.closed_loop import initial_neighbours, segment_runner
+from dualarm.end_effectors.analysis import clearances, diagnostics, per_agent_clearance
+from dualarm.end_effectors.assemble import assemble_system, initial_poses, step_control
+from dualarm.end_effectors.run import initial_neighbours, segment_runner
+from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.fields import verlet
 from dualarm.fields.dipolar import split_structure
 from dualarm.solvers import REASONS, rk4_step, rk4_step_looped
-from dualarm.trajectory import Trajectory
 
 build_j = jax.jit(verlet.build)
 usable_j = jax.jit(verlet.usable_at)

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from dualarm.batch import batched_runner
 from dualarm.cli import app
+from dualarm.end_effectors.batch import batched_runner
 from dualarm.errors import ScenarioError
 from dualarm.native import unavailable_reason
 from dualarm.scenario_kind import load_scenario
@@ -107,7 +107,7 @@ def test_each_row_equals_its_single_run(k_sweep):
 
 @pytest.mark.slow  # cold: 5–11 s; the default suite's 5 minutes
 def test_a_sweep_over_other_values_reuses_the_compiled_code():
-    from dualarm.assemble import assemble_system
+    from dualarm.end_effectors.assemble import assemble_system
     from dualarm.fields.dipolar import split_structure
 
     structure = split_structure(assemble_system(load_scenario("fig4_first")))[1]
@@ -276,7 +276,7 @@ def test_cli_bad_input_exits_2(args, field):
 
 
 def test_run_batch_rows_equal_single_runs():
-    from dualarm.batch import run_batch
+    from dualarm.end_effectors.batch import run_batch
 
     # CHUNK runs of the sweep's shapes: the compiled batched runner is shared with the sweeps
     scs = [
@@ -294,7 +294,7 @@ def test_run_batch_rows_equal_single_runs():
 def test_stacked_assembly_equals_assembling_each_run():
     """Chunks and batches build their arrays in one pass (assemble_systems): the same
     arrays, dtypes and shapes as stacking every run's own system."""
-    from dualarm.assemble import assemble_system, assemble_systems
+    from dualarm.end_effectors.assemble import assemble_system, assemble_systems
 
     for name, rows in (
         ("fig4_first", [{"field.k": k, "field.Kc": 1e-3 * k} for k in (4.0, 5.0, 6.0)]),

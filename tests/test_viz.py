@@ -18,7 +18,7 @@ from PIL import Image
 from typer.testing import CliRunner
 
 from dualarm.cli import app
-from dualarm.trajectory import Trajectory
+from dualarm.end_effectors.trajectory import Trajectory
 
 runner = CliRunner()
 

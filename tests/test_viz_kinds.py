@@ -13,9 +13,9 @@ from PIL import Image
 from typer.testing import CliRunner
 
 from dualarm.cli import app
+from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.scenario_files import builtin_names
 from dualarm.scenario_kind import kind_named, load_scenario
-from dualarm.trajectory import Trajectory
 from dualarm.viz.common import drawing_of, scenario_drawing
 
 runner = CliRunner()

@@ -29,8 +29,9 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from dualarm.batch import run_batch
     from dualarm.config import configure
+    from dualarm.end_effectors.batch import run_batch
+    from dualarm.end_effectors.trajectory import Trajectory
     from dualarm.errors import ScenarioError
     from dualarm.fields.obstacles import shape_names
     from dualarm.laws.registry import law_names
@@ -39,21 +40,21 @@ if TYPE_CHECKING:
     from dualarm.scenario_kind import kind_names, load_scenario
     from dualarm.simulation import simulate
     from dualarm.sweep.run import run_sweep
-    from dualarm.trajectory import RunRecord, Trajectory, load_run
+    from dualarm.trajectory import RunRecord, load_run
 
 # name → the module that defines it
 _HOMES = {
     "Scenario": "dualarm.scenario",
     "ScenarioError": "dualarm.errors",
     "RunRecord": "dualarm.trajectory",
-    "Trajectory": "dualarm.trajectory",
+    "Trajectory": "dualarm.end_effectors.trajectory",
     "builtin_names": "dualarm.scenario_files",
     "configure": "dualarm.config",
     "kind_names": "dualarm.scenario_kind",
     "law_names": "dualarm.laws.registry",
     "load_run": "dualarm.trajectory",
     "load_scenario": "dualarm.scenario_kind",
-    "run_batch": "dualarm.batch",
+    "run_batch": "dualarm.end_effectors.batch",
     "run_sweep": "dualarm.sweep.run",
     "shape_names": "dualarm.fields.obstacles",
     "simulate": "dualarm.simulation",

@@ -4,7 +4,7 @@ Importing dualarm changes nothing in the process. The command line calls :func:`
 first; every public entry point that computes applies the same settings silently before it
 runs (:func:`apply_settings`, or the decorator :func:`computes_in_float64`):
 :func:`dualarm.simulate`, the sweeps (:func:`dualarm.sweep.run.run_sweep`, a Dask worker's
-chunk), :func:`dualarm.batch.run_batch`, the field pictures, the robots' kinematics
+chunk), :func:`dualarm.end_effectors.batch.run_batch`, the field pictures, the robots' kinematics
 (``Chain``) and the closed loop (``LoopProblem``, ``plan_robot``, ``drive``, the random arm
 starts), so each computes in float64 whatever the caller did first. The test suite calls
 :func:`configure` in ``tests/conftest.py``. A program that uses the lower layers directly

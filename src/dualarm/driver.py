@@ -5,7 +5,7 @@ A run is integrated in segments (pauses of :func:`~dualarm.solvers.integrate`, n
 they never change the steps) so that a progress callback can report, the stall detector's mark
 is carried from segment to segment (:meth:`StepControl.carried`), Ctrl-C keeps every segment
 integrated so far, and a fault keeps what was computed up to it. Kinds differ only in the
-runner they pass: end effectors (:mod:`dualarm.closed_loop`: XLA, generated C or entry by
+runner they pass: end effectors (:mod:`dualarm.end_effectors.run`: XLA, generated C or entry by
 entry, through the executable cache), fingers and networks (their law (5.3) / (5.2) through
 the same cache).
 """

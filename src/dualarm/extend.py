@@ -30,6 +30,7 @@ a :class:`Law` instance wherever it takes a law's name: ``dualarm.simulate(sc, l
 
 from __future__ import annotations
 
+from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import DipolarSystem, OwnGradient, own_gradients
 from dualarm.fields.obstacles import Length, ObstacleShape, Vector, register_shape, unregister_shape
@@ -40,7 +41,7 @@ from dualarm.plugins import ENTRY_POINT_GROUP, load_entry_points, load_plugin_fi
 from dualarm.scenario import StrictModel
 from dualarm.scenario_kind import ScenarioKind, SweepColumns, register_kind, unregister_kind
 from dualarm.solvers import CONVERGED, REASONS, TIME_LIMIT
-from dualarm.trajectory import RunRecord, Trajectory
+from dualarm.trajectory import RunRecord
 
 __all__ = [
     "CONVERGED",

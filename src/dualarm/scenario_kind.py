@@ -27,8 +27,8 @@ from dualarm.scenario_files import (
 )
 from dualarm.work import Work, choose_evaluation, estimate
 
-# a run of the kind (dualarm.trajectory.Trajectory or a subclass; the trajectory module
-# imports this one, so it is not named here)
+# a run of the kind (a dualarm.trajectory.RunRecord; that module imports this one, so it is
+# not named here)
 Trajectory = Any
 ProgressCallback = Callable[[float, float], None]
 

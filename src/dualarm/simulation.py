@@ -1,7 +1,7 @@
 """One entry point for every kind of scenario: ``simulate(scenario) -> Trajectory``.
 
 The scenario's kind (:mod:`dualarm.kinds`) runs it: end effectors in closed loop
-(:mod:`dualarm.closed_loop`), the fingers of a hand, a neighbour network, a grasp.
+(:mod:`dualarm.end_effectors.run`), the fingers of a hand, a neighbour network, a grasp.
 """
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ from pathlib import Path
 from typing import Any
 
 from dualarm.config import computes_in_float64
+from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.laws.registry import Law, law_name_of
 from dualarm.scenario_kind import ProgressCallback, kind_of, load_scenario
-from dualarm.trajectory import Trajectory
 
 
 @computes_in_float64
@@ -30,7 +30,7 @@ def simulate(
     ``scenario``: a validated scenario of any kind, a built-in name (``"fig4"``), a TOML path
     or a raw dict. ``law``: a name or a :class:`~dualarm.laws.registry.Law` (registered on
     first use). ``law``, ``solver``, ``theta_nh``, ``evaluation``: see
-    :func:`dualarm.closed_loop.simulate_end_effectors` (kinds that take none of them refuse
+    :func:`dualarm.end_effectors.run.simulate_end_effectors` (kinds that take none of them refuse
     them with a clear error). ``progress`` is called as ``progress(t, t_max)``.
     """
     if isinstance(scenario, str | Path | dict):

@@ -19,8 +19,8 @@ from dualarm.outputs import FIGURE_SUFFIXES, check_dir, check_file
 from dualarm.work import Work, check_size
 
 if TYPE_CHECKING:
+    from dualarm.end_effectors.trajectory import Trajectory
     from dualarm.robot.run import RobotRun
-    from dualarm.trajectory import Trajectory
 
 # `dualarm run` exit status when the run did not arrive (see --allow-unconverged)
 EXIT_NOT_ARRIVED = 3

@@ -27,7 +27,7 @@ from dualarm.laws.gradient import finger_velocities
 from dualarm.rows import pad_rows, stack_trees
 from dualarm.scenario_files import scenario_to_toml
 from dualarm.solvers import REASONS, StepControl, integrate
-from dualarm.trajectory import Trajectory, finite_or_none
+from dualarm.trajectory import RunRecord, finite_or_none
 
 CONSTRAINTS = ("max_distance", "min_distance", "angle")
 OBJECT = "object"  # the margin to the grasped object's surface, where there is one
@@ -137,7 +137,7 @@ def _diagnostics(fs: FingerSystem, states: jax.Array):
     return jax.vmap(one)(states)
 
 
-def margin_run_summary(traj: Trajectory, kind: str) -> dict[str, Any]:
+def margin_run_summary(traj: RunRecord, kind: str) -> dict[str, Any]:
     """The summary keys shared by every run whose constraints are margins (fingers, networks):
     the run's outcome, V at both ends, and the smallest margin of each constraint kind."""
     d = traj.data
@@ -198,7 +198,7 @@ def simulate_fingers(sc: FingerScenario, progress=None) -> FingerTrajectory:
     )
 
 
-class FingerTrajectory(Trajectory):
+class FingerTrajectory(RunRecord):
     """Fingers of one hand: ``offset`` (hand frame) and ``position`` (world) over
     (time, finger, axis), ``phi`` (time, finger), ``margin`` (time, finger, constraint)."""
 

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydantic import ValidationError
 
-from dualarm.closed_loop import simulate_end_effectors
+from dualarm.end_effectors.run import simulate_end_effectors
 from dualarm.errors import ScenarioError
 from dualarm.fingers.model import Finger
 from dualarm.fingers.run import CONSTRAINTS, FingerTrajectory, simulate_fingers

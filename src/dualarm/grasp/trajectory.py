@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from dualarm.trajectory import Trajectory
+from dualarm.end_effectors.trajectory import Trajectory
 
 REST_SPEED = 1e-4  # m/s: a fingertip pressed against the object is at rest below this
 

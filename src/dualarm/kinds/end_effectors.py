@@ -10,15 +10,15 @@ from typing import Any
 
 import numpy as np
 
-from dualarm.batch import run_end_effector_rows
-from dualarm.closed_loop import simulate_end_effectors
+from dualarm.end_effectors.batch import run_end_effector_rows
+from dualarm.end_effectors.run import simulate_end_effectors
+from dualarm.end_effectors.swarm import expand_swarm
+from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.errors import ScenarioError
 from dualarm.laws.registry import law_names
 from dualarm.run_summary import run_summary_lines
 from dualarm.scenario import Scenario, check_feasible_start, check_well_posed
 from dualarm.scenario_kind import ScenarioKind, SweepColumns, register_kind
-from dualarm.swarm import expand_swarm
-from dualarm.trajectory import Trajectory
 
 
 class EndEffectors(ScenarioKind):

@@ -53,7 +53,7 @@ barrier row it *is* the QP's solution (it solves the box-only relaxation and is 
 solver is called for that agent, and in a single run no host call is made at all while no
 agent needs one (under ``vmap`` the :func:`jax.lax.cond` becomes a select, so a batch calls
 the host at every evaluation). The generated C cannot translate a host callback, so this law
-runs as XLA code (:func:`dualarm.closed_loop.native_if_possible` warns once and falls back;
+runs as XLA code (:func:`dualarm.end_effectors.run.native_if_possible` warns once and falls back;
 a batch's entry-by-entry evaluation cannot unroll the ``cond`` and runs as a plain ``vmap``).
 Executables with a host callback cannot be serialized, so every process compiles it anew.
 

@@ -26,7 +26,7 @@ from dualarm.network.system import edge_errors, network_of
 from dualarm.rows import pad_rows, stack_trees
 from dualarm.scenario_files import scenario_to_toml
 from dualarm.solvers import REASONS, StepControl, integrate
-from dualarm.trajectory import Trajectory, finite_or_none
+from dualarm.trajectory import RunRecord, finite_or_none
 
 EXTENDED = ("max_distance", "min_distance", "angle")
 
@@ -98,7 +98,7 @@ def simulate_network(sc, progress=None) -> NetworkTrajectory:
     )
 
 
-class NetworkTrajectory(Trajectory):
+class NetworkTrajectory(RunRecord):
     """``position`` over (time, agent, axis), ``phi`` (time, agent), per edge ``margin``
     (time, edge, constraint) and ``edge_error`` (time, edge)."""
 

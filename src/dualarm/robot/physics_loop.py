@@ -34,8 +34,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from dualarm.assemble import assemble_system
 from dualarm.config import computes_in_float64
+from dualarm.end_effectors.assemble import assemble_system
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import split_structure
 from dualarm.fingers.run import finger_system

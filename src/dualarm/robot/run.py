@@ -14,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from dualarm.assemble import edge_map
 from dualarm.config import apply_settings, computes_in_float64
+from dualarm.end_effectors.assemble import edge_map
 from dualarm.errors import ScenarioError
 from dualarm.extras import require
 from dualarm.robot.models import arm_pair

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from dualarm.batch import BATCH_EVALUATIONS
 from dualarm.config import apply_settings
+from dualarm.end_effectors.batch import BATCH_EVALUATIONS
 from dualarm.errors import ScenarioError
 from dualarm.extras import require
 from dualarm.laws.registry import Law, law_name_of

@@ -10,11 +10,11 @@ from typing import Any
 
 import numpy as np
 
+from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.errors import ScenarioError
 from dualarm.outputs import check_file
 from dualarm.scenario_kind import kind_of as scenario_kind_of
 from dualarm.scenario_kind import kind_of_data
-from dualarm.trajectory import Trajectory
 from dualarm.viz.obstacle_outlines import circle_tuples
 from dualarm.viz.plot import AGENT_COLOURS
 

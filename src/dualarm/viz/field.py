@@ -238,7 +238,7 @@ def arm_extent(sc, traj=None) -> tuple[np.ndarray, np.ndarray]:
 
 
 def arm_slice(sc, P: np.ndarray, i: int, name: str, t: float, extent, n: int = 160) -> FieldSlice:
-    from dualarm.assemble import assemble_system
+    from dualarm.end_effectors.assemble import assemble_system
 
     sys = assemble_system(sc)
     (x0, x1), (y0, y1) = extent
@@ -402,7 +402,7 @@ def arm_field_slice(
 ) -> FieldSlice:  # fmt: skip
     """An end effector of ``arms``, or (a grasp ``sc``) a finger named ``hand.finger`` — in
     the plane, or (``fingers_3d``) in its hand's frame as the run placed the object."""
-    from dualarm.assemble import initial_poses
+    from dualarm.end_effectors.assemble import initial_poses
 
     if traj is None:
         P = initial_poses(arms)

@@ -18,7 +18,7 @@ from dualarm.outputs import atomic_file
 from dualarm.viz.obstacle_outlines import circle_tuples, shape_outlines
 
 if TYPE_CHECKING:
-    from dualarm.trajectory import Trajectory
+    from dualarm.end_effectors.trajectory import Trajectory
 
 AGENT_COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta", "olive", "teal"]
 MAX_NAMED = 8  # beyond this many agents (a swarm) the legends name no agent individually

@@ -11,10 +11,10 @@ import numpy as np
 
 from dualarm.config import enable_compilation_cache
 from dualarm.console import plain, progress_bar
+from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.errors import ScenarioError
 from dualarm.scenario_kind import kind_of, load_scenario
 from dualarm.simulation import simulate
-from dualarm.trajectory import Trajectory
 from dualarm.viz.common import (
     check_drawable,
     check_output,

@@ -18,12 +18,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from dualarm import executables
-from dualarm.analysis import diagnostics, min_clearance, neighbour_overflow, prepare_diagnostics
 from dualarm.angles import wrap_angle
 from dualarm.arrays import Array
-from dualarm.assemble import assemble_system, initial_poses, step_control
 from dualarm.driver import Driven, ProgressCallback, SegmentCall, drive, segment_plan
 from dualarm.dynamics import unicycle
+from dualarm.end_effectors.analysis import (
+    diagnostics,
+    min_clearance,
+    neighbour_overflow,
+    prepare_diagnostics,
+)
+from dualarm.end_effectors.assemble import assemble_system, initial_poses, step_control
+from dualarm.end_effectors.outcome import stall_causes
+from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.errors import ScenarioError
 from dualarm.fallback import warn_fallback
 from dualarm.fields import verlet
@@ -39,10 +46,8 @@ from dualarm.laws.heading import THETA_NH_READINGS
 from dualarm.laws.registry import law_names
 from dualarm.native import NativeUnavailableError, native, preferred
 from dualarm.native.elementwise import NotUnrollableError, batch_minor
-from dualarm.outcome import stall_causes
 from dualarm.scenario import Scenario
 from dualarm.solvers import REASONS, SOLVERS, STALLED, StepContext, StepControl, integrate
-from dualarm.trajectory import Trajectory
 
 
 @functools.partial(jax.jit, static_argnames=("law", "reading"))

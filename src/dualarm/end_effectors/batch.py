@@ -15,18 +15,18 @@ import jax
 import numpy as np
 
 from dualarm.angles import wrap_angle
-from dualarm.assemble import assemble_systems, initial_poses, step_control
-from dualarm.closed_loop import (
+from dualarm.config import apply_settings
+from dualarm.end_effectors.assemble import assemble_systems, initial_poses, step_control
+from dualarm.end_effectors.outcome import arrived, stall_causes
+from dualarm.end_effectors.run import (
     native_if_possible,
     native_or_error,
     native_runner,
     segment_runner,
 )
-from dualarm.config import apply_settings
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import agent_goals, split_structure
 from dualarm.laws.registry import Law, law_name_of
-from dualarm.outcome import arrived, stall_causes
 from dualarm.rows import pad_rows, stack_trees
 from dualarm.scenario import Scenario
 from dualarm.solvers import REASONS, STALLED
@@ -37,7 +37,8 @@ BATCH_EVALUATIONS = ("auto", "native", "elementwise", "array")
 
 @functools.lru_cache(maxsize=32)
 def batched_runner(law: str, reading: str, method: str, structure, entrywise: bool = True):
-    """The closed loop of :mod:`dualarm.closed_loop`, ``vmap``-ped over runs, final state only.
+    """The closed loop of :mod:`dualarm.end_effectors.run`, ``vmap``-ped over runs, final state
+    only.
 
     Takes the numbers of :func:`~dualarm.fields.dipolar.split_structure` (stacked); every run
     shares ``structure``. ``entrywise``: XLA entry by entry (few agents), else as arrays.
@@ -79,7 +80,7 @@ def end_effector_runner(
 
 def row_outcomes(scenarios, numbers, structure, final, status, law: str):
     """Per run: the stall causes as one string (``agent: cause`` pairs, "" if none) and whether
-    it arrived (:func:`dualarm.outcome.arrived`)."""
+    it arrived (:func:`dualarm.end_effectors.outcome.arrived`)."""
     first = next(s for s in scenarios if s is not None)
     names = [a.name for a in first.agents]
     causes: list[list] = [[None] * len(names) for _ in scenarios]
