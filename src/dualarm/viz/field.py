@@ -446,6 +446,19 @@ def _phi_label(psi: float) -> str:
 
 
 def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | None = None):
+    """φ of one agent over a plane (:class:`FieldSlice`), drawn; written to ``path``."""
+    fig, ax = _field_background(fsl)
+    _field_obstacles(ax, fsl)
+    _field_others(ax, fsl)
+    _field_marks(ax, fsl)
+    _field_frame(ax, fsl, title)
+    from dualarm.viz.plot import finish_figure
+
+    return finish_figure(fig, path)
+
+
+def _field_background(fsl: FieldSlice):
+    """The figure: φ's rank as colours, its level lines, −∇φ streamlines, the colour bar."""
     rank = fsl.phi_rank()
     ratio = np.ptp(fsl.v) / max(np.ptp(fsl.u), 1e-12)
     fig, ax = plt.subplots(figsize=(7.6, float(np.clip(1.3 + 5.6 * ratio, 3.6, 8.0))))
@@ -476,12 +489,21 @@ def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | Non
         bar.set_ticks(qs)  # type: ignore[arg-type]  # any array of floats; the stubs say Sequence
         bar.set_ticklabels([_phi_label(ok[int(q * (ok.size - 1))]) for q in qs])
     bar.set_label(f"φ_{fsl.agent} (colour = its rank over the picture)", fontsize=8)
+    return fig, ax
+
+
+def _field_obstacles(ax, fsl: FieldSlice) -> None:
+    """Obstacles drawn over the field (φ is undefined inside them)."""
     for k, (cx, cy, r) in enumerate(fsl.circles):
         label = "obstacle (inside: φ undefined)" if k == 0 else None
         ax.add_patch(plt.Circle((cx, cy), r, fc="0.86", ec="blue", lw=1.5, label=label, zorder=2))
     for k, (xs, ys) in enumerate(fsl.shapes):
         label = "obstacle (inside: φ undefined)" if k == 0 and not fsl.circles else None
         ax.fill(xs, ys, fc="0.86", ec="blue", lw=1.5, label=label, zorder=2)
+
+
+def _field_others(ax, fsl: FieldSlice) -> None:
+    """The other agents, frozen where they are, with their headings; the regions' outlines."""
     for x, y, th, name in fsl.others:
         ax.plot(x, y, "o", color="darkorange", ms=6)
         if np.isfinite(th):
@@ -507,6 +529,10 @@ def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | Non
         )
     for xs, ys in fsl.outlines:
         ax.plot(xs, ys, "b-", lw=1.2)
+
+
+def _field_marks(ax, fsl: FieldSlice) -> None:
+    """The hand, the pseudo-obstacle's line, the goal and the agent itself."""
     span = max(np.ptp(fsl.u), np.ptp(fsl.v))
     if fsl.hand is not None:
         hx, hy, hth = fsl.hand
@@ -552,6 +578,10 @@ def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | Non
                 scale=1 / (0.07 * span),
                 width=0.006,
             )
+
+
+def _field_frame(ax, fsl: FieldSlice, title: str | None) -> None:
+    """Limits, equal aspect, axis labels, the legend below the picture, the title."""
     ax.set_xlim(fsl.u[0], fsl.u[-1])
     ax.set_ylim(fsl.v[0], fsl.v[-1])
     ax.set_aspect("equal")
@@ -566,9 +596,6 @@ def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | Non
         + f"\n{fsl.note}",
         fontsize=10,
     )
-    from dualarm.viz.plot import finish_figure
-
-    return finish_figure(fig, path)
 
 
 __all__ = ["FieldSlice", "plot_field", "slice_at"]

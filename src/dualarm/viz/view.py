@@ -13,7 +13,7 @@ import html
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,9 @@ from dualarm.viz.common import (
 )
 from dualarm.viz.obstacle_outlines import shape_outlines
 from dualarm.viz.outlines import cone_lines
+
+if TYPE_CHECKING:
+    from dualarm.viz.field import FieldSlice
 
 SUFFIXES = (".html", ".htm")
 DIV_ID = "dualarm-plot"
@@ -253,8 +256,20 @@ def _field_panel(
 ) -> list[float]:
     """φ of ``agent`` at ``field_times`` frames, coloured by rank; returns the field's time
     shown at every frame."""
-    import plotly.graph_objects as go
+    slices, ranks, nearest = _field_slices(b, traj, sc, drawing, agent, field_times, resolution)
+    _field_heat(b, slices, ranks, nearest)
+    _field_overlays(b, slices, nearest)
+    first = slices[0]
+    b.fig.update_xaxes(range=[first.u[0], first.u[-1]], title_text=first.labels[0], row=1, col=2)
+    b.fig.update_yaxes(range=[first.v[0], first.v[-1]], title_text=first.labels[1], row=1, col=2)
+    field_axes = b.fig.get_subplot(1, 2)
+    b.fig.update_yaxes(scaleanchor=field_axes.yaxis.anchor, scaleratio=1, row=1, col=2)
+    return [float(slices[m].time) for m in nearest]
 
+
+def _field_slices(b: PageBuilder, traj, sc, drawing, agent: str, field_times: int, resolution: int):
+    """The field at ``field_times`` of the page's frames, its ranks pooled over all of them
+    (one colour scale), and the slice nearest in time to every frame."""
     from dualarm.viz.field import arm_extent, rank_of, slice_at
 
     t = traj.data.time.values
@@ -279,6 +294,15 @@ def _field_panel(
     ]
     nearest = [int(np.argmin(np.abs(t[keys] - t[k]))) for k in b.idx]
 
+    return slices, ranks, nearest
+
+
+def _field_heat(
+    b: PageBuilder, slices: list[FieldSlice], ranks: list[np.ndarray], nearest: list[int]
+) -> None:
+    """The rank of φ as a heat map that follows the frames."""
+    import plotly.graph_objects as go
+
     def heat(n, k):
         s, z = slices[nearest[n]], ranks[nearest[n]]
         return {
@@ -299,6 +323,12 @@ def _field_panel(
         col=2,
         frame_data=heat,
     )
+
+
+def _field_overlays(b: PageBuilder, slices: list[FieldSlice], nearest: list[int]) -> None:
+    """Obstacles, the pseudo-obstacle's line, the regions' outlines, the goal and the agent."""
+    import plotly.graph_objects as go
+
     first = slices[0]
     for cx, cy, r in first.circles:
         xs, ys = _circle(cx, cy, r)
@@ -354,11 +384,6 @@ def _field_panel(
             "y": [slices[nearest[n]].position[1]],  # type: ignore[index]
         },
     )
-    b.fig.update_xaxes(range=[first.u[0], first.u[-1]], title_text=first.labels[0], row=1, col=2)
-    b.fig.update_yaxes(range=[first.v[0], first.v[-1]], title_text=first.labels[1], row=1, col=2)
-    field_axes = b.fig.get_subplot(1, 2)
-    b.fig.update_yaxes(scaleanchor=field_axes.yaxis.anchor, scaleratio=1, row=1, col=2)
-    return [float(slices[m].time) for m in nearest]
 
 
 def _time_panels(b: PageBuilder, traj, drawing) -> None:
