@@ -99,170 +99,230 @@ def pair_named(name: str) -> ArmPair:
     return _PAIRS[name]
 
 
+@dataclass(frozen=True)
+class TickParts:
+    """What a compiled tick closes over, fixed per :class:`ControllerShape`."""
+
+    shape: ControllerShape
+    chains: list  # each agent's arm (robot.chains.Chain)
+    steps: list  # each arm's resolved rate (robot.resolved_rate.rate_terms)
+    heading_axis: Any  # the tool axis the agent's heading is measured along
+    R0: Any  # the tool orientation at heading 0
+    hand: Any
+    extra: np.ndarray  # rows of the twist the agent does not control
+    holds_extra: bool  # the arm's task holds some of them (the spatial pair)
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.shape.sides)
+
+
 def tick_function(shape: ControllerShape):
-    """``tick(inputs: TickInputs, constants: TickConstants) → (buf, outputs)`` (jittable)."""
+    """``tick(inputs: TickInputs, constants: TickConstants) → (buf, outputs)`` (jittable):
+    1. sense, 2. decide, 3. saturate, 4.–5. resolve and act per arm, then the fingers."""
     pair = pair_named(shape.pair)
     task = pair.task
     chains = [pair.arms[s] for s in shape.sides]
-    steps = [rate_terms(c, task, pair.params) for c in chains]
-    heading_axis = jnp.asarray(task.R0.T @ np.array([1.0, 0.0, 0.0]))
-    R0 = jnp.asarray(task.R0)
-    rows = np.array(task.rows)
-    n_agents = len(shape.sides)
-    hand = pair.hand
     extra = np.setdiff1d(np.arange(6), np.array([0, 1, 5]))  # rows the agent does not control
-    holds_extra = len(np.intersect1d(rows, extra)) > 0
-
-    def rz(th):
-        c, s = jnp.cos(th), jnp.sin(th)
-        z, o = jnp.zeros_like(th), jnp.ones_like(th)
-        return jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])])
-
-    def planar_pose(T):
-        fwd = T[:3, :3] @ heading_axis
-        return jnp.stack([T[0, 3], T[1, 3], jnp.arctan2(fwd[1], fwd[0])])
+    parts = TickParts(
+        shape=shape,
+        chains=chains,
+        steps=[rate_terms(c, task, pair.params) for c in chains],
+        heading_axis=jnp.asarray(task.R0.T @ np.array([1.0, 0.0, 0.0])),
+        R0=jnp.asarray(task.R0),
+        hand=pair.hand,
+        extra=extra,
+        holds_extra=len(np.intersect1d(np.array(task.rows), extra)) > 0,
+    )
 
     def tick(x: TickInputs, c: TickConstants):
         sys = with_structure(c.numbers, shape.structure)
-        q = x.q
-        # 1. sense: each viewer's own noisy view, delay_ticks old
-        pose = jnp.stack([planar_pose(ch.fk(q[a])) for a, ch in enumerate(chains)])  # (A, 3)
-        views = pose[None, :, :] + x.noise  # (A viewer, A seen, 3)
-        views = views.at[..., 2].set(wrap_angle(views[..., 2]))
-        buf = jnp.where(
-            x.fill > 0,
-            jnp.broadcast_to(views, x.buf.shape),
-            jnp.concatenate([x.buf[1:], views[None]]),
-        )
-        seen = buf[0]
-
-        # 2. decide, decentralized: agent i's row of the law on agent i's view only — the
-        # other hand as sensed and (option) the other arm's links, sensed from its joint
-        # angles, as capsule obstacles of agent i's field (projected on the agents' plane)
-        links = [arm_capsules(ch, jax.lax.stop_gradient(q[a]), hand) for a, ch in enumerate(chains)]
-        far = (1.0 - c.arm_obstacles[0]) * FAR_AWAY  # off: the capsules moved out of reach
-        link_sets = [
-            {
-                "a": links[1 - i][0][:, 0, :2] + far,
-                "b": links[1 - i][0][:, 1, :2] + far,
-                "radius": links[1 - i][1] + chains[i].link_radius + c.arm_obstacles[1],
-            }
-            for i in range(n_agents)
-        ]
-
-        def agent_input(P_view, i, capsules):
-            out = feedback(with_capsules(sys, capsules), P_view, shape.law, shape.reading)
-            return out.u[i], out.omega[i], out.branch[i]
-
-        stacked = jax.tree.map(lambda *v: jnp.stack(v), *link_sets)
-        u_raw, w_raw, branch = jax.vmap(agent_input)(seen, jnp.arange(n_agents), stacked)
-        # 3. saturate: one factor for u and ω keeps the path's curvature
-        scale = jnp.maximum(
-            1.0, jnp.maximum(jnp.abs(u_raw) / c.limits[:, 0], jnp.abs(w_raw) / c.limits[:, 1])
-        )
-        u, w = u_raw / scale, w_raw / scale
-        own_heading = jnp.stack([seen[i, i, 2] for i in range(n_agents)])
-        ob_ends, ob_radii, weight, d0, k_c = c.avoid
-        res: dict[str, list] = {k: [] for k in (
-            "qdot", "manipulability", "damping", "twist_cmd", "hold_error", "clearance",
-            "repulsion", "pressing", "q_cmd", "ctrl",
-        )}  # fmt: skip
-        for a, step in enumerate(steps):
-            # 4. resolve. Under the law the reference is the measured pose (feedback only on
-            # the rows the agent does not control); holding, the latched pose, no feed-forward
-            ref = jnp.where(x.hold > 0, x.hold_pose[a], pose[a])
-            p_d = jnp.stack([ref[0], ref[1], x.height])
-            R_d = rz(ref[2]) @ R0
-            cs, sn = jnp.cos(own_heading[a]), jnp.sin(own_heading[a])
-            z = jnp.zeros(())
-            twist = jnp.stack([u[a] * cs, u[a] * sn, z, z, z, w[a]]) * (1.0 - x.hold)
-            T, J, Jd, wm, l2, qd = step(q[a], (p_d, R_d, twist))
-            # the links' clearance to the other arm (sensed from its measured joints) and the
-            # object, in this arm's null space
-            o_ends, o_radii = links[1 - a]  # sensed from its measured joints, above
-            ends = jnp.concatenate([o_ends, ob_ends])
-            radii = jnp.concatenate([o_radii, ob_radii])
-            w_k = jnp.concatenate([jnp.full(o_radii.shape, weight[0]), weight[1:2]])
-            # the safety filter guards every link against both (the fingertips, which touch
-            # the object, are not links)
-            cl = clearance_terms(chains[a], q[a], J, Jd, hand, ends, radii, w_k, d0, k_c)
-            repel, gap = cl.repulsion, jnp.min(cl.clearances)
-            vmax = chains[a].velocity
-            qd = qd + cl.null_space
-            qd = qd / jnp.maximum(1.0, jnp.max(jnp.abs(qd) / vmax))
-            lo, hi = c.soft_lo[a], c.soft_hi[a]
-            pressing = jnp.any(
-                ((q[a] - lo < RETREAT_NEAR) & (qd < 0)) | ((hi - q[a] < RETREAT_NEAR) & (qd > 0))
-            )
-            # a retreating arm: joint space toward its posture, with the links' repulsion
-            # unprojected (no hand task while it retreats)
-            cap = RETREAT_SPEED * vmax
-            back = jnp.clip(RETREAT_GAIN * (c.posture[a] - q[a]) + repel, -cap, cap)
-            qd = jnp.where(x.retreat[a] > 0, back, qd)
-            # 5. act: the velocity damper at the limits and the links' safety filter (barriers
-            # on every capsule pair's clearance), the integrated command (no wind-up), no
-            # feed-forward into a limit the command sits on
-            # (the box holds 0: a joint past its soft limit stops there rather than being
-            # driven back into a link's way; the integrated command returns it)
-            box_lo = jnp.minimum(jnp.maximum(LIMIT_RATE * (lo - q[a]), -vmax), 0.0)
-            box_hi = jnp.maximum(jnp.minimum(LIMIT_RATE * (hi - q[a]), vmax), 0.0)
-            c_safe, gamma = c.safety[1], c.safety[2]
-            # the barriers at the integrated command, the servos' set point, which leads the
-            # measured joints by up to `windup` (a barrier on the measured q let the set point
-            # itself into the other arm: Panda start #18); to first order in that lead, so
-            # the clearances' kinematics at q serve both (at q_cmd they doubled the C tick)
-            at_command = cl.pairs + cl.jacobian @ (x.q_cmd[a] - q[a])
-            G, g = -cl.jacobian, gamma * jnp.maximum(at_command - c_safe, 0.0)
-            filtered = project(qd, G, g, box_lo, box_hi)
-            qd = jnp.where(c.safety[0] > 0, filtered, jnp.clip(qd, box_lo, box_hi))
-            q_c = jnp.clip(x.q_cmd[a] + c.dt * qd, lo, hi)
-            q_c = jnp.clip(q_c, q[a] - c.windup, q[a] + c.windup)
-            qd_ff = jnp.where(((q_c >= hi) & (qd > 0)) | ((q_c <= lo) & (qd < 0)), 0.0, qd)
-            err = jnp.concatenate([p_d - T[:3, 3], orientation_error(T[:3, :3], R_d)])
-            for key, value in (
-                ("qdot", qd), ("manipulability", wm), ("damping", jnp.sqrt(l2)),
-                ("twist_cmd", twist[jnp.array([0, 1, 5])]),
-                ("hold_error", jnp.abs(err[extra]).max() if holds_extra else z),
-                ("clearance", gap), ("repulsion", repel), ("pressing", pressing),
-                ("q_cmd", q_c), ("ctrl", q_c + c.ratio[a] * qd_ff),
-            ):  # fmt: skip
-                res[key].append(value)
-        # the fingers' law (5.3) on their measured offsets, the object placed in each hand's
-        # frame from that hand's measured pose (used while they close)
-        f_vel, f_gap, f_centre = jax.vmap(hand_fingers, in_axes=(0, 0, 0, None))(
-            c.finger_law, x.fingers, pose, c.object_centre
-        )
-        goal = agent_goals(sys, pose)
-        out = {k: jnp.stack(v) for k, v in res.items()}
-        out.update(finger_velocity=f_vel, finger_gap=f_gap, object_in_hand=f_centre)
-        dist = jnp.hypot(pose[:, 0] - goal[:, 0], pose[:, 1] - goal[:, 1])
-        head = jnp.abs(wrap_angle(pose[:, 2] - goal[:, 2]))
-        away = (dist > c.arrive[0]) | (head > c.arrive[1])
-        out.update(
-            goal_distance=dist,
-            heading_error=head,
-            away=away,  # (A,) this hand is not (yet) at its goal
-            arrived=~jnp.any(away),
-            # the stall watch's measure: distances to the goals in tolerances, summed
-            progress=jnp.sum(dist / c.arrive[0] + head / c.arrive[1]),
-            clearance_min=jnp.min(out["clearance"]),
-        )
-        out.update(
-            # how far the measured joints are beyond their ranges (rad; ≤ 0: inside)
-            limit_excess=jnp.max(jnp.maximum(c.hard_lo - q, q - c.hard_hi)),
-            finite=jnp.all(jnp.isfinite(out["qdot"])) & jnp.all(jnp.isfinite(u)),
-            pose=pose,
-            seen=jnp.stack([seen[i, i] for i in range(n_agents)]),
-            u_raw=u_raw,
-            omega_raw=w_raw,
-            u=u,
-            omega=w,
-            branch=branch,
-            goal=goal,
-        )
-        return buf, out
+        pose, buf, seen = sense(parts, x)
+        links, u_raw, w_raw, branch = decide(parts, sys, x, c, seen)
+        u, w = saturate(c, u_raw, w_raw)
+        own_heading = jnp.stack([seen[i, i, 2] for i in range(parts.n_agents)])
+        res = arm_commands(parts, x, c, pose, u, w, own_heading, links)
+        return buf, tick_outputs(parts, sys, x, c, pose, seen, res, (u_raw, w_raw, u, w, branch))
 
     return tick
+
+
+def rz(th):
+    c, s = jnp.cos(th), jnp.sin(th)
+    z, o = jnp.zeros_like(th), jnp.ones_like(th)
+    return jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])])
+
+
+def planar_pose(T, heading_axis):
+    fwd = T[:3, :3] @ heading_axis
+    return jnp.stack([T[0, 3], T[1, 3], jnp.arctan2(fwd[1], fwd[0])])
+
+
+def sense(parts: TickParts, x: TickInputs):
+    """``(pose (A, 3), the delay line, each viewer's view delay_ticks old (A, A, 3))``."""
+    q = x.q
+    # 1. sense: each viewer's own noisy view, delay_ticks old
+    axis = parts.heading_axis
+    pose = jnp.stack([planar_pose(ch.fk(q[a]), axis) for a, ch in enumerate(parts.chains)])
+    views = pose[None, :, :] + x.noise  # (A viewer, A seen, 3)
+    views = views.at[..., 2].set(wrap_angle(views[..., 2]))
+    buf = jnp.where(
+        x.fill > 0,
+        jnp.broadcast_to(views, x.buf.shape),
+        jnp.concatenate([x.buf[1:], views[None]]),
+    )
+    seen = buf[0]
+
+    return pose, buf, seen
+
+
+def decide(parts: TickParts, sys, x: TickInputs, c: TickConstants, seen):
+    """``(the arms' capsules, u, ω, branch)``: each agent's row of the law on its own view."""
+    q, chains, hand, shape, n_agents = x.q, parts.chains, parts.hand, parts.shape, parts.n_agents
+    # 2. decide, decentralized: agent i's row of the law on agent i's view only — the
+    # other hand as sensed and (option) the other arm's links, sensed from its joint
+    # angles, as capsule obstacles of agent i's field (projected on the agents' plane)
+    links = [arm_capsules(ch, jax.lax.stop_gradient(q[a]), hand) for a, ch in enumerate(chains)]
+    far = (1.0 - c.arm_obstacles[0]) * FAR_AWAY  # off: the capsules moved out of reach
+    link_sets = [
+        {
+            "a": links[1 - i][0][:, 0, :2] + far,
+            "b": links[1 - i][0][:, 1, :2] + far,
+            "radius": links[1 - i][1] + chains[i].link_radius + c.arm_obstacles[1],
+        }
+        for i in range(n_agents)
+    ]
+
+    def agent_input(P_view, i, capsules):
+        out = feedback(with_capsules(sys, capsules), P_view, shape.law, shape.reading)
+        return out.u[i], out.omega[i], out.branch[i]
+
+    stacked = jax.tree.map(lambda *v: jnp.stack(v), *link_sets)
+    u_raw, w_raw, branch = jax.vmap(agent_input)(seen, jnp.arange(n_agents), stacked)
+    return links, u_raw, w_raw, branch
+
+
+def saturate(c: TickConstants, u_raw, w_raw):
+    # 3. saturate: one factor for u and ω keeps the path's curvature
+    scale = jnp.maximum(
+        1.0, jnp.maximum(jnp.abs(u_raw) / c.limits[:, 0], jnp.abs(w_raw) / c.limits[:, 1])
+    )
+    u, w = u_raw / scale, w_raw / scale
+    return u, w
+
+
+def arm_commands(parts: TickParts, x: TickInputs, c: TickConstants, pose, u, w, own_heading, links):
+    """Steps 4–5 for every arm: the resolved rate, the links' clearance, the limits' damper,
+    the safety filter, the integrated command; per output key, one value per arm."""
+    q, chains, R0, extra, holds_extra = x.q, parts.chains, parts.R0, parts.extra, parts.holds_extra
+    hand = parts.hand
+    ob_ends, ob_radii, weight, d0, k_c = c.avoid
+    res: dict[str, list] = {k: [] for k in (
+        "qdot", "manipulability", "damping", "twist_cmd", "hold_error", "clearance",
+        "repulsion", "pressing", "q_cmd", "ctrl",
+    )}  # fmt: skip
+    for a, step in enumerate(parts.steps):
+        # 4. resolve. Under the law the reference is the measured pose (feedback only on
+        # the rows the agent does not control); holding, the latched pose, no feed-forward
+        ref = jnp.where(x.hold > 0, x.hold_pose[a], pose[a])
+        p_d = jnp.stack([ref[0], ref[1], x.height])
+        R_d = rz(ref[2]) @ R0
+        cs, sn = jnp.cos(own_heading[a]), jnp.sin(own_heading[a])
+        z = jnp.zeros(())
+        twist = jnp.stack([u[a] * cs, u[a] * sn, z, z, z, w[a]]) * (1.0 - x.hold)
+        T, J, Jd, wm, l2, qd = step(q[a], (p_d, R_d, twist))
+        # the links' clearance to the other arm (sensed from its measured joints) and the
+        # object, in this arm's null space
+        o_ends, o_radii = links[1 - a]  # sensed from its measured joints, above
+        ends = jnp.concatenate([o_ends, ob_ends])
+        radii = jnp.concatenate([o_radii, ob_radii])
+        w_k = jnp.concatenate([jnp.full(o_radii.shape, weight[0]), weight[1:2]])
+        # the safety filter guards every link against both (the fingertips, which touch
+        # the object, are not links)
+        cl = clearance_terms(chains[a], q[a], J, Jd, hand, ends, radii, w_k, d0, k_c)
+        repel, gap = cl.repulsion, jnp.min(cl.clearances)
+        vmax = chains[a].velocity
+        qd = qd + cl.null_space
+        qd = qd / jnp.maximum(1.0, jnp.max(jnp.abs(qd) / vmax))
+        lo, hi = c.soft_lo[a], c.soft_hi[a]
+        pressing = jnp.any(
+            ((q[a] - lo < RETREAT_NEAR) & (qd < 0)) | ((hi - q[a] < RETREAT_NEAR) & (qd > 0))
+        )
+        # a retreating arm: joint space toward its posture, with the links' repulsion
+        # unprojected (no hand task while it retreats)
+        cap = RETREAT_SPEED * vmax
+        back = jnp.clip(RETREAT_GAIN * (c.posture[a] - q[a]) + repel, -cap, cap)
+        qd = jnp.where(x.retreat[a] > 0, back, qd)
+        # 5. act: the velocity damper at the limits and the links' safety filter (barriers
+        # on every capsule pair's clearance), the integrated command (no wind-up), no
+        # feed-forward into a limit the command sits on
+        # (the box holds 0: a joint past its soft limit stops there rather than being
+        # driven back into a link's way; the integrated command returns it)
+        box_lo = jnp.minimum(jnp.maximum(LIMIT_RATE * (lo - q[a]), -vmax), 0.0)
+        box_hi = jnp.maximum(jnp.minimum(LIMIT_RATE * (hi - q[a]), vmax), 0.0)
+        c_safe, gamma = c.safety[1], c.safety[2]
+        # the barriers at the integrated command, the servos' set point, which leads the
+        # measured joints by up to `windup` (a barrier on the measured q let the set point
+        # itself into the other arm: Panda start #18); to first order in that lead, so
+        # the clearances' kinematics at q serve both (at q_cmd they doubled the C tick)
+        at_command = cl.pairs + cl.jacobian @ (x.q_cmd[a] - q[a])
+        G, g = -cl.jacobian, gamma * jnp.maximum(at_command - c_safe, 0.0)
+        filtered = project(qd, G, g, box_lo, box_hi)
+        qd = jnp.where(c.safety[0] > 0, filtered, jnp.clip(qd, box_lo, box_hi))
+        q_c = jnp.clip(x.q_cmd[a] + c.dt * qd, lo, hi)
+        q_c = jnp.clip(q_c, q[a] - c.windup, q[a] + c.windup)
+        qd_ff = jnp.where(((q_c >= hi) & (qd > 0)) | ((q_c <= lo) & (qd < 0)), 0.0, qd)
+        err = jnp.concatenate([p_d - T[:3, 3], orientation_error(T[:3, :3], R_d)])
+        for key, value in (
+            ("qdot", qd), ("manipulability", wm), ("damping", jnp.sqrt(l2)),
+            ("twist_cmd", twist[jnp.array([0, 1, 5])]),
+            ("hold_error", jnp.abs(err[extra]).max() if holds_extra else z),
+            ("clearance", gap), ("repulsion", repel), ("pressing", pressing),
+            ("q_cmd", q_c), ("ctrl", q_c + c.ratio[a] * qd_ff),
+        ):  # fmt: skip
+            res[key].append(value)
+    return res
+
+
+def tick_outputs(parts: TickParts, sys, x: TickInputs, c: TickConstants, pose, seen, res, law):
+    """The fingers' velocities and what the loop reads: goals, arrival, progress, limits, and
+    the law's inputs ``law`` = (u, ω before and after saturation, branch)."""
+    q, n_agents = x.q, parts.n_agents
+    u_raw, w_raw, u, w, branch = law
+    # the fingers' law (5.3) on their measured offsets, the object placed in each hand's
+    # frame from that hand's measured pose (used while they close)
+    f_vel, f_gap, f_centre = jax.vmap(hand_fingers, in_axes=(0, 0, 0, None))(
+        c.finger_law, x.fingers, pose, c.object_centre
+    )
+    goal = agent_goals(sys, pose)
+    out = {k: jnp.stack(v) for k, v in res.items()}
+    out.update(finger_velocity=f_vel, finger_gap=f_gap, object_in_hand=f_centre)
+    dist = jnp.hypot(pose[:, 0] - goal[:, 0], pose[:, 1] - goal[:, 1])
+    head = jnp.abs(wrap_angle(pose[:, 2] - goal[:, 2]))
+    away = (dist > c.arrive[0]) | (head > c.arrive[1])
+    out.update(
+        goal_distance=dist,
+        heading_error=head,
+        away=away,  # (A,) this hand is not (yet) at its goal
+        arrived=~jnp.any(away),
+        # the stall watch's measure: distances to the goals in tolerances, summed
+        progress=jnp.sum(dist / c.arrive[0] + head / c.arrive[1]),
+        clearance_min=jnp.min(out["clearance"]),
+    )
+    out.update(
+        # how far the measured joints are beyond their ranges (rad; ≤ 0: inside)
+        limit_excess=jnp.max(jnp.maximum(c.hard_lo - q, q - c.hard_hi)),
+        finite=jnp.all(jnp.isfinite(out["qdot"])) & jnp.all(jnp.isfinite(u)),
+        pose=pose,
+        seen=jnp.stack([seen[i, i] for i in range(n_agents)]),
+        u_raw=u_raw,
+        omega_raw=w_raw,
+        u=u,
+        omega=w,
+        branch=branch,
+        goal=goal,
+    )
+    return out
 
 
 def with_capsules(sys, capsules: dict):
