@@ -21,6 +21,7 @@ the robot (≥ 80 % of the lift) and never penetrated a fingertip deeper than ``
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -232,14 +233,49 @@ class Replay(NamedTuple):
 
 
 def simulate_mujoco(plan: RobotPlan, traj, ref: Reference) -> Replay:
-    import jax
-
+    """The grasp replayed in MuJoCo: the arms track the agents' reference by resolved rate,
+    the fingers follow theirs, then squeeze, lift and hold; what held, how far it rose."""
     from dualarm.errors import ScenarioError
 
     if plan.grasp is None or "finger_offset" not in traj.data:
         raise ScenarioError("--robot", "mujoco runs grasp scenarios (kind = 'grasp')")
+    m = _replay_model(plan, traj, ref)
+    rec, history, max_pen = _replay_ticks(plan, ref, m)
+    tracks, physics = _replay_verdict(plan, ref, m, rec, max_pen)
+    history_ = {"qpos": np.array(history), "qadr": m.qadr, "n_ref": len(ref.t)}
+    return Replay(tracks, physics, (m.model, m.data), history_)
+
+
+@dataclass
+class ReplayModel:
+    """The replay's MuJoCo model and data with the indices the ticks address."""
+
+    mujoco: Any
+    model: Any
+    data: Any
+    sides: list[str]
+    col: dict[str, int]  # each arm's agent column in the reference
+    qadr: dict[str, np.ndarray]
+    arm_act: dict[str, np.ndarray]
+    vel_act: dict[str, np.ndarray]
+    tgt: dict[str, np.ndarray]  # finger targets (N, F, 2)
+    f_a: dict[str, np.ndarray]  # the fingers' actuators (F, 2)
+    lift_act: int
+    hand_id: dict[str, int]
+    obj_body: int
+    obj_geom: int
+    tip_geoms: dict[str, set]
+    z_obj0: float
+    ob: Any  # the object (an obstacle of the arms' scenario)
+    centre: np.ndarray
+    fk_mismatch: float
+    jid: Any
+
+
+def _replay_model(plan: RobotPlan, traj, ref: Reference) -> ReplayModel:
+    """The MJCF of the plan's arms and fingers loaded, at the start configuration."""
     mujoco = import_mujoco()
-    pair, task = plan.pair, plan.pair.task
+    pair = plan.pair
     sides = list(pair.arms)
     agents = [str(a) for a in traj.data.agent.values]
     col = {s: agents.index(next(a for a, v in plan.sides.items() if v == s)) for s in sides}
@@ -278,6 +314,21 @@ def simulate_mujoco(plan: RobotPlan, traj, ref: Reference) -> Replay:
     z_obj0 = float(data.xpos[obj_body][2])
     ob = next(o for o in plan.arms_scenario.obstacles if o.name == plan.grasp.object)
     centre = np.array([ob.center[0], ob.center[1], 0.0])
+    return ReplayModel(
+        mujoco, model, data, sides, col, qadr, arm_act, vel_act, tgt, f_a, lift_act, hand_id,
+        obj_body, obj_geom, tip_geoms, z_obj0, ob, centre, fk_mismatch, jid,
+    )  # fmt: skip
+
+
+def _replay_ticks(plan: RobotPlan, ref: Reference, m: ReplayModel):
+    """Every control step (physics sub-steps inside): ``(each arm's step outputs, qpos after
+    every step, the deepest penetration of the object)``."""
+    import jax
+
+    mujoco, model, data, sides, col = m.mujoco, m.model, m.data, m.sides, m.col
+    qadr, arm_act, vel_act, tgt, f_a = m.qadr, m.arm_act, m.vel_act, m.tgt, m.f_a
+    lift_act, hand_id, obj_geom, ob, centre = m.lift_act, m.hand_id, m.obj_geom, m.ob, m.centre
+    pair, task = plan.pair, plan.pair.task
     step = _both_arms_step(plan)
     p_d, R_d, v_ff = {}, {}, {}
     for s in sides:
@@ -331,6 +382,14 @@ def simulate_mujoco(plan: RobotPlan, traj, ref: Reference) -> Replay:
             sel = on_obj & not_table
             if sel.any():
                 max_pen = max(max_pen, float(-con.dist[: data.ncon][sel].min()))
+    return rec, history, max_pen
+
+
+def _replay_verdict(plan: RobotPlan, ref: Reference, m: ReplayModel, rec, max_pen: float):
+    """The arms' tracking over the reference and the physics' verdict (held, rise …)."""
+    mujoco, data, sides, col, jid = m.mujoco, m.data, m.sides, m.col, m.jid
+    obj_body, obj_geom, tip_geoms, z_obj0 = m.obj_body, m.obj_geom, m.tip_geoms, m.z_obj0
+    task, n_ref, fk_mismatch = plan.pair.task, len(ref.t), m.fk_mismatch
     touching = {s: False for s in sides}
     for c in data.contact[: data.ncon]:
         pair_g = {c.geom1, c.geom2}
@@ -357,8 +416,7 @@ def simulate_mujoco(plan: RobotPlan, traj, ref: Reference) -> Replay:
         "timestep": TIMESTEP,
         "simulated_s": float(data.time),
     }
-    history_ = {"qpos": np.array(history), "qadr": qadr, "n_ref": n_ref}
-    return Replay(tracks, physics, (model, data), history_)
+    return tracks, physics
 
 
 def render(model, data, width: int = 640, height: int = 480) -> tuple[np.ndarray | None, str]:
