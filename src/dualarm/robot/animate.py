@@ -223,7 +223,7 @@ def _arms_layer(ax, run: RobotResult, steps: _Steps, idx: np.ndarray, spatial: b
     plot = ax.plot
     links, fingers, trails = {}, {}, {}
     for s in sides:
-        a = run._agent_index(s)
+        a = run.agent_index(s)
         colour = AGENT_COLOURS[a % len(AGENT_COLOURS)]
         ideal = run.ref.pose[:, a]
         ideal_xyz = [ideal[:, 0], ideal[:, 1]] + ([np.full(len(ideal), z)] if spatial else [])

@@ -107,11 +107,34 @@ def draw_stage(ax, run: RobotResult) -> None:
 
 
 def plot_robot(run: RobotResult, path: str | Path | None = None):
+    """The arms at snapshots over the agents' paths, the tracking errors and manipulability,
+    and (MuJoCo) a rendered frame; the grasp's verdict in the title."""
     spatial = run.plan.pair.kind == "spatial"
     has_frame = run.frame is not None
     ncols = 3 if has_frame else 2
     fig = plt.figure(figsize=(6.2 * ncols, 6.0))
     ax = fig.add_subplot(1, ncols, 1, projection="3d" if spatial else None)
+    _arms_panel(ax, run, spatial)
+    _tracking_panel(fig.add_subplot(1, ncols, 2), run)
+    if has_frame:
+        ax3 = fig.add_subplot(1, ncols, 3)
+        ax3.imshow(run.frame)  # type: ignore[arg-type]  # has_frame
+        ax3.set_axis_off()
+        ax3.set_title(run.physics.get("render", "MuJoCo") if run.physics else "MuJoCo")
+    title = f"{run.traj.data.attrs.get('scenario', '')}: agents driving {run.plan.robot} arms"
+    if run.physics is not None:
+        p = run.physics
+        title += (
+            f" — object {'HELD' if p['held'] else 'NOT held'} after a "
+            f"{p['lift_commanded'] * 1e3:.0f} mm lift (rose {p['object_rise'] * 1e3:.1f} mm)"
+        )
+    fig.suptitle(title)
+    return finish_figure(fig, path)
+
+
+def _arms_panel(ax, run: RobotResult, spatial: bool) -> None:
+    """The arms at :data:`SNAPSHOTS` instants (dark = late), the ideal and the actual paths,
+    the objects, the stage."""
     idx = _snapshot_indices(run)
     z = run.plan.pair.task.height
     agents = [str(a) for a in run.traj.data.agent.values]
@@ -119,7 +142,7 @@ def plot_robot(run: RobotResult, path: str | Path | None = None):
         alpha = 0.25 + 0.75 * k_i / max(len(idx) - 1, 1)
         (_draw_arms_3d if spatial else _draw_arms_2d)(ax, run, k, alpha)
     for side, tr in run.tracks.items():
-        a = run._agent_index(side)
+        a = run.agent_index(side)
         colour = AGENT_COLOURS[a % len(AGENT_COLOURS)]
         ideal = run.ref.pose[:, a]
         lift = ((z,), (tr.T[:, 2, 3],)) if spatial else ((), ())  # 3D axes take a z too
@@ -156,9 +179,12 @@ def plot_robot(run: RobotResult, path: str | Path | None = None):
     ax.set_ylabel("y (m)")
     ax.legend(loc="upper center", fontsize=8)
     ax.set_title(f"{run.plan.robot} arms: {SNAPSHOTS} snapshots, dark = late")
-    ax2 = fig.add_subplot(1, ncols, 2)
+
+
+def _tracking_panel(ax2, run: RobotResult) -> None:
+    """Each arm's position and orientation error and its manipulability over arm time."""
     for side, tr in run.tracks.items():
-        colour = AGENT_COLOURS[run._agent_index(side) % len(AGENT_COLOURS)]
+        colour = AGENT_COLOURS[run.agent_index(side) % len(AGENT_COLOURS)]
         ax2.semilogy(
             run.ref.t,
             np.maximum(tr.position_error, 1e-9),
@@ -184,17 +210,3 @@ def plot_robot(run: RobotResult, path: str | Path | None = None):
     ax2.grid(alpha=0.3, which="both")
     ax2.legend(fontsize=8)
     ax2.set_title("tracking error and manipulability")
-    if has_frame:
-        ax3 = fig.add_subplot(1, ncols, 3)
-        ax3.imshow(run.frame)  # type: ignore[arg-type]  # has_frame
-        ax3.set_axis_off()
-        ax3.set_title(run.physics.get("render", "MuJoCo") if run.physics else "MuJoCo")
-    title = f"{run.traj.data.attrs.get('scenario', '')}: agents driving {run.plan.robot} arms"
-    if run.physics is not None:
-        p = run.physics
-        title += (
-            f" — object {'HELD' if p['held'] else 'NOT held'} after a "
-            f"{p['lift_commanded'] * 1e3:.0f} mm lift (rose {p['object_rise'] * 1e3:.1f} mm)"
-        )
-    fig.suptitle(title)
-    return finish_figure(fig, path)

@@ -103,7 +103,7 @@ class RobotResult:
             for side, tr in self.tracks.items():
                 ds[f"{side}_q"] = (("time", f"{side}_joint"), tr.q)
                 ds[f"{side}_pose"] = (("time", "pose"), tr.pose)
-                ideal = self.ref.pose[:, self._agent_index(side)]
+                ideal = self.ref.pose[:, self.agent_index(side)]
                 ds[f"{side}_ideal"] = (("time", "pose"), ideal)
                 ds[f"{side}_position_error"] = ("time", tr.position_error)
                 ds[f"{side}_manipulability"] = ("time", tr.manipulability)
@@ -111,6 +111,6 @@ class RobotResult:
             written["robot"] = write_netcdf(ds, staging / "robot.nc")
         return published(written, staging, Path(out))
 
-    def _agent_index(self, side: str) -> int:
+    def agent_index(self, side: str) -> int:
         agents = [str(a) for a in self.traj.data.agent.values]
         return agents.index(next(a for a, s in self.plan.sides.items() if s == side))
