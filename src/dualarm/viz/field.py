@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib import patheffects
 
 from dualarm.config import apply_settings
 from dualarm.errors import ScenarioError
@@ -440,9 +441,14 @@ def arm_field_slice(
 
 # ------------------------------------------------------------------------------- picture
 def _phi_label(psi: float) -> str:
+    """A colour-bar tick: φ itself, ``1−1e-05`` close to 1, ``≈ 1`` within round-off of it
+    (a tick reading ``1−3.9e-27`` told the reader nothing the picture needs)."""
     x = 10.0**psi  # −ln φ
     phi = np.exp(-x)
-    return f"{phi:.3g}" if phi < 0.99 else f"1−{-np.expm1(-x):.1e}"
+    if phi < 0.99:
+        return f"{phi:.3g}"
+    gap = -np.expm1(-x)
+    return "≈ 1" if gap < 1e-12 else f"1−{gap:.0e}"
 
 
 def plot_field(fsl: FieldSlice, path: str | Path | None = None, title: str | None = None):
@@ -526,6 +532,8 @@ def _field_others(ax, fsl: FieldSlice) -> None:
             ha="right",
             textcoords="offset points",
             color="darkorange",
+            # a dark outline: legible on the dark and the light parts of the field alike
+            path_effects=[patheffects.withStroke(linewidth=2.0, foreground="black")],
         )
     for xs, ys in fsl.outlines:
         ax.plot(xs, ys, "b-", lw=1.2)
