@@ -34,3 +34,16 @@ def test_a_grasp_says_whether_the_object_is_held():
         "grasp: the object is not held (hands arrived, fingers did not close, "
         "a fingertip entered the object)"
     )
+
+
+def test_a_swarm_says_how_many_arrived_and_a_constant_v_shows_its_change():
+    agent = {"final": [0.0, 0.0, 0.0], "goal": [0.0, 0.0, 0.0], "heading_error": 0.0}
+    agents = [{**agent, "name": f"a{i}", "position_error": 0.02 if i < 3 else 1e-4}
+              for i in range(30)]  # fmt: skip
+    lines = run_summary_lines(_summary(agents=agents, V_initial=30.0, V_final=30.0 - 7e-15,
+                                       tolerances={"position": 0.01, "heading": 0.05}))  # fmt: skip
+    assert "agents at their goals: 27 of 30 (within 0.01 m, 0.05 rad)" in lines
+    assert lines[-1].startswith("V: 30 → 30 (ΔV = -7.1e-15)")
+    two = run_summary_lines(_summary())  # a few agents: the table says it all, V changes
+    assert not any(line.startswith("agents at their goals") for line in two)
+    assert two[-1].startswith("V: 1 → 0;")

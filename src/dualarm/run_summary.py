@@ -38,6 +38,29 @@ def agent_rows(agents: list[dict]) -> list[str]:
     return ["  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)).rstrip() for r in rows]
 
 
+def arrivals(agents: list[dict], tolerances: Mapping[str, float]) -> str:
+    """``agents at their goals: 60 of 64 (within 0.01 m, 0.05 rad)``."""
+    tol_q, tol_th = tolerances.get("position", math.inf), tolerances.get("heading", math.inf)
+    done = sum(
+        (a["position_error"] is not None and a["position_error"] <= tol_q)
+        and (a["heading_error"] is None or a["heading_error"] <= tol_th)
+        for a in agents
+    )
+    within = ", ".join(f"{v:g} {u}" for v, u in ((tol_q, "m"), (tol_th, "rad")) if v < math.inf)
+    return f"agents at their goals: {done} of {len(agents)}" + (
+        f" (within {within})" * bool(within)
+    )
+
+
+def lyapunov_change(v0: float | None, v1: float | None) -> str:
+    """``V(0) → V(end)``, and the change itself where the two print the same (a swarm's V,
+    a sum of many φ near 1, moves in its last digits)."""
+    text = f"{number(v0)} → {number(v1)}"
+    if v0 is not None and v1 is not None and number(v0) == number(v1):
+        text += f" (ΔV = {v1 - v0:.2g})"
+    return text
+
+
 def run_summary_lines(s: Mapping[str, Any]) -> list[str]:
     """The lines of a summary in the built-in kinds' format, the verdict first."""
     lines = [
@@ -57,8 +80,8 @@ def run_summary_lines(s: Mapping[str, Any]) -> list[str]:
             "(all of them: --json or --out DIR)"
         )
     lines += agent_rows(agents)
-    lines.append(
-        f"V: {number(s['V_initial'])} → {number(s['V_final'])}; "
-        f"min clearance {number(s['min_clearance'])} m"
-    )
+    if len(s["agents"]) > TABLE_AGENTS:  # a swarm: how many arrived says more than V
+        lines.append(arrivals(s["agents"], s.get("tolerances", {})))
+    lines.append(f"V: {lyapunov_change(s['V_initial'], s['V_final'])}; "
+                 f"min clearance {number(s['min_clearance'])} m")  # fmt: skip
     return lines

@@ -162,14 +162,18 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
     axv = fig.add_subplot(grid[0, 1])
     V = d.V.values
     finite = V[np.isfinite(V)]
-    if finite.size and finite.min() > 0 and finite.max() / finite.min() < 1.5:
+    if finite.size and np.ptp(finite) <= 1e-9 * np.max(np.abs(finite)):
+        # V constant to round-off (a swarm's sum of φ near 1): how many have arrived instead
+        _arrivals_panel(axv, traj)
+    elif finite.size and finite.min() > 0 and finite.max() / finite.min() < 1.5:
         # V hardly changes (a run that cannot move): a log axis would label every tick ≈ 1
         axv.plot(t, V - V[0], color="black")
         axv.set_ylabel(f"V − V(0),  V(0) = {V[0]:.6g}")
     else:
         axv.semilogy(t, np.maximum(V, 1e-300), color="black")
         axv.set_ylabel("V = Σ φ_i (4.8)")
-    axv.set_title("Lyapunov function", fontsize=9)
+    if not axv.get_title():
+        axv.set_title("Lyapunov function", fontsize=9)
     axv.grid(alpha=0.3)
     axe = fig.add_subplot(grid[1, 1], sharex=axv)
     plot_errors(axe, traj)
@@ -178,6 +182,17 @@ def plot_trajectory(traj: Trajectory, path: str | Path | None = None, title: str
     axe.legend(fontsize=8)
     axe.grid(alpha=0.3)
     return finish_figure(fig, path)
+
+
+def _arrivals_panel(ax, traj) -> None:
+    """The number of agents within the scenario's tolerances of their goals over time."""
+    d = traj.data
+    near = traj.position_error().values <= float(d.attrs["position_tol"])
+    aligned = traj.heading_error().values <= float(d.attrs["heading_tol"])
+    ax.step(d.time.values, np.sum(near & aligned, axis=1), where="post", color="black")
+    ax.set_ylim(-0.5, len(traj.agents) + 0.5)
+    ax.set_ylabel(f"agents at their goals (of {len(traj.agents)})")
+    ax.set_title("arrivals (V = Σφ is constant to round-off here)", fontsize=9)
 
 
 def plot_errors(ax, traj) -> None:
