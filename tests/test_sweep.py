@@ -334,3 +334,15 @@ def test_grasp_sweep_row_is_its_single_run():
     assert d.t_final.values[0] == pytest.approx(s["t_final"])
     hands = {a["name"]: a["position_error"] for a in s["agents"]}
     assert d.position_error.values[0].tolist() == pytest.approx([hands[a] for a in d.agent.values])
+
+
+def test_map_axes_say_what_they_vary_in_units():
+    from dualarm.sweep.maps import axis_label, axis_unit
+
+    assert axis_label("agents.leader.start.0") == "leader's start x (m)  [agents.leader.start.0]"
+    assert axis_label("agents.follower.goal.2") == (
+        "follower's goal θ (rad)  [agents.follower.goal.2]"
+    )
+    assert axis_unit("obstacles.post.radius") == "m" and axis_unit("field.k") == ""
+    assert axis_label("field.k").startswith("k, the field's exponent")
+    assert axis_label("solver.dt") == "dt  [solver.dt]"  # a key not in words: its last part

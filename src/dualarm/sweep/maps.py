@@ -6,9 +6,16 @@ import re
 from pathlib import Path
 
 import numpy as np
-from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm
+from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm, Normalize
 from matplotlib.patches import Circle, Patch
-from matplotlib.ticker import FixedFormatter, FixedLocator, NullLocator
+from matplotlib.ticker import (
+    FixedFormatter,
+    FixedLocator,
+    FormatStrFormatter,
+    MaxNLocator,
+    NullFormatter,
+    NullLocator,
+)
 
 from dualarm.errors import ScenarioError
 from dualarm.sweep.result import SweepResult
@@ -46,6 +53,39 @@ def grid(result: SweepResult, x_key: str, y_key: str, name: str) -> np.ndarray:
     return values.reshape(xs.size, ys.size).T
 
 
+COORDINATE = re.compile(r"^(agents|obstacles)\.([^.]+)\.(start|goal|center|a|b)\.(\d)$")
+NAMED_KEYS = {  # the swept keys users name most, in words (others: the key itself)
+    "field.k": ("k, the field's exponent (3.2)", ""),
+    "field.eps_nh": ("ε_nh of the pseudo-obstacle (3.3)", ""),
+    "field.h": ("h of the pseudo-obstacle (3.3)", ""),
+    "field.Kc": ("K_c, the formation term's weight in γ", ""),
+    "field.lam": ("λ of the norm ‖·‖_λ", ""),
+}
+
+
+def axis_unit(key: str) -> str:
+    """The unit of a swept key's values: ``m``, ``rad`` or ``""`` (a number)."""
+    match = COORDINATE.match(key)
+    if match:
+        return "rad" if match.group(4) == "2" else "m"
+    if key.endswith((".radius", ".d_min", ".d_max")):
+        return "m"
+    return NAMED_KEYS.get(key, ("", ""))[1]
+
+
+def axis_label(key: str) -> str:
+    """A map axis's label: the key in words with its unit, the key itself after it."""
+    match = COORDINATE.match(key)
+    if match:
+        table, name, what, index = match.groups()
+        axis = "xyθ"[int(index)] if index in "012" else index
+        words = f"{name}'s {what} {axis}"
+    else:
+        words = NAMED_KEYS.get(key, (key.rsplit(".", 1)[-1].replace("_", " "), ""))[0]
+    unit = axis_unit(key)
+    return f"{words}" + (f" ({unit})" if unit else "") + f"  [{key}]"
+
+
 def plot_map(
     result: SweepResult,
     x_key: str,
@@ -81,13 +121,23 @@ def plot_map(
     axes[0].set_title("outcome")
     finite = t_goal[np.isfinite(t_goal)]
     if finite.size:
-        norm = LogNorm(max(finite.min(), 1e-3), max(finite.max(), finite.min() * 1.01))
+        lo, hi = max(finite.min(), 1e-3), max(finite.max(), finite.min() * 1.01)
+        # a log scale only where the times span a decade; its ticks written plainly
+        norm = LogNorm(lo, hi) if hi / lo > 10 else Normalize(lo, hi)
         im = axes[1].pcolormesh(xe, ye, t_goal, cmap="viridis", norm=norm)
-        fig.colorbar(im, ax=axes[1], label="time to goal (s)")
+        bar = fig.colorbar(im, ax=axes[1], label="time to goal (s)")
+        # as many decimals as tell the ticks apart (one converged run: a range of ~1 %)
+        decimals = max(0, int(np.ceil(-np.log10(max(hi - lo, 1e-12) / 5))))
+        bar.ax.yaxis.set_major_locator(MaxNLocator(6))
+        bar.ax.yaxis.set_major_formatter(FormatStrFormatter(f"%.{decimals}f"))
+        bar.ax.yaxis.set_minor_formatter(NullFormatter())
     axes[1].set_title("time to goal (converged runs)")
+    lengths = axis_unit(x_key) == axis_unit(y_key) == "m"
     for ax in axes:
-        ax.set_xlabel(x_key)
-        ax.set_ylabel(y_key)
+        ax.set_xlabel(axis_label(x_key))
+        ax.set_ylabel(axis_label(y_key))
+        if lengths and not (x_log or y_log):  # a plane of positions: drawn to scale
+            ax.set_aspect("equal")
         for axis, values, log in ((ax.xaxis, xs, x_log), (ax.yaxis, ys, y_log)):
             if log:  # ticks on the swept values, plainly written
                 (ax.set_xscale if axis is ax.xaxis else ax.set_yscale)("log")
