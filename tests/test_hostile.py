@@ -604,3 +604,21 @@ def test_names_are_printable_and_bounded(tmp_path, name, why):
     line = one_line_error(cli("run", str(path)))
     assert line.startswith("error: agents.0.name:") and why in line, line
     assert "\x1b" not in line
+
+
+@pytest.mark.parametrize(
+    ("option", "value"), [("--fps", "100"), ("--max-frames", "1"), ("--size", "10"), ("--dpi", "5")]
+)
+def test_animation_options_are_checked_before_any_simulation(tmp_path, option, value):
+    # t_max = 1e6 s would simulate for hours: the refusal must come first
+    line = one_line_error(
+        cli("animate", "fig4", "--set", "solver.t_max=1e6", "--out", str(tmp_path / "a.gif"),
+            option, value)  # fmt: skip
+    )
+    assert option in line
+
+
+def test_an_unknown_scenario_suggests_the_close_names_in_one_short_line():
+    line = one_line_error(cli("run", "fig44"))
+    assert "did you mean fig4" in line and "dualarm list shows all" in line
+    assert len(line) < 160 and "grasp3d" not in line  # not every built-in's name

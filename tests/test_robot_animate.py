@@ -146,7 +146,7 @@ def test_agent_markers_sit_on_the_hands_in_every_frame(planar_run):
     for k in idx:
         i = steps.agent_record(int(k))
         for side, track in run.tracks.items():
-            name = run.traj.agents[run._agent_index(side)]
+            name = run.traj.agents[run.agent_index(side)]
             marker = [float(shown[v].isel(time=i).sel(agent=name)) for v in ("x", "y")]
             worst = max(worst, float(np.linalg.norm(np.asarray(marker) - track.T[k, :2, 3])))
     assert worst < 2e-3, worst

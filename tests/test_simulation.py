@@ -177,3 +177,16 @@ def test_segments_do_not_change_the_steps():
     quiet = da.simulate(sc).summary()
     assert len(reported) == 1 + 4
     assert finals[0] == finals[1] == (quiet["steps"], [a["final"] for a in quiet["agents"]])
+
+
+@pytest.mark.parametrize(
+    "extra", [["solver.dt=1e-3", "solver.record_dt=1e-3"], ["solver.segments=7"]]
+)
+def test_samples_fall_on_the_record_grid(extra):
+    """Every recorded sample is on t0 + n·record_dt (the last may be where the run stopped):
+    no sample skipped where round-off left t a hair short, none shifted by a segment's end."""
+    sc = da.load_scenario("fig7", ["solver.t_max=1.5", *extra])
+    t = da.simulate(sc).data.time.values
+    grid = t[:-1] / sc.solver.record_dt
+    np.testing.assert_allclose(grid, np.round(grid), atol=1e-6)
+    np.testing.assert_allclose(np.diff(t[:-1]), sc.solver.record_dt, rtol=1e-9)

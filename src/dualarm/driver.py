@@ -53,9 +53,13 @@ def segment_plan(s, progress: ProgressCallback | None, native: bool = False) -> 
         segments = max(1, math.ceil(s.t_max / s.record_dt / NATIVE_SEGMENT_RECORDS))
     elif progress is None:
         segments = min(segments, max(1, math.ceil(s.t_max / s.record_dt / QUIET_SEGMENT_RECORDS)))
-    steps_total = s.t_max / s.dt
-    ends = [s.dt * round(steps_total * (j + 1) / segments) for j in range(segments)]
-    ends[-1] = s.t_max
+    # segments end on the record grid (a pause is a recorded sample: elsewhere it shifted
+    # every later sample of the segment off the grid), or on steps where records are denser
+    unit = max(s.record_dt, s.dt)
+    units_total = s.t_max / unit
+    ends = sorted({unit * round(units_total * (j + 1) / segments) for j in range(segments)})
+    ends = [e for e in ends if 0 < e < s.t_max] + [s.t_max]
+    segments = len(ends)
     longest = max(b - a for a, b in zip([0.0, *ends[:-1]], ends, strict=True))
     return SegmentPlan(segments, ends, min(int(math.ceil(longest / s.record_dt)), s.max_steps) + 2)
 

@@ -23,6 +23,17 @@ def builtin_names() -> list[str]:
     return sorted(p.name[: -len(".toml")] for p in files.iterdir() if p.name.endswith(".toml"))
 
 
+def builtin_hint(name: str) -> str:
+    """``did you mean fig4? (dualarm list: 21 built-ins)``: the close names, not all of them
+    (the whole list made the error a 300-character line)."""
+    import difflib
+
+    names = builtin_names()
+    close = difflib.get_close_matches(name, names, n=3, cutoff=0.6)
+    listing = f"dualarm list shows all {len(names)} built-ins"
+    return f"did you mean {' or '.join(close)}? ({listing})" if close else listing
+
+
 def builtin_path(name: str) -> Path:
     return Path(str(resources.files("dualarm.scenarios").joinpath(f"{name}.toml")))
 
@@ -36,8 +47,8 @@ def load_raw(source: str | Path) -> dict[str, Any]:
     elif not path.is_file():  # also rejects directories
         raise ScenarioError(
             "scenario",
-            f"{text_source!r} is neither a built-in scenario ({', '.join(builtin_names())}) "
-            "nor a TOML file",
+            f"{text_source!r} is neither a built-in scenario nor a TOML file; "
+            + builtin_hint(text_source),
         )
     try:
         if path.stat().st_size > MAX_TOML_BYTES:

@@ -36,6 +36,9 @@ REASONS = {
 }
 
 
+RECORD_SLACK = 1e-6  # of the step: a time this close below a record time is on it
+
+
 class StepControl(NamedTuple):
     """Numbers of the integrator, as arrays (changing them does not recompile)."""
 
@@ -393,7 +396,11 @@ class _StepLoop:
         # Rows that are not due go to a scratch row past the end, so every step is one in-place
         # row update (a masked select of the whole buffer would cost O(max_records) per step).
         max_records = self.max_records
-        due = force | (took & (carry_t - self.t0 >= n * self.control.record_dt))
+        # due at the first step that reaches the grid time, less the round-off that summing
+        # the steps leaves in t (a step short of it by 1e-18 s put every 20th sample of
+        # record_dt = dt two steps after the last): RECORD_SLACK of a step
+        slack = RECORD_SLACK * self.control.dt
+        due = force | (took & (carry_t - self.t0 >= n * self.control.record_dt - slack))
         idx = jnp.where(due, jnp.minimum(n, max_records - 1), max_records)
         times = times.at[idx].set(carry_t)
         states = states.at[idx].set(carry_y)

@@ -73,8 +73,8 @@ def show(
     scenario: Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`)")],
 ) -> None:
     """Print a built-in scenario's TOML: `dualarm show fig4 > mine.toml` starts your own."""
-    from dualarm.scenario_files import builtin_names, builtin_path
+    from dualarm.scenario_files import builtin_hint, builtin_names, builtin_path
 
     if scenario not in builtin_names():
-        fail(f"scenario: {scenario!r} is not a built-in scenario ({', '.join(builtin_names())})")
+        fail(f"scenario: {scenario!r} is not a built-in scenario; {builtin_hint(scenario)}")
     sys.stdout.write(builtin_path(scenario).read_text(encoding="utf-8"))

@@ -43,14 +43,12 @@ def animate_cmd(
 ) -> None:
     """Write the run as an animated GIF or MP4."""
 
-    from dualarm.viz.animate import SUFFIXES, animate
-    from dualarm.viz.common import check_drawable, check_output
+    from dualarm.viz.animate import animate, check_settings
+    from dualarm.viz.common import check_drawable
     from dualarm.viz.sources import obtain
 
-    try:
-        check_output(out, SUFFIXES)
-        if out.suffix.lower() == ".mp4":
-            require("imageio_ffmpeg", "--out")
+    try:  # every option checked before any simulation time is spent
+        check_settings(out, fps, size, dpi, max_frames=max_frames)
         traj = obtain(
             scenario, set_, check=check_drawable, yes=yes, trust_unchecked=trust_unchecked
         )

@@ -76,7 +76,7 @@ def animate(
     70 % by motion and 30 % by time (:func:`motion_progress`), ``size`` pixels wide.
     ``progress(done, total)`` is called per frame."""
     path = Path(path)
-    check_settings(path, fps, size, dpi)
+    check_settings(path, fps, size, dpi, max_frames=max_frames)
     times = traj.data.time.values
     idx = frame_indices(times, max_frames, motion_progress(traj))
     fig, update = build_scene(traj, size=size, dpi=dpi)
@@ -119,9 +119,17 @@ def write_frames(
     return Animation(path, len(indices), (shape[1], shape[0]), fps)  # type: ignore[index]  # ≥ 1 frame
 
 
-def check_settings(path: Path, fps: float, size: int, dpi: int, option: str = "--out") -> None:
-    """Reject an unusable file name or frame settings before any rendering."""
+MAX_FRAMES = 5000  # a GIF of more frames is minutes of rendering and hundreds of MB
+
+
+def check_settings(
+    path: Path, fps: float, size: int, dpi: int, option: str = "--out", max_frames: int = 120
+) -> None:
+    """Reject an unusable file name or frame settings before any rendering (and, from the
+    command line, before any simulation)."""
     check_output(path, SUFFIXES, option)
+    if not 2 <= max_frames <= MAX_FRAMES:
+        raise ScenarioError("--max-frames", f"must be between 2 and {MAX_FRAMES}")
     if path.suffix.lower() == ".mp4":
         require("imageio_ffmpeg", option)
     if not 0 < fps <= 60:
