@@ -47,3 +47,9 @@ def test_a_swarm_says_how_many_arrived_and_a_constant_v_shows_its_change():
     two = run_summary_lines(_summary())  # a few agents: the table says it all, V changes
     assert not any(line.startswith("agents at their goals") for line in two)
     assert two[-1].startswith("V: 1 → 0;")
+
+
+def test_refused_steps_are_explained_where_there_are_any():
+    assert not any(line.startswith("refused steps") for line in run_summary_lines(_summary()))
+    lines = run_summary_lines(_summary(rejected_steps=3))
+    assert "3 refused" in lines[0] and lines[1].startswith("refused steps: 3 tried and taken")

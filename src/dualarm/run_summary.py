@@ -72,6 +72,11 @@ def run_summary_lines(s: Mapping[str, Any]) -> list[str]:
         stalled = ", ".join(f"{k}: {v}" for k, v in s["stalled_agents"].items())
         verdict = "arrived as declared" if s.get("arrived") else "did not arrive"
         lines.append(f"stalled agents ({verdict}): {stalled}")
+    if s.get("rejected_steps"):  # what "refused" counts, where there are any
+        lines.append(
+            f"refused steps: {s['rejected_steps']} tried and taken again smaller (the step's "
+            "error over tolerance, or it left the feasible set)"
+        )
     agents = s["agents"]
     if len(agents) > TABLE_AGENTS:  # a swarm: the agents farthest from their goals
         agents = sorted(agents, key=lambda a: -(a["position_error"] or math.inf))[:TABLE_SHOWN]
