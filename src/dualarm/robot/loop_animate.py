@@ -13,7 +13,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from dualarm.errors import ScenarioError
-from dualarm.robot.physics_loop import PHASES, ClosedLoopResult, LoopProblem, import_mujoco
+from dualarm.robot.loop_phases import PHASES
+from dualarm.robot.loop_plant import import_mujoco
+from dualarm.robot.physics_loop import ClosedLoopResult, LoopProblem
 from dualarm.viz.animate import check_settings, write_frames
 from dualarm.viz.plot import AGENT_COLOURS
 

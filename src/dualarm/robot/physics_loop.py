@@ -19,14 +19,20 @@ targets move 6 mm past the surface, the 5 N force limit presses) → ``lift`` (1
 robot's base slide, the Panda's task height) → ``hold`` —, the re-planning (an arm pressing on
 a joint limit, or both arms when the hands stall, retreat to the start posture), and the
 checks. Success = every check passes (:data:`CHECKS`); the first to fail, and why, is reported.
+
+Each tick of :func:`run_loop`: the controller's tick, the monitors on its outputs (joint limits,
+a finite command), the re-planning, the current phase's handler, MuJoCo's steps, the contacts
+and the object, the record. Its parts live beside it: :mod:`~dualarm.robot.loop_plant` (MuJoCo's
+model and one run's state in it), :mod:`~dualarm.robot.loop_phases` (the supervisor),
+:mod:`~dualarm.robot.loop_replanning` (the retreats and the stall watch) and
+:mod:`~dualarm.robot.loop_checks` (the monitors, the verdict, the metrics).
 """
 
 from __future__ import annotations
 
 import functools
-import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,6 +46,14 @@ from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import split_structure
 from dualarm.fingers.run import finger_system
 from dualarm.robot.link_clearance import object_capsule
+from dualarm.robot.loop_checks import (
+    CHECKS,
+    Monitors,
+    Verdict,
+    executed_twists,
+    run_metrics,
+    twist_errors,
+)
 from dualarm.robot.loop_controller import (
     ControllerShape,
     TickConstants,
@@ -47,121 +61,16 @@ from dualarm.robot.loop_controller import (
     controller,
     pair_named,
 )
-from dualarm.robot.loop_mjcf import (
-    FINGER_RAISE,
-    OBJECT_HALF_HEIGHT,
-    TIP_RADIUS,
-    build_loop_mjcf,
-    joint_gains,
-    object_height,
-)
+from dualarm.robot.loop_mjcf import OBJECT_HALF_HEIGHT, TIP_RADIUS, joint_gains, object_height
+from dualarm.robot.loop_phases import CLOSING, UNTOUCHED, Phase, Supervisor, max_ticks
+from dualarm.robot.loop_plant import LoopModel, Plant, build_model, grid_view, import_mujoco
+from dualarm.robot.loop_replanning import Retreats, StallWatch
 from dualarm.robot.loop_settings import LoopSettings
 from dualarm.robot.models import ArmPair
 
 CLOSED_LOOP_ROBOTS = {"mujoco": "planar", "mujoco-panda": "spatial"}
-PHASES = ("approach", "lower", "close", "squeeze", "lift", "hold", "done")
-CHECKS = (
-    "no_collision",  # no contact except fingertip–object and object–support
-    "joint_limits",  # no joint beyond its range (by more than JOINT_LIMIT_TOL)
-    "object_undisturbed",  # the object does not move before the fingers close
-    "hands_enclose",  # both hands at their goals (the law converged on the robot)
-    "fingers_hold",  # fingertips of both hands touch the object after the squeeze
-    "lifted",  # the object rose ≥ 80 % of the lift with the hands
-    "held",  # and stays held (touching both hands, still up) for the hold time
-)
-COLLISION = 1 << 7  # contact codes (LoopModel.contact_code): a contact that is a collision
-TIP_CODES = COLLISION - 1  # bits 0–6: a fingertip of that hand on the object
 REPORT_EVERY = 25  # ticks between progress reports (0.1 s at 250 Hz)
-SETTLE = 0.1  # s the hands must stay arrived before the fingers close
-SQUEEZE_TIME, SQUEEZE_DEPTH = 0.6, 0.006
-LOWER_TIME = 0.3  # s: the fingertips come down from above the object
-LIFT_TIME = 1.0
-JOINT_LIMIT_TOL = 0.0  # rad: any excursion beyond a joint's range fails the run
-PUSH_TOL = 0.005  # m the object may move before the fingers close
 LIMIT_MARGIN = 0.03  # rad: the controller's soft limits lie this far inside each range
-LIFT_FRACTION = 0.8
-FINGER_DONE_GAP = 0.003  # m: a fingertip sphere this close to the surface has closed
-FINGER_SETTLE = 2.0  # s: after this, within twice that counts too (the squeeze goes on)
-# re-planning (engineering, not the thesis): an arm whose hand the law drives into a joint limit
-# retreats in joint space to the scenario's start posture, then the law resumes
-RETREAT_AFTER = 0.5  # s a joint must press on its limit (hand not arrived) before a retreat
-RETREAT_DONE = 0.05  # rad: the retreat ends within this of the start posture (every joint)
-RETREAT_MAX = 3.0  # s: or after this long (the links' repulsion may hold it off the posture)
-# the Panda's hands approach in a plane this far above the agents' plane (the palm and wrist
-# links clear the object's top), and come down onto it at their goals (phase "lower")
-APPROACH_RISE = 0.2  # m
-DESCEND_TIME = 0.8  # s
-RISE_TIME = 0.5  # s: the approach plane rises from the agents' plane over this (not in a step)
-
-
-# --------------------------------------------------------------------------------------------
-# The plant
-
-
-@dataclass
-class LoopModel:
-    """The MuJoCo model of one scenario on one arm pair, with the index arrays the loop uses."""
-
-    pair: ArmPair
-    model: Any
-    sides: tuple[str, ...]  # arm of each agent (agent order)
-    qadr: np.ndarray  # (A, n) qpos addresses of the arm joints
-    dadr: np.ndarray  # (A, n) qvel addresses
-    act: np.ndarray  # (A, n) actuator ids
-    f_q: np.ndarray  # (A, F, 2) finger slide qpos addresses
-    f_act: np.ndarray  # (A, F, 2)
-    f_z: np.ndarray  # (A, F) qpos addresses of the fingers' vertical slides
-    f_az: np.ndarray  # (A, F) their actuators
-    lift_act: int | None
-    contact_code: np.ndarray  # (ngeom, ngeom): 1 << a a tip of hand a on the object, COLLISION
-    tip_geoms: list[set[int]]  # per agent
-    object_geom: int
-    object_body: int
-    geom_names: list[str]
-
-
-def import_mujoco():
-    """mujoco, with the GL backend chosen as the replay's module does (physics needs no GL)."""
-    from dualarm.robot.mujoco_model import import_mujoco as imp
-
-    return imp()
-
-
-def build_model(
-    pair: ArmPair, sides: tuple[str, ...], finger_names: list[list[str]], ob, timestep: float
-):
-    mujoco = import_mujoco()
-    names = {s: [f"{s}_{f}" for f in fs] for s, fs in zip(sides, finger_names, strict=True)}
-    xml = build_loop_mjcf(pair, names, ob.center, ob.radius, timestep)
-    model = mujoco.MjModel.from_xml_string(xml)
-    jq = lambda n: model.joint(n).qposadr[0]  # noqa: E731
-    jd = lambda n: model.joint(n).dofadr[0]  # noqa: E731
-    ai = lambda n: model.actuator(n).id  # noqa: E731
-    n = pair.arms[sides[0]].n
-    qadr = np.array([[jq(f"{s}_j{i + 1}") for i in range(n)] for s in sides])
-    dadr = np.array([[jd(f"{s}_j{i + 1}") for i in range(n)] for s in sides])
-    act = np.array([[ai(f"{s}_a{i + 1}") for i in range(n)] for s in sides])
-    f_q = np.array([[[jq(f"{f}_x"), jq(f"{f}_y")] for f in names[s]] for s in sides])
-    f_act = np.array([[[ai(f"{f}_ax"), ai(f"{f}_ay")] for f in names[s]] for s in sides])
-    f_z = np.array([[jq(f"{f}_z") for f in names[s]] for s in sides])
-    f_az = np.array([[ai(f"{f}_az") for f in names[s]] for s in sides])
-    lift = ai("lift") if pair.kind == "planar" else None
-    obj_g = model.geom("object").id
-    support = {model.geom("floor").id}
-    if pair.kind == "spatial":
-        support.add(model.geom("pedestal").id)
-    tips = [{model.geom(f"{f}_tip").id for f in names[s]} for s in sides]
-    code = np.full((model.ngeom, model.ngeom), COLLISION, np.int64)
-    for g in support | set().union(*tips):
-        code[g, obj_g] = code[obj_g, g] = 0
-    for a, hand in enumerate(tips):
-        for g in hand:
-            code[g, obj_g] = code[obj_g, g] = 1 << a
-    geom_names = [model.geom(i).name or f"geom{i}" for i in range(model.ngeom)]
-    return LoopModel(
-        pair, model, sides, qadr, dadr, act, f_q, f_act, f_z, f_az, lift, code, tips,
-        obj_g, model.body("object").id, geom_names,
-    )  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -366,33 +275,185 @@ def robot_scenario(sc, s: LoopSettings):
     return sc.model_copy(update={"gains": gains, "hybrid": hybrid})
 
 
-def grid_view(base: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """``base[index]`` as a view, read and written in place, for a 1-D ``base`` and an index
-    array that is an evenly spaced grid (every arm's joints, actuators and fingers are laid out
-    alike in the MJCF): a tick then reads the joints without a gather."""
-    index = np.asarray(index)
-    if not index.size:
-        raise ValueError("no indices to view")
-    start = int(index.flat[0])
-    steps = [int(np.take(index, 1, axis=ax).flat[0]) - start if n > 1 else 0
-             for ax, n in enumerate(index.shape)]  # fmt: skip
-    grid = start + sum(
-        np.arange(n).reshape([-1 if a == ax else 1 for a in range(index.ndim)]) * step
-        for ax, (n, step) in enumerate(zip(index.shape, steps, strict=True))
-    )
-    inside = index.min() >= 0 and index.max() < base.size
-    distinct = np.unique(index).size == index.size
-    if base.ndim != 1 or not inside or not distinct or not np.array_equal(grid, index):
-        raise ValueError(f"indices {index.tolist()} are not an evenly spaced grid")
-    # steps may be negative (a scenario whose first agent is the left arm: its joints come
-    # second in the MJCF); every entry the view reaches is one of base's, checked above
-    return np.lib.stride_tricks.as_strided(
-        base[start:], shape=index.shape, strides=[step * base.strides[0] for step in steps]
-    )
+# --------------------------------------------------------------------------------------------
+# The loop
 
 
-def _first_failure(checks: dict[str, bool | None]) -> str | None:
-    return next((k for k in CHECKS if checks.get(k) is False), None)
+@dataclass
+class ControllerState:
+    """What the controller's tick carries from one tick to the next, and its sensing noise."""
+
+    tick: Callable[[TickInputs], tuple[np.ndarray, Mapping[str, np.ndarray]]]
+    buf: np.ndarray  # the delay line of sensed poses (the tick's)
+    q_cmd: np.ndarray  # (A, n) the joints' integrated command
+    rng: np.random.Generator
+    sigma: np.ndarray  # (3,) the noise's std on each sensed x, y, heading
+    last_pose: np.ndarray | None = None  # the hands' poses the last tick measured (its view)
+    hold_pose: np.ndarray | None = None  # where they hold from the lower phase on
+    noisy: bool = field(init=False)
+    no_noise: np.ndarray = field(init=False)
+    zeros_pose: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        A = len(self.q_cmd)
+        self.noisy, self.no_noise = bool(self.sigma.any()), np.zeros((A, A, 3))
+        self.zeros_pose = np.zeros((A, 3))
+
+    def decide(
+        self, k: int, plant: Plant, height: float, holding: bool, retreat: np.ndarray
+    ) -> Mapping[str, np.ndarray]:
+        """Tick ``k``: sense (each agent's noisy view), decide, resolve into the joints'
+        command; ``holding``: the hands hold the pose the last approach tick measured."""
+        A = len(self.q_cmd)
+        noise = self.rng.standard_normal((A, A, 3)) * self.sigma if self.noisy else self.no_noise
+        if holding and self.hold_pose is None:
+            assert self.last_pose is not None  # the approach ran a tick before any other phase
+            self.hold_pose = self.last_pose.copy()
+        hold_pose = self.hold_pose if holding else self.zeros_pose
+        self.buf, out = self.tick(
+            TickInputs(self.buf, plant.q, self.q_cmd, noise, height, float(holding), hold_pose,
+                       float(k == 0), retreat, plant.fingers)
+        )  # fmt: skip
+        return out
+
+    def act(self, out: Mapping[str, np.ndarray], plant: Plant) -> None:
+        """The tick's joint command to the arms' actuators."""
+        self.last_pose = out["pose"]
+        self.q_cmd = out["q_cmd"]
+        plant.arm_ctrl[...] = out["ctrl"]
+
+
+RECORDED = ("pose", "seen", "u", "omega", "u_raw", "omega_raw", "twist_cmd", "goal",
+            "goal_distance", "heading_error", "manipulability", "damping",
+            "hold_error", "q_cmd", "clearance", "qdot")  # fmt: skip
+METRICS_RECORDED = ("twist_cmd", "pose", "phase", "retreat")  # kept with record off too
+
+
+@dataclass
+class Recorder:
+    """Every tick's state (``full``: the settings' ``record``), or what the metrics need."""
+
+    full: bool
+    gap_shape: tuple[int, ...]  # (A, F): the fingers' gaps, NaN outside the close and squeeze
+    rec: dict[str, list] = field(init=False)
+    qpos: list[np.ndarray] = field(default_factory=list)  # (full) MuJoCo's qpos after each tick
+
+    def __post_init__(self) -> None:
+        self.rec = {k: [] for k in RECORDED}
+        self.rec.update(t=[], q=[], phase=[], object=[], fingers=[], finger_gap=[], retreat=[])
+
+    def record(
+        self, out: Mapping[str, np.ndarray], t: float, plant: Plant, phase: Phase,
+        retreat: np.ndarray, closing: bool,
+    ) -> None:  # fmt: skip
+        rec = self.rec
+        if not self.full:
+            for key in ("twist_cmd", "pose"):
+                rec[key].append(out[key].copy())
+            rec["phase"].append(phase.value)
+            rec["retreat"].append(retreat.copy())
+            return
+        for key in RECORDED:
+            rec[key].append(out[key].copy())
+        rec["t"].append(t)
+        rec["q"].append(plant.q.copy())
+        rec["phase"].append(phase.value)
+        rec["retreat"].append(retreat.copy())
+        rec["object"].append(plant.object_pos.copy())
+        rec["fingers"].append(plant.fingers.copy())
+        rec["finger_gap"].append(
+            out["finger_gap"].copy() if closing else np.full(self.gap_shape, np.nan)
+        )
+        self.qpos.append(plant.data.qpos.copy())
+
+    def keep_whole_ticks(self) -> int:
+        """After Ctrl-C: the ticks recorded whole (every record as long), their number."""
+        each_tick = [*self.rec.values(), self.qpos] if self.full else [
+            self.rec[key] for key in METRICS_RECORDED
+        ]  # fmt: skip
+        kept = min(len(v) for v in each_tick)
+        for v in each_tick:
+            del v[kept:]
+        return kept
+
+    def twist_errors(self, A: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The executed twists (recorded as ``twist_exe``) and their errors against the
+        commanded ones, linear and angular (:func:`~dualarm.robot.loop_checks.twist_errors`)."""
+        rec = self.rec
+        # the command of tick k is executed over tick k → k+1; measured while the law commands
+        executed = executed_twists(np.reshape(rec["pose"], (-1, A, 3)), dt)  # 0 at the first
+        rec["twist_exe"] = list(executed)
+        # … and not while an arm retreats (it then executes a joint-space motion, not the law's)
+        retreat_any = np.reshape(rec["retreat"], (len(rec["phase"]), A)).any(axis=1)
+        law_ticks = (np.asarray(rec["phase"]) == Phase.APPROACH.value) & ~retreat_any
+        return twist_errors(np.reshape(rec["twist_cmd"], (-1, A, 3)), executed, law_ticks, A)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {key: np.asarray(v) for key, v in self.rec.items()} if self.full else {}
+
+
+@dataclass
+class LoopRun:
+    """One run's parts (:meth:`start`), each holding its own state."""
+
+    prob: LoopProblem
+    s: LoopSettings
+    plant: Plant
+    control: ControllerState
+    verdict: Verdict
+    monitors: Monitors
+    retreats: Retreats
+    supervisor: Supervisor
+    recorder: Recorder
+    soft_lo: np.ndarray  # (A, n) the controller's soft joint limits
+    soft_hi: np.ndarray
+    no_retreat: np.ndarray  # (A,) the tick's retreat input outside the approach
+
+    @classmethod
+    def start(cls, prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> LoopRun:
+        lm, A = prob.lm, len(prob.agents)
+        plant = Plant.start(lm, q0, prob.finger_start, prob.gains[2], s.torque_scale, s.substeps)
+        fixed = ("delay_ticks", "rate_hz", "physics_hz")
+        if any(getattr(s, k) != getattr(prob.settings, k) for k in fixed):
+            raise ValueError(f"{', '.join(fixed)} are the problem's: make a LoopProblem for them")
+        c = prob.constants(s)
+        prob.tick.start(c)
+        sigma = np.array([s.noise_position, s.noise_position, s.noise_heading])
+        buf = np.zeros((s.delay_ticks + 1, A, A, 3))
+        control = ControllerState(prob.tick, buf, q0.copy(), np.random.default_rng(s.seed), sigma)
+        verdict = Verdict()
+        monitors = Monitors(
+            verdict, prob.sides, c.hard_lo, c.hard_hi, lm.contact_code.tolist(), lm.geom_names
+        )
+        retreats = Retreats(s.retreats, c.posture, prob.sides, StallWatch(s.stall_window))
+        supervisor = Supervisor(
+            s, plant, verdict, retreats, prob.agents, prob.finger_start,
+            prob.settings.arrive_position, c.soft_lo, c.soft_hi, prob.pair.task.height,
+            prob.pair.kind == "spatial",
+        )  # fmt: skip
+        recorder = Recorder(s.record, prob.finger_start.shape[:2])
+        return cls(prob, s, plant, control, verdict, monitors, retreats, supervisor, recorder,
+                   c.soft_lo, c.soft_hi, np.zeros(A))  # fmt: skip
+
+    def result(self, ticks: int, wall: float, interrupted: bool) -> ClosedLoopResult:
+        """The verdict and metrics after ``ticks`` ticks."""
+        prob, s = self.prob, self.s
+        sim = ticks * s.dt
+        self.monitors.final_joints(self.plant.q, sim)
+        phase = self.supervisor.phase
+        success, failed = self.verdict.conclude(phase.label, phase is Phase.DONE, interrupted, sim)
+        lin, ang = self.recorder.twist_errors(len(prob.agents), s.dt)
+        rise = float(self.plant.object_pos[2] - self.plant.object_start[2])
+        metrics = run_metrics(
+            self.supervisor.times, lin, ang, self.monitors, self.retreats, rise, ticks, s.dt
+        )
+        return ClosedLoopResult(
+            robot=prob.robot, law=prob.law, settings=s, success=success, failed=failed,
+            reason=self.verdict.reason, checks=self.verdict.checks, times=self.supervisor.times,
+            metrics=metrics, wall_s=wall, sim_s=sim, records=self.recorder.arrays(),
+            qpos=np.asarray(self.recorder.qpos) if s.record else None, agents=prob.agents,
+            sides=prob.sides, interrupted=interrupted,
+        )  # fmt: skip
 
 
 def run_loop(
@@ -401,396 +462,45 @@ def run_loop(
     s: LoopSettings,
     report: Callable[[float, float], None] | None = None,
 ) -> ClosedLoopResult:
-    mujoco = import_mujoco()
-    lm, pair = prob.lm, prob.pair
-    model = lm.model
-    data = mujoco.MjData(model)
-    A = len(prob.agents)
-    _, _, tau = prob.gains
-    for a in range(A):  # every run: a run with weaker actuators must not leave them weak
-        model.actuator_forcerange[lm.act[a]] = np.stack([-tau, tau], 1) * s.torque_scale
-    chains = [pair.arms[sd] for sd in prob.sides]
-    lo_hw = np.stack([c.lower for c in chains])  # the joints' ranges (the MJCF's, checked)
-    hi_hw = np.stack([c.upper for c in chains])
-    lo, hi = lo_hw + LIMIT_MARGIN, hi_hw - LIMIT_MARGIN  # the controller's soft limits
-    q0 = np.asarray(q0, float)
-    data.qpos[lm.qadr] = q0
-    data.qpos[lm.f_q] = prob.finger_start
-    data.ctrl[lm.act] = q0
-    data.ctrl[lm.f_act] = prob.finger_start
-    data.qpos[lm.f_z] = FINGER_RAISE
-    data.ctrl[lm.f_az] = FINGER_RAISE
-    mujoco.mj_forward(model, data)
-    # views into MuJoCo's buffers, made once: a tick reads and writes them without gathers
-    q_now, r_now = grid_view(data.qpos, lm.qadr), grid_view(data.qpos, lm.f_q)
-    arm_ctrl, finger_ctrl = grid_view(data.ctrl, lm.act), grid_view(data.ctrl, lm.f_act)
-    obj_now = data.xpos[lm.object_body]
-    obj0 = obj_now.copy()
-    dt, n_sub = s.dt, s.substeps
-    rng = np.random.default_rng(s.seed)
-    sigma = np.array([s.noise_position, s.noise_position, s.noise_heading])
-    noisy, no_noise = bool(sigma.any()), np.zeros((A, A, 3))
-    fixed = ("delay_ticks", "rate_hz", "physics_hz")
-    if any(getattr(s, k) != getattr(prob.settings, k) for k in fixed):
-        raise ValueError(f"{', '.join(fixed)} are the problem's: make a LoopProblem for them")
-    prob.tick.start(prob.constants(s))
-    buf = np.zeros((s.delay_ticks + 1, A, A, 3))
-    height0 = pair.task.height
-    q_cmd = q0.copy()
-    fkp_ratio = 5.0 / 500.0  # finger kv / kp (loop_mjcf)
-
-    checks: dict[str, bool | None] = {k: None for k in CHECKS}
-    checks.update(no_collision=True, joint_limits=True, object_undisturbed=True)
-    times = {"approach": 0.0}
-    phase = "approach"
-    phase_t0 = 0.0
-    arrived_since = None
-    reason = ""
-    stall_mark, stall_best = 0.0, np.inf
-    squeeze_plan: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (r0, unit, travel)
-    phases_time = s.approach_time + DESCEND_TIME + LOWER_TIME + s.finger_time + SQUEEZE_TIME
-    max_ticks = int((phases_time + LIFT_TIME + s.hold + 1.5) / dt)
-    rec_keys = ("pose", "seen", "u", "omega", "u_raw", "omega_raw", "twist_cmd", "goal",
-                "goal_distance", "heading_error", "manipulability", "damping",
-                "hold_error", "q_cmd", "clearance", "qdot")  # fmt: skip
-    rec: dict[str, list] = {k: [] for k in rec_keys}
-    rec.update(t=[], q=[], phase=[], object=[], fingers=[], finger_gap=[], retreat=[])
-    qpos_hist = []
-    max_pen = 0.0
-    first_collision = None
-    jl_worst = 0.0
-    touching = [False] * A
-    touch_sets = [[bool(c >> a & 1) for a in range(A)] for c in range(TIP_CODES + 1)]
-    contact_code = lm.contact_code.tolist()
-    lifted_ok = None
-    prev_pose: np.ndarray | None = None
-    hold_pose, zeros_pose = None, np.zeros((A, 3))
-    min_gap = np.inf
-    rise = APPROACH_RISE if pair.kind == "spatial" else 0.0
-    descend = DESCEND_TIME if rise else 0.0
-    retreating = np.zeros(A)
-    no_retreat = np.zeros(A)
-    blocked = np.zeros(A)
-    retreats = np.zeros(A, int)
-    retreat_t0 = np.zeros(A)
-    retreat_log: list[tuple[float, str]] = []
+    """One closed-loop run from joint angles ``q0`` (:meth:`LoopProblem.run`): tick by tick
+    until the hold ends, a check fails or time runs out; Ctrl-C ends it with the whole ticks so
+    far (``interrupted``)."""
+    run = LoopRun.start(prob, np.asarray(q0, float), s)
+    plant, control, monitors = run.plant, run.control, run.monitors
+    retreats, supervisor = run.retreats, run.supervisor
+    dt, n_ticks = s.dt, max_ticks(s)
     wall0 = time.perf_counter()
     k = 0
     interrupted = False
     try:
-        for k in range(max_ticks):
+        for k in range(n_ticks):
             t = k * dt
             if report is not None and k % REPORT_EVERY == 0:
-                report(t, max_ticks * dt)
-            q, r = q_now, r_now  # views: read before this tick's steps
-            noise = rng.standard_normal((A, A, 3)) * sigma if noisy else no_noise
-            height = height0 + rise * min(1.0, t / RISE_TIME) if phase == "approach" else height0
-            if rise and phase == "lower":
-                height = height0 + rise * max(0.0, 1.0 - (t - phase_t0) / descend)
-            if pair.kind == "spatial" and phase in ("lift", "hold"):
-                ramp = 1.0 if phase == "hold" else min(1.0, (t - phase_t0) / LIFT_TIME)
-                height = height0 + s.lift * ramp
-            holding = phase != "approach"
-            if holding and hold_pose is None:
-                assert prev_pose is not None  # the approach ran a tick before any other phase
-                hold_pose = prev_pose.copy()
-            retreat_now = retreating if phase == "approach" else no_retreat
-            buf, out = prob.tick(
-                TickInputs(buf, q, q_cmd, noise, height, float(holding),
-                           hold_pose if holding else zeros_pose, float(k == 0), retreat_now, r)
-            )  # fmt: skip
-            over = float(out["limit_excess"])
-            if over > jl_worst:
-                jl_worst = over
-                if over > JOINT_LIMIT_TOL and checks["joint_limits"]:
-                    checks["joint_limits"] = False
-                    reason = _limit_report(prob, q, lo_hw, hi_hw, t)
-            if not out["finite"]:
-                checks["hands_enclose" if phase == "approach" else "held"] = False
-                seen = out["seen"].round(4).tolist()
-                reason = f"the controller's command is not finite at t = {t:.3f} s (sensed {seen})"
-                break
-            if phase == "approach":
-                min_gap = min(min_gap, float(out["clearance_min"]))
-            prev_pose = out["pose"]
-            closing = phase in ("close", "squeeze")
-            if phase == "approach" and s.retreats:
-                # re-planning (engineering): an arm the law presses on a joint limit, away from its
-                # goal, for RETREAT_AFTER retreats in joint space (inside the tick) to its posture
-                for a in range(A):
-                    if retreating[a]:
-                        err = prob.retreat_posture[a] - q[a]
-                        if np.abs(err).max() < RETREAT_DONE or t - retreat_t0[a] > RETREAT_MAX:
-                            retreating[a] = False
-                            stall_best = np.inf  # the stall watch restarts from here
-                        continue
-                    pressing = out["pressing"][a] and out["away"][a]
-                    blocked[a] = blocked[a] + dt if pressing else 0.0
-                    if blocked[a] >= RETREAT_AFTER and retreats[a] < s.retreats:
-                        retreating[a], blocked[a], retreat_t0[a] = True, 0.0, t
-                        retreats[a] += 1
-                        j = int(np.argmin(np.minimum(q[a] - lo[a], hi[a] - q[a])))
-                        retreat_log.append((t, f"{prob.sides[a]} arm, joint {j + 1}"))
-            q_cmd = out["q_cmd"]
-            arm_ctrl[...] = out["ctrl"]
-            # ---- phase logic (a supervisor; the laws themselves never switch on it)
-            if phase == "approach":
-                finger_ctrl[...] = prob.finger_start
-                ok = bool(out["arrived"])
-                arrived_since = (arrived_since if arrived_since is not None else t) if ok else None
-                if arrived_since is not None and t - arrived_since >= SETTLE:  # not None: ok
-                    checks["hands_enclose"] = True
-                    phase, phase_t0 = "lower", t
-                    times["lower"] = t
-                else:
-                    progress = float(out["progress"])
-                    if retreating.any():
-                        stall_best = np.inf  # a retreat moves away from the goal on purpose
-                    elif stall_best == np.inf:
-                        stall_mark, stall_best = t, progress
-                    elif t - stall_mark >= s.stall_window:
-                        if progress > 0.99 * stall_best:
-                            if s.retreats and (retreats < s.retreats).all():
-                                # re-planning from a stall (a deadlock of the arms, a local
-                                # minimum the law holds): both arms back to the start posture
-                                retreating[:], blocked[:], retreat_t0[:] = 1.0, 0.0, t
-                                retreats += 1
-                                retreat_log.append((t, "both arms, stalled"))
-                            else:
-                                checks["hands_enclose"] = False
-                                reason = f"stalled (no progress in {s.stall_window:g} s): " + (
-                                    _hands_report(prob, out, q, lo, hi)
-                                )
-                        stall_mark, stall_best = t, progress
-                    if t >= s.approach_time and checks["hands_enclose"] is None:
-                        checks["hands_enclose"] = False
-                        reason = f"the hands did not arrive within {s.approach_time:g} s: " + (
-                            _hands_report(prob, out, q, lo, hi)
-                        )
-            elif phase == "lower":  # the raised fingertips down beside the object
-                finger_ctrl[...] = prob.finger_start
-                ramp = min(1.0, max(0.0, t - phase_t0 - descend) / LOWER_TIME)
-                data.ctrl[lm.f_az] = FINGER_RAISE * (1.0 - ramp)
-                if t - phase_t0 >= descend + LOWER_TIME + 0.1:
-                    phase, phase_t0 = "close", t
-                    times["close"] = t
-            elif phase == "close":
-                finger_ctrl[...] = r + fkp_ratio * out["finger_velocity"]
-                gap = out["finger_gap"]
-                near = (gap <= 2 * FINGER_DONE_GAP).all()
-                settled = t - phase_t0 >= FINGER_SETTLE  # the law's last millimetres are slow
-                if (gap <= FINGER_DONE_GAP).all() or near and (any(touching) or settled):
-                    phase, phase_t0 = "squeeze", t
-                    times["squeeze"] = t
-                    to_c = out["object_in_hand"][:, None, :] - r
-                    dist = np.linalg.norm(to_c, axis=2)
-                    squeeze_plan = (r.copy(), to_c / dist[..., None], gap + SQUEEZE_DEPTH)
-                elif t - phase_t0 >= s.finger_time:
-                    checks["fingers_hold"] = False
-                    worst = np.unravel_index(np.argmax(gap), gap.shape)
-                    reason = (
-                        f"the fingers did not close within {s.finger_time:g} s: "
-                        f"{prob.agents[worst[0]]} finger {worst[1] + 1} stopped "
-                        f"{gap[worst] * 1e3:.1f} mm from the object"
-                    )
-            elif phase == "squeeze":
-                assert squeeze_plan is not None  # made on entering the squeeze
-                r0, unit, travel = squeeze_plan
-                ramp = min(1.0, (t - phase_t0) / (0.7 * SQUEEZE_TIME))
-                finger_ctrl[...] = r0 + unit * (ramp * travel)[..., None]
-                if t - phase_t0 >= SQUEEZE_TIME:
-                    checks["fingers_hold"] = all(touching)
-                    if not checks["fingers_hold"]:
-                        miss = [a for a, on in zip(prob.agents, touching, strict=True) if not on]
-                        reason = (
-                            f"after the squeeze the fingertips of {', '.join(miss)} do not touch "
-                            "the object"
-                        )
-                    phase, phase_t0 = "lift", t
-                    times["lift"] = t
-            elif phase in ("lift", "hold"):
-                if lm.lift_act is not None:
-                    ramp = min(1.0, (t - times["lift"]) / LIFT_TIME)
-                    data.ctrl[lm.lift_act] = s.lift * ramp
-                rise = float(obj_now[2] - obj0[2])
-                if phase == "lift" and t - phase_t0 >= LIFT_TIME + 0.2:
-                    lifted_ok = rise >= LIFT_FRACTION * s.lift and all(touching)
-                    checks["lifted"] = lifted_ok
-                    if not lifted_ok:
-                        reason = (
-                            f"the object rose {rise * 1e3:.1f} mm of {s.lift * 1e3:.0f} mm "
-                            f"(touching: {touching})"
-                        )
-                    phase, phase_t0 = "hold", t
-                    times["hold"] = t
-                elif phase == "hold":
-                    if not (all(touching) and rise >= LIFT_FRACTION * s.lift):
-                        checks["held"] = False
-                        reason = (
-                            f"the object slipped {t - phase_t0:.2f} s into the hold (rise "
-                            f"{rise * 1e3:.1f} mm, touching {touching})"
-                        )
-                    elif t - phase_t0 >= s.hold:
-                        checks["held"] = True
-                        phase = "done"
-                        times["done"] = t
-            for _ in range(n_sub):
-                mujoco.mj_step(model, data)
-            # ---- monitors: the contacts after the steps (the joints' ranges: next tick's input)
-            seen_codes = 0
-            if data.ncon:
-                contact = data.contact
-                pairs = contact.geom.tolist()  # a few contacts: Python's ints beat numpy's calls
-                codes = [contact_code[i][j] for i, j in pairs]
-                for code in codes:
-                    seen_codes |= code
-                if seen_codes & COLLISION and checks["no_collision"]:
-                    i, j = next(p for p, c in zip(pairs, codes, strict=True) if c & COLLISION)
-                    checks["no_collision"] = False
-                    first_collision = f"{lm.geom_names[i]} – {lm.geom_names[j]}"
-                    reason = f"collision {first_collision} at t = {t:.3f} s"
-                if seen_codes & TIP_CODES:  # how deep the fingertips press into the object
-                    dist = contact.dist.tolist()
-                    deepest = min(d for d, c in zip(dist, codes, strict=True) if c & TIP_CODES)
-                    max_pen = max(max_pen, -deepest)
-            touching = touch_sets[seen_codes & TIP_CODES]
-            if phase in ("approach", "lower"):
-                moved = math.dist(obj_now, obj0)
-                if moved > PUSH_TOL:
-                    checks["object_undisturbed"] = False
-                    reason = (
-                        f"the object was pushed {moved * 1e3:.1f} mm before the fingers closed "
-                        f"(t = {t:.3f} s)"
-                    )
-            if s.record:
-                for key in rec_keys:
-                    rec[key].append(out[key].copy())
-                rec["t"].append(t)
-                rec["q"].append(q_now.copy())
-                rec["phase"].append(PHASES.index(phase))
-                rec["retreat"].append(retreat_now.copy())
-                rec["object"].append(obj_now.copy())
-                rec["fingers"].append(r_now.copy())
-                rec["finger_gap"].append(
-                    out["finger_gap"].copy()
-                    if closing
-                    else np.full(prob.finger_start.shape[:2], np.nan)
-                )
-                qpos_hist.append(data.qpos.copy())
-            else:
-                for key in ("twist_cmd", "pose"):
-                    rec[key].append(out[key].copy())
-                rec["phase"].append(PHASES.index(phase))
-                rec["retreat"].append(retreat_now.copy())
-            failed = _first_failure(checks) if False in checks.values() else None
-            if failed is not None or phase == "done":
+                report(t, n_ticks * dt)
+            phase = supervisor.phase  # this tick's (the supervisor may move on below)
+            approach = phase is Phase.APPROACH
+            retreat = retreats.active if approach else run.no_retreat
+            # the controller: sense, decide, resolve (q: read before this tick's steps)
+            out = control.decide(k, plant, supervisor.hand_height(t), not approach, retreat)
+            if not monitors.tick_outputs(out, plant.q, t, approach):
+                break  # the command is not finite
+            if approach and s.retreats:
+                retreats.watch_limits(out, plant.q, run.soft_lo, run.soft_hi, t, dt)
+            control.act(out, plant)
+            supervisor.supervise(out, t, monitors.touching)  # the phases
+            plant.step()
+            # the contacts after the steps (the joints' ranges: next tick's input)
+            monitors.contacts(plant.data, t)
+            if supervisor.phase in UNTOUCHED:
+                monitors.object_undisturbed(plant.object_pos, plant.object_start, t)
+            run.recorder.record(out, t, plant, supervisor.phase, retreat, phase in CLOSING)
+            if run.verdict.failing or supervisor.phase is Phase.DONE:
                 break
     except KeyboardInterrupt:  # Ctrl-C: the ticks recorded whole are kept, with the reason
         interrupted = True
-        each_tick = [*rec.values(), qpos_hist] if s.record else [
-            rec[key] for key in ("twist_cmd", "pose", "phase", "retreat")
-        ]  # fmt: skip
-        kept = min(len(v) for v in each_tick)
-        for v in each_tick:
-            del v[kept:]
-        k = kept - 1
+        k = run.recorder.keep_whole_ticks() - 1
     wall = time.perf_counter() - wall0
-    sim = (k + 1) * dt
-    qn = data.qpos[lm.qadr]  # after the last steps (the ticks checked the ones before)
-    over = float(np.max(np.maximum(lo_hw - qn, qn - hi_hw)))
-    if over > jl_worst:
-        jl_worst = over
-        if over > JOINT_LIMIT_TOL and checks["joint_limits"]:
-            checks["joint_limits"] = False
-            reason = _limit_report(prob, qn, lo_hw, hi_hw, sim)
-    if not reason and phase != "done":
-        reason = f"ended in phase {phase}"
-    failed = _first_failure(checks)
-    success = failed is None and phase == "done" and not interrupted
-    if success:
-        reason = "grasped, lifted and held"
-    if interrupted:
-        reason = f"interrupted at t = {sim:.3f} s, in phase {phase}"
-    # the command of tick k is executed over tick k → k+1; measured while the law commands
-    executed = _executed(np.reshape(rec["pose"], (-1, A, 3)), dt)  # (ticks, A, 3), 0 at the first
-    rec["twist_exe"] = list(executed)
-    # … and not while an arm retreats (it then executes a joint-space motion, not the law's)
-    retreat_any = np.reshape(rec["retreat"], (len(rec["phase"]), A)).any(axis=1)
-    law_ticks = (np.asarray(rec["phase"]) == 0) & ~retreat_any
-    under_law = np.asarray(law_ticks)[:-1]
-    tc = np.reshape(rec["twist_cmd"], (-1, A, 3))[:-1][under_law]
-    te = executed[1:][under_law]
-    lin = np.linalg.norm(tc[..., :2] - te[..., :2], axis=-1) if len(tc) else np.zeros((0, A))
-    ang = np.abs(tc[..., 2] - te[..., 2]) if len(tc) else np.zeros((0, A))
-    metrics = {
-        "time_to_enclose": times.get("close"),
-        "time_to_grasp": times.get("lift"),  # fingertips pressing after the squeeze
-        "twist_error_linear_rms": float(np.sqrt(np.mean(lin**2))) if lin.size else None,
-        "twist_error_linear_max": float(lin.max()) if lin.size else None,
-        "twist_error_angular_rms": float(np.sqrt(np.mean(ang**2))) if ang.size else None,
-        "twist_error_angular_max": float(ang.max()) if ang.size else None,
-        "object_rise": float(obj_now[2] - obj0[2]),
-        "object_max_penetration": max_pen,
-        "joint_limit_overshoot_max": jl_worst,
-        "first_collision": first_collision,
-        "retreats": int(retreats.sum()),
-        "link_clearance_min_approach": min_gap,
-        "retreat_log": [f"t = {tr:.2f} s: {who}" for tr, who in retreat_log],
-        "ticks": k + 1,
-        "control_dt": dt,
-    }
-    records = {}
-    if s.record:
-        records = {key: np.asarray(v) for key, v in rec.items()}
-    return ClosedLoopResult(
-        robot=prob.robot, law=prob.law, settings=s, success=success, failed=failed,
-        reason=reason, checks=checks, times=times, metrics=metrics, wall_s=wall, sim_s=sim,
-        records=records, qpos=np.asarray(qpos_hist) if s.record else None,
-        agents=prob.agents, sides=prob.sides, interrupted=interrupted,
-    )  # fmt: skip
-
-
-def _executed(poses: np.ndarray, dt: float) -> np.ndarray:
-    """The hands' executed planar twists (ticks, A, 3) from the measured poses: entry k over
-    tick k − 1 → k (zero at the first)."""
-    d = np.zeros_like(poses)
-    d[1:] = poses[1:] - poses[:-1]
-    d[..., 2] = (d[..., 2] + np.pi) % (2 * np.pi) - np.pi
-    return d / dt
-
-
-def _limit_report(prob: LoopProblem, q, lo, hi, t: float) -> str:
-    excess = np.maximum(lo - q, q - hi)
-    arm, joint = np.unravel_index(np.argmax(excess), excess.shape)
-    return (
-        f"{prob.sides[arm]} arm joint {joint + 1} {excess[arm, joint]:.4f} rad beyond its "
-        f"limit at t = {t:.3f} s"
-    )
-
-
-def _hands_report(prob: LoopProblem, out, q, lo, hi) -> str:
-    """Where each hand stands and what holds it: joint limit, singularity, or the field."""
-    parts = []
-    for a, name in enumerate(prob.agents):
-        d, h = out["goal_distance"][a], out["heading_error"][a]
-        margin = np.minimum(q[a] - lo[a], hi[a] - q[a])
-        j = int(np.argmin(margin))
-        why = []
-        if margin[j] < 0.02:
-            why.append(f"joint {j + 1} at its limit")
-        if out["damping"][a] > 0:
-            why.append(f"near a singularity (manipulability {out['manipulability'][a]:.3g})")
-        if (
-            abs(out["u"][a]) < 1e-3
-            and abs(out["omega"][a]) < 1e-3
-            and d > prob.settings.arrive_position
-        ):
-            why.append("the law commands rest (a critical point or an obstacle in the way)")
-        parts.append(
-            f"{name} {d * 1e3:.1f} mm / {h:.3f} rad from its goal"
-            + (f" ({'; '.join(why)})" if why else "")
-        )
-    return "; ".join(parts)
+    return run.result(k + 1, wall, interrupted)
 
 
 def object_centre_height(pair: ArmPair) -> float:
@@ -802,5 +512,7 @@ __all__ = [
     "CLOSED_LOOP_ROBOTS",
     "ClosedLoopResult",
     "LoopProblem",
+    "grid_view",
+    "import_mujoco",
     "run_loop",
 ]

@@ -21,7 +21,8 @@ import numpy as np
 
 from dualarm.config import computes_in_float64
 from dualarm.robot.loop_mjcf import FINGER_RAISE
-from dualarm.robot.physics_loop import COLLISION, LIMIT_MARGIN, LoopProblem, import_mujoco
+from dualarm.robot.loop_plant import COLLISION, import_mujoco
+from dualarm.robot.physics_loop import LIMIT_MARGIN, LoopProblem
 from dualarm.robot.reach import solve_ik
 
 MARGIN = 0.05
