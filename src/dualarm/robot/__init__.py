@@ -17,7 +17,8 @@ The laws in MuJoCo's loop (``--robot mujoco|mujoco-panda``)
   :mod:`.loop_plant` (MuJoCo's model of a scenario on an arm pair, one run's state in it),
   :mod:`.loop_phases` (the supervisor: the grasp's phases, one handler each),
   :mod:`.loop_replanning` (the retreats to the start posture), :mod:`.loop_checks` (what every
-  tick watches, and the verdict), :mod:`.loop_controller` (the tick as one compiled function), :mod:`.safety_filter` (the
+  tick watches, and the verdict), :mod:`.loop_controller` (the tick as one compiled
+  function), :mod:`.safety_filter` (the
   control-barrier filter on the joint rates), :mod:`.loop_mjcf` (the two pairs' MJCF),
   :mod:`.loop_settings` (``--loop KEY=VALUE``), :mod:`.loop_command` (``dualarm run``'s closed
   loop: report, files), :mod:`.loop_animate` (its figure and animation).
