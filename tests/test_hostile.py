@@ -283,6 +283,7 @@ def test_damaged_trajectories(saved_run, tmp_path, how, command):
         assert "no checksum" in line and "--trust-unchecked" in line
 
 
+@pytest.mark.slow  # the refusal itself is in the default run (test_damaged_trajectories)
 def test_an_unchecked_trajectory_is_read_when_trusted(saved_run, tmp_path):
     bad = _damaged(saved_run, tmp_path, "unchecked")
     out = tmp_path / "o.png"

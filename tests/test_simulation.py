@@ -180,7 +180,11 @@ def test_segments_do_not_change_the_steps():
 
 
 @pytest.mark.parametrize(
-    "extra", [["solver.dt=1e-3", "solver.record_dt=1e-3"], ["solver.segments=7"]]
+    "extra",
+    [
+        pytest.param(["solver.dt=1e-3", "solver.record_dt=1e-3"], marks=pytest.mark.slow),
+        ["solver.segments=7", "solver.record_dt=2e-3"],  # segment ends, the slack at once
+    ],
 )
 def test_samples_fall_on_the_record_grid(extra):
     """Every recorded sample is on t0 + n·record_dt (the last may be where the run stopped):
