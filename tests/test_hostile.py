@@ -559,6 +559,53 @@ def test_an_interrupted_sweep_keeps_the_chunks_that_finished(monkeypatch):
     assert result.summary()["interrupted"] == 2
 
 
+def _interrupt_a_batch_at_its_third_pause(monkeypatch) -> None:
+    """Ctrl-C, as a user presses it, while a batch runs its third segment."""
+    import dualarm.end_effectors.batch as batch
+
+    real = batch.end_effector_runner
+
+    def runner_interrupted_later(*args, **kwargs):
+        used, run = real(*args, **kwargs)
+        calls = []
+
+        def run_until_third(*a):
+            calls.append(1)
+            if len(calls) == 3:
+                raise KeyboardInterrupt
+            return run(*a)
+
+        return used, run_until_third
+
+    monkeypatch.setattr(batch, "end_effector_runner", runner_interrupted_later)
+
+
+def test_an_interrupted_one_chunk_sweep_keeps_the_runs_that_ended(monkeypatch, tmp_path):
+    """Ctrl-C in the only chunk of a sweep: the runs that had ended (stalls at t = 3 s, before
+    the second pause at 7.5 s of fig4's 30 s) are kept, as the uninterrupted sweep has them; the
+    others are marked interrupted, never counted as results; exit 130 and one line."""
+    from dualarm.sweep import run_sweep
+
+    options = ["--random-starts", "12", "--seed", "1"]
+    whole = run_sweep("fig4", [], random_start_count=12, seed=1)
+    _interrupt_a_batch_at_its_third_pause(monkeypatch)
+    part = run_sweep("fig4", [], random_start_count=12, seed=1)
+    reasons = part.data["reason"].values.tolist()
+    kept = [i for i, r in enumerate(reasons) if r != "interrupted"]
+    assert 0 < len(kept) < 12, reasons
+    for i in kept:  # bit for bit the uninterrupted rows
+        assert reasons[i] == whole.data["reason"].values[i]
+        assert part.data["t_final"].values[i] == whole.data["t_final"].values[i]
+        assert part.data["steps"].values[i] == whole.data["steps"].values[i]
+    assert all(whole.data["t_final"].values[i] > 7.5 for i in range(12) if i not in kept)
+    assert part.summary()["interrupted"] == 12 - len(kept)
+    res = cli("sweep", "fig4", *options, "--out", str(tmp_path / "table"))
+    lines = [x for x in res.output.splitlines() if x.strip() and not x.startswith("work:")]
+    assert res.exit_code == 130 and len(lines) == 1, res.output
+    assert lines[0].startswith(f"interrupted: after {len(kept)} of 12 runs;"), lines
+    assert (tmp_path / "table" / "sweep.nc").exists()
+
+
 @pytest.mark.parametrize(
     "args, field",
     [
@@ -613,8 +660,16 @@ def test_names_are_printable_and_bounded(tmp_path, name, why):
 def test_animation_options_are_checked_before_any_simulation(tmp_path, option, value):
     # t_max = 1e6 s would simulate for hours: the refusal must come first
     line = one_line_error(
-        cli("animate", "fig4", "--set", "solver.t_max=1e6", "--out", str(tmp_path / "a.gif"),
-            option, value)  # fmt: skip
+        cli(
+            "animate",
+            "fig4",
+            "--set",
+            "solver.t_max=1e6",
+            "--out",
+            str(tmp_path / "a.gif"),
+            option,
+            value,
+        )  # fmt: skip
     )
     assert option in line
 
@@ -623,3 +678,21 @@ def test_an_unknown_scenario_suggests_the_close_names_in_one_short_line():
     line = one_line_error(cli("run", "fig44"))
     assert "did you mean fig4" in line and "dualarm list shows all" in line
     assert len(line) < 160 and "grasp3d" not in line  # not every built-in's name
+
+
+def test_a_reader_that_leaves_early_changes_nothing(tmp_path):
+    """``dualarm run … | head -1``: the reader closes the pipe before the summary is printed;
+    the run still writes its outputs and exits with its own status (click's 1 ended it at the
+    first write, perhaps before --out was written)."""
+    out = tmp_path / "run"
+    read, write = os.pipe()
+    os.close(read)  # the reader has left before the first line
+    proc = subprocess.run(
+        [sys.executable, "-m", "dualarm", "run", "fig4", "--set", "solver.t_max=0.5",
+         "--allow-unconverged", "--out", str(out)],
+        stdout=write, stderr=subprocess.PIPE, text=True, timeout=120,
+    )  # fmt: skip
+    os.close(write)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr and "Broken pipe" not in proc.stderr, proc.stderr
+    assert (out / "trajectory.nc").exists() and (out / "summary.json").exists()

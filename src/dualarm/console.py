@@ -8,7 +8,9 @@ first: ``[/x]`` in a name is shown, not interpreted.
 from __future__ import annotations
 
 import functools
+import os
 import signal
+import sys
 from typing import TYPE_CHECKING, NoReturn
 
 import typer
@@ -90,6 +92,47 @@ def interrupted_status() -> int:
     """The exit status of a command that was interrupted: 130 for Ctrl-C, 143 for SIGTERM, 129
     for SIGHUP."""
     return 128 + _received[0] if _received else EXIT_INTERRUPTED
+
+
+class EarlyReaderTolerant:
+    """stdout for the command line: when its reader leaves early (``dualarm run fig4 | head -1``)
+    the rest of what is printed is dropped instead of ending the command (click ends it with
+    status 1 at the first write, perhaps before ``--out`` was written). The command finishes,
+    keeps its outputs and exits with its own status."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.reader_left = False
+
+    def _drop_the_rest(self) -> None:
+        self.reader_left = True
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, self._stream.fileno())  # the interpreter's own flush at exit too
+        os.close(devnull)
+
+    def write(self, text: str) -> int:
+        if not self.reader_left:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._drop_the_rest()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.reader_left:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._drop_the_rest()
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
+def tolerate_early_readers() -> None:
+    """Wrap this process's stdout in :class:`EarlyReaderTolerant` (the command line's main)."""
+    if not isinstance(sys.stdout, EarlyReaderTolerant) and sys.stdout is not None:
+        sys.stdout = EarlyReaderTolerant(sys.stdout)  # type: ignore[assignment]
 
 
 def fail(message: str, code: int = 2, label: str = "error") -> NoReturn:

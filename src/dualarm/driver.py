@@ -160,3 +160,92 @@ def padded_rows(a: np.ndarray, rows: int) -> np.ndarray:
     if len(a) >= rows:
         return a
     return np.concatenate([a, np.repeat(a[-1:], rows - len(a), axis=0)])
+
+
+# ------------------------------------------------------------------------------ batches
+INTERRUPTED = -2  # a batch's run that Ctrl-C or a termination signal left unfinished
+BATCH_PAUSES = 8  # a batch runs in this many segments: an interrupt keeps the runs that ended
+
+
+class BatchEnd(NamedTuple):
+    """The end of every run of a batch (leading run axis), as one segment call gives it."""
+
+    y_final: np.ndarray
+    t_final: np.ndarray
+    steps: np.ndarray
+    rejected: np.ndarray
+    status: np.ndarray  # a solvers status, or INTERRUPTED
+    monitor_min: np.ndarray
+
+
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C or SIGTERM after some runs of a batch ended (:func:`drive_batch`): ``result`` is
+    what the caller made of the batch, its unfinished runs with the status INTERRUPTED."""
+
+    def __init__(self, result: Any):
+        super().__init__("interrupted")
+        self.result = result
+
+
+def drive_batch(
+    call: Callable[..., Integration],
+    numbers: Any,
+    y0: np.ndarray,
+    control: StepControl,
+    t_max: np.ndarray,
+    dt0: np.ndarray,
+    tolerances: tuple,
+    pauses: int = BATCH_PAUSES,
+) -> tuple[BatchEnd, bool]:
+    """A batch of runs from t = 0 to their ``t_max`` as ``pauses`` segments of the batched
+    ``call(numbers, y, control, t0, t_end, dt, *tolerances)`` (pauses never change the steps:
+    the same ends as one call, bit for bit). Between segments Ctrl-C keeps the runs that ended:
+    ``(end, True)`` with the others' status INTERRUPTED; in the first it propagates (nothing
+    ended yet). A run that ended is passed on with no step budget and its lane's result
+    dropped."""
+    y = np.asarray(y0, dtype=float)
+    n = y.shape[0]
+    t, dt = np.zeros(n), np.broadcast_to(np.asarray(dt0, float), (n,)).copy()
+    steps, rejected = np.zeros(n, np.int64), np.zeros(n, np.int64)
+    status = np.full(n, RUNNING)
+    lowest = np.full(n, np.inf)
+    mark_t = np.broadcast_to(np.asarray(control.mark_t, float), (n,)).copy()
+    mark_m = np.broadcast_to(np.asarray(control.mark_m, float), (n,)).copy()
+    max_steps = np.broadcast_to(np.asarray(control.max_steps), (n,))
+    t_max = np.asarray(t_max, float)
+    interrupted = False
+    for k in range(pauses):
+        active = status == RUNNING
+        if not active.any():
+            break
+        end = t_max if k == pauses - 1 else t_max * (k + 1) / pauses
+        budget = control._replace(
+            max_steps=np.where(active, np.maximum(max_steps - steps, 1), 0),
+            mark_t=mark_t,
+            mark_m=mark_m,
+        )
+        try:
+            out = call(numbers, y, budget, t, end, dt, *tolerances)
+            if isinstance(out.y_final, jax.Array):
+                out = jax.device_get(out)
+        except KeyboardInterrupt:
+            if k == 0:
+                raise
+            interrupted = True
+            break
+        took = active.reshape((-1,) + (1,) * (y.ndim - 1))
+        y = np.where(took, np.asarray(out.y_final), y)
+        t = np.where(active, np.asarray(out.t_final), t)
+        dt = np.where(active, np.asarray(out.dt_next), dt)
+        steps = np.where(active, steps + np.asarray(out.steps), steps)
+        rejected = np.where(active, rejected + np.asarray(out.rejected), rejected)
+        lowest = np.where(active, np.minimum(lowest, np.asarray(out.monitor_min)), lowest)
+        mark_t = np.where(active, np.asarray(out.mark_t), mark_t)
+        mark_m = np.where(active, np.asarray(out.mark_m), mark_m)
+        ended = np.asarray(out.status)
+        # a pause ends a segment with TIME_LIMIT: the run goes on unless that was its t_max
+        paused = (ended == TIME_LIMIT) & (t < t_max * (1 - 1e-12)) & (k < pauses - 1)
+        status = np.where(active, np.where(paused, RUNNING, ended), status)
+    if interrupted:
+        status = np.where(status == RUNNING, INTERRUPTED, status)
+    return BatchEnd(y, t, steps, rejected, status, lowest), interrupted

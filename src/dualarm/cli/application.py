@@ -5,6 +5,7 @@ exit status."""
 from __future__ import annotations
 
 import gc
+import inspect
 import os
 import sys
 import warnings
@@ -20,6 +21,7 @@ from dualarm.console import (
     handle_termination,
     interrupted_status,
     plain,
+    tolerate_early_readers,
 )
 from dualarm.errors import ScenarioError
 from dualarm.fallback import EvaluationFallbackWarning
@@ -104,20 +106,28 @@ def _fail(message: str) -> None:
     fail(message)
 
 
+def reflowed(doc: str | None) -> str | None:
+    """A docstring as help: the lines of each paragraph joined, so that the terminal wraps them
+    to its width (typer keeps a docstring's own line breaks, which break mid-sentence at 80
+    columns)."""
+    if doc is None:
+        return None
+    paragraphs = inspect.cleandoc(doc).split("\n\n")
+    return "\n\n".join(" ".join(p.split()) for p in paragraphs)
+
+
 def _register_commands() -> None:
     from dualarm.cli.catalogue import list_scenarios, show
     from dualarm.cli.pictures import animate_cmd, field_cmd, view_cmd
     from dualarm.cli.run import run
     from dualarm.cli.sweep import map_, sweep
 
-    app.command("list")(list_scenarios)
-    app.command("show")(show)
-    app.command("run")(run)
-    app.command("sweep")(sweep)
-    app.command("map")(map_)
-    app.command("animate")(animate_cmd)
-    app.command("field")(field_cmd)
-    app.command("view")(view_cmd)
+    commands = {
+        "list": list_scenarios, "show": show, "run": run, "sweep": sweep, "map": map_,
+        "animate": animate_cmd, "field": field_cmd, "view": view_cmd,
+    }  # fmt: skip
+    for name, function in commands.items():
+        app.command(name, help=reflowed(function.__doc__))(function)
 
 
 _register_commands()
@@ -128,6 +138,7 @@ def main() -> None:
     # it in every collection during the run (~50 ms of garbage collection in `run fig4`)
     gc.freeze()
     handle_termination()  # SIGTERM, SIGHUP: as Ctrl-C, with their own exit status
+    tolerate_early_readers()  # `dualarm run fig4 | head -1`: the run still ends as it would
     try:
         app()
     except ScenarioError as exc:  # raised outside a command (should not happen)

@@ -16,6 +16,7 @@ import numpy as np
 
 from dualarm.angles import wrap_angle
 from dualarm.config import apply_settings
+from dualarm.driver import BatchInterrupted, drive_batch
 from dualarm.end_effectors.assemble import assemble_systems, initial_poses, step_control
 from dualarm.end_effectors.outcome import arrived, stall_causes
 from dualarm.end_effectors.run import (
@@ -104,7 +105,10 @@ def row_outcomes(scenarios, numbers, structure, final, status, law: str):
         ", ".join(f"{n}: {c}" for n, c in zip(names, row, strict=True) if c is not None)
         for row in causes
     ]
-    done = [arrived(REASONS[int(st)], row) for st, row in zip(status, causes, strict=True)]
+    done = [
+        int(st) in REASONS and arrived(REASONS[int(st)], row)  # INTERRUPTED: not arrived
+        for st, row in zip(status, causes, strict=True)
+    ]
     return np.array(text, dtype=object), np.array(done)
 
 
@@ -150,11 +154,12 @@ def run_end_effector_rows(
         args,
         large,
     )
-    out = runner(*args)
-    goals = np.asarray(jax.vmap(agent_goals)(systems, out.y_final))
+    numbers_, P0, control, _, t_max, dt0, *tolerances = args
+    out, interrupted = drive_batch(runner, numbers_, P0, control, t_max, dt0, tuple(tolerances))
+    goals = np.asarray(_batched_goals(systems, out.y_final))
     final = np.asarray(out.y_final)
     cause, arrived = row_outcomes(padded, numbers, structure, final, np.asarray(out.status), law)
-    return {
+    rows = {
         "cause": cause,
         "arrived": arrived,
         "status": np.asarray(out.status),
@@ -166,6 +171,9 @@ def run_end_effector_rows(
         "final": final,
         "evaluation": np.array([evaluation] * len(padded)),
     }
+    if interrupted:  # the runs that ended are kept; the sweep stops after this chunk
+        raise BatchInterrupted(rows)
+    return rows
 
 
 def run_batch(

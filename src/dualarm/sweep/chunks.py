@@ -14,12 +14,12 @@ from typing import Any
 import numpy as np
 
 from dualarm.config import apply_settings, enable_compilation_cache
+from dualarm.driver import BatchInterrupted
 from dualarm.errors import ScenarioError
 from dualarm.plugins import load_plugin_file
 from dualarm.scenario_kind import DEFAULT_KIND, kind_named, load_scenario
 
 INVALID = -1  # status of a row whose scenario failed validation (it is not run)
-INTERRUPTED = -2  # status of a row left unrun because the sweep was interrupted (Ctrl-C)
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,16 @@ def run_chunk(task: ChunkTask) -> dict[str, Any]:
         return {"status": np.full(n, INVALID), "message": messages, "kind": kind}
     if len(task.rows) > task.chunk_size:
         raise ValueError("a chunk holds more rows than its chunk_size")
-    out = kind_named(kind).sweep_rows(scenarios, task.chunk_size, task.law, task.options)
+    try:
+        out = kind_named(kind).sweep_rows(scenarios, task.chunk_size, task.law, task.options)
+    except BatchInterrupted as stop:  # some rows ended before the interrupt: keep them
+        raise BatchInterrupted(_chunk_result(stop.result, scenarios, messages, kind)) from None
+    return _chunk_result(out, scenarios, messages, kind)
+
+
+def _chunk_result(out: dict, scenarios: list, messages: list[str], kind: str) -> dict[str, Any]:
+    """The kind's rows of a chunk, cut to its own rows (no padding), invalid rows marked."""
+    n = len(scenarios)
     valid = np.array([s is not None for s in scenarios])
     result: dict[str, Any] = {"kind": kind, "message": messages}
     for key, value in out.items():

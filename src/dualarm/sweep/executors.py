@@ -12,19 +12,24 @@ from typing import Any
 
 import numpy as np
 
+from dualarm.driver import INTERRUPTED, BatchInterrupted
 from dualarm.errors import ScenarioError
-from dualarm.sweep.chunks import INTERRUPTED, ChunkTask, run_chunk
+from dualarm.sweep.chunks import ChunkTask, run_chunk
 
 ChunkDone = Callable[[int], None]
 
 
 def run_in_process(tasks: list[ChunkTask], done: ChunkDone | None = None) -> list[dict]:
-    """Chunk after chunk. Ctrl-C after the first chunk keeps what finished: the rows not run
-    get the status INTERRUPTED (before it, the interrupt propagates: nothing to keep)."""
+    """Chunk after chunk. Ctrl-C keeps what finished: the rows of the chunks done and the rows
+    of the running chunk that had ended (``BatchInterrupted``); the others get the status
+    INTERRUPTED (before any row ended, the interrupt propagates: nothing to keep)."""
     results = []
     for task in tasks:
         try:
             results.append(run_chunk(task))
+        except BatchInterrupted as stop:  # inside a chunk: the rows that ended are kept
+            results.append(stop.result)
+            break
         except KeyboardInterrupt:
             if not results:
                 raise

@@ -11,11 +11,12 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from dualarm.driver import INTERRUPTED
 from dualarm.netcdf_files import check_checksum, write_netcdf
 from dualarm.output_sets import output_set, published
 from dualarm.outputs import atomic_file, write_text_atomic
 from dualarm.solvers import REASONS
-from dualarm.sweep.chunks import INTERRUPTED, INVALID
+from dualarm.sweep.chunks import INVALID
 
 REASON_NAMES = {INVALID: "invalid", INTERRUPTED: "interrupted", **REASONS}
 
