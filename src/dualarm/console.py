@@ -132,7 +132,7 @@ class EarlyReaderTolerant:
 def tolerate_early_readers() -> None:
     """Wrap this process's stdout in :class:`EarlyReaderTolerant` (the command line's main)."""
     if not isinstance(sys.stdout, EarlyReaderTolerant) and sys.stdout is not None:
-        sys.stdout = EarlyReaderTolerant(sys.stdout)  # type: ignore[assignment]
+        sys.stdout = EarlyReaderTolerant(sys.stdout)
 
 
 def fail(message: str, code: int = 2, label: str = "error") -> NoReturn:

@@ -9,6 +9,7 @@ import inspect
 import os
 import sys
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -122,7 +123,7 @@ def _register_commands() -> None:
     from dualarm.cli.run import run
     from dualarm.cli.sweep import map_, sweep
 
-    commands = {
+    commands: dict[str, Callable[..., None]] = {
         "list": list_scenarios, "show": show, "run": run, "sweep": sweep, "map": map_,
         "animate": animate_cmd, "field": field_cmd, "view": view_cmd,
     }  # fmt: skip
