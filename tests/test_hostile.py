@@ -480,8 +480,12 @@ def test_sigint_keeps_the_partial_run(tmp_path, sent, status, label):
     proc.send_signal(sent)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == status, err
-    # (a machine without a C compiler adds one "warning: generated C cannot run here" line)
-    lines = [line for line in err.splitlines() if line.strip() and not line.startswith("warning:")]
+    # (a machine without a C compiler adds one "warning: generated C cannot run here" line;
+    # the work line announces a long run before it starts)
+    lines = [
+        line for line in err.splitlines()
+        if line.strip() and not line.startswith(("warning:", "work:"))
+    ]  # fmt: skip
     assert len(lines) == 1 and "Traceback" not in err, err
     assert lines[0].startswith(f"{label}at t = ") and "trajectory.nc" in lines[0], err
     from dualarm.end_effectors.trajectory import Trajectory

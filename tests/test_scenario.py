@@ -75,3 +75,46 @@ def test_start_feasibility_matches_geometry(x, y):
         accepted = False
         assert "agents.leader.start" in str(exc)
     assert accepted == (not inside and not on_follower)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(1, 60),
+    m=st.integers(0, 60),
+    seed=st.integers(0, 2**16),
+    scale=st.floats(0.05, 3.0),
+)
+def test_overlapping_pairs_by_kd_tree_equal_the_distance_matrix(n, m, seed, scale):
+    """The KD-tree path (large scenes) finds exactly the pairs, in the order, of the dense
+    distance matrix (small ones), for discs and for a set with itself."""
+    import numpy as np
+
+    import dualarm.scenario as scenario
+
+    rng = np.random.default_rng(seed)
+    a, ra = rng.random((n, 2)) * scale, rng.random(n) * 0.1
+    b, rb = (rng.random((m, 2)) * scale, rng.random(m) * 0.1) if m else (None, None)
+    dense_limit = scenario.DENSE_PAIRS
+    try:
+        scenario.DENSE_PAIRS = 10**12
+        dense = scenario.overlapping_pairs(a, ra, b, rb)
+        scenario.DENSE_PAIRS = 0
+        tree = scenario.overlapping_pairs(a, ra, b, rb)
+    finally:
+        scenario.DENSE_PAIRS = dense_limit
+    assert np.array_equal(dense[0], tree[0]) and np.array_equal(dense[1], tree[1])
+    assert np.allclose(dense[2], tree[2]) and (tree[2] <= 0).all()
+
+
+def test_a_start_inside_one_of_twenty_thousand_posts_is_named():
+    """Large scenes take the KD-tree path: the post an agent starts in is still the one named."""
+    raw = load_raw("fig4")
+    posts = [
+        {"name": f"p{k}", "center": [3.0 + 0.1 * (k % 200), 3.0 + 0.1 * (k // 200)],
+         "radius": 0.02}
+        for k in range(20_000)
+    ]  # fmt: skip
+    posts[12_345]["center"] = raw["agents"][1]["start"][:2]
+    raw["obstacles"] = raw["obstacles"] + posts
+    with pytest.raises(da.ScenarioError, match=r"agents\.follower\.start.*'p12345'"):
+        da.load_scenario(raw)

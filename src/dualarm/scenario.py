@@ -9,6 +9,7 @@ one-line message instead of a traceback.
 
 from __future__ import annotations
 
+from collections import Counter
 from typing import Annotated, Any, Literal
 
 import numpy as np
@@ -241,8 +242,8 @@ class Scenario(StrictModel):
     @field_validator("agents")
     @classmethod
     def _unique_names(cls, agents: list[Agent]) -> list[Agent]:
-        names = [a.name for a in agents]
-        dup = {n for n in names if names.count(n) > 1}
+        counts = Counter(a.name for a in agents)  # list.count per name: 1.4 s for 10 000
+        dup = {n for n, c in counts.items() if c > 1}
         if dup:
             raise ValueError(f"agent names must be unique, repeated: {sorted(dup)}")
         return agents
@@ -284,11 +285,8 @@ class Scenario(StrictModel):
         for idx, o in enumerate(self.obstacles):
             if o.dimension != 2:
                 raise ValueError(f"obstacles.{idx}: end-effector obstacles are 2D, give [x, y]")
-        obstacle_names = [o.name for o in self.obstacles]
-        clash = sorted(
-            {n for n in obstacle_names if obstacle_names.count(n) > 1}
-            | (names & set(obstacle_names))
-        )
+        counts = Counter(o.name for o in self.obstacles)  # list.count: 200 s for 100 000
+        clash = sorted({n for n, c in counts.items() if c > 1} | (names & set(counts)))
         if clash:
             raise ValueError(
                 f"obstacles: names must be unique and differ from agent names: {clash}"
@@ -391,24 +389,66 @@ def formation_cycle(edges: list[FormationEdge]) -> list[str]:
     return []
 
 
+DENSE_PAIRS = 250_000  # up to this many pairs a distance matrix, beyond it a KD-tree
+
+
+def overlapping_pairs(
+    a: np.ndarray, ra: np.ndarray, b: np.ndarray | None = None, rb: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(i, j, gap)`` of every pair of discs (centres ``a`` radii ``ra``, and ``b``/``rb``; or
+    ``a`` with itself, ``i < j``) whose surfaces meet or cross (gap ≤ 0), sorted by (i, j).
+
+    Beyond :data:`DENSE_PAIRS` pairs SciPy's KD-tree finds the candidates within the largest
+    sum of radii: a dense distance matrix of 10 000 agents took 4 s and 0.8 GB, of 100 000
+    obstacles it would not fit (and below it, importing scipy.spatial costs more than the
+    matrix: 0.5 s)."""
+    same = b is None
+    b, rb = (a, ra) if same else (b, rb)
+    if len(a) == 0 or len(b) == 0:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+    if len(a) * len(b) <= DENSE_PAIRS:
+        gaps = np.linalg.norm(a[:, None] - b[None], axis=-1) - (ra[:, None] + rb[None])
+        hit = gaps <= 0
+        if same:
+            hit = np.triu(hit, k=1)
+        i, j = np.nonzero(hit)  # row-major: sorted by (i, j)
+        return i, j, gaps[i, j]
+    from scipy.spatial import cKDTree
+
+    reach = float(ra.max() + rb.max())
+    tree_a = cKDTree(a)
+    if same:
+        pairs = tree_a.query_pairs(reach, output_type="ndarray")
+    else:
+        near = tree_a.sparse_distance_matrix(cKDTree(b), reach, output_type="ndarray")
+        pairs = np.stack([near["i"], near["j"]], axis=-1) if len(near) else np.zeros((0, 2), int)
+    if len(pairs) == 0:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
+    i, j = pairs[:, 0].astype(int), pairs[:, 1].astype(int)
+    gap = np.linalg.norm(a[i] - b[j], axis=-1) - (ra[i] + rb[j])
+    hit = gap <= 0
+    i, j, gap = i[hit], j[hit], gap[hit]
+    order = np.lexsort((j, i))
+    return i[order], j[order], gap[order]
+
+
 def check_feasible_start(scenario: Scenario) -> None:
     """Reject starts where φ is undefined: inside/on an obstacle, or on another agent (3.4)."""
     agents = scenario.agents
     q = np.array([a.start[:2] for a in agents], dtype=float)
     r = np.array([a.radius for a in agents], dtype=float)
     circles = circles_of(scenario.obstacles)
-    if circles:  # vectorised: swarms have thousands of agents
+    if circles:  # swarms have thousands of agents, cells thousands of posts
         centers = np.array([o.center for o in circles], dtype=float)
         radii = np.array([o.radius for o in circles], dtype=float)
-        gaps = np.linalg.norm(q[:, None] - centers[None], axis=-1) - (r[:, None] + radii)
-        bad = np.argwhere(gaps <= 0)
-        if len(bad):
-            i, m = bad[0]
+        inside, where, gaps = overlapping_pairs(q, r, centers, radii)
+        if len(inside):
+            i, m = int(inside[0]), int(where[0])
             a, obs = agents[i], circles[m]
             raise ScenarioError(
                 f"agents.{i}.start",
                 f"agent {a.name!r} starts inside or on obstacle {obs.name!r} "
-                f"(clearance {gaps[i, m]:.3g}); move it outside radius {obs.radius + a.radius:g} "
+                f"(clearance {gaps[0]:.3g}); move it outside radius {obs.radius + a.radius:g} "
                 f"of {tuple(obs.center)}",
             )
     for obs in scenario.obstacles:
@@ -423,13 +463,12 @@ def check_feasible_start(scenario: Scenario) -> None:
                 f"(clearance {float(obs.clearance(q[i], r[i])):.3g}); move it outside "
                 f"obstacles.{obs.name}",
             )
-    gaps = np.linalg.norm(q[:, None] - q[None], axis=-1) - (r[:, None] + r[None])
-    bad = np.argwhere(np.triu(gaps <= 0, k=1))
-    if len(bad):
-        i, j = sorted(bad.tolist(), key=lambda ij: (ij[0], ij[1]))[0]
+    first, second, gaps = overlapping_pairs(q, r)
+    if len(first):
+        i, j = int(first[0]), int(second[0])
         a, b = agents[i], agents[j]
         raise ScenarioError(
             f"agents.{j}.start",
-            f"agent {b.name!r} starts on agent {a.name!r} (clearance {gaps[i, j]:.3g}); "
+            f"agent {b.name!r} starts on agent {a.name!r} (clearance {gaps[0]:.3g}); "
             "agents must start apart",
         )

@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import copy
 import math
-import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import tomli
 from pydantic import BaseModel, ValidationError
 
 from dualarm.errors import ScenarioError
@@ -72,14 +72,15 @@ MAX_INTEGER = 2**63  # integers beyond this are typos (and Python refuses > 4300
 
 
 def parse_toml(text: str, where: str = "scenario") -> dict[str, Any]:
-    """``tomllib.loads`` whose every failure (syntax, nesting too deep for the parser, an
+    """``tomli.loads`` (the standard library's tomllib, compiled: 1.2 s instead of 3.0 s for
+    100 000 obstacles) whose every failure (syntax, nesting too deep for the parser, an
     integer of thousands of digits) is a :class:`ScenarioError`; the result passes
     :func:`check_nesting`."""
     try:
-        raw = tomllib.loads(text)
+        raw = tomli.loads(text)
     except RecursionError:
         raise ScenarioError(where, f"nested more than {MAX_DEPTH} levels deep") from None
-    except tomllib.TOMLDecodeError as exc:
+    except tomli.TOMLDecodeError as exc:
         raise ScenarioError(where, f"is not valid TOML: {exc}") from None
     except ValueError:  # int()'s limit of 4300 digits
         raise ScenarioError(where, "holds an integer of more than 4300 digits") from None
@@ -89,20 +90,36 @@ def parse_toml(text: str, where: str = "scenario") -> dict[str, Any]:
 
 def check_nesting(value: Any, where: str) -> None:
     """Refuse values nested deeper than :data:`MAX_DEPTH` or integers beyond ±2⁶³, naming
-    the dotted path (iterative: no recursion limit to hit)."""
-    stack: list[tuple[Any, str, int]] = [(value, where, 0)]
+    the dotted path (iterative: no recursion limit to hit; the path is written only for the
+    node refused: formatting one per node cost 0.6 s for 100 000 obstacles)."""
+    stack: list[tuple[Any, int, Any, int]] = [(value, -1, None, 0)]  # node, parent, key, depth
+    seen: list[tuple[int, Any]] = []  # (parent, key) of every node taken off the stack
+
+    def path_of(parent: int, key: Any) -> str:
+        parts = []
+        while key is not None:
+            parts.append(str(key))
+            parent, key = seen[parent] if parent >= 0 else (-1, None)
+        return ".".join([where] * bool(where) + parts[::-1])
+
     while stack:
-        node, path, depth = stack.pop()
+        node, parent, key, depth = stack.pop()
         if depth > MAX_DEPTH:
-            raise ScenarioError(path or "scenario", f"nested more than {MAX_DEPTH} levels deep")
-        if isinstance(node, dict):
-            stack.extend((v, f"{path}.{k}" if path else str(k), depth + 1) for k, v in node.items())
-        elif isinstance(node, list | tuple):
-            stack.extend(
-                (v, f"{path}.{i}" if path else str(i), depth + 1) for i, v in enumerate(node)
+            raise ScenarioError(
+                path_of(parent, key) or "scenario", f"nested more than {MAX_DEPTH} levels deep"
             )
+        if isinstance(node, dict):
+            seen.append((parent, key))
+            me = len(seen) - 1
+            stack.extend((v, me, k, depth + 1) for k, v in node.items())
+        elif isinstance(node, list | tuple):
+            seen.append((parent, key))
+            me = len(seen) - 1
+            stack.extend((v, me, i, depth + 1) for i, v in enumerate(node))
         elif isinstance(node, int) and not isinstance(node, bool) and abs(node) >= MAX_INTEGER:
-            raise ScenarioError(path or "scenario", "integer too large (at most 2^63)")
+            raise ScenarioError(
+                path_of(parent, key) or "scenario", "integer too large (at most 2^63)"
+            )
 
 
 def _parse_value(text: str) -> Any:
@@ -110,8 +127,8 @@ def _parse_value(text: str) -> Any:
     that, the bare string (``dopri5``, ``-pi/2``). Nesting too deep for the parser and
     integers of thousands of digits raise ValueError."""
     try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
+        return tomli.loads(f"v = {text}")["v"]
+    except tomli.TOMLDecodeError:
         pass
     except RecursionError:
         raise ValueError(f"nested more than {MAX_DEPTH} levels deep") from None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -28,3 +29,22 @@ Loop = Annotated[
         "noise_position=0.001, noise_heading=0.01, delay_ticks=2 (repeatable; docs/robot.md)",
     ),
 ]
+
+
+BIG_FILE = 2**20  # bytes: a scenario file this large takes seconds to read (100 000
+# obstacles, 3 MB: 4 s to the work estimate), so reading it is said first
+
+
+def say_reading(scenario: str, quiet: bool) -> None:
+    """One line on stderr before a large scenario file is read (nothing for built-ins)."""
+    from dualarm.console import err_console, plain
+
+    path = Path(scenario)
+    try:
+        size = path.stat().st_size if path.is_file() else 0
+    except OSError:
+        return  # the loader says what is wrong with it
+    if not quiet and size >= BIG_FILE:
+        err_console().print(
+            f"reading {plain(path)} ({size / 2**20:.1f} MB)…", highlight=False, soft_wrap=True
+        )

@@ -145,6 +145,7 @@ def _loaded(scenario: str, set_: list[str] | None, yes: bool, quiet: bool) -> tu
     from dualarm.config import enable_compilation_cache
     from dualarm.scenario_kind import kind_of, load_scenario
 
+    options.say_reading(scenario, quiet)
     sc = load_scenario(scenario, set_ or [])
     kind = kind_of(sc)
     _announce(kind.work(sc), yes, quiet=quiet)
@@ -186,13 +187,15 @@ def _kept(traj: Any, out: Path | None, plot: Path | None, csv: bool) -> dict[str
     return summary
 
 
-ANNOUNCE_BODY_STEPS = 1e8  # runs longer than about a minute say how big they are
+# runs longer than about ten seconds here (≈ 1 µs per body-step: fig4 4e5 in 0.4 s, a
+# 10 000-agent swarm's 1e8 in 77 s) say how big they are
+ANNOUNCE_BODY_STEPS = 1e7
 
 
 def _announce(work: Work, yes: bool, quiet: bool) -> None:
     """Refuse work past the limits without --yes; say the size of a long run on stderr."""
     check_size(work, yes)
-    if not quiet and work.body_steps > ANNOUNCE_BODY_STEPS:
+    if not quiet and work.body_steps >= ANNOUNCE_BODY_STEPS:
         err_console().print(f"work: {plain(work.describe())}", highlight=False, soft_wrap=True)
 
 

@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from dualarm.cli.options import Json, Law, Loop, Scenario, Set, Yes
+from dualarm.cli.options import Json, Law, Loop, Scenario, Set, Yes, say_reading
 from dualarm.console import err_console, fail, plain, progress_bar
 from dualarm.errors import ScenarioError
 from dualarm.laws.registry import resolve_law
@@ -47,6 +47,7 @@ def _run(
     from dualarm.config import enable_compilation_cache
     from dualarm.sweep.run import run_sweep
 
+    say_reading(scenario, quiet)
     cache = enable_compilation_cache()
     kwargs = dict(
         cache_dir=str(cache),
