@@ -402,8 +402,9 @@ def overlapping_pairs(
     sum of radii: a dense distance matrix of 10 000 agents took 4 s and 0.8 GB, of 100 000
     obstacles it would not fit (and below it, importing scipy.spatial costs more than the
     matrix: 0.5 s)."""
-    same = b is None
-    b, rb = (a, ra) if same else (b, rb)
+    same = b is None or rb is None
+    if b is None or rb is None:
+        b, rb = a, ra
     if len(a) == 0 or len(b) == 0:
         return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
     if len(a) * len(b) <= DENSE_PAIRS:
@@ -444,12 +445,12 @@ def check_feasible_start(scenario: Scenario) -> None:
         inside, where, gaps = overlapping_pairs(q, r, centers, radii)
         if len(inside):
             i, m = int(inside[0]), int(where[0])
-            a, obs = agents[i], circles[m]
+            a, post = agents[i], circles[m]
             raise ScenarioError(
                 f"agents.{i}.start",
-                f"agent {a.name!r} starts inside or on obstacle {obs.name!r} "
-                f"(clearance {gaps[0]:.3g}); move it outside radius {obs.radius + a.radius:g} "
-                f"of {tuple(obs.center)}",
+                f"agent {a.name!r} starts inside or on obstacle {post.name!r} "
+                f"(clearance {gaps[0]:.3g}); move it outside radius {post.radius + a.radius:g} "
+                f"of {tuple(post.center)}",
             )
     for obs in scenario.obstacles:
         if is_circle(obs):
