@@ -303,3 +303,30 @@ def test_animation_frames_follow_the_motion():
     moving = np.linalg.norm(np.diff(hands, axis=0), axis=-1).max(axis=1) > 1e-3
     assert moving.sum() >= 0.4 * len(idx), (moving.sum(), len(idx))
     assert idx[0] == 0 and idx[-1] == d.sizes["time"] - 1  # start and end both shown
+
+
+def test_the_paths_legend_covers_nothing_drawn():
+    """ring4's legend once sat on a start arrow and a post (matplotlib's "best" sees no
+    arrows): the legend goes to a corner that covers no drawn point, else below the axes."""
+    import matplotlib.pyplot as plt
+
+    from dualarm.viz.plot import drawn_points, legend_clear_of_data
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 0.4], "-", label="low path")
+    ax.quiver([0.9], [0.95], [0.1], [0.0], label="an arrow in the upper right")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    handles, labels = ax.get_legend_handles_labels()
+    legend_clear_of_data(ax, handles, labels, fontsize=8)
+    legend = ax.get_legend()
+    assert legend._loc == 2  # "upper left": upper right holds the arrow, the path is low
+    grid = np.stack(np.meshgrid(np.linspace(0, 1, 30), np.linspace(0, 1, 30)), -1).reshape(-1, 2)
+    ax.scatter(grid[:, 0], grid[:, 1], s=2, label="everywhere")
+    handles, labels = ax.get_legend_handles_labels()
+    legend_clear_of_data(ax, handles, labels, fontsize=8)
+    box = ax.get_legend().get_window_extent(fig.canvas.get_renderer())
+    assert box.y1 < ax.get_window_extent().y0  # below the axes
+    points = drawn_points(ax)
+    assert len(points) > 50
+    plt.close(fig)

@@ -84,7 +84,9 @@ def _scene(prob: LoopProblem, result: ClosedLoopResult, idx: np.ndarray, size: i
     right.set_xlim(lo[0], hi[0])
     right.set_ylim(lo[1], hi[1])
     right.set_aspect("equal")
-    right.tick_params(labelsize=6)
+    right.tick_params(labelsize=7)
+    right.set_xlabel("x (m, the agents' plane)", fontsize=7, labelpad=1)
+    right.set_ylabel("y (m)", fontsize=7, labelpad=1)
     right.set_title("the agents as the controller sees them", fontsize=8)
     for other in prob.grasp.arms.obstacles:  # the field's other obstacles, any shape
         if other.name != ob.name:
@@ -104,7 +106,7 @@ def _scene(prob: LoopProblem, result: ClosedLoopResult, idx: np.ndarray, size: i
         arrows.append(right.quiver([0], [0], [1], [0], color=col, scale=18, width=0.008,
                                    animated=True))  # fmt: skip
         tips.append(right.plot([], [], "o", color="orange", ms=3, animated=True)[0])
-    right.legend(fontsize=6, loc="upper right")
+    right.legend(fontsize=7, loc="upper right")
     clock = fig.text(0.5, 0.01, "", ha="center", va="bottom", fontsize=8, animated=True)
     fig.tight_layout(pad=0.6, rect=(0, 0.05, 1, 1))
     t = rec["t"]

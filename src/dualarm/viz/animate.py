@@ -286,6 +286,8 @@ def arm_layer(traj, ax, arrows: bool = True) -> Updater:
         )
         ax.legend(loc="upper center", fontsize=7, ncol=min(4, x.shape[1]))
     ax.tick_params(labelsize=7)
+    ax.set_xlabel("x (m)", fontsize=7, labelpad=1)
+    ax.set_ylabel("y (m)", fontsize=7, labelpad=1)
 
     def update(i: int) -> None:
         for j in range(x.shape[1]):

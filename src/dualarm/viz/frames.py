@@ -53,7 +53,7 @@ def time_strip(traj, ax, blit: bool = True) -> Updater:
         ax.semilogy(t, np.maximum(d.V.values, 1e-300), color="black", lw=1)
         ax.set_ylabel("V = Σφ", fontsize=7)
     ax.set_xlim(t[0], t[-1])
-    ax.tick_params(labelsize=6)
+    ax.tick_params(labelsize=7)
     ax.grid(alpha=0.3)
     ax.set_xlabel("t (s)", fontsize=7, labelpad=1)
     cursor = dynamic(ax.axvline(t[0], color="red", lw=1), blit)

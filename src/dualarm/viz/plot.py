@@ -121,16 +121,76 @@ def plot_paths(traj: Trajectory, ax, arrows: int = 14):
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    agents_first_legend(ax, loc="best", fontsize=8, framealpha=0.85)
+    agents_first_legend(ax, loc="clear", fontsize=8, framealpha=0.85)
     ax.grid(alpha=0.2)
 
 
 def agents_first_legend(ax, **kwargs) -> None:
-    """``ax``'s legend with the agents first, then the markers (start, goal, obstacle)."""
+    """``ax``'s legend with the agents first, then the markers (start, goal, obstacle);
+    ``loc="clear"``: inside the axes where it covers nothing drawn, else below them."""
     handles, labels = ax.get_legend_handles_labels()
     agent = [lab.startswith("Agent") or "agents" in lab for lab in labels]
     order = sorted(range(len(labels)), key=lambda k: not agent[k])
-    ax.legend([handles[k] for k in order], [labels[k] for k in order], **kwargs)
+    handles, labels = [handles[k] for k in order], [labels[k] for k in order]
+    if kwargs.get("loc") == "clear":
+        kwargs.pop("loc")
+        legend_clear_of_data(ax, handles, labels, **kwargs)
+    else:
+        ax.legend(handles, labels, **kwargs)
+
+
+LEGEND_CORNERS = ("upper right", "upper left", "lower left", "lower right", "center right",
+                  "center left", "upper center", "lower center")  # fmt: skip
+
+
+def drawn_points(ax) -> np.ndarray:
+    """Every point drawn in ``ax``, in axes coordinates: line vertices, arrow and marker
+    positions (quivers, scatters) and patch outlines (obstacles). Matplotlib's ``loc="best"``
+    sees only lines and patches, so it put ring4's legend over a start arrow."""
+    from matplotlib.collections import Collection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    display: list[np.ndarray] = []
+    for artist in ax.get_children():
+        if isinstance(artist, Line2D):
+            xy = artist.get_xydata()
+            display.append(ax.transData.transform(np.asarray(xy, float)))
+        elif isinstance(artist, Patch) and artist is not ax.patch:
+            path = artist.get_path().interpolated(8)
+            display.append(artist.get_transform().transform(path.vertices))
+        elif isinstance(artist, Collection):
+            offsets = np.asarray(artist.get_offsets(), float)
+            if offsets.size:
+                display.append(artist.get_offset_transform().transform(offsets))
+    if not display:
+        return np.zeros((0, 2))
+    points = np.concatenate([d.reshape(-1, 2) for d in display])
+    points = points[np.isfinite(points).all(axis=1)]
+    return ax.transAxes.inverted().transform(points)
+
+
+def legend_clear_of_data(ax, handles, labels, **kwargs) -> None:
+    """The legend at the first corner of :data:`LEGEND_CORNERS` where it covers no drawn point
+    (:func:`drawn_points`), else below the axes, outside them."""
+    points = drawn_points(ax)
+    renderer = ax.figure.canvas.get_renderer()
+    for corner in LEGEND_CORNERS:
+        legend = ax.legend(handles, labels, loc=corner, **kwargs)
+        box = legend.get_window_extent(renderer).transformed(ax.transAxes.inverted())
+        pad = 0.01
+        inside = (
+            (points[:, 0] >= box.x0 - pad) & (points[:, 0] <= box.x1 + pad)
+            & (points[:, 1] >= box.y0 - pad) & (points[:, 1] <= box.y1 + pad)
+        )  # fmt: skip
+        if not inside.any():
+            return
+        legend.remove()
+    kwargs.pop("framealpha", None)
+    ax.legend(
+        handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3,
+        frameon=False, **kwargs,
+    )  # fmt: skip
 
 
 def _agent_label(i: int, name: str, role: str, count: int) -> str | None:
