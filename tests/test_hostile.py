@@ -700,3 +700,22 @@ def test_a_reader_that_leaves_early_changes_nothing(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr and "Broken pipe" not in proc.stderr, proc.stderr
     assert (out / "trajectory.nc").exists() and (out / "summary.json").exists()
+
+
+@pytest.mark.parametrize("delay", [0.1, 0.4, 0.8])
+@pytest.mark.parametrize("name, status", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_signal_while_starting_is_one_line(delay, name, status):
+    """Ctrl-C or SIGTERM during the command line's imports (a second or two): one line and the
+    signal's status, never a traceback (nor an ImportError from an interrupted extension)."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dualarm", "run", "fig4", "--set", "solver.t_max=1"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    time.sleep(delay)
+    proc.send_signal(getattr(signal, name))
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal")  # a fast machine
+    lines = [x for x in err.splitlines() if x.strip() and not x.startswith(("warning:", "work:"))]
+    assert proc.returncode == status and len(lines) == 1, err
+    assert "Traceback" not in err and "Error" not in err, err
