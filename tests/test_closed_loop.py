@@ -3,6 +3,7 @@ controller on the robot, faults that end with a reason, and grasps that succeed.
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 
 import numpy as np
@@ -427,3 +428,33 @@ def test_indices_that_are_no_grid_are_refused():
         grid_view(np.zeros(10), np.array([8, 10, 12]))  # beyond the buffer
     np.testing.assert_array_equal(grid_view(np.arange(30.0), np.array([[20, 21], [7, 8]])),
                                   [[20, 21], [7, 8]])  # the left arm first  # fmt: skip
+
+
+def test_a_start_sweep_takes_one_process_per_core_and_refuses_none():
+    from dualarm.robot.start_processes import default_workers
+
+    assert default_workers(1) == 1
+    assert 1 <= default_workers(1000) <= (os.cpu_count() or 1)
+    res = CliRunner().invoke(app, ["sweep", "grasp", "--robot", "mujoco", "--random-starts", "2",
+                              "--workers", "0"])  # fmt: skip
+    assert res.exit_code == 2 and "--workers" in res.output, res.output
+
+
+@pytest.mark.slow  # two worker processes start (≈ 5 s each) and the planar tick loads
+def test_a_start_sweep_on_two_processes_gives_the_rows_of_one(planar):
+    """A run depends only on its start and noise seed: the rows on 2 processes equal those of
+    one, in start order (their wall times aside)."""
+    from dualarm.robot.start_processes import LoopSpec, run_starts_in_processes
+    from dualarm.robot.start_sweep import StartDraws, run_starts, sensing_label
+
+    settings = replace(planar.settings, record=False, noise_position=0.001, delay_ticks=1)
+    prob = LoopProblem("mujoco", planar.grasp, planar.law, settings)
+    draws = StartDraws(prob, seed=5)
+    one = run_starts(prob, draws, 3).rows
+    spec = LoopSpec("grasp", (), "mujoco", planar.law, settings)
+    two = run_starts_in_processes(spec, draws, 3, 2, sensing=sensing_label(settings)).rows
+
+    def same(row):
+        return {k: v for k, v in row.items() if k not in ("wall_s", "real_time_factor")}
+
+    assert [same(r) for r in one] == [same(r) for r in two]

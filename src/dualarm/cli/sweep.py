@@ -21,7 +21,11 @@ Vary = Annotated[
     typer.Option("--vary", help="key=start:stop:count[:log] or key=a,b,c (repeatable)"),
 ]
 Workers = Annotated[
-    int | None, typer.Option(help="Run on a local Dask cluster of N processes (extra: cluster)")
+    int | None,
+    typer.Option(
+        help="Run on a local Dask cluster of N processes (extra: cluster); with --robot, the "
+        "grasps on N processes (default: one per core)"
+    ),
 ]
 Scheduler = Annotated[
     str | None, typer.Option(help="Run on a Dask scheduler, e.g. tcp://host:8786 (extra: cluster)")
@@ -126,8 +130,8 @@ def sweep(
 ) -> None:
     """Run every combination of the varied keys as batched runs; one table row per run."""
     if robot is not None:
-        agent_only = {"--vary": bool(vary), "--workers": workers is not None,
-                      "--scheduler": scheduler is not None, "--chunk-size": chunk_size != 64,
+        agent_only = {"--vary": bool(vary), "--scheduler": scheduler is not None,
+                      "--chunk-size": chunk_size != 64,
                       "--evaluation": evaluation != "auto"}  # fmt: skip
         for option, given in agent_only.items():
             if given:
@@ -137,7 +141,7 @@ def sweep(
 
         run_start_sweep_command(
             scenario, robot=robot, count=random_starts, seed=seed, law=law,
-            set_=set_, loop=loop, out=out, json_=json_, yes=yes,
+            set_=set_, loop=loop, out=out, json_=json_, yes=yes, workers=workers,
         )  # fmt: skip
         return
     if loop:

@@ -25,7 +25,8 @@ The laws in MuJoCo's loop (``--robot mujoco|mujoco-panda``)
 
 Random arm starts (``dualarm sweep grasp --robot mujoco --random-starts N``)
   :mod:`.random_starts` (feasible start configurations), :mod:`.start_sweep` (the rows),
-  :mod:`.sweep_command` (the command: table, summary, files).
+  :mod:`.start_processes` (the same rows on one process per core), :mod:`.sweep_command` (the
+  command: table, summary, files).
 """
 
 from dualarm.robot.result import RobotPlan, RobotResult

@@ -1,8 +1,9 @@
 """The closed-loop grasp from random arm starts: the rows of ``dualarm sweep grasp --robot
 mujoco|mujoco-panda --random-starts N`` and of ``studies/closed_loop_grasp.py``, and their table.
 
-One run at a time in this process: a run's tick is one C call of 10–30 µs and MuJoCo's step is
-single-threaded, so a second process per core is where more speed would come from (not done).
+:func:`run_starts` runs them one at a time in this process (a run's tick is one C call of
+10–30 µs and MuJoCo's step is single-threaded); :mod:`dualarm.robot.start_processes` runs the
+same rows on one process per core.
 """
 
 from __future__ import annotations

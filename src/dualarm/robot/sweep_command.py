@@ -16,14 +16,17 @@ from dualarm.errors import ScenarioError
 from dualarm.laws.registry import resolve_law
 from dualarm.output_sets import claim_folder, output_set
 from dualarm.outputs import check_dir, write_text_atomic
+from dualarm.plugins import plugin_files
 from dualarm.robot.loop_command import PREPARING, prepared_problem
 from dualarm.robot.loop_settings import LoopSettings, parse_loop
 from dualarm.robot.physics_loop import CLOSED_LOOP_ROBOTS, LoopProblem
+from dualarm.robot.start_processes import LoopSpec, default_workers, run_starts_in_processes
 from dualarm.robot.start_sweep import StartDraws, StartSweep, run_starts, sensing_label, table
 
 START_SWEEP_FILES = ("summary.json", "sweep.csv", "runs.json")
 MAX_STARTS = 2000  # past this without --yes: hours on a 2-core machine (≈ 0.5 s a Panda run)
 SECONDS_PER_RUN = {"mujoco": 0.4, "mujoco-panda": 0.6}  # measured, docs/robot.md (estimates)
+START_S = 5.0  # s for a worker process to start (imports, the controller from the cache)
 CSV_METRICS = (
     "time_to_enclose", "time_to_grasp", "retreats", "twist_error_linear_rms",
     "twist_error_angular_rms", "link_clearance_min_approach", "object_rise",
@@ -69,8 +72,10 @@ def run_start_sweep_command(
     out: Path | None,
     json_: bool,
     yes: bool,
+    workers: int | None = None,
 ) -> None:
-    """Validate, run with a progress bar, report, write; Ctrl-C keeps the rows so far (130)."""
+    """Validate, run with a progress bar (on ``workers`` processes; default one per core),
+    report, write; Ctrl-C keeps the rows so far (130)."""
     from dualarm.config import enable_compilation_cache
     from dualarm.robot.run import plan_robot
     from dualarm.scenario_kind import load_scenario
@@ -82,6 +87,11 @@ def run_start_sweep_command(
         sc = load_scenario(scenario, set_ or [])
         plan_robot(sc, robot)  # a grasp scenario whose goals the arms reach
         settings = replace(parse_loop(loop), record=False)  # a sweep keeps no ticks
+        if workers is not None and workers < 1:
+            raise ScenarioError("--workers", f"{workers}: give at least 1 process")
+        workers = default_workers(count) if workers is None else min(workers, count)
+        spec = LoopSpec(scenario, tuple(set_ or ()), robot, law or sc.arms.law, settings,
+                        tuple(plugin_files()))  # fmt: skip
         try:  # the C tick compiled once, kept across runs
             enable_compilation_cache()
         except OSError as exc:
@@ -90,12 +100,14 @@ def run_start_sweep_command(
     except ScenarioError as exc:
         fail(str(exc))
     if not json_:
+        on = f"{workers} processes" if workers > 1 else "one process"
         err_console().print(
-            f"work: {count} closed-loop runs of {robot}, about {_duration(count, robot)} here "
-            "(plus the controller's compilation on an arm pair's first run, about a minute)",
+            f"work: {count} closed-loop runs of {robot} on {on}, about "
+            f"{_duration(count, robot, workers)} here (plus the controller's compilation on an "
+            "arm pair's first run, about a minute)",
             highlight=False,
         )
-    done, prob, draws = _run(sc, robot, law or sc.arms.law, settings, count, seed, quiet=json_)
+    done, prob, draws = _run(sc, spec, count, seed, workers, quiet=json_)
     summary = start_sweep_summary(done, prob, draws, sc.name, count, seed, settings)
     if out is not None:
         try:
@@ -114,17 +126,20 @@ def run_start_sweep_command(
         print(f"outputs: {out}")
 
 
-def _duration(count: int, robot: str) -> str:
-    seconds = count * SECONDS_PER_RUN[robot]
+def _duration(count: int, robot: str, workers: int = 1) -> str:
+    seconds = count * SECONDS_PER_RUN[robot] / workers + (START_S if workers > 1 else 0.0)
     if seconds < 90:
         return f"{max(1, round(seconds))} s"
     return f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
 
 
-def _run(sc, robot: str, law: str, settings: LoopSettings, count: int, seed: int, *, quiet: bool):
+def _run(sc, spec: LoopSpec, count: int, seed: int, workers: int, *, quiet: bool):
+    """The rows: in this process, or on ``workers`` processes once this one has compiled the
+    controller (they load it from the disk cache) and drawn the starts."""
+    robot = spec.robot
     with progress_bar("m/n", "{task.fields[ok]}", quiet=quiet) as bar:
         task = bar.add_task(PREPARING.format(robot=robot), total=count, ok="")
-        prob = prepared_problem(robot, sc, law, settings)
+        prob = prepared_problem(robot, sc, spec.law, spec.settings)
         bar.update(task, description=f"sweep {robot}")
         draws = StartDraws(prob, seed=seed)
         successes = 0
@@ -134,7 +149,16 @@ def _run(sc, robot: str, law: str, settings: LoopSettings, count: int, seed: int
             successes += bool(row["success"])
             bar.update(task, advance=1, ok=f"{successes} grasped")
 
-        return run_starts(prob, draws, count, on_row=on_row), prob, draws
+        if workers == 1:
+            return run_starts(prob, draws, count, on_row=on_row), prob, draws
+        try:
+            for i in range(count):  # drawn here: the k-th start depends only on the seed
+                draws[i]
+        except KeyboardInterrupt:
+            return StartSweep([], interrupted=True), prob, draws
+        sensing = sensing_label(spec.settings)
+        rows = run_starts_in_processes(spec, draws, count, workers, sensing=sensing, on_row=on_row)
+        return rows, prob, draws
 
 
 def start_sweep_summary(

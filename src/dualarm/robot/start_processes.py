@@ -1,0 +1,103 @@
+"""The closed-loop grasps of a random-start sweep on every core: one process per worker, each
+with its own :class:`~dualarm.robot.physics_loop.LoopProblem` (its C tick loaded from the disk
+cache the parent filled), running the starts the parent drew.
+
+A run depends only on its start and its noise seed (``settings.seed + i``), so the rows are
+those of :func:`~dualarm.robot.start_sweep.run_starts` in one process, bit for bit, whatever
+the number of workers or the order they finish in (a row's wall time aside). Ctrl-C or SIGTERM
+in the parent stops the workers and keeps the rows that came back; the workers ignore the
+terminal's Ctrl-C themselves (the parent decides).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from dualarm.robot.loop_settings import LoopSettings
+from dualarm.robot.start_sweep import StartDraws, StartSweep
+
+
+@dataclass(frozen=True)
+class LoopSpec:
+    """What a worker needs to build the parent's problem: the scenario as the command line was
+    given it, the arm pair, the law, the settings and the plugin files loaded."""
+
+    scenario: str
+    overrides: tuple[str, ...]
+    robot: str
+    law: str
+    settings: LoopSettings
+    plugins: tuple[str, ...] = ()
+
+
+_problem: Any = None  # this worker's LoopProblem (one per process)
+
+
+def _start_worker(spec: LoopSpec) -> None:
+    global _problem
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops us
+    from dualarm.config import enable_compilation_cache
+    from dualarm.plugins import load_plugin_file
+    from dualarm.robot.physics_loop import LoopProblem
+    from dualarm.scenario_kind import load_scenario
+
+    for plugin in spec.plugins:
+        load_plugin_file(plugin)
+    enable_compilation_cache()
+    sc = load_scenario(spec.scenario, list(spec.overrides))
+    _problem = LoopProblem(spec.robot, sc, spec.law, spec.settings)
+
+
+def _run_start(job: tuple[int, np.ndarray, np.ndarray, LoopSettings, str]) -> dict[str, Any]:
+    i, q0, pose0, settings, sensing = job
+    res = _problem.run(q0, settings=replace(settings, seed=settings.seed + i))
+    row = res.summary()
+    row.pop("settings")
+    row.update(sensing=sensing, start=i, q0=q0.tolist(), pose0=pose0.tolist())
+    return row
+
+
+def default_workers(count: int) -> int:
+    """One worker per core this process may use, no more than the runs."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(count, cores or 1))
+
+
+def run_starts_in_processes(
+    spec: LoopSpec,
+    draws: StartDraws,
+    count: int,
+    workers: int,
+    *,
+    sensing: str,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+) -> StartSweep:
+    """``count`` grasps from ``draws``'s starts 0 … count − 1 on ``workers`` processes (spawned:
+    JAX's threads do not survive a fork), rows in start order; Ctrl-C keeps the rows done."""
+    jobs = [(i, *draws[i], spec.settings, sensing) for i in range(count)]
+    done: dict[int, dict[str, Any]] = {}
+    context = multiprocessing.get_context("spawn")
+    pool = context.Pool(workers, initializer=_start_worker, initargs=(spec,))
+    interrupted = False
+    try:
+        for row in pool.imap_unordered(_run_start, jobs):
+            done[row["start"]] = row
+            if on_row is not None:
+                on_row(row)
+        pool.close()
+    except KeyboardInterrupt:  # Ctrl-C, SIGTERM, SIGHUP in the parent
+        interrupted = True
+        pool.terminate()
+    finally:
+        pool.join()
+    return StartSweep([done[i] for i in sorted(done)], interrupted=interrupted)
+
+
+__all__ = ["LoopSpec", "default_workers", "run_starts_in_processes"]
