@@ -4,7 +4,9 @@ The arms and their kinematics
   :mod:`.chains` (serial chains from modified-DH rows, forward kinematics in JAX, Jacobians by
   autodiff), :mod:`.models` (the arm pairs: planar 4R on a common base, two Franka Panda on a
   torso), :mod:`.reach` (every start and goal reachable within the joint limits, checked before
-  a run), :mod:`.small_spd` (the unrolled Cholesky of the small systems the tick solves).
+  a run), :mod:`.small_spd` (the unrolled Cholesky of the small systems the tick solves),
+  :mod:`.model_chains` (chains read from a robot's URDF or MJCF through MuJoCo's compiler, their
+  kinematics in JAX; not yet driven by the loops).
 
 The agents' path replayed by the arms (``--robot planar|spatial|mujoco-replay``)
   :mod:`.run` (``plan_robot`` before the simulation, ``drive`` after it), :mod:`.result` (the

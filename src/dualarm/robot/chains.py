@@ -117,12 +117,18 @@ class Chain:
     @computes_in_float64
     def jacobian(self, q: jnp.ndarray) -> jnp.ndarray:
         """Geometric Jacobian (6, n): ``[ṗ; ω] = J q̇``, by forward-mode autodiff of :meth:`fk`."""
-        T = self.fk(q)
-        dT = jax.jacfwd(self.fk)(q)  # (4, 4, n)
-        Jv = dT[:3, 3, :]
-        W = jnp.einsum("ijn,kj->nik", dT[:3, :3, :], T[:3, :3])  # ∂R/∂q_n Rᵀ, skew
-        Jw = jnp.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]])
-        return jnp.concatenate([Jv, Jw], axis=0)
+        return geometric_jacobian(self.fk, q)
+
+
+def geometric_jacobian(fk, q: jnp.ndarray) -> jnp.ndarray:
+    """The geometric Jacobian (6, n) of the pose map ``fk`` (q ↦ 4×4) at ``q``: linear rows
+    ``∂p/∂q``, angular rows ``vee(∂R/∂q_i Rᵀ)``, by forward-mode autodiff (any chain's)."""
+    T = fk(q)
+    dT = jax.jacfwd(fk)(q)  # (4, 4, n)
+    Jv = dT[:3, 3, :]
+    W = jnp.einsum("ijn,kj->nik", dT[:3, :3, :], T[:3, :3])  # ∂R/∂q_n Rᵀ, skew
+    Jw = jnp.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]])
+    return jnp.concatenate([Jv, Jw], axis=0)
 
 
 def orientation_error(R: jnp.ndarray, R_d: jnp.ndarray) -> jnp.ndarray:
