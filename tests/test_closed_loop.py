@@ -458,3 +458,20 @@ def test_a_start_sweep_on_two_processes_gives_the_rows_of_one(planar):
         return {k: v for k, v in row.items() if k not in ("wall_s", "real_time_factor")}
 
     assert [same(r) for r in one] == [same(r) for r in two]
+
+
+def test_a_joint_past_its_range_between_two_ticks_fails_the_run():
+    """The tick checks the joints it measures (after its last physics step); the inner steps'
+    joints are checked as they happen (issue 25: every physics step)."""
+    from dualarm.robot.loop_checks import JOINT_LIMIT_TOL, Monitors, Verdict
+
+    lo, hi = np.full((2, 3), -1.0), np.full((2, 3), 1.0)
+    monitors = Monitors(Verdict(), ("right", "left"), lo, hi, [[0]], ["g"])
+    q = np.zeros((2, 3))
+    monitors.between_ticks(q, 0.002)
+    assert monitors.verdict.checks["joint_limits"] and monitors.limit_overshoot == 0.0
+    q[1, 2] = 1.0 + JOINT_LIMIT_TOL + 1e-3
+    monitors.between_ticks(q, 0.006)
+    assert monitors.verdict.checks["joint_limits"] is False
+    assert monitors.limit_overshoot == pytest.approx(JOINT_LIMIT_TOL + 1e-3)
+    assert "0.006" in monitors.verdict.reason and "left" in monitors.verdict.reason

@@ -118,3 +118,10 @@ def test_a_start_inside_one_of_twenty_thousand_posts_is_named():
     raw["obstacles"] = raw["obstacles"] + posts
     with pytest.raises(da.ScenarioError, match=r"agents\.follower\.start.*'p12345'"):
         da.load_scenario(raw)
+
+
+def test_a_grasp_scenarios_arm_errors_name_the_key_under_arms():
+    """The grasp's end effectors sit under [arms]: an error names arms.agents…, a key that
+    --set takes as it is (agents.0.start alone is not one)."""
+    with pytest.raises(da.ScenarioError, match=r"^arms\.agents\.(leader|0)\.start: .*inside"):
+        da.load_scenario("grasp", ["arms.agents.0.start=[0.05, 0.0, 0]"])

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from dualarm.errors import ScenarioError
 from dualarm.fingers.run import CONSTRAINTS
 from dualarm.grasp.model import GraspScenario
 from dualarm.grasp.run import run_grasp_rows, simulate_grasp
@@ -23,8 +24,11 @@ class Grasp(ScenarioKind):
     sweepable = True
 
     def check(self, scenario: GraspScenario) -> None:
-        check_well_posed(scenario.arms)
-        check_feasible_start(scenario.arms)
+        try:  # the end effectors' checks name their own fields: here they sit under [arms]
+            check_well_posed(scenario.arms)
+            check_feasible_start(scenario.arms)
+        except ScenarioError as exc:
+            raise ScenarioError(f"arms.{exc.field}", exc.message) from None
 
     def solver(self, scenario: GraspScenario):
         return scenario.arms.solver

@@ -89,9 +89,13 @@ class Monitors:
     min_clearance: float = np.inf  # m: the links' least clearance in the approach
     max_penetration: float = 0.0  # m: the deepest a fingertip pressed into the object
     first_collision: str | None = None
+    flat_lo: list[float] = field(init=False)  # hard_lo, hard_hi as Python floats (row-major)
+    flat_hi: list[float] = field(init=False)
 
     def __post_init__(self) -> None:
         A = len(self.sides)
+        self.flat_lo = np.broadcast_to(self.hard_lo, (A, self.hard_lo.shape[-1])).ravel().tolist()
+        self.flat_hi = np.broadcast_to(self.hard_hi, (A, self.hard_hi.shape[-1])).ravel().tolist()
         self.touching = [False] * A
         self.touch_sets = [[bool(c >> a & 1) for a in range(A)] for c in range(TIP_CODES + 1)]
 
@@ -125,8 +129,19 @@ class Monitors:
         """The joints after the last tick's steps (the ticks checked the ones before)."""
         self.joint_limits(float(np.max(np.maximum(self.hard_lo - q, q - self.hard_hi))), q, t)
 
+    def between_ticks(self, q: np.ndarray, t: float) -> None:
+        """The joints ``q`` after a tick's inner physics step (at ``t``) against their ranges:
+        the tick itself checks the joints it measures, i.e. those after its last step."""
+        # Python floats: a few joints, numpy's calls on a strided view cost 6 µs a step
+        over = max(
+            max(lo - v, v - hi)
+            for v, lo, hi in zip(q.ravel().tolist(), self.flat_lo, self.flat_hi, strict=True)
+        )
+        if over > self.limit_overshoot:
+            self.joint_limits(over, q, t)
+
     def contacts(self, data: Any, t: float) -> None:
-        """MuJoCo's contacts after the tick's steps: a collision, the hands touching the object,
+        """MuJoCo's contacts after a physics step: a collision, the hands touching the object,
         how deep their fingertips press."""
         seen_codes = 0
         if data.ncon:

@@ -5,6 +5,7 @@ views into its buffers, made once, so a tick reads and writes them without gathe
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -151,10 +152,13 @@ class Plant:
             grid_view(data.ctrl, lm.f_act), object_pos, object_pos.copy(),
         )  # fmt: skip
 
-    def step(self) -> None:
-        """MuJoCo's steps of one control tick."""
-        for _ in range(self.substeps):
+    def step(self, after_each: Callable[[int], None] | None = None) -> None:
+        """MuJoCo's steps of one control tick; ``after_each(i)`` after step ``i`` (the checks
+        of every physics step)."""
+        for i in range(self.substeps):
             self.mujoco.mj_step(self.lm.model, self.data)
+            if after_each is not None:
+                after_each(i)
 
 
 __all__ = [

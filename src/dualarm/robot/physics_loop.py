@@ -469,6 +469,14 @@ def run_loop(
     plant, control, monitors = run.plant, run.control, run.monitors
     retreats, supervisor = run.retreats, run.supervisor
     dt, n_ticks = s.dt, max_ticks(s)
+    h, last = dt / s.substeps, s.substeps - 1  # MuJoCo's step; the tick's last step
+    t = 0.0
+
+    def check_step(i: int) -> None:
+        monitors.contacts(plant.data, t + (i + 1) * h)
+        if i < last:
+            monitors.between_ticks(plant.q, t + (i + 1) * h)
+
     wall0 = time.perf_counter()
     k = 0
     interrupted = False
@@ -488,9 +496,9 @@ def run_loop(
                 retreats.watch_limits(out, plant.q, run.soft_lo, run.soft_hi, t, dt)
             control.act(out, plant)
             supervisor.supervise(out, t, monitors.touching)  # the phases
-            plant.step()
-            # the contacts after the steps (the joints' ranges: next tick's input)
-            monitors.contacts(plant.data, t)
+            # every physics step: its contacts; the joints' ranges of the inner ones (the last
+            # one's joints are the next tick's input, checked there)
+            plant.step(check_step)
             if supervisor.phase in UNTOUCHED:
                 monitors.object_undisturbed(plant.object_pos, plant.object_start, t)
             run.recorder.record(out, t, plant, supervisor.phase, retreat, phase in CLOSING)
