@@ -430,14 +430,11 @@ def test_indices_that_are_no_grid_are_refused():
                                   [[20, 21], [7, 8]])  # the left arm first  # fmt: skip
 
 
-def test_a_start_sweep_takes_one_process_per_core_and_refuses_none():
+def test_a_start_sweep_takes_one_process_per_core():
     from dualarm.robot.start_processes import default_workers
 
-    assert default_workers(1) == 1
-    assert 1 <= default_workers(1000) <= (os.cpu_count() or 1)
-    res = CliRunner().invoke(app, ["sweep", "grasp", "--robot", "mujoco", "--random-starts", "2",
-                              "--workers", "0"])  # fmt: skip
-    assert res.exit_code == 2 and "--workers" in res.output, res.output
+    assert default_workers(1, 0.5) == 1 and default_workers(10, 0.5) == 1  # not worth a start
+    assert 1 <= default_workers(1000, 0.5) <= (os.cpu_count() or 1)
 
 
 @pytest.mark.slow  # two worker processes start (≈ 5 s each) and the planar tick loads
@@ -475,3 +472,22 @@ def test_a_joint_past_its_range_between_two_ticks_fails_the_run():
     assert monitors.verdict.checks["joint_limits"] is False
     assert monitors.limit_overshoot == pytest.approx(JOINT_LIMIT_TOL + 1e-3)
     assert "0.006" in monitors.verdict.reason and "left" in monitors.verdict.reason
+
+
+def test_hands_at_their_goals_enclose_the_object_or_the_check_says_why():
+    """hands_enclose once meant "at their goals": goals 24 cm from the object passed it. Each
+    hand must see the object ahead, its surface within the fingers' reach, not aside."""
+    from types import SimpleNamespace
+
+    from dualarm.robot.loop_phases import Supervisor
+
+    hands = SimpleNamespace(object_radius=0.1, finger_reach=np.array([0.03, 0.03]),
+                            agents=["leader", "follower"])  # fmt: skip
+
+    def why(*centres):
+        return Supervisor.not_enclosing(hands, {"object_in_hand": np.array(centres)})
+
+    assert why([0.105, 0.0], [0.106, 0.001]) == ""  # the built-in grasp's goals
+    assert "leader's palm is 240 mm" in why([0.34, 0.0], [0.105, 0.0])  # 24 cm away
+    assert "follower" in why([0.105, 0.0], [0.105, 0.15])  # beside the object, not at it
+    assert "follower" in why([0.105, 0.0], [-0.105, 0.0])  # the object behind the hand

@@ -24,7 +24,7 @@ Workers = Annotated[
     int | None,
     typer.Option(
         help="Run on a local Dask cluster of N processes (extra: cluster); with --robot, the "
-        "grasps on N processes (default: one per core)"
+        "grasps on N processes (default: one per core when the runs take over ≈ 20 s)"
     ),
 ]
 Scheduler = Annotated[

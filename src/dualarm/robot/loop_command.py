@@ -16,6 +16,7 @@ from dualarm.errors import ScenarioError
 from dualarm.netcdf_files import write_netcdf
 from dualarm.output_sets import output_set, published
 from dualarm.outputs import write_text_atomic
+from dualarm.robot.loop_phases import LIFT_FRACTION
 from dualarm.robot.loop_settings import parse_loop
 from dualarm.robot.physics_loop import ClosedLoopResult, LoopProblem
 
@@ -53,8 +54,14 @@ def summary_lines(r: dict[str, Any]) -> list[str]:
             "  commanded vs executed hand twist: RMS "
             f"{m['twist_error_linear_rms'] * 1e3:.3g} mm/s, "
             f"{m['twist_error_angular_rms']:.3g} rad/s (max {m['twist_error_linear_max']:.3g} m/s, "
-            f"{m['twist_error_angular_max']:.3g} rad/s); object rose "
-            f"{m['object_rise'] * 1e3:.1f} mm"
+            f"{m['twist_error_angular_max']:.3g} rad/s)"
+        )
+    if m.get("object_rise") is not None:
+        lift = s["lift"]
+        lines.append(
+            f"  object rose {m['object_rise'] * 1e3:.1f} mm of the {lift * 1e3:g} mm commanded "
+            f"(--loop lift; the check passes from {LIFT_FRACTION * lift * 1e3:g} mm, "
+            f"{LIFT_FRACTION:.0%} of it)"
         )
     lines.append(
         f"  {r['sim_s']:.3g} s simulated in {r['wall_s']:.3g} s wall "

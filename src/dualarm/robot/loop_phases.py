@@ -87,6 +87,8 @@ class Supervisor:
     soft_hi: np.ndarray
     height0: float  # m: the task height (the agents' plane)
     spatial: bool  # the Panda pair (the hands rise, descend and lift by their task height)
+    object_radius: float  # m
+    finger_reach: np.ndarray  # (A,) m ahead of each palm its fingers close (goals' furthest x)
     phase: Phase = Phase.APPROACH
     phase_t0: float = 0.0  # when it began
     times: dict[str, float] = field(default_factory=lambda: {"approach": 0.0})  # phase starts
@@ -136,6 +138,11 @@ class Supervisor:
         elif self.arrived_since is None:
             self.arrived_since = t
         if self.arrived_since is not None and t - self.arrived_since >= SETTLE:
+            apart = self.not_enclosing(out)
+            if apart:  # at their goals, but the goals do not put the object between the hands
+                self.verdict.fail("hands_enclose", f"at t = {t:.2f} s the hands are at their "
+                                  f"goals but do not enclose the object: {apart}")  # fmt: skip
+                return
             self.verdict.checks["hands_enclose"] = True
             self.enter(Phase.LOWER, t)
             return
@@ -150,6 +157,22 @@ class Supervisor:
                 "hands_enclose",
                 f"the hands did not arrive within {s.approach_time:g} s: " + self.hands_report(out),
             )
+
+    def not_enclosing(self, out: Outputs) -> str:
+        """Why the hands do not hold the object between them ("" when they do): each hand's
+        view of the object's centre (``object_in_hand``, x forward) must lie ahead of it, its
+        surface within the fingers' reach, its centre no further aside than its radius."""
+        r = self.object_radius
+        for a, (x, y) in enumerate(np.asarray(out["object_in_hand"], float)[:, :2]):
+            gap = x - r  # from the palm to the object's near side, along the hand's axis
+            reach = self.finger_reach[a]
+            if x <= 0 or gap > reach or abs(y) > r:
+                return (
+                    f"{self.agents[a]}'s palm is {gap * 1e3:.0f} mm from the object's surface "
+                    f"and {y * 1e3:.0f} mm aside (its fingers close {reach * 1e3:.0f} mm ahead; "
+                    f"the object is {r * 1e3:.0f} mm in radius)"
+                )
+        return ""
 
     def hands_report(self, out: Outputs) -> str:
         return hands_report(

@@ -173,6 +173,8 @@ class LoopProblem:
             systems.append(fs)
         self.fingers = jax.tree.map(lambda *x: jnp.stack(x), *systems)
         self.finger_start = np.array([[f.start for f in h.fingers] for h in order], float)
+        # how far ahead of each palm its fingers close (their goals' furthest forward reach)
+        self.finger_reach = np.array([max(f.goal[0] for f in h.fingers) for h in order], float)
         sys = assemble_system(robot_scenario(sc, self.settings), self.law)
         self.numbers, structure = split_structure(sys)
         s = self.settings
@@ -429,7 +431,7 @@ class LoopRun:
         supervisor = Supervisor(
             s, plant, verdict, retreats, prob.agents, prob.finger_start,
             prob.settings.arrive_position, c.soft_lo, c.soft_hi, prob.pair.task.height,
-            prob.pair.kind == "spatial",
+            prob.pair.kind == "spatial", prob.ob.radius, prob.finger_reach,
         )  # fmt: skip
         recorder = Recorder(s.record, prob.finger_start.shape[:2])
         return cls(prob, s, plant, control, verdict, monitors, retreats, supervisor, recorder,

@@ -64,8 +64,15 @@ def _run_start(job: tuple[int, np.ndarray, np.ndarray, LoopSettings, str]) -> di
     return row
 
 
-def default_workers(count: int) -> int:
-    """One worker per core this process may use, no more than the runs."""
+WORKER_START_S = 5.0  # s for a worker to start: imports, its problem, the tick from the cache
+
+
+def default_workers(count: int, seconds_per_run: float = 0.0) -> int:
+    """One worker per core this process may use (no more than the runs) when the runs take
+    long enough to repay the workers' start — ``count × seconds_per_run`` at least four of
+    :data:`WORKER_START_S` — else 1 (this process)."""
+    if count * seconds_per_run < 4 * WORKER_START_S:
+        return 1
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     return max(1, min(count, cores or 1))
 
@@ -100,4 +107,4 @@ def run_starts_in_processes(
     return StartSweep([done[i] for i in sorted(done)], interrupted=interrupted)
 
 
-__all__ = ["LoopSpec", "default_workers", "run_starts_in_processes"]
+__all__ = ["WORKER_START_S", "LoopSpec", "default_workers", "run_starts_in_processes"]

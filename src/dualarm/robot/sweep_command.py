@@ -20,13 +20,17 @@ from dualarm.plugins import plugin_files
 from dualarm.robot.loop_command import PREPARING, prepared_problem
 from dualarm.robot.loop_settings import LoopSettings, parse_loop
 from dualarm.robot.physics_loop import CLOSED_LOOP_ROBOTS, LoopProblem
-from dualarm.robot.start_processes import LoopSpec, default_workers, run_starts_in_processes
+from dualarm.robot.start_processes import (
+    WORKER_START_S,
+    LoopSpec,
+    default_workers,
+    run_starts_in_processes,
+)
 from dualarm.robot.start_sweep import StartDraws, StartSweep, run_starts, sensing_label, table
 
 START_SWEEP_FILES = ("summary.json", "sweep.csv", "runs.json")
 MAX_STARTS = 2000  # past this without --yes: hours on a 2-core machine (≈ 0.5 s a Panda run)
 SECONDS_PER_RUN = {"mujoco": 0.4, "mujoco-panda": 0.6}  # measured, docs/robot.md (estimates)
-START_S = 5.0  # s for a worker process to start (imports, the controller from the cache)
 CSV_METRICS = (
     "time_to_enclose", "time_to_grasp", "retreats", "twist_error_linear_rms",
     "twist_error_angular_rms", "link_clearance_min_approach", "object_rise",
@@ -89,7 +93,9 @@ def run_start_sweep_command(
         settings = replace(parse_loop(loop), record=False)  # a sweep keeps no ticks
         if workers is not None and workers < 1:
             raise ScenarioError("--workers", f"{workers}: give at least 1 process")
-        workers = default_workers(count) if workers is None else min(workers, count)
+        if workers is None:  # one per core where the runs repay the workers' start
+            workers = default_workers(count, SECONDS_PER_RUN[robot])
+        workers = min(workers, count)
         spec = LoopSpec(scenario, tuple(set_ or ()), robot, law or sc.arms.law, settings,
                         tuple(plugin_files()))  # fmt: skip
         try:  # the C tick compiled once, kept across runs
@@ -127,7 +133,7 @@ def run_start_sweep_command(
 
 
 def _duration(count: int, robot: str, workers: int = 1) -> str:
-    seconds = count * SECONDS_PER_RUN[robot] / workers + (START_S if workers > 1 else 0.0)
+    seconds = count * SECONDS_PER_RUN[robot] / workers + (WORKER_START_S if workers > 1 else 0)
     if seconds < 90:
         return f"{max(1, round(seconds))} s"
     return f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
