@@ -48,13 +48,11 @@ def rot_z(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-@dataclass(frozen=True, eq=False)  # hashed by identity: compiled code is cached per chain
-class Chain:
-    name: str
-    joints: tuple[Joint, ...]
-    base: np.ndarray = field(default_factory=lambda: np.eye(4))  # world ← joint-0 frame
-    tool: np.ndarray = field(default_factory=lambda: np.eye(4))  # last frame ← tool point
-    link_radius: float = 0.03  # for drawing and the MuJoCo capsules
+class JointRanges:
+    """What every serial chain says of its ``joints`` (each with ``lower``/``upper``): their
+    count and position limits (DH rows here, a model's joints in ``model_chains``)."""
+
+    joints: tuple
 
     @property
     def n(self) -> int:
@@ -67,6 +65,15 @@ class Chain:
     @property
     def upper(self) -> np.ndarray:
         return np.array([j.upper for j in self.joints])
+
+
+@dataclass(frozen=True, eq=False)  # hashed by identity: compiled code is cached per chain
+class Chain(JointRanges):
+    name: str
+    joints: tuple[Joint, ...]
+    base: np.ndarray = field(default_factory=lambda: np.eye(4))  # world ← joint-0 frame
+    tool: np.ndarray = field(default_factory=lambda: np.eye(4))  # last frame ← tool point
+    link_radius: float = 0.03  # for drawing and the MuJoCo capsules
 
     @property
     def velocity(self) -> np.ndarray:

@@ -29,7 +29,7 @@ import numpy as np
 
 from dualarm.config import computes_in_float64
 from dualarm.errors import ScenarioError
-from dualarm.robot.chains import geometric_jacobian
+from dualarm.robot.chains import JointRanges, geometric_jacobian
 
 HINGE, SLIDE = "hinge", "slide"
 
@@ -50,7 +50,7 @@ class ModelJoint:
 
 
 @dataclass(frozen=True, eq=False)  # hashed by identity, as Chain: compiled code per chain
-class ModelChain:
+class ModelChain(JointRanges):
     """The path from ``base_body`` to ``tool`` of a compiled model: per body on it, its fixed
     pose in its parent (``fixed[k]``, 4×4) and the index of its joint in ``joints`` (−1: none).
     ``base`` is the world pose of ``base_body`` at the model's reference configuration (a
@@ -65,18 +65,6 @@ class ModelChain:
     moves: tuple[int, ...]
     joints: tuple[ModelJoint, ...]
     tool_offset: np.ndarray  # the tool site's pose in the last body (identity for a body)
-
-    @property
-    def n(self) -> int:
-        return len(self.joints)
-
-    @property
-    def lower(self) -> np.ndarray:
-        return np.array([j.lower for j in self.joints])
-
-    @property
-    def upper(self) -> np.ndarray:
-        return np.array([j.upper for j in self.joints])
 
     @computes_in_float64
     def frames(self, q: jax.Array | np.ndarray) -> jnp.ndarray:
