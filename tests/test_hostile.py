@@ -719,3 +719,24 @@ def test_a_signal_while_starting_is_one_line(delay, name, status):
     lines = [x for x in err.splitlines() if x.strip() and not x.startswith(("warning:", "work:"))]
     assert proc.returncode == status and len(lines) == 1, err
     assert "Traceback" not in err and "Error" not in err, err
+
+
+def test_a_large_files_work_is_said_before_its_validation(tmp_path):
+    """A file of 20 000 obstacles (1.3 MB): "reading …" and its size come before the seconds
+    its validation takes — a refusal of runaway work even before a bad entry at its end."""
+    base = cli("show", "fig4").output
+    posts = "".join(
+        f'[[obstacles]]\nname = "p{k}"\ncenter = [{3 + 0.1 * (k % 200):.1f}, '
+        f"{3 + 0.1 * (k // 200):.1f}]\nradius = 0.02\n"
+        for k in range(20_000)
+    )
+    bad = '[[obstacles]]\nname = "bad"\ncenter = [9, 9]\nradius = -1.0\n'
+    path = tmp_path / "many.toml"
+    path.write_text(base + posts + bad)
+    assert path.stat().st_size > 2**20
+    res = cli("run", str(path), "--set", "solver.t_max=1e4")
+    lines = [x for x in res.output.splitlines() if x.strip()]
+    assert res.exit_code == 2 and lines[0].startswith("reading "), res.output
+    assert lines[1].startswith("error: work:") and "exceeds" in lines[1], lines
+    res = cli("run", str(path))  # within the limits: validation runs and names the bad entry
+    assert res.exit_code == 2 and "radius" in res.output, res.output

@@ -76,6 +76,12 @@ class ScenarioKind:
             return Work(runs, 0.0, sum(self.bodies(scenario)), 0.0)
         return estimate(s, self.bodies(scenario), runs)
 
+    def raw_work(self, raw: dict[str, Any]) -> Work | None:
+        """The size of one run of a scenario table read but not yet validated (a large file's
+        size is said before the seconds its validation takes), or None where this kind cannot
+        tell; the validated scenario's :meth:`work` is the one checked."""
+        return None
+
     def evaluation(self, scenario: Any, requested: str) -> str:
         """The evaluation a run of ``scenario`` uses when ``requested`` (``"auto"``: the array
         code for systems too large for the generated C)."""
@@ -252,13 +258,26 @@ def build_scenario(raw: dict[str, Any]) -> Any:
         raise ScenarioError(named_path(raw, exc.field), exc.message) from None
 
 
-def load_scenario(
+def raw_scenario(
     source: str | Path | dict[str, Any], overrides: list[str] | dict[str, Any] | None = None
-) -> Any:
-    """Load, override and validate a scenario (a built-in name, a TOML path or a dict)."""
+) -> dict[str, Any]:
+    """A scenario's table (a built-in name, a TOML path or a dict), overridden, not validated."""
     if isinstance(source, dict):
         check_nesting(source, "")
     raw = copy.deepcopy(source) if isinstance(source, dict) else load_raw(source)
     if overrides:
         raw = apply_overrides(raw, overrides)
-    return build_scenario(raw)
+    return raw
+
+
+def raw_kind(raw: dict[str, Any]) -> ScenarioKind | None:
+    """The kind a raw table names (None: not a kind's name; validation will say so)."""
+    name = raw.get("kind", DEFAULT_KIND)
+    return kind_named(name) if isinstance(name, str) and name in kind_names() else None
+
+
+def load_scenario(
+    source: str | Path | dict[str, Any], overrides: list[str] | dict[str, Any] | None = None
+) -> Any:
+    """Load, override and validate a scenario (a built-in name, a TOML path or a dict)."""
+    return build_scenario(raw_scenario(source, overrides))

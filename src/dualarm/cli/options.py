@@ -35,15 +35,24 @@ BIG_FILE = 2**20  # bytes: a scenario file this large takes seconds to read (100
 # obstacles, 3 MB: 4 s to the work estimate), so reading it is said first
 
 
+def file_size(scenario: str) -> int:
+    """The bytes of a scenario file (0: a built-in name, or a path the loader will refuse)."""
+    path = Path(scenario)
+    try:
+        return path.stat().st_size if path.is_file() else 0
+    except OSError:
+        return 0
+
+
+def is_big_file(scenario: str) -> bool:
+    return file_size(scenario) >= BIG_FILE
+
+
 def say_reading(scenario: str, quiet: bool) -> None:
     """One line on stderr before a large scenario file is read (nothing for built-ins)."""
     from dualarm.console import err_console, plain
 
-    path = Path(scenario)
-    try:
-        size = path.stat().st_size if path.is_file() else 0
-    except OSError:
-        return  # the loader says what is wrong with it
+    path, size = Path(scenario), file_size(scenario)
     if not quiet and size >= BIG_FILE:
         err_console().print(
             f"reading {plain(path)} ({size / 2**20:.1f} MB)…", highlight=False, soft_wrap=True

@@ -143,12 +143,19 @@ def _loaded(scenario: str, set_: list[str] | None, yes: bool, quiet: bool) -> tu
     """The validated scenario and its kind, its work checked and (when large) announced, the
     compilation cache on."""
     from dualarm.config import enable_compilation_cache
-    from dualarm.scenario_kind import kind_of, load_scenario
+    from dualarm.scenario_kind import build_scenario, kind_of, raw_kind, raw_scenario
 
     options.say_reading(scenario, quiet)
-    sc = load_scenario(scenario, set_ or [])
+    raw = raw_scenario(scenario, set_ or [])
+    first = raw_kind(raw)
+    early = first.raw_work(raw) if options.is_big_file(scenario) and first else None
+    if early is not None:  # a large file: its size said before the seconds of validation
+        _announce(early, yes, quiet=quiet)
+    sc = build_scenario(raw)
     kind = kind_of(sc)
-    _announce(kind.work(sc), yes, quiet=quiet)
+    work = kind.work(sc)
+    if early is None or work != early:
+        _announce(work, yes, quiet=quiet)
     try:  # compiled code (XLA's and the generated C) kept across runs
         enable_compilation_cache()
     except OSError as exc:

@@ -17,8 +17,9 @@ from dualarm.end_effectors.trajectory import Trajectory
 from dualarm.errors import ScenarioError
 from dualarm.laws.registry import law_names
 from dualarm.run_summary import run_summary_lines
-from dualarm.scenario import Scenario, check_feasible_start, check_well_posed
+from dualarm.scenario import Scenario, SolverSettings, check_feasible_start, check_well_posed
 from dualarm.scenario_kind import ScenarioKind, SweepColumns, register_kind
+from dualarm.work import Work, estimate
 
 
 class EndEffectors(ScenarioKind):
@@ -34,6 +35,17 @@ class EndEffectors(ScenarioKind):
     def check(self, scenario: Scenario) -> None:
         check_well_posed(scenario)
         check_feasible_start(scenario)
+
+    def raw_work(self, raw: dict[str, Any]) -> Work | None:
+        """Counted from the table's lists and its [solver] (a swarm's agents are made later)."""
+        agents, obstacles = raw.get("agents"), raw.get("obstacles", [])
+        if "swarm" in raw or not isinstance(agents, list) or not isinstance(obstacles, list):
+            return None
+        try:
+            solver = SolverSettings.model_validate(raw.get("solver", {}))
+        except ValueError:  # validation will name the field
+            return None
+        return estimate(solver, (len(agents), len(obstacles)))
 
     def bodies(self, scenario: Scenario) -> tuple[int, int]:
         return len(scenario.agents), len(scenario.obstacles)
