@@ -491,3 +491,30 @@ def test_hands_at_their_goals_enclose_the_object_or_the_check_says_why():
     assert "leader's palm is 240 mm" in why([0.34, 0.0], [0.105, 0.0])  # 24 cm away
     assert "follower" in why([0.105, 0.0], [0.105, 0.15])  # beside the object, not at it
     assert "follower" in why([0.105, 0.0], [-0.105, 0.0])  # the object behind the hand
+
+
+def test_the_grasp_moves_with_the_object_it_senses():
+    """moved_scenario translates the object, the leader's goal and the mirror axis; the watch
+    ignores 1 mm of noise, re-plans once a 30 mm move has settled, and counts its re-plans."""
+    from dualarm.robot.loop_object import FOLLOW_TOL, SETTLE, ObjectWatch, moved_scenario
+
+    sc = load_scenario("grasp")
+    moved = moved_scenario(sc.arms, sc.object, np.array([0.03, -0.02]))
+    ob = next(o for o in moved.obstacles if o.name == sc.object)
+    assert ob.center == pytest.approx((0.03, -0.02))
+    assert moved.agents[0].goal == pytest.approx((0.135, -0.02, sc.arms.agents[0].goal[2]))
+    assert moved.formation[0].axis_x == pytest.approx(0.03)
+    watch = ObjectWatch(np.zeros(2), noise=0.001, dt=0.004, seed=0)
+    assert all(watch.sense(np.zeros(2), 0.004 * k) is None for k in range(2000))  # 8 s of noise
+    plans = [watch.sense(np.array([0.03, 0.0]), 8 + 0.004 * k) for k in range(400)]
+    when = [k for k, p in enumerate(plans) if p is not None]
+    assert len(when) == 1 and watch.moves == 1 and when[0] * 0.004 >= SETTLE
+    assert abs(plans[when[0]][0] - 0.03) < FOLLOW_TOL / 5
+
+
+def test_an_object_moved_before_the_fingers_close_is_grasped_where_it_went(planar):
+    q0 = planar.start_configuration()
+    res = planar.run(q0, settings=replace(planar.settings, record=False, move_object_x=0.03,
+                                          move_object_y=0.02))  # fmt: skip
+    assert res.success, res.reason
+    assert res.metrics["regrasps"] == 1 and "to (0.030, 0.020) m" in res.metrics["regrasp_log"][0]

@@ -93,6 +93,7 @@ class Supervisor:
     phase_t0: float = 0.0  # when it began
     times: dict[str, float] = field(default_factory=lambda: {"approach": 0.0})  # phase starts
     arrived_since: float | None = None  # both hands within reach of their goals since then
+    object_moving: bool = False  # the object watch saw it leave the plan and waits for it
     # the squeeze's fingertip targets: made on entering it, (r0, unit, travel)
     squeeze_plan: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     rise: float = field(init=False)  # m: the approach plane above the agents' (the Panda's)
@@ -174,6 +175,15 @@ class Supervisor:
                 )
         return ""
 
+    def reapproach(self, t: float) -> None:
+        """The object moved before the fingers closed and the grasp was planned again: back to
+        the approach (fingers open), its arrival to be seen again."""
+        self.arrived_since = None
+        self.plant.data.ctrl[self.plant.lm.f_az] = FINGER_RAISE  # fingertips up again
+        if self.phase is not Phase.APPROACH:
+            self.verdict.checks["hands_enclose"] = None
+            self.enter(Phase.APPROACH, t)
+
     def hands_report(self, out: Outputs) -> str:
         return hands_report(
             self.agents, self.arrive_position, out, self.plant.q, self.soft_lo, self.soft_hi
@@ -184,8 +194,8 @@ class Supervisor:
         self.plant.finger_ctrl[...] = self.finger_start
         ramp = min(1.0, max(0.0, t - self.phase_t0 - self.descend) / LOWER_TIME)
         self.plant.data.ctrl[self.plant.lm.f_az] = FINGER_RAISE * (1.0 - ramp)
-        if t - self.phase_t0 >= self.descend + LOWER_TIME + 0.1:
-            self.enter(Phase.CLOSE, t)
+        if t - self.phase_t0 >= self.descend + LOWER_TIME + 0.1 and not self.object_moving:
+            self.enter(Phase.CLOSE, t)  # (an object seen moving: wait for the watch's verdict)
 
     def close(self, out: Outputs, t: float, touching: list[bool]) -> None:
         """The fingers' law closes them: on to the squeeze once every fingertip is within

@@ -152,6 +152,15 @@ class Plant:
             grid_view(data.ctrl, lm.f_act), object_pos, object_pos.copy(),
         )  # fmt: skip
 
+    def move_object(self, dx: float, dy: float) -> None:
+        """Put the object ``(dx, dy)`` m away, at rest (a disturbance: someone moved it)."""
+        model, data = self.lm.model, self.data
+        joint = int(model.body_jntadr[self.lm.object_body])
+        adr, dof = int(model.jnt_qposadr[joint]), int(model.jnt_dofadr[joint])
+        data.qpos[adr : adr + 2] += (dx, dy)
+        data.qvel[dof : dof + 6] = 0.0
+        self.mujoco.mj_forward(model, data)
+
     def step(self, after_each: Callable[[int], None] | None = None) -> None:
         """MuJoCo's steps of one control tick; ``after_each(i)`` after step ``i`` (the checks
         of every physics step)."""

@@ -42,6 +42,9 @@ class LoopSettings:
     windup: float = 0.02  # rad: the integrated joint command stays this close to the measured
     safety_distance: float = 0.02  # m: the safety filter keeps each link this clear (0: off)
     safety_rate: float = 5.0  # 1/s: γ, how fast a clearance may shrink toward it, per metre
+    move_object_x: float = 0.0  # m: someone moves the object by this (x, y) at move_object_at
+    move_object_y: float = 0.0  # (a disturbance; the grasp follows the sensed object)
+    move_object_at: float = 1.0  # s
     record: bool = True  # keep every tick's state (animation, robot.nc)
     evaluate: str = "auto"  # the tick as generated C ("native"), with XLA ("xla"), or "auto"
 
@@ -78,6 +81,9 @@ RULES = {  # key: (lowest, highest, what the number is)
     "windup": (1e-3, 1.0, "rad"),
     "arm_obstacles": (0.0, 0.2, "m"),
     "safety_rate": (0.1, 100.0, "1/s"),
+    "move_object_x": (-0.2, 0.2, "m"),
+    "move_object_y": (-0.2, 0.2, "m"),
+    "move_object_at": (0.0, 600.0, "s"),
     "Kw": (0.01, 1000.0, "1/s"),
     "arrive_radius": (1e-5, 0.05, "m"),
 }

@@ -62,6 +62,7 @@ from dualarm.robot.loop_controller import (
     pair_named,
 )
 from dualarm.robot.loop_mjcf import OBJECT_HALF_HEIGHT, TIP_RADIUS, joint_gains, object_height
+from dualarm.robot.loop_object import REGRASPS, ObjectWatch, moved_scenario
 from dualarm.robot.loop_phases import CLOSING, UNTOUCHED, Phase, Supervisor, max_ticks
 from dualarm.robot.loop_plant import LoopModel, Plant, build_model, grid_view, import_mujoco
 from dualarm.robot.loop_replanning import Retreats, StallWatch
@@ -216,9 +217,11 @@ class LoopProblem:
         return TickInputs(**base)
 
     @computes_in_float64
-    def constants(self, s: LoopSettings, numbers=None) -> TickConstants:
+    def constants(self, s: LoopSettings, numbers=None, object_xy=None) -> TickConstants:
         """The tick's constants for a run with settings ``s`` (``numbers``: the law's, if not
-        the scenario's)."""
+        the scenario's; ``object_xy``: where the object is, if not where the scenario puts it:
+        :meth:`numbers_at` gives the law's numbers for it)."""
+        centre = np.asarray(self.ob.center if object_xy is None else object_xy, float)
         chains = [self.pair.arms[sd] for sd in self.sides]
         hard_lo, hard_hi = np.stack([c.lower for c in chains]), np.stack([c.upper for c in chains])
         lo, hi = hard_lo + LIMIT_MARGIN, hard_hi - LIMIT_MARGIN
@@ -226,9 +229,9 @@ class LoopProblem:
         posture = self.retreat_posture if s.retreats else np.zeros_like(lo)
         return TickConstants(
             numbers=self.numbers if numbers is None else numbers, limits=self.limits,
-            avoid=self.avoidance(s), posture=posture, soft_lo=lo, soft_hi=hi,
+            avoid=self.avoidance(s, centre), posture=posture, soft_lo=lo, soft_hi=hi,
             hard_lo=hard_lo, hard_hi=hard_hi, finger_law=self.fingers,
-            object_centre=np.asarray(self.ob.center, float),
+            object_centre=centre,
             arrive=np.array([s.arrive_position, s.arrive_heading]),
             safety=np.array([float(s.safety_distance > 0), s.safety_distance, s.safety_rate]),
             arm_obstacles=np.array([float(s.arm_obstacles > 0), s.arm_obstacles]),
@@ -237,14 +240,28 @@ class LoopProblem:
         )  # fmt: skip
 
     @computes_in_float64
-    def avoidance(self, s: LoopSettings) -> tuple:
-        """The tick's ``avoid`` argument: the object's capsule, the obstacles' weights (the
-        other arm; the object, for the Panda only: the planar links pass above it), d₀, k_c."""
+    def avoidance(self, s: LoopSettings, centre=None) -> tuple:
+        """The tick's ``avoid`` argument: the object's capsule (at ``centre``, default the
+        scenario's), the obstacles' weights (the other arm; the object, for the Panda only: the
+        planar links pass above it), d₀, k_c."""
         z_top = object_height(self.pair) + OBJECT_HALF_HEIGHT
-        ob_ends, ob_radii = object_capsule(self.ob.center, self.ob.radius, z_top)
+        centre = self.ob.center if centre is None else centre
+        ob_ends, ob_radii = object_capsule(centre, self.ob.radius, z_top)
         weights = np.array([1.0, 1.0 if self.pair.kind == "spatial" else 0.0])
         gain = s.clearance_gain if s.link_clearance else 0.0
         return ob_ends, ob_radii, weights, s.link_clearance or 1.0, gain
+
+    @computes_in_float64
+    def numbers_at(self, object_xy: np.ndarray):
+        """The law's numbers with the object at ``object_xy`` and the grasp moved with it
+        (:func:`~dualarm.robot.loop_object.moved_scenario`); the structure, so the compiled
+        tick, is the same."""
+        delta = np.asarray(object_xy, float) - np.asarray(self.ob.center, float)
+        moved = moved_scenario(self.grasp.arms, self.grasp.object, delta)
+        numbers, _ = split_structure(
+            assemble_system(robot_scenario(moved, self.settings), self.law)
+        )
+        return numbers
 
     @functools.cached_property
     @computes_in_float64
@@ -410,6 +427,8 @@ class LoopRun:
     soft_lo: np.ndarray  # (A, n) the controller's soft joint limits
     soft_hi: np.ndarray
     no_retreat: np.ndarray  # (A,) the tick's retreat input outside the approach
+    watch: ObjectWatch  # the object, sensed every tick before the fingers close
+    regrasp_log: list[str]  # when the grasp was planned again, and where
 
     @classmethod
     def start(cls, prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> LoopRun:
@@ -434,8 +453,25 @@ class LoopRun:
             prob.pair.kind == "spatial", prob.ob.radius, prob.finger_reach,
         )  # fmt: skip
         recorder = Recorder(s.record, prob.finger_start.shape[:2])
+        watch = ObjectWatch(np.asarray(prob.ob.center, float), s.noise_position, s.dt, s.seed)
         return cls(prob, s, plant, control, verdict, monitors, retreats, supervisor, recorder,
-                   c.soft_lo, c.soft_hi, np.zeros(A))  # fmt: skip
+                   c.soft_lo, c.soft_hi, np.zeros(A), watch, [])  # fmt: skip
+
+    def follow_object(self, t: float) -> None:
+        """Before the fingers close: the object sensed; moved past FOLLOW_TOL, the grasp is
+        planned again where it is and the hands approach it again (at most REGRASPS times,
+        then object_undisturbed fails)."""
+        moved = self.watch.sense(self.plant.object_pos[:2], t)
+        self.supervisor.object_moving = self.watch.since is not None
+        if moved is None:
+            return
+        if self.watch.moves > REGRASPS:
+            self.monitors.object_undisturbed(self.plant.object_pos, self.plant.object_start, t)
+            return
+        self.prob.tick.start(self.prob.constants(self.s, self.prob.numbers_at(moved), moved))
+        self.supervisor.reapproach(t)
+        self.retreats.stall.restart()
+        self.regrasp_log.append(f"t = {t:.2f} s: to ({moved[0]:.3f}, {moved[1]:.3f}) m")
 
     def result(self, ticks: int, wall: float, interrupted: bool) -> ClosedLoopResult:
         """The verdict and metrics after ``ticks`` ticks."""
@@ -449,6 +485,7 @@ class LoopRun:
         metrics = run_metrics(
             self.supervisor.times, lin, ang, self.monitors, self.retreats, rise, ticks, s.dt
         )
+        metrics.update(regrasps=len(self.regrasp_log), regrasp_log=self.regrasp_log)
         return ClosedLoopResult(
             robot=prob.robot, law=prob.law, settings=s, success=success, failed=failed,
             reason=self.verdict.reason, checks=self.verdict.checks, times=self.supervisor.times,
@@ -472,6 +509,7 @@ def run_loop(
     retreats, supervisor = run.retreats, run.supervisor
     dt, n_ticks = s.dt, max_ticks(s)
     h, last = dt / s.substeps, s.substeps - 1  # MuJoCo's step; the tick's last step
+    moving_at = s.move_object_at if (s.move_object_x or s.move_object_y) else np.inf
     t = 0.0
 
     def check_step(i: int) -> None:
@@ -501,8 +539,10 @@ def run_loop(
             # every physics step: its contacts; the joints' ranges of the inner ones (the last
             # one's joints are the next tick's input, checked there)
             plant.step(check_step)
-            if supervisor.phase in UNTOUCHED:
-                monitors.object_undisturbed(plant.object_pos, plant.object_start, t)
+            if supervisor.phase in UNTOUCHED:  # the object sensed: moved, the grasp follows
+                run.follow_object(t)
+            if moving_at <= t < moving_at + dt:  # a disturbance (--loop move_object_…)
+                plant.move_object(s.move_object_x, s.move_object_y)
             run.recorder.record(out, t, plant, supervisor.phase, retreat, phase in CLOSING)
             if run.verdict.failing or supervisor.phase is Phase.DONE:
                 break
