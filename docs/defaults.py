@@ -13,6 +13,7 @@ from typing import Any
 from pydantic import BaseModel
 from pydantic_core import PydanticUndefined
 
+from dualarm.end_effectors.enclosure import EncloseSpec
 from dualarm.end_effectors.swarm import SwarmSpec
 from dualarm.fields.obstacles import DEFAULT_SHAPE, ObstacleShape, shape_class, shape_names
 from dualarm.fingers.model import FingerScenario
@@ -23,6 +24,7 @@ from dualarm.scenario import Scenario
 KINDS: list[tuple[str, type[BaseModel]]] = [
     ('end effectors (`kind = "end_effectors"`, the default)', Scenario),
     ("`[swarm]` (generates the agents of an end-effector scenario)", SwarmSpec),
+    ("`[enclose]` (the leader's goal and the formation, made from the object)", EncloseSpec),
     ('fingers of one hand (`kind = "fingers"`)', FingerScenario),
     ('networks (`kind = "network"`)', NetworkScenario),
     ('grasps (`kind = "grasp"`; `[arms]` is an end-effector scenario)', GraspScenario),

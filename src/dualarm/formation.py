@@ -11,7 +11,8 @@ is such a map:
 * the enclosing mirror of Section 4.3 about the vertical line ``x = x0``:
   ``T(x, y, θ) = [2 x0 − x, y, −θ − π]`` (``c_21 = [−2x_1, 0, −(2θ_1 + π)]`` for x0 = 0);
 * a rotation by α about a centre ``o`` (N agents spaced around an object):
-  ``T(q, θ) = [R(α)(q − o) + o, θ + α]``;
+  ``T(q, θ) = [R(α)(q − o) + o, θ + α]``, optionally scaled and turned,
+  ``[s R(α)(q − o) + o, θ + α + τ]`` (around a shape that is not a circle);
 * a constant relative pose ``c``: ``T(p) = p + c``.
 """
 
@@ -44,12 +45,18 @@ def mirror_map(axis_x: float = 0.0) -> AffinePoseMap:
     )
 
 
-def rotation_map(angle: float, center: tuple[float, float] = (0.0, 0.0)) -> AffinePoseMap:
-    """The target is the source rotated by ``angle`` (rad) about ``center``, heading included."""
+def rotation_map(
+    angle: float, center: tuple[float, float] = (0.0, 0.0), scale: float = 1.0, turn: float = 0.0
+) -> AffinePoseMap:
+    """The target is the source rotated by ``angle`` (rad) about ``center``, heading included;
+    ``scale`` stretches its distance from the centre and ``turn`` adds to its heading (a
+    similarity: agents round a shape that is not a circle, ``end_effectors.enclosure``)."""
     ca, sa = np.cos(angle), np.sin(angle)
     R = np.array([[ca, -sa], [sa, ca]])
+    if scale != 1.0:
+        R = scale * R
     o = np.asarray(center, dtype=float)
-    return AffinePoseMap(A=R, b=o - R @ o, sigma=1.0, c=float(angle))
+    return AffinePoseMap(A=R, b=o - R @ o, sigma=1.0, c=float(angle) + float(turn))
 
 
 def offset_map(offset: tuple[float, float, float]) -> AffinePoseMap:

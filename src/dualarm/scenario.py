@@ -147,8 +147,10 @@ class Agent(StrictModel):
 Obstacle = Circle
 
 
-EDGE_KEYS_BY_KIND = {"mirror": ("axis_x",), "rotation": ("angle", "center"), "offset": ("offset",)}
-EDGE_KEYS = ("axis_x", "angle", "center", "offset")
+EDGE_KEYS_BY_KIND = {
+    "mirror": ("axis_x",), "rotation": ("angle", "center", "scale", "turn"), "offset": ("offset",)
+}  # fmt: skip
+EDGE_KEYS = ("axis_x", "angle", "center", "scale", "turn", "offset")
 
 
 class FormationEdge(StrictModel):
@@ -160,6 +162,8 @@ class FormationEdge(StrictModel):
     axis_x: Number = 0.0
     angle: Number = 0.0
     center: Point = (0.0, 0.0)
+    scale: Positive = 1.0  # a rotation edge's stretch of the distance from its centre
+    turn: Number = 0.0  # and what it adds to the heading (a similarity, for non-circles)
     offset: Pose = (0.0, 0.0, 0.0)
     weight: Positive = 1.0
     Kc: NonNegative | None = None

@@ -21,7 +21,7 @@ def edge_map(edge: FormationEdge) -> AffinePoseMap:
     if edge.kind == "mirror":
         return mirror_map(edge.axis_x)
     if edge.kind == "rotation":
-        return rotation_map(edge.angle, edge.center)
+        return rotation_map(edge.angle, edge.center, edge.scale, edge.turn)
     return offset_map(edge.offset)
 
 

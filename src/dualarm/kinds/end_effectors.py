@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from dualarm.end_effectors.batch import run_end_effector_rows
+from dualarm.end_effectors.enclosure import enclose
 from dualarm.end_effectors.run import simulate_end_effectors
 from dualarm.end_effectors.swarm import expand_swarm
 from dualarm.end_effectors.trajectory import Trajectory
@@ -30,7 +31,8 @@ class EndEffectors(ScenarioKind):
     sweepable = True
 
     def expand(self, raw: dict[str, Any]) -> dict[str, Any]:
-        return expand_swarm(raw) if "swarm" in raw else raw
+        raw = expand_swarm(raw) if "swarm" in raw else raw
+        return enclose(raw) if "enclose" in raw else raw  # a formation made from the object
 
     def check(self, scenario: Scenario) -> None:
         check_well_posed(scenario)
