@@ -518,3 +518,12 @@ def test_an_object_moved_before_the_fingers_close_is_grasped_where_it_went(plana
                                           move_object_y=0.02))  # fmt: skip
     assert res.success, res.reason
     assert res.metrics["regrasps"] == 1 and "to (0.030, 0.020) m" in res.metrics["regrasp_log"][0]
+
+
+def test_a_thirty_second_hold_keeps_the_object_with_no_slip_iterations(planar):
+    """MuJoCo's soft friction lets the held object creep ≈ 2 mm/s (it slipped 3.1 s into a
+    30 s hold); its no-slip iterations (--loop noslip=5) hold it."""
+    q0 = planar.start_configuration()
+    res = planar.run(q0, settings=replace(planar.settings, record=False, hold=30.0, noslip=5))
+    assert res.success, res.reason
+    assert res.metrics["object_rise"] > 0.045

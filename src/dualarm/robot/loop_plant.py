@@ -128,12 +128,14 @@ class Plant:
     @classmethod
     def start(
         cls, lm: LoopModel, q0: np.ndarray, finger_start: np.ndarray, tau: np.ndarray,
-        torque_scale: float, substeps: int,
+        torque_scale: float, substeps: int, noslip: int = 0,
     ) -> Plant:  # fmt: skip
         """The arms at ``q0`` (A, n), fingers open at ``finger_start`` and raised, actuator
-        torques ``tau`` × ``torque_scale``, MuJoCo's forward pass done."""
+        torques ``tau`` × ``torque_scale``, MuJoCo's no-slip iterations ``noslip``, its forward
+        pass done."""
         mujoco = import_mujoco()
         model = lm.model
+        model.opt.noslip_iterations = noslip  # every run: the model serves many
         data = mujoco.MjData(model)
         # every run: a run with weaker actuators must not leave them weak
         for a in range(len(lm.sides)):

@@ -26,6 +26,8 @@ class LoopSettings:
     torque_scale: float = 1.0  # actuator torque limits × this (actuator saturation)
     lift: float = 0.05  # m the object is lifted
     hold: float = 1.0  # s it must stay held after the lift
+    noslip: int = 0  # MuJoCo's no-slip iterations: 5 hold the object for a 30 s hold (its
+    # soft friction lets a held object creep ≈ 2 mm/s without them); 0 keeps the studies' runs
     approach_time: float = 40.0  # s: the hands must enclose the object within this
     finger_time: float = 12.0  # s: the fingers must close within this
     finger_speedup: float = 4.0  # the finger law (5.3) run this many times faster (time scale)
@@ -81,6 +83,7 @@ RULES = {  # key: (lowest, highest, what the number is)
     "windup": (1e-3, 1.0, "rad"),
     "arm_obstacles": (0.0, 0.2, "m"),
     "safety_rate": (0.1, 100.0, "1/s"),
+    "noslip": (0, 100, "iterations"),
     "move_object_x": (-0.2, 0.2, "m"),
     "move_object_y": (-0.2, 0.2, "m"),
     "move_object_at": (0.0, 600.0, "s"),
@@ -143,7 +146,8 @@ def parse_loop(items: list[str] | None, base: LoopSettings | None = None) -> Loo
                 raise ScenarioError("--loop record", "must be true or false")
             values[key] = text.lower() in ("true", "1")
             continue
-        values[key] = _number(key, text.strip(), key in ("delay_ticks", "seed", "retreats"))
+        whole = key in ("delay_ticks", "seed", "retreats", "noslip")
+        values[key] = _number(key, text.strip(), whole)
     return check_settings(replace(s, **values))
 
 

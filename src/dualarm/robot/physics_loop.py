@@ -433,7 +433,9 @@ class LoopRun:
     @classmethod
     def start(cls, prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> LoopRun:
         lm, A = prob.lm, len(prob.agents)
-        plant = Plant.start(lm, q0, prob.finger_start, prob.gains[2], s.torque_scale, s.substeps)
+        plant = Plant.start(
+            lm, q0, prob.finger_start, prob.gains[2], s.torque_scale, s.substeps, s.noslip
+        )
         fixed = ("delay_ticks", "rate_hz", "physics_hz")
         if any(getattr(s, k) != getattr(prob.settings, k) for k in fixed):
             raise ValueError(f"{', '.join(fixed)} are the problem's: make a LoopProblem for them")
