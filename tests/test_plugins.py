@@ -192,5 +192,16 @@ def test_list_reads_the_registries_plugins_included():
     assert {"end_effectors", "fingers", "grasp", "network", "decay"} <= {
         line.split()[0] for line in kinds.stdout.splitlines()
     }
-    refused = cli.invoke(app, ["list", "robots"])
+    refused = cli.invoke(app, ["list", "arms"])
     assert refused.exit_code == 2 and "not one of scenarios, laws, shapes, kinds" in refused.output
+
+
+def test_list_robots_names_every_robot_and_whether_it_runs_the_closed_loop():
+    from dualarm.robot.run import CLOSED_LOOP, ROBOTS
+
+    res = CliRunner().invoke(app, ["list", "robots"])
+    assert res.exit_code == 0, res.output
+    rows = {line.split()[0]: line for line in res.stdout.splitlines()}
+    assert list(rows) == list(ROBOTS)
+    for name, line in rows.items():
+        assert (" closed loop:" in line) == (name in CLOSED_LOOP), line

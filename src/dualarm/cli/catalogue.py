@@ -9,7 +9,7 @@ import typer
 
 from dualarm.console import fail
 
-LISTS = ("scenarios", "laws", "shapes", "kinds")
+LISTS = ("scenarios", "laws", "shapes", "kinds", "robots")
 
 
 def list_scenarios(
@@ -17,7 +17,8 @@ def list_scenarios(
         str, typer.Argument(help=f"What to list: {', '.join(LISTS)} (with the plugins')")
     ] = "scenarios",
 ) -> None:
-    """The built-in scenarios, or the registered laws, obstacle shapes or scenario kinds.
+    """The built-in scenarios, or the registered laws, obstacle shapes, scenario kinds or the
+    robots --robot drives.
 
     One per line: wrapped to a terminal's width; into a pipe, one plain line each (tools parse
     it)."""
@@ -46,6 +47,13 @@ def _catalogue(what: str) -> list[tuple[str, str]]:
         from dualarm.scenario_kind import KINDS
 
         return [(name, _module_summary(type(kind))) for name, kind in KINDS.items()]
+    if what == "robots":
+        from dualarm.robot.run import CLOSED_LOOP, ROBOT_DESCRIPTIONS
+
+        return [
+            (name, f"{'closed loop' if name in CLOSED_LOOP else 'no closed loop'}: {text}")
+            for name, text in ROBOT_DESCRIPTIONS.items()
+        ]
     from dualarm.scenario_files import builtin_names, load_raw
 
     return [(name, str(load_raw(name).get("description", ""))) for name in builtin_names()]

@@ -25,6 +25,13 @@ from dualarm.robot.result import RobotPlan, RobotResult
 from dualarm.scenario_kind import kind_of
 
 ROBOTS = ("planar", "spatial", "mujoco", "mujoco-panda", "mujoco-replay")
+ROBOT_DESCRIPTIONS = {  # `dualarm list robots`: what each --robot drives, and how
+    "planar": "two planar 4R arms on a base bar; kinematics, replaying the agents' path",
+    "spatial": "two Franka Panda arms on a torso; kinematics, replaying the agents' path",
+    "mujoco": "the planar pair in MuJoCo's physics, the laws in the loop",
+    "mujoco-panda": "the Panda pair in MuJoCo's physics, the laws in the loop",
+    "mujoco-replay": "the planar pair in MuJoCo's physics, replaying the agents' path",
+}
 # the laws in MuJoCo's physics loop (dualarm.robot.physics_loop), arm pair of each
 CLOSED_LOOP = {"mujoco": "planar", "mujoco-panda": "spatial"}
 PHYSICS = ("mujoco", "mujoco-panda", "mujoco-replay")
