@@ -204,4 +204,4 @@ def test_list_robots_names_every_robot_and_whether_it_runs_the_closed_loop():
     rows = {line.split()[0]: line for line in res.stdout.splitlines()}
     assert list(rows) == list(ROBOTS)
     for name, line in rows.items():
-        assert (" closed loop:" in line) == (name in CLOSED_LOOP), line
+        assert (line.split()[1] == "closed") == (name in CLOSED_LOOP), line
