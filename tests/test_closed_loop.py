@@ -512,6 +512,7 @@ def test_the_grasp_moves_with_the_object_it_senses():
     assert abs(plans[when[0]][0] - 0.03) < FOLLOW_TOL / 5
 
 
+@pytest.mark.slow  # the planar problem: its C tick compiles on a cold cache (a minute)
 def test_an_object_moved_before_the_fingers_close_is_grasped_where_it_went(planar):
     q0 = planar.start_configuration()
     res = planar.run(q0, settings=replace(planar.settings, record=False, move_object_x=0.03,
@@ -520,6 +521,7 @@ def test_an_object_moved_before_the_fingers_close_is_grasped_where_it_went(plana
     assert res.metrics["regrasps"] == 1 and "to (0.030, 0.020) m" in res.metrics["regrasp_log"][0]
 
 
+@pytest.mark.slow  # the planar problem (as above) and 36 s simulated
 def test_a_thirty_second_hold_keeps_the_object_with_no_slip_iterations(planar):
     """MuJoCo's soft friction lets the held object creep ≈ 2 mm/s (it slipped 3.1 s into a
     30 s hold); its no-slip iterations (--loop noslip=5) hold it."""

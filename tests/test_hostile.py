@@ -702,8 +702,17 @@ def test_a_reader_that_leaves_early_changes_nothing(tmp_path):
     assert (out / "trajectory.nc").exists() and (out / "summary.json").exists()
 
 
-@pytest.mark.parametrize("delay", [0.1, 0.4, 0.8])
-@pytest.mark.parametrize("name, status", [("SIGINT", 130), ("SIGTERM", 143)])
+@pytest.mark.parametrize(
+    "delay, name, status",
+    [
+        (0.4, "SIGINT", 130),
+        (0.8, "SIGTERM", 143),
+        pytest.param(0.1, "SIGINT", 130, marks=pytest.mark.slow),  # each case a process
+        pytest.param(0.8, "SIGINT", 130, marks=pytest.mark.slow),
+        pytest.param(0.1, "SIGTERM", 143, marks=pytest.mark.slow),
+        pytest.param(0.4, "SIGTERM", 143, marks=pytest.mark.slow),
+    ],
+)
 def test_a_signal_while_starting_is_one_line(delay, name, status):
     """Ctrl-C or SIGTERM during the command line's imports (a second or two): one line and the
     signal's status, never a traceback (nor an ImportError from an interrupted extension)."""

@@ -81,9 +81,16 @@ def test_the_published_panda_urdf_equals_mujoco_and_franka_dh_table():
     "file, base, tool",
     [
         ("ur_description/urdf/ur5_robot.urdf", "base_link", "tool0"),
-        ("so_arm_description/urdf/so101.urdf", "base_link", "gripper_frame_link"),
+        pytest.param(
+            "so_arm_description/urdf/so101.urdf",
+            "base_link",
+            "gripper_frame_link",
+            marks=pytest.mark.slow,
+        ),  # its meshes take 2 s to load
         ("baxter_description/urdf/baxter.urdf", "torso", "left_gripper"),  # a dual-arm model,
-        ("baxter_description/urdf/baxter.urdf", "torso", "right_gripper"),  # two named chains
+        pytest.param(
+            "baxter_description/urdf/baxter.urdf", "torso", "right_gripper", marks=pytest.mark.slow
+        ),  # two named chains
     ],
 )
 def test_published_arms_equal_mujoco(file, base, tool):
