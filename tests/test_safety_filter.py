@@ -12,7 +12,7 @@ from numpy.linalg import norm
 from scipy.optimize import minimize, nnls
 
 from dualarm.robot.models import Hand, arm_pair
-from dualarm.robot.safety_filter import project, solve_qp
+from dualarm.robot.safety_filter import GAP, project, solve_qp
 
 project_jit = jax.jit(project)
 solve_jit = jax.jit(solve_qp)
@@ -70,6 +70,34 @@ def test_the_qp_is_solved_to_the_optimum(m, n):
             np.testing.assert_allclose(x, ref.x, atol=1e-6)
     assert max(steps) <= 25, max(steps)
     assert solved >= 90
+
+
+@pytest.mark.parametrize(("m", "n"), [(4, 4), (7, 7), (12, 7)])
+def test_the_qp_agrees_with_daqp_through_qpsolvers(m, n):
+    """The interior-point answer against DAQP (an exact dual active-set solver, through
+    qpsolvers) on 200 problems shaped like the filter's, half of them in a random metric M
+    (min ½ (x − x0)ᵀ M (x − x0)): DAQP solves every one; the interior point's answer is as
+    feasible (rows to 1e-9), its cost above DAQP's by no more than its stopping rule allows
+    (the mean s·λ ≤ GAP over m + 2n rows bounds the duality gap by (m + 2n)·GAP), and so within
+    1e-5 of DAQP's x (measured: ≤ 2.3e-6, where the cost is flat along an active row)."""
+    qpsolvers = pytest.importorskip("qpsolvers")
+    if "daqp" not in qpsolvers.available_solvers:
+        pytest.skip("DAQP is not installed (extra: baseline)")
+    rng = np.random.default_rng(11)
+    for trial in range(200):
+        x0, G, g, lo, hi = _barrier_like_problem(rng, m, n)
+        M = None
+        if trial % 2:
+            A = rng.normal(0, 1, (n, n))
+            M = A @ A.T + 0.5 * np.eye(n)
+        P = np.eye(n) if M is None else M
+        ref = qpsolvers.solve_qp(P, -P @ x0, G, g, lb=lo, ub=hi, solver="daqp")
+        assert ref is not None, f"DAQP found no solution of problem {trial}"
+        x, _ = (np.asarray(v) for v in solve_jit(x0, G, g, lo, hi, metric=M))
+        cost = lambda y, x0=x0, P=P: 0.5 * (y - x0) @ P @ (y - x0)  # noqa: E731
+        assert np.max(G @ x - g) < 1e-9 and np.all(x >= lo) and np.all(x <= hi)
+        assert cost(x) - cost(ref) <= (m + 2 * n) * GAP, f"problem {trial}"
+        np.testing.assert_allclose(x, ref, atol=1e-5, err_msg=f"problem {trial}")
 
 
 def test_an_infeasible_problem_still_answers_inside_the_box():
