@@ -1,7 +1,7 @@
 """The working tree against a git ref, side by side on this machine, in one run.
 
     python benchmarks/bench_against_ref.py [--ref 3cc24e7] [--rounds 5] [--batch 1024]
-                                           [--name against_ref]
+                                           [--law LAW] [--name against_ref]
 
 A slowdown is a regression even when every test passes: this is how one is caught by the
 person who makes it. The ref's ``src/`` is exported (``git archive``) to a temporary folder;
@@ -12,7 +12,7 @@ the probe warms up (the compile is not timed) and then times
 * a single run, ``dualarm.simulate("fig4")`` (the thesis's Figure 4, 134 428 RK4 steps): the
   simulation's own wall time (the trajectory's ``wall_s``) and µs per step;
 * a batch, ``run_batch`` of ``--batch`` copies of fig4 to t = 2 s: agent-steps
-  per second of the batched computation (``batch_wall_s``).
+  per second of the batched computation (``batch_wall_s``), under fig4's own law or ``--law``.
 
 The probe uses only the API both trees have. Writes ``results/NAME.json`` (every round of both
 trees, the medians and the ratios working tree / ref) and prints a table.
@@ -45,16 +45,17 @@ except ImportError:
 if hasattr(dualarm, "configure"):
     dualarm.configure(compilation_cache=True)
 batch = int(sys.argv[1])
+law = {"law": sys.argv[2]} if sys.argv[2] else {}
 dualarm.simulate("fig4")  # warm-up: compile (or load) everything
 single = []
 for _ in range(3):
     traj = dualarm.simulate("fig4")
     single.append((float(traj.data.attrs["wall_s"]), int(traj.data.attrs["steps"])))
 sc = dualarm.load_scenario("fig4", {"solver.t_max": 2.0})
-run_batch([sc] * batch)  # warm-up
+run_batch([sc] * batch, **law)  # warm-up
 rates = []
 for _ in range(3):
-    out = run_batch([sc] * batch)
+    out = run_batch([sc] * batch, **law)
     agent_steps = sum(r["steps"] for r in out) * len(sc.agents)
     rates.append(agent_steps / out[0]["batch_wall_s"])
 print(json.dumps({"single": single, "batch_rates": rates}))
@@ -71,11 +72,11 @@ def export(ref: str, into: Path) -> Path:
     return into / "src"
 
 
-def probe(src: Path, cache: Path, batch: int) -> dict:
+def probe(src: Path, cache: Path, batch: int, law: str = "") -> dict:
     env = {**os.environ, "PYTHONPATH": str(src), "DUALARM_CACHE_DIR": str(cache)}
     env.pop("XLA_FLAGS", None)
     out = subprocess.run(
-        [sys.executable, "-c", PROBE, str(batch)],
+        [sys.executable, "-c", PROBE, str(batch), law],
         capture_output=True,
         text=True,
         env=env,
@@ -106,6 +107,7 @@ def main() -> None:
     parser.add_argument("--ref", default="3cc24e7")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--batch", type=int, default=1024)
+    parser.add_argument("--law", default="", help="the batch's law (default: fig4's own)")
     parser.add_argument("--name", default="against_ref")
     args = parser.parse_args()
     sha = subprocess.run(
@@ -119,7 +121,8 @@ def main() -> None:
             for name in order:
                 cache = Path(tmp) / f"cache-{'ref' if name.startswith('ref') else 'tree'}"
                 load = os.getloadavg()[0]
-                rounds[name].append({**probe(trees[name], cache, args.batch), "loadavg_1min": load})
+                row = probe(trees[name], cache, args.batch, args.law)
+                rounds[name].append({**row, "loadavg_1min": load})
                 print(f"round {k + 1} {name}: {rounds[name][-1]}", flush=True)
     result = {name: summary(r) for name, r in rounds.items()}
     tree, ref = result["working tree"], result[f"ref {args.ref}"]
@@ -143,6 +146,7 @@ def main() -> None:
         {
             "ref": args.ref,
             "ref_sha": sha,
+            "batch_law": args.law or "fig4's own (second)",
             "rounds": rounds,
             "summary": result,
             "ratios": ratios,

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Callable
 from typing import Any, Literal, NamedTuple, cast, get_args
 
@@ -62,16 +63,30 @@ class StepControl(NamedTuple):
         them). Without ``stop`` no stall is detected."""
         import numpy as np
 
-        window = np.inf if stop is None or stop.stall_window is None else stop.stall_window
-        fraction = 0.0 if stop is None else stop.stall_progress
-        values: tuple[float, ...] = (s.dt, s.t_max, s.record_dt, s.rtol, s.atol, s.dt_min)
-        values += (s.dt_max, s.max_steps)
-        values += (s.state_bound, window, fraction, 0.0, np.inf)
-        return cls(*(np.array(v) for v in values))
+        return cls(*(np.array(v) for v in _control_values(s, stop)))
+
+    @classmethod
+    def stacked(cls, settings: list) -> StepControl:
+        """The controls of many runs, ``settings`` their ``(solver, stop)`` pairs, on a leading
+        axis: the arrays of stacking :meth:`from_settings` of each, built a column at a time
+        (one array per field, not one per field and run: a batch of 1024 spent 15 ms here)."""
+        import numpy as np
+
+        columns = zip(*(_control_values(s, stop) for s, stop in settings), strict=True)
+        return cls(*(np.array(c) for c in columns))
 
     def carried(self, out: Integration) -> StepControl:
         """The control of the next segment: the progress mark continues from ``out``."""
         return self._replace(mark_t=out.mark_t, mark_m=out.mark_m)
+
+
+def _control_values(s, stop) -> tuple[float, ...]:
+    """StepControl's fields, in order, from ``[solver]`` and ``[stop]`` (None: no stall)."""
+    window = math.inf if stop is None or stop.stall_window is None else stop.stall_window
+    fraction = 0.0 if stop is None else stop.stall_progress
+    values: tuple[float, ...] = (s.dt, s.t_max, s.record_dt, s.rtol, s.atol, s.dt_min)
+    values += (s.dt_max, s.max_steps)
+    return values + (s.state_bound, window, fraction, 0.0, math.inf)
 
 
 class Integration(NamedTuple):

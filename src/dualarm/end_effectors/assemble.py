@@ -6,6 +6,8 @@ tiny XLA computation per operation; ``jit`` converts them on the way in.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from dualarm.fields.dipolar import DipolarSystem
@@ -18,11 +20,22 @@ from dualarm.solvers import StepControl
 
 
 def edge_map(edge: FormationEdge) -> AffinePoseMap:
-    if edge.kind == "mirror":
-        return mirror_map(edge.axis_x)
-    if edge.kind == "rotation":
-        return rotation_map(edge.angle, edge.center, edge.scale, edge.turn)
-    return offset_map(edge.offset)
+    """The edge's pose map; one per distinct edge, read-only (a batch of 1024 variants of one
+    scenario shares it instead of building 1024)."""
+    center, offset = tuple(edge.center), tuple(edge.offset)
+    return _pose_map(edge.kind, edge.axis_x, edge.angle, center, edge.scale, edge.turn, offset)
+
+
+@functools.lru_cache(maxsize=1024)
+def _pose_map(kind, axis_x, angle, center, scale, turn, offset) -> AffinePoseMap:
+    if kind == "mirror":
+        m = mirror_map(axis_x)
+    elif kind == "rotation":
+        m = rotation_map(angle, center, scale, turn)
+    else:
+        m = offset_map(offset)
+    m.A.flags.writeable = m.b.flags.writeable = False
+    return m
 
 
 AGENT_COLUMNS = ("k", "lam", "eps_nh", "h", "Ku", "Kw", "Kz", "radius", "u_max", "omega_max",

@@ -17,7 +17,7 @@ import numpy as np
 from dualarm.angles import wrap_angle
 from dualarm.config import apply_settings
 from dualarm.driver import BatchInterrupted, drive_batch
-from dualarm.end_effectors.assemble import assemble_systems, initial_poses, step_control
+from dualarm.end_effectors.assemble import assemble_systems, initial_poses
 from dualarm.end_effectors.outcome import arrived, stall_causes
 from dualarm.end_effectors.run import (
     native_if_possible,
@@ -28,9 +28,9 @@ from dualarm.end_effectors.run import (
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import agent_goals, split_structure
 from dualarm.laws.registry import Law, law_name_of
-from dualarm.rows import pad_rows, stack_trees
+from dualarm.rows import pad_rows
 from dualarm.scenario import Scenario
-from dualarm.solvers import REASONS, STALLED
+from dualarm.solvers import REASONS, STALLED, StepControl
 from dualarm.work import choose_evaluation
 
 BATCH_EVALUATIONS = ("auto", "native", "elementwise", "array")
@@ -118,7 +118,7 @@ def batch_arguments(numbers, scenarios: list) -> tuple:
     return (
         numbers,
         np.stack([initial_poses(s) for s in scenarios]),
-        stack_trees([step_control(s) for s in scenarios]),
+        StepControl.stacked([(s.solver, s.stop) for s in scenarios]),
         np.zeros(len(scenarios)),
         np.array([s.solver.t_max for s in scenarios]),
         np.array([s.solver.dt for s in scenarios]),

@@ -328,10 +328,9 @@ def run_finger_rows(scenarios: list, chunk_size: int) -> dict[str, np.ndarray]:
             raise ScenarioError("--vary", f"row {i} changes the number of fingers or the dimension")
     padded = pad_rows(scenarios, chunk_size)
     systems = stack_trees([jax.tree.map(np.asarray, finger_system(s)) for s in padded])
-    controls = [StepControl.from_settings(s.solver) for s in padded]
     r0 = np.stack([np.array([f.start for f in s.fingers], dtype=float) for s in padded])
     tol = np.array([s.stop.position_tol for s in padded])
-    control = stack_trees(controls)
+    control = StepControl.stacked([(s.solver, None) for s in padded])
     zero = np.zeros(len(padded))
     out = batched_finger_runner()(systems, r0, control, zero, control.t_max, control.dt, tol)
     final = np.asarray(out.y_final)

@@ -40,5 +40,28 @@ static inline vd vsign(vd a) { /* ±0 keeps its sign; a subnormal is a zero (DAZ
   static inline vd NAME(vd a, vd b) { \
     vd r; for (int i = 0; i < LANES; i++) r[i] = F(a[i], b[i]); return r; }
 LANEWISE1(vround_away, round)
-LANEWISE2(vfmod, fmod)
 LANEWISE2(vnextafter, nextafter)
+/* fmod exactly as libm's, vectorised where the quotient is below 2^24 and both operands are
+   normal and moderate (wrap_angle's rem: 15 % of a modulated-law step as four libm calls).
+   r = |x| − n|y|, n = trunc(|x|/|y|), with n|y| as p + e exactly (Dekker's product, |y| split
+   by Veltkamp): |x| − p is exact (Sterbenz) and so is r, a representable result; a quotient
+   rounded up to the next integer leaves r in [−|y|, 0), put back by one |y|. Other lanes
+   (zero, subnormal, huge, infinite or NaN operands, large quotients) call libm. */
+static inline vd vfmod(vd a, vd b) {
+  const vl mag = bl(0x7fffffffffffffffLL);
+  vl ea = (vl)(((vu)a >> 52) & (vu)bl(0x7ff)), eb = (vl)(((vu)b >> 52) & (vu)bl(0x7ff));
+  vl a_zero = ((vl)a & mag) == bl(0);
+  vl fast = (eb >= bl(124)) & (eb <= bl(1923))
+            & (a_zero | ((ea >= bl(124)) & (ea - eb <= bl(23))));
+  vd ax = vabs(a), ay = vabs(b);
+  vd n = __builtin_ia32_roundpd256(ax / ay, 0x0B); /* toward zero */
+  vd c = bd(134217729.0) * ay, hi = c - (c - ay), lo = ay - hi;
+  vd p = n * ay, e = (n * hi - p) + n * lo;
+  vd r = (ax - p) - e;
+  r = seld(r < bd(0.0), r + ay, r);
+  r = (vd)(((vl)r & mag) | ((vl)a & ~mag)); /* the sign of x */
+  if (__builtin_expect(__builtin_ia32_movmskpd256((vd)fast) != 0xF, 0))
+    for (int i = 0; i < LANES; i++)
+      if (!fast[i]) r[i] = fmod(a[i], b[i]);
+  return r;
+}

@@ -233,7 +233,7 @@ def run_network_rows(scenarios: list, chunk_size: int) -> dict[str, np.ndarray]:
     padded = pad_rows(scenarios, chunk_size)
     nets = stack_trees([network_of(s) for s in padded])
     q0 = np.stack([np.asarray(s.positions(), dtype=float) for s in padded])
-    control = stack_trees([StepControl.from_settings(s.solver) for s in padded])
+    control = StepControl.stacked([(s.solver, None) for s in padded])
     tol = np.array([s.stop.position_tol for s in padded])
     zero = np.zeros(len(padded))
     out = batched_network_runner()(nets, q0, control, zero, control.t_max, control.dt, tol)
