@@ -474,6 +474,43 @@ def test_a_joint_past_its_range_between_two_ticks_fails_the_run():
     assert "0.006" in monitors.verdict.reason and "left" in monitors.verdict.reason
 
 
+def test_a_law_not_finite_fails_only_where_it_drives_an_arm():
+    """Issue 25: a run with ``--law 2`` ended on the law's NaN while both arms retreated (a
+    retreat in joint space carried a hand over the object, inside its field's obstacle, where
+    the thesis's φ is the log of a negative factor). Now the law's command counts only where it
+    drives an arm; where it does and is not finite, the reason names the hand and the obstacle
+    it is inside."""
+    import dualarm as da
+    from dualarm.robot.loop_checks import Monitors, Verdict
+
+    arms = da.load_scenario("grasp").arms
+    lo, hi = np.full((2, 4), -3.0), np.full((2, 4), 3.0)
+
+    def monitors():
+        return Monitors(Verdict(), ("right", "left"), lo, hi, [[0]], ["g"],
+                        obstacles=tuple(arms.obstacles), agent_radii=(0.0, 0.0))  # fmt: skip
+
+    def outputs(driven, qdot=0.0):
+        return {
+            "limit_excess": np.array(-1.0), "clearance_min": np.array(0.1),
+            "law_finite": np.array([0.0, 1.0]), "driven": np.array(driven, float),
+            "qdot": np.full((2, 4), qdot), "seen": np.array([[0.0998, 0.0, 3.1], [-0.5, 0.5, 0.0]]),
+            "finite": np.array(float(not driven[0] and np.isfinite(qdot))),
+        }  # fmt: skip
+
+    retreating = monitors()
+    for _ in range(3):
+        assert retreating.tick_outputs(outputs([0.0, 1.0]), np.zeros((2, 4)), 1.0, True)
+    assert retreating.verdict.checks["hands_enclose"] is None
+    assert retreating.law_not_finite_ticks == 3
+    driving = monitors()
+    assert not driving.tick_outputs(outputs([1.0, 1.0], np.nan), np.zeros((2, 4)), 2.5, True)
+    reason = driving.verdict.reason
+    assert driving.verdict.checks["hands_enclose"] is False
+    assert "the law's command for the right hand is not finite" in reason
+    assert "0.2 mm inside obstacle 'object'" in reason and "t = 2.500 s" in reason
+
+
 def test_hands_at_their_goals_enclose_the_object_or_the_check_says_why():
     """hands_enclose once meant "at their goals": goals 24 cm from the object passed it. Each
     hand must see the object ahead, its surface within the fingers' reach, not aside."""

@@ -89,6 +89,12 @@ class Monitors:
     min_clearance: float = np.inf  # m: the links' least clearance in the approach
     max_penetration: float = 0.0  # m: the deepest a fingertip pressed into the object
     first_collision: str | None = None
+    # ticks whose law command was not finite for an arm it was not driving (retreating or
+    # holding): not a failure, counted (the thesis's fields are undefined inside obstacles)
+    law_not_finite_ticks: int = 0
+    # the scenario's obstacles and the agents' radii: where a law's command failed
+    obstacles: tuple = ()
+    agent_radii: tuple = ()
     flat_lo: list[float] = field(init=False)  # hard_lo, hard_hi as Python floats (row-major)
     flat_hi: list[float] = field(init=False)
 
@@ -114,16 +120,42 @@ class Monitors:
         """The controller's outputs for the measured joints ``q``; False: its command is not
         finite (the run ends)."""
         self.joint_limits(float(out["limit_excess"]), q, t)
+        law_finite = np.asarray(out["law_finite"]) > 0  # the tick returns floats
         if not out["finite"]:
             seen = out["seen"].round(4).tolist()
+            undefined = ~law_finite & (np.asarray(out["driven"]) > 0)
+            if undefined.any():  # the law, where it drives an arm
+                bad = " and ".join(self.sides[a] for a in np.flatnonzero(undefined))
+                what = f"the law's command for the {bad} hand is not finite"
+                what += self.where_undefined(np.flatnonzero(undefined), out["seen"])
+            else:
+                what = "the controller's joint command is not finite"
             self.verdict.fail(
-                "hands_enclose" if approach else "held",
-                f"the controller's command is not finite at t = {t:.3f} s (sensed {seen})",
+                "hands_enclose" if approach else "held", f"{what} at t = {t:.3f} s (sensed {seen})"
             )
             return False
+        if not law_finite.all():
+            self.law_not_finite_ticks += 1
         if approach:
             self.min_clearance = min(self.min_clearance, float(out["clearance_min"]))
         return True
+
+    def where_undefined(self, agents: np.ndarray, seen: np.ndarray) -> str:
+        """Why a law can be undefined there: the sensed hands inside an obstacle of the field
+        (a thesis's navigation function exists only outside them: the log of a negative
+        factor); empty when none is."""
+        inside = [
+            f"the {self.sides[a]} hand {-gap * 1e3:.2g} mm inside obstacle '{ob.name}'"
+            for a in agents
+            for ob in self.obstacles
+            if (gap := float(ob.clearance(np.asarray(seen[a][:2]), self.radius(a)))) < 0
+        ]
+        if not inside:
+            return ""
+        return f" ({'; '.join(inside)}, where the law's field is not defined)"
+
+    def radius(self, agent: int) -> float:
+        return self.agent_radii[agent] if agent < len(self.agent_radii) else 0.0
 
     def final_joints(self, q: np.ndarray, t: float) -> None:
         """The joints after the last tick's steps (the ticks checked the ones before)."""
@@ -245,6 +277,7 @@ def run_metrics(
         "object_max_penetration": monitors.max_penetration,
         "joint_limit_overshoot_max": monitors.limit_overshoot,
         "first_collision": monitors.first_collision,
+        "law_not_finite_ticks": monitors.law_not_finite_ticks,
         "retreats": int(retreats.count.sum()),
         "link_clearance_min_approach": monitors.min_clearance,
         "retreat_log": [f"t = {tr:.2f} s: {who}" for tr, who in retreats.log],

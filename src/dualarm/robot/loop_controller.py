@@ -229,7 +229,12 @@ def arm_commands(parts: TickParts, x: TickInputs, c: TickConstants, pose, u, w, 
         R_d = rz(ref[2]) @ R0
         cs, sn = jnp.cos(own_heading[a]), jnp.sin(own_heading[a])
         z = jnp.zeros(())
-        twist = jnp.stack([u[a] * cs, u[a] * sn, z, z, z, w[a]]) * (1.0 - x.hold)
+        # the law's twist only where it drives this arm (not holding, not retreating): a
+        # law undefined where a retreat carried the hand (the thesis's fields inside their
+        # obstacles: NaN) must not reach an arm it is not driving (NaN · 0 is NaN)
+        driven = (x.hold <= 0) & (x.retreat[a] <= 0)
+        law_twist = jnp.stack([u[a] * cs, u[a] * sn, z, z, z, w[a]])
+        twist = jnp.where(driven, law_twist, 0.0)
         T, J, Jd, wm, l2, qd = step(q[a], (p_d, R_d, twist))
         # the links' clearance to the other arm (sensed from its measured joints) and the
         # object, in this arm's null space
@@ -309,10 +314,16 @@ def tick_outputs(parts: TickParts, sys, x: TickInputs, c: TickConstants, pose, s
         progress=jnp.sum(dist / c.arrive[0] + head / c.arrive[1]),
         clearance_min=jnp.min(out["clearance"]),
     )
+    driven = (x.hold <= 0) & (x.retreat <= 0)  # (A,): the law drives that agent's arm
     out.update(
         # how far the measured joints are beyond their ranges (rad; ≤ 0: inside)
         limit_excess=jnp.max(jnp.maximum(c.hard_lo - q, q - c.hard_hi)),
-        finite=jnp.all(jnp.isfinite(out["qdot"])) & jnp.all(jnp.isfinite(u)),
+        # the command: every arm's joint rates, and the law's (u, ω) where it drives an arm
+        # (a law not finite where it is not driving is counted, not a failure: law_finite)
+        finite=jnp.all(jnp.isfinite(out["qdot"]))
+        & jnp.all((jnp.isfinite(u) & jnp.isfinite(w)) | ~driven),
+        law_finite=jnp.isfinite(u) & jnp.isfinite(w),
+        driven=driven,
         pose=pose,
         seen=jnp.stack([seen[i, i] for i in range(n_agents)]),
         u_raw=u_raw,

@@ -445,9 +445,11 @@ class LoopRun:
         buf = np.zeros((s.delay_ticks + 1, A, A, 3))
         control = ControllerState(prob.tick, buf, q0.copy(), np.random.default_rng(s.seed), sigma)
         verdict = Verdict()
+        arms = prob.grasp.arms
         monitors = Monitors(
-            verdict, prob.sides, c.hard_lo, c.hard_hi, lm.contact_code.tolist(), lm.geom_names
-        )
+            verdict, prob.sides, c.hard_lo, c.hard_hi, lm.contact_code.tolist(), lm.geom_names,
+            obstacles=tuple(arms.obstacles), agent_radii=tuple(a.radius for a in arms.agents),
+        )  # fmt: skip
         retreats = Retreats(s.retreats, c.posture, prob.sides, StallWatch(s.stall_window))
         supervisor = Supervisor(
             s, plant, verdict, retreats, prob.agents, prob.finger_start,
@@ -529,7 +531,8 @@ def run_loop(
                 report(t, n_ticks * dt)
             phase = supervisor.phase  # this tick's (the supervisor may move on below)
             approach = phase is Phase.APPROACH
-            retreat = retreats.active if approach else run.no_retreat
+            # this tick's input (a copy: the re-planning below changes the next tick's)
+            retreat = (retreats.active if approach else run.no_retreat).copy()
             # the controller: sense, decide, resolve (q: read before this tick's steps)
             out = control.decide(k, plant, supervisor.hand_height(t), not approach, retreat)
             if not monitors.tick_outputs(out, plant.q, t, approach):
