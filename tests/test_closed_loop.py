@@ -558,11 +558,34 @@ def test_an_object_moved_before_the_fingers_close_is_grasped_where_it_went(plana
     assert res.metrics["regrasps"] == 1 and "to (0.030, 0.020) m" in res.metrics["regrasp_log"][0]
 
 
-@pytest.mark.slow  # the planar problem (as above) and 36 s simulated
-def test_a_thirty_second_hold_keeps_the_object_with_no_slip_iterations(planar):
+@pytest.mark.slow  # the planar problem (as above) and 3 × 36 s simulated
+def test_a_thirty_second_hold_and_a_side_push_keep_the_object(planar):
     """MuJoCo's soft friction lets the held object creep ≈ 2 mm/s (it slipped 3.1 s into a
-    30 s hold); its no-slip iterations (--loop noslip=5) hold it."""
+    30 s hold); its no-slip iterations hold it, on by default ("auto") for a hold longer than
+    1 s, through a 5 N side push for 1 s as well (issue 25); with them off it slips."""
     q0 = planar.start_configuration()
-    res = planar.run(q0, settings=replace(planar.settings, record=False, hold=30.0, noslip=5))
-    assert res.success, res.reason
-    assert res.metrics["object_rise"] > 0.045
+
+    def run(**changes):
+        return planar.run(q0, settings=replace(planar.settings, record=False, hold=30.0, **changes))
+
+    held = run()
+    assert held.success, held.reason
+    assert held.metrics["object_rise"] > 0.045
+    pushed = run(push_object_y=5.0, push_object_at=5.0)
+    assert pushed.success, pushed.reason
+    assert 0.0 < pushed.metrics["push_displacement"] < 0.01  # it gave, by a few mm
+    slipped = run(noslip=0)
+    assert not slipped.success and "slipped" in slipped.reason
+
+
+def test_no_slip_iterations_auto_keep_the_studies_runs_and_hold_long_ones():
+    """ "auto": none for the studies' 1 s hold (their physics unchanged), NOSLIP_LONG for a longer
+    hold or a push; a number is taken as given; ``--loop noslip=auto`` parses."""
+    from dualarm.robot.loop_settings import NOSLIP_LONG, LoopSettings, parse_loop
+
+    assert LoopSettings().noslip_iterations == 0
+    assert LoopSettings(hold=30.0).noslip_iterations == NOSLIP_LONG
+    assert LoopSettings(push_object_x=-5.0).noslip_iterations == NOSLIP_LONG
+    assert LoopSettings(hold=30.0, noslip=0).noslip_iterations == 0
+    assert parse_loop(["noslip=auto", "hold=5"]).noslip_iterations == NOSLIP_LONG
+    assert parse_loop(["noslip=2"]).noslip_iterations == 2

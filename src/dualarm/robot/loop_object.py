@@ -93,4 +93,39 @@ class ObjectWatch:
         return self.planned
 
 
-__all__ = ["FOLLOW_TOL", "REGRASPS", "SETTLE", "SMOOTHING", "ObjectWatch", "moved_scenario"]
+@dataclass
+class ObjectPush:
+    """A side force on the held object during the hold (``--loop push_object_…``): on from
+    ``at`` s into the hold for ``duration`` s; ``moved`` is the farthest (m, horizontal) the
+    object has been from where it was when the push began, until the run ends."""
+
+    force: tuple[float, float]  # N (x, y)
+    at: float
+    duration: float
+    on: bool = False
+    origin: np.ndarray | None = None
+    moved: float = 0.0
+
+    def apply(self, plant, hold_t: float | None) -> None:
+        """Before a tick's physics steps; ``hold_t``: the time into the hold (None: not
+        holding)."""
+        active = hold_t is not None and self.at <= hold_t < self.at + self.duration
+        if active != self.on:
+            plant.push_object(*(self.force if active else (0.0, 0.0)))
+            self.on = active
+            if active and self.origin is None:
+                self.origin = plant.object_pos[:2].copy()
+        if self.origin is not None:
+            gap = float(np.hypot(*(plant.object_pos[:2] - self.origin)))
+            self.moved = max(self.moved, gap)
+
+
+__all__ = [
+    "FOLLOW_TOL",
+    "REGRASPS",
+    "SETTLE",
+    "SMOOTHING",
+    "ObjectPush",
+    "ObjectWatch",
+    "moved_scenario",
+]

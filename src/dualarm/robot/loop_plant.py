@@ -163,6 +163,10 @@ class Plant:
         data.qvel[dof : dof + 6] = 0.0
         self.mujoco.mj_forward(model, data)
 
+    def push_object(self, fx: float, fy: float) -> None:
+        """A force (N) on the object at its centre of mass from now on (0, 0: none)."""
+        self.data.xfrc_applied[self.lm.object_body, :3] = (fx, fy, 0.0)
+
     def step(self, after_each: Callable[[int], None] | None = None) -> None:
         """MuJoCo's steps of one control tick; ``after_each(i)`` after step ``i`` (the checks
         of every physics step)."""

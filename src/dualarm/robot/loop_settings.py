@@ -11,6 +11,8 @@ from dualarm.errors import ScenarioError
 
 EVALUATIONS = ("auto", "native", "xla")  # how the tick is compiled (robot.loop_controller)
 PHYSICS_HZ = (250, 2000)  # the MuJoCo step rate's range; the control period is whole steps
+SHORT_HOLD = 1.0  # s: a hold up to this long runs without no-slip iterations ("auto")
+NOSLIP_LONG = 5  # no-slip iterations of a longer hold or a pushed object
 
 
 @dataclass(frozen=True)
@@ -26,8 +28,8 @@ class LoopSettings:
     torque_scale: float = 1.0  # actuator torque limits × this (actuator saturation)
     lift: float = 0.05  # m the object is lifted
     hold: float = 1.0  # s it must stay held after the lift
-    noslip: int = 0  # MuJoCo's no-slip iterations: 5 hold the object for a 30 s hold (its
-    # soft friction lets a held object creep ≈ 2 mm/s without them); 0 keeps the studies' runs
+    noslip: int | None = None  # MuJoCo's no-slip iterations; None ("auto"): NOSLIP_LONG for a
+    # hold longer than SHORT_HOLD or a push on the object, else 0 (the studies' runs)
     approach_time: float = 40.0  # s: the hands must enclose the object within this
     finger_time: float = 12.0  # s: the fingers must close within this
     finger_speedup: float = 4.0  # the finger law (5.3) run this many times faster (time scale)
@@ -47,8 +49,23 @@ class LoopSettings:
     move_object_x: float = 0.0  # m: someone moves the object by this (x, y) at move_object_at
     move_object_y: float = 0.0  # (a disturbance; the grasp follows the sensed object)
     move_object_at: float = 1.0  # s
+    push_object_x: float = 0.0  # N: a side force on the held object (x, y, at its centre of
+    push_object_y: float = 0.0  # mass), push_object_at s into the hold, for push_object_for s
+    push_object_at: float = 1.0  # s after the hold begins
+    push_object_for: float = 1.0  # s
     record: bool = True  # keep every tick's state (animation, robot.nc)
     evaluate: str = "auto"  # the tick as generated C ("native"), with XLA ("xla"), or "auto"
+
+    @property
+    def noslip_iterations(self) -> int:
+        """``noslip``, or what "auto" means for this run: MuJoCo's soft friction lets a held
+        object creep ≈ 2 mm/s between the fingertips, harmless over the studies' 1 s hold, a
+        slip 3 s into a 30 s one; the no-slip iterations remove the creep for ≈ 11 % more
+        wall time (docs/robot.md, "Long holds")."""
+        if self.noslip is not None:
+            return self.noslip
+        pushed = self.push_object_x != 0.0 or self.push_object_y != 0.0
+        return NOSLIP_LONG if self.hold > SHORT_HOLD or pushed else 0
 
     @property
     def dt(self) -> float:
@@ -87,6 +104,10 @@ RULES = {  # key: (lowest, highest, what the number is)
     "move_object_x": (-0.2, 0.2, "m"),
     "move_object_y": (-0.2, 0.2, "m"),
     "move_object_at": (0.0, 600.0, "s"),
+    "push_object_x": (-50.0, 50.0, "N"),
+    "push_object_y": (-50.0, 50.0, "N"),
+    "push_object_at": (0.0, 30.0, "s into the hold"),
+    "push_object_for": (0.004, 30.0, "s"),
     "Kw": (0.01, 1000.0, "1/s"),
     "arrive_radius": (1e-5, 0.05, "m"),
 }
@@ -141,6 +162,11 @@ def parse_loop(items: list[str] | None, base: LoopSettings | None = None) -> Loo
                 raise ScenarioError("--loop evaluate", f"{text!r}: one of {', '.join(EVALUATIONS)}")
             values[key] = text
             continue
+        if key == "noslip" and text.strip().lower() == "auto":
+            values[key] = None
+            continue
+        if key == "noslip" and not text.strip().lstrip("-").isdigit():
+            raise ScenarioError("--loop noslip", f"{text!r}: a whole number of iterations, or auto")
         if key == "record":
             if text.lower() not in ("true", "false", "1", "0"):
                 raise ScenarioError("--loop record", "must be true or false")
@@ -151,4 +177,4 @@ def parse_loop(items: list[str] | None, base: LoopSettings | None = None) -> Loo
     return check_settings(replace(s, **values))
 
 
-__all__ = ["KEYS", "LoopSettings", "check_settings", "parse_loop"]
+__all__ = ["KEYS", "NOSLIP_LONG", "SHORT_HOLD", "LoopSettings", "check_settings", "parse_loop"]

@@ -62,7 +62,7 @@ from dualarm.robot.loop_controller import (
     pair_named,
 )
 from dualarm.robot.loop_mjcf import OBJECT_HALF_HEIGHT, TIP_RADIUS, joint_gains, object_height
-from dualarm.robot.loop_object import REGRASPS, ObjectWatch, moved_scenario
+from dualarm.robot.loop_object import REGRASPS, ObjectPush, ObjectWatch, moved_scenario
 from dualarm.robot.loop_phases import CLOSING, UNTOUCHED, Phase, Supervisor, max_ticks
 from dualarm.robot.loop_plant import LoopModel, Plant, build_model, grid_view, import_mujoco
 from dualarm.robot.loop_replanning import Retreats, StallWatch
@@ -429,12 +429,19 @@ class LoopRun:
     no_retreat: np.ndarray  # (A,) the tick's retreat input outside the approach
     watch: ObjectWatch  # the object, sensed every tick before the fingers close
     regrasp_log: list[str]  # when the grasp was planned again, and where
+    push: ObjectPush | None = None  # a side force on the object during the hold
 
     @classmethod
     def start(cls, prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> LoopRun:
         lm, A = prob.lm, len(prob.agents)
         plant = Plant.start(
-            lm, q0, prob.finger_start, prob.gains[2], s.torque_scale, s.substeps, s.noslip
+            lm,
+            q0,
+            prob.finger_start,
+            prob.gains[2],
+            s.torque_scale,
+            s.substeps,
+            s.noslip_iterations,
         )
         fixed = ("delay_ticks", "rate_hz", "physics_hz")
         if any(getattr(s, k) != getattr(prob.settings, k) for k in fixed):
@@ -458,8 +465,10 @@ class LoopRun:
         )  # fmt: skip
         recorder = Recorder(s.record, prob.finger_start.shape[:2])
         watch = ObjectWatch(np.asarray(prob.ob.center, float), s.noise_position, s.dt, s.seed)
+        force = (s.push_object_x, s.push_object_y)
+        push = ObjectPush(force, s.push_object_at, s.push_object_for) if any(force) else None
         return cls(prob, s, plant, control, verdict, monitors, retreats, supervisor, recorder,
-                   c.soft_lo, c.soft_hi, np.zeros(A), watch, [])  # fmt: skip
+                   c.soft_lo, c.soft_hi, np.zeros(A), watch, [], push)  # fmt: skip
 
     def follow_object(self, t: float) -> None:
         """Before the fingers close: the object sensed; moved past FOLLOW_TOL, the grasp is
@@ -490,6 +499,10 @@ class LoopRun:
             self.supervisor.times, lin, ang, self.monitors, self.retreats, rise, ticks, s.dt
         )
         metrics.update(regrasps=len(self.regrasp_log), regrasp_log=self.regrasp_log)
+        if self.push is not None:  # how far the push moved the held object
+            metrics.update(
+                push_displacement=self.push.moved if self.push.origin is not None else None
+            )
         return ClosedLoopResult(
             robot=prob.robot, law=prob.law, settings=s, success=success, failed=failed,
             reason=self.verdict.reason, checks=self.verdict.checks, times=self.supervisor.times,
@@ -541,6 +554,9 @@ def run_loop(
                 retreats.watch_limits(out, plant.q, run.soft_lo, run.soft_hi, t, dt)
             control.act(out, plant)
             supervisor.supervise(out, t, monitors.touching)  # the phases
+            if run.push is not None:  # a side push on the held object (--loop push_object_…)
+                holding = supervisor.phase is Phase.HOLD
+                run.push.apply(plant, t - supervisor.phase_t0 if holding else None)
             # every physics step: its contacts; the joints' ranges of the inner ones (the last
             # one's joints are the next tick's input, checked there)
             plant.step(check_step)
