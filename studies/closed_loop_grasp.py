@@ -3,7 +3,11 @@ error (commanded vs executed hand twist), real-time factor, per arm pair × law 
 
     python studies/closed_loop_grasp.py --random-starts 200 [--budget-s 300] \
         [--robots mujoco mujoco-panda] [--laws hybrid second] [--sensing ideal noisy] \
-        [--loop KEY=VALUE …] [--out FILE.json]
+        [--controllers agents mink] [--loop KEY=VALUE …] [--out FILE.json]
+
+``--controllers``: ``agents`` (each law of ``--laws``) and/or ``mink``, the baseline
+(:mod:`dualarm.robot.mink_baseline`: mink's differential IK drives the approach, on the same
+starts, with the same checks).
 
 Sensing configurations: ``ideal`` (no noise, no delay) and ``noisy`` (1 mm / 0.01 rad Gaussian
 noise on every sensed pose, 2 control ticks of delay). The same random starts (seed 1) serve
@@ -39,8 +43,9 @@ def markdown(paths: list[Path]) -> str:
     lines = [
         "| arm pair | law | sensing | runs | success | first failure (count) | collisions | "
         "joint limits | with a retreat (successes) | time to grasp median / max (s) | "
-        "twist error RMS, successes (mm/s, rad/s) | RTF |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "twist error RMS, successes (mm/s, rad/s) | link clearance min / median (mm) | "
+        "command per tick (µs) | RTF |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     runs = [row for path in paths for row in json.loads(Path(path).read_text())["runs"]]
     for r in table(runs):
@@ -53,14 +58,24 @@ def markdown(paths: list[Path]) -> str:
             )
             lin, ang = r["twist_error_linear_rms_mean"], r["twist_error_angular_rms_mean"]
             twist = f"{lin * 1e3:.0f}, {ang:.3f}" if lin is not None else "—"
+            if "(baseline)" in r["law"]:  # its rows' recorded twist is the law's, not executed
+                twist = "n/a"
+            lo, mid = r.get("link_clearance_min"), r.get("link_clearance_median")
+            clear = f"{lo * 1e3:.1f} / {mid * 1e3:.1f}" if lo is not None else "—"
+            cost = r.get("approach_command_us_median")
+            cost = f"{cost:.0f}" if cost is not None else "—"
             lines.append(
                 f"| {r['robot']} | {r['law']} | {r['sensing']} | {r['runs']} | "
                 f"{r['success']} ({100 * r['success_rate']:.0f} %) | {fails} | {r['collisions']} | "
                 f"{r['joint_limit_violations']} | "
                 f"{r['runs_with_retreat']} ({r['successes_with_retreat']}) | {grasp} | {twist} | "
-                f"{r['real_time_factor']:.2f} |"
+                f"{clear} | {cost} | {r['real_time_factor']:.2f} |"
             )
     return "\n".join(lines)
+
+
+def driver_of(law: str, controller: str) -> str:
+    return law if controller == "agents" else f"{controller} (baseline)"
 
 
 def main() -> None:
@@ -70,6 +85,7 @@ def main() -> None:
     ap.add_argument("--robots", nargs="+", default=["mujoco", "mujoco-panda"])
     ap.add_argument("--laws", nargs="+", default=["hybrid", "second"])
     ap.add_argument("--sensing", nargs="+", default=list(SENSING))
+    ap.add_argument("--controllers", nargs="+", default=["agents"], choices=["agents", "mink"])
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--markdown", type=Path, nargs="+", help="print the table of result files")
     ap.add_argument("--loop", action="append", default=[], metavar="KEY=VALUE",
@@ -87,6 +103,8 @@ def main() -> None:
             f"--random-starts {args.random_starts}".split()
             + ([f"--budget-s {args.budget_s:g}"] if args.budget_s else [])
             + [f"--loop {item}" for item in args.loop]
+            + ["--robots", *args.robots, "--laws", *args.laws, "--sensing", *args.sensing]
+            + ["--controllers", *args.controllers]
         ),
         "cpu_count": os.cpu_count(),
         "load_average_start": os.getloadavg(),
@@ -96,14 +114,19 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     for robot in args.robots:
         drawn: StartDraws | None = None  # once per arm pair, shared by its laws and sensings
-        for law in args.laws:
+        drivers = [(law, "agents") for law in args.laws] if "agents" in args.controllers else []
+        if "mink" in args.controllers:  # the baseline (the tick's law only senses and holds)
+            drivers.append((args.laws[0], "mink"))
+        for law, controller in drivers:
             for sensing in args.sensing:
-                base = parse_loop(args.loop, LoopSettings(record=False))
+                base = parse_loop(args.loop, LoopSettings(record=False, controller=controller))
                 settings = replace(base, **SENSING[sensing])
                 prob = LoopProblem(robot, sc, law, settings)
                 draws = drawn = drawn or StartDraws(prob, seed=1)
 
-                def on_row(row: dict, draws: StartDraws = draws, law: str = law) -> None:
+                def on_row(
+                    row: dict, draws: StartDraws = draws, law: str = driver_of(law, controller)
+                ) -> None:
                     meta[f"{row['robot']}_start_draws"] = draws.draws
                     meta["load_average_end"] = os.getloadavg()
                     rows.append(row)
@@ -120,7 +143,7 @@ def main() -> None:
                     budget_s=args.budget_s, on_row=on_row,
                 )  # fmt: skip
                 if done.interrupted:  # Ctrl-C: the rows so far are in args.out already
-                    raise SystemExit(f"interrupted at {robot} {law} {sensing}")
+                    raise SystemExit(f"interrupted at {robot} {law} {controller} {sensing}")
     for line in table(rows):
         print(json.dumps(line))
 

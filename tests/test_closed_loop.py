@@ -451,10 +451,46 @@ def test_a_start_sweep_on_two_processes_gives_the_rows_of_one(planar):
     spec = LoopSpec("grasp", (), "mujoco", planar.law, settings)
     two = run_starts_in_processes(spec, draws, 3, 2, sensing=sensing_label(settings)).rows
 
-    def same(row):
-        return {k: v for k, v in row.items() if k not in ("wall_s", "real_time_factor")}
+    def same(row):  # the wall times aside
+        metrics = {k: v for k, v in row["metrics"].items() if k != "approach_command_us"}
+        rest = {k: v for k, v in row.items() if k not in ("wall_s", "real_time_factor")}
+        return {**rest, "metrics": metrics}
 
     assert [same(r) for r in one] == [same(r) for r in two]
+
+
+@pytest.mark.slow  # a local Dask cluster of two processes starts, each builds the problem
+def test_a_start_sweep_on_dask_gives_the_rows_of_one_process(planar):
+    """``dualarm sweep … --robot … --scheduler ADDR`` (issue 25): the starts as Dask tasks, each
+    worker building the problem once; the rows equal those of one process, in start order."""
+    distributed = pytest.importorskip("dask.distributed")
+    from dualarm.robot.start_processes import LoopSpec, run_starts_on_dask
+    from dualarm.robot.start_sweep import StartDraws, run_starts, sensing_label
+
+    settings = replace(planar.settings, record=False, noise_position=0.001)
+    prob = LoopProblem("mujoco", planar.grasp, planar.law, settings)
+    draws = StartDraws(prob, seed=6)
+    one = run_starts(prob, draws, 3).rows
+    spec = LoopSpec("grasp", (), "mujoco", planar.law, settings)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:  # fmt: skip
+        dask = run_starts_on_dask(spec, draws, 3, sensing=sensing_label(settings),
+                                  scheduler=cluster.scheduler_address).rows  # fmt: skip
+
+    def same(row):  # the wall times aside
+        metrics = {k: v for k, v in row["metrics"].items() if k != "approach_command_us"}
+        rest = {k: v for k, v in row.items() if k not in ("wall_s", "real_time_factor")}
+        return {**rest, "metrics": metrics}
+
+    assert [same(r) for r in one] == [same(r) for r in dask]
+
+
+def test_a_start_sweep_takes_workers_or_a_scheduler_not_both():
+    args = ["sweep", "grasp", "--robot", "mujoco", "--random-starts", "2", "--workers", "2",
+            "--scheduler", "tcp://127.0.0.1:1", "--yes"]  # fmt: skip
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 2, res.output
+    assert "give either --workers or --scheduler" in " ".join(res.output.split())
 
 
 def test_a_joint_past_its_range_between_two_ticks_fails_the_run():
@@ -589,3 +625,29 @@ def test_no_slip_iterations_auto_keep_the_studies_runs_and_hold_long_ones():
     assert LoopSettings(hold=30.0, noslip=0).noslip_iterations == 0
     assert parse_loop(["noslip=auto", "hold=5"]).noslip_iterations == NOSLIP_LONG
     assert parse_loop(["noslip=2"]).noslip_iterations == 2
+
+
+@pytest.mark.slow  # the planar problem (its C tick) and a grasp driven by mink's QP
+def test_the_mink_baseline_drives_the_approach_and_the_loop_does_the_rest(planar):
+    """``--loop controller=mink`` (issue 25): mink's differential IK, not the agents' law, moves
+    the arms in the approach; from the scenario's start the hands reach their grasp goals, the
+    loop lowers, closes, lifts and holds, the links keep the safety distance, and the cost of a
+    tick's command is reported."""
+    pytest.importorskip("mink")
+    settings = replace(planar.settings, record=False, controller="mink")
+    res = planar.run(planar.start_configuration(), settings=settings)
+    assert res.success, res.reason
+    assert res.summary()["controller"] == "mink"
+    m = res.metrics
+    assert m["link_clearance_min_approach"] >= planar.settings.safety_distance
+    assert m["approach_command_us"] > 0
+
+
+def test_the_controller_is_named_or_refused():
+    from dualarm.errors import ScenarioError
+    from dualarm.robot.loop_settings import parse_loop
+
+    assert parse_loop(["controller=mink"]).controller == "mink"
+    assert parse_loop([]).controller == "agents"
+    with pytest.raises(ScenarioError, match="one of agents, mink"):
+        parse_loop(["controller=pinocchio"])

@@ -36,7 +36,7 @@ def _sweep(*args: str, scenario: str = "grasp"):
         (["--robot", "mujoco", "--random-starts", "3", "--workers", "0"],
          "--workers: 0: give at least 1 process"),
         (["--robot", "mujoco", "--random-starts", "3", "--scheduler", "tcp://x:1"],
-         "--scheduler: not with --robot"),
+         "--scheduler: cannot reach 'tcp://x:1'"),
         (["--robot", "mujoco", "--random-starts", "3", "--loop", "noise_position=-1"],
          "--loop noise_position"),
         (["--robot", "mujoco", "--random-starts", "3", "--loop", "colour=red"], "unknown key"),
@@ -81,7 +81,21 @@ def test_the_sweep_rows_are_the_studys_rows(tmp_path):
     rows = json.loads((out / "runs.json").read_text())
     assert len(rows) == 3 and summary["runs"] == 3 and summary["interrupted"] is False
     for row, want in zip(rows, study[:3], strict=True):
-        assert row["q0"] == want["q0"] and row["metrics"] == want["metrics"]
+        assert row["q0"] == want["q0"]
+        # every metric the study kept, but the twist errors: since 4f1cd74 they cover exactly
+        # the ticks the law drove (the study's counted a retreat's last tick as the law's).
+        # Counts, times and logs exactly; the physics' lengths to round-off: the object's rise
+        # and the fingertips' deepest penetration have drifted by 1e-17–1e-16 m since the
+        # study (this test failed on that at 39f7cfb already; contacts are now read at every
+        # physics step, not once a tick)
+        for k, v in want["metrics"].items():
+            if k.startswith("twist_error"):
+                continue
+            got = row["metrics"][k]
+            if isinstance(v, float) and k in ("object_rise", "object_max_penetration"):
+                assert got == pytest.approx(v, rel=1e-9, abs=1e-15), k
+            else:
+                assert got == v, k
         assert row["reason"] == want["reason"] and row["sensing"] == "ideal"
     assert summary["table"]["success"] == sum(r["success"] for r in study[:3])
     with (out / "sweep.csv").open() as fh:

@@ -130,8 +130,7 @@ def sweep(
 ) -> None:
     """Run every combination of the varied keys as batched runs; one table row per run."""
     if robot is not None:
-        agent_only = {"--vary": bool(vary), "--scheduler": scheduler is not None,
-                      "--chunk-size": chunk_size != 64,
+        agent_only = {"--vary": bool(vary), "--chunk-size": chunk_size != 64,
                       "--evaluation": evaluation != "auto"}  # fmt: skip
         for option, given in agent_only.items():
             if given:
@@ -142,6 +141,7 @@ def sweep(
         run_start_sweep_command(
             scenario, robot=robot, count=random_starts, seed=seed, law=law,
             set_=set_, loop=loop, out=out, json_=json_, yes=yes, workers=workers,
+            scheduler=scheduler,
         )  # fmt: skip
         return
     if loop:

@@ -10,6 +10,7 @@ from typing import Any
 from dualarm.errors import ScenarioError
 
 EVALUATIONS = ("auto", "native", "xla")  # how the tick is compiled (robot.loop_controller)
+CONTROLLERS = ("agents", "mink")  # what drives the arms in the approach (robot.mink_baseline)
 PHYSICS_HZ = (250, 2000)  # the MuJoCo step rate's range; the control period is whole steps
 SHORT_HOLD = 1.0  # s: a hold up to this long runs without no-slip iterations ("auto")
 NOSLIP_LONG = 5  # no-slip iterations of a longer hold or a pushed object
@@ -55,6 +56,7 @@ class LoopSettings:
     push_object_for: float = 1.0  # s
     record: bool = True  # keep every tick's state (animation, robot.nc)
     evaluate: str = "auto"  # the tick as generated C ("native"), with XLA ("xla"), or "auto"
+    controller: str = "agents"  # the approach: the agents' law, or the mink IK baseline
 
     @property
     def noslip_iterations(self) -> int:
@@ -167,6 +169,13 @@ def parse_loop(items: list[str] | None, base: LoopSettings | None = None) -> Loo
             continue
         if key == "noslip" and not text.strip().lstrip("-").isdigit():
             raise ScenarioError("--loop noslip", f"{text!r}: a whole number of iterations, or auto")
+        if key == "controller":
+            if text not in CONTROLLERS:
+                raise ScenarioError(
+                    "--loop controller", f"{text!r}: one of {', '.join(CONTROLLERS)}"
+                )
+            values[key] = text
+            continue
         if key == "record":
             if text.lower() not in ("true", "false", "1", "0"):
                 raise ScenarioError("--loop record", "must be true or false")
@@ -177,4 +186,12 @@ def parse_loop(items: list[str] | None, base: LoopSettings | None = None) -> Loo
     return check_settings(replace(s, **values))
 
 
-__all__ = ["KEYS", "NOSLIP_LONG", "SHORT_HOLD", "LoopSettings", "check_settings", "parse_loop"]
+__all__ = [
+    "CONTROLLERS",
+    "KEYS",
+    "NOSLIP_LONG",
+    "SHORT_HOLD",
+    "LoopSettings",
+    "check_settings",
+    "parse_loop",
+]

@@ -67,6 +67,7 @@ from dualarm.robot.loop_phases import CLOSING, UNTOUCHED, Phase, Supervisor, max
 from dualarm.robot.loop_plant import LoopModel, Plant, build_model, grid_view, import_mujoco
 from dualarm.robot.loop_replanning import Retreats, StallWatch
 from dualarm.robot.loop_settings import LoopSettings
+from dualarm.robot.mink_baseline import MinkApproach
 from dualarm.robot.models import ArmPair
 
 CLOSED_LOOP_ROBOTS = {"mujoco": "planar", "mujoco-panda": "spatial"}
@@ -108,6 +109,7 @@ class ClosedLoopResult:
             "robot": self.robot,
             "mode": "closed_loop",
             "law": self.law,
+            "controller": self.settings.controller,  # "agents" (the law) or the mink baseline
             "success": self.success,
             "failed": self.failed,
             "reason": self.reason,
@@ -430,6 +432,8 @@ class LoopRun:
     watch: ObjectWatch  # the object, sensed every tick before the fingers close
     regrasp_log: list[str]  # when the grasp was planned again, and where
     push: ObjectPush | None = None  # a side force on the object during the hold
+    baseline: MinkApproach | None = None  # --loop controller=mink: it drives the approach
+    command_s: list[float] = field(default_factory=list)  # per approach tick: the command's cost
 
     @classmethod
     def start(cls, prob: LoopProblem, q0: np.ndarray, s: LoopSettings) -> LoopRun:
@@ -457,6 +461,7 @@ class LoopRun:
             verdict, prob.sides, c.hard_lo, c.hard_hi, lm.contact_code.tolist(), lm.geom_names,
             obstacles=tuple(arms.obstacles), agent_radii=tuple(a.radius for a in arms.agents),
         )  # fmt: skip
+        baseline = MinkApproach(prob, lm, c, s) if s.controller == "mink" else None
         retreats = Retreats(s.retreats, c.posture, prob.sides, StallWatch(s.stall_window))
         supervisor = Supervisor(
             s, plant, verdict, retreats, prob.agents, prob.finger_start,
@@ -468,7 +473,7 @@ class LoopRun:
         force = (s.push_object_x, s.push_object_y)
         push = ObjectPush(force, s.push_object_at, s.push_object_for) if any(force) else None
         return cls(prob, s, plant, control, verdict, monitors, retreats, supervisor, recorder,
-                   c.soft_lo, c.soft_hi, np.zeros(A), watch, [], push)  # fmt: skip
+                   c.soft_lo, c.soft_hi, np.zeros(A), watch, [], push, baseline)  # fmt: skip
 
     def follow_object(self, t: float) -> None:
         """Before the fingers close: the object sensed; moved past FOLLOW_TOL, the grasp is
@@ -494,11 +499,15 @@ class LoopRun:
         phase = self.supervisor.phase
         success, failed = self.verdict.conclude(phase.label, phase is Phase.DONE, interrupted, sim)
         lin, ang = self.recorder.twist_errors(len(prob.agents), s.dt)
+        if self.baseline is not None:  # the recorded twist is the law's, which mink overrode
+            lin, ang = lin[:0], ang[:0]
         rise = float(self.plant.object_pos[2] - self.plant.object_start[2])
         metrics = run_metrics(
             self.supervisor.times, lin, ang, self.monitors, self.retreats, rise, ticks, s.dt
         )
         metrics.update(regrasps=len(self.regrasp_log), regrasp_log=self.regrasp_log)
+        if self.command_s:  # what one approach tick's command cost (the tick, and mink's QP)
+            metrics.update(approach_command_us=1e6 * float(np.median(self.command_s)))
         if self.push is not None:  # how far the push moved the held object
             metrics.update(
                 push_displacement=self.push.moved if self.push.origin is not None else None
@@ -547,7 +556,13 @@ def run_loop(
             # this tick's input (a copy: the re-planning below changes the next tick's)
             retreat = (retreats.active if approach else run.no_retreat).copy()
             # the controller: sense, decide, resolve (q: read before this tick's steps)
-            out = control.decide(k, plant, supervisor.hand_height(t), not approach, retreat)
+            tic = time.perf_counter()
+            height = supervisor.hand_height(t)
+            out = control.decide(k, plant, height, not approach, retreat)
+            if approach and run.baseline is not None:  # mink's IK drives the arms instead
+                run.baseline.command(out, plant.data.qpos, control.q_cmd, height, retreat)
+            if approach:
+                run.command_s.append(time.perf_counter() - tic)
             if not monitors.tick_outputs(out, plant.q, t, approach):
                 break  # the command is not finite
             if approach and s.retreats:

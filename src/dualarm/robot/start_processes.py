@@ -38,11 +38,12 @@ class LoopSpec:
 
 
 _problem: Any = None  # this worker's LoopProblem (one per process)
+_problems: dict[LoopSpec, Any] = {}  # a Dask worker's, one per sweep it has run
 
 
-def _start_worker(spec: LoopSpec) -> None:
-    global _problem
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops us
+def _problem_of(spec: LoopSpec):
+    """The spec's LoopProblem, built in this process: its plugins loaded, the C tick loaded
+    from the disk cache (compiled there if this machine has none)."""
     from dualarm.config import enable_compilation_cache
     from dualarm.plugins import load_plugin_file
     from dualarm.robot.physics_loop import LoopProblem
@@ -52,16 +53,37 @@ def _start_worker(spec: LoopSpec) -> None:
         load_plugin_file(plugin)
     enable_compilation_cache()
     sc = load_scenario(spec.scenario, list(spec.overrides))
-    _problem = LoopProblem(spec.robot, sc, spec.law, spec.settings)
+    return LoopProblem(spec.robot, sc, spec.law, spec.settings)
 
 
-def _run_start(job: tuple[int, np.ndarray, np.ndarray, LoopSettings, str]) -> dict[str, Any]:
+def _start_worker(spec: LoopSpec) -> None:
+    global _problem
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops us
+    _problem = _problem_of(spec)
+
+
+Job = tuple[int, np.ndarray, np.ndarray, LoopSettings, str]
+
+
+def _row(prob, job: Job) -> dict[str, Any]:
     i, q0, pose0, settings, sensing = job
-    res = _problem.run(q0, settings=replace(settings, seed=settings.seed + i))
+    res = prob.run(q0, settings=replace(settings, seed=settings.seed + i))
     row = res.summary()
     row.pop("settings")
     row.update(sensing=sensing, start=i, q0=q0.tolist(), pose0=pose0.tolist())
     return row
+
+
+def _run_start(job: Job) -> dict[str, Any]:
+    return _row(_problem, job)
+
+
+def run_start_task(spec: LoopSpec, job: Job) -> dict[str, Any]:
+    """One start as a Dask task: the worker process's problem for ``spec`` (built on its
+    first task), then the run."""
+    if spec not in _problems:
+        _problems[spec] = _problem_of(spec)
+    return _row(_problems[spec], job)
 
 
 WORKER_START_S = 5.0  # s for a worker to start: imports, its problem, the tick from the cache
@@ -107,4 +129,45 @@ def run_starts_in_processes(
     return StartSweep([done[i] for i in sorted(done)], interrupted=interrupted)
 
 
-__all__ = ["WORKER_START_S", "LoopSpec", "default_workers", "run_starts_in_processes"]
+def run_starts_on_dask(
+    spec: LoopSpec,
+    draws: StartDraws,
+    count: int,
+    *,
+    sensing: str,
+    scheduler: str | None = None,
+    client: Any = None,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+) -> StartSweep:
+    """``count`` grasps from ``draws``'s starts as Dask tasks on ``client`` or the cluster at
+    ``scheduler`` (each worker builds the problem once; a task whose worker is lost is
+    resubmitted), rows in start order, the rows of one process; Ctrl-C cancels the tasks not
+    done and keeps the rows that came back."""
+    from dask.distributed import as_completed
+
+    from dualarm.sweep.executors import DaskConnection
+
+    jobs = [(i, *draws[i], spec.settings, sensing) for i in range(count)]
+    done: dict[int, dict[str, Any]] = {}
+    with DaskConnection(None, scheduler, client) as c:
+        futures = [c.submit(run_start_task, spec, job, retries=3, pure=False) for job in jobs]
+        try:
+            for future in as_completed(futures):
+                row = future.result()
+                done[row["start"]] = row
+                if on_row is not None:
+                    on_row(row)
+        except KeyboardInterrupt:
+            c.cancel(futures)
+            return StartSweep([done[i] for i in sorted(done)], interrupted=True)
+    return StartSweep([done[i] for i in sorted(done)])
+
+
+__all__ = [
+    "WORKER_START_S",
+    "LoopSpec",
+    "default_workers",
+    "run_start_task",
+    "run_starts_in_processes",
+    "run_starts_on_dask",
+]

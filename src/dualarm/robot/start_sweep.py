@@ -97,9 +97,9 @@ def table(rows: list[dict]) -> list[dict]:
     """One line per (robot, law, sensing): success, first failures, collisions, joint limits,
     time to grasp, tracking error, real-time factor, retreats."""
     out = []
-    keys = sorted({(r["robot"], r["law"], r["sensing"]) for r in rows}, key=str)
+    keys = sorted({(r["robot"], driver(r), r["sensing"]) for r in rows}, key=str)
     for robot, law, sensing in keys:
-        rs = [r for r in rows if (r["robot"], r["law"], r["sensing"]) == (robot, law, sensing)]
+        rs = [r for r in rows if (r["robot"], driver(r), r["sensing"]) == (robot, law, sensing)]
         ok = [r for r in rs if r["success"]]
         fails = {c: sum(r["failed"] == c for r in rs) for c in CHECKS}
         grasp = [r["metrics"]["time_to_grasp"] for r in ok]
@@ -125,8 +125,28 @@ def table(rows: list[dict]) -> list[dict]:
             "real_time_factor": sum(r["sim_s"] for r in rs) / sum(r["wall_s"] for r in rs),
             "runs_with_retreat": sum(bool(r["metrics"].get("retreats")) for r in rs),
             "successes_with_retreat": sum(bool(r["metrics"].get("retreats")) for r in ok),
+            # the links' least clearance in the approach (the same capsules for every driver)
+            "link_clearance_min": min(clear) if (clear := link_clearances(rs)) else None,
+            "link_clearance_median": float(np.median(clear)) if clear else None,
+            "approach_command_us_median": float(np.median(cost)) if (cost := [
+                r["metrics"]["approach_command_us"] for r in rs
+                if r["metrics"].get("approach_command_us") is not None]) else None,
         })  # fmt: skip
     return out
+
+
+def driver(row: dict) -> str:
+    """What drove the arms in a row's approach: its law, or the baseline controller."""
+    controller = row.get("controller", "agents")
+    return row["law"] if controller == "agents" else f"{controller} (baseline)"
+
+
+def link_clearances(rows: list[dict]) -> list[float]:
+    return [
+        float(c)
+        for r in rows
+        if (c := r["metrics"].get("link_clearance_min_approach")) is not None and np.isfinite(c)
+    ]
 
 
 __all__ = ["StartDraws", "StartSweep", "run_starts", "sensing_label", "table"]

@@ -13,6 +13,7 @@ from typing import Any
 
 from dualarm.console import err_console, fail, progress_bar
 from dualarm.errors import ScenarioError
+from dualarm.extras import require
 from dualarm.laws.registry import resolve_law
 from dualarm.output_sets import claim_folder, output_set
 from dualarm.outputs import check_dir, write_text_atomic
@@ -25,6 +26,7 @@ from dualarm.robot.start_processes import (
     LoopSpec,
     default_workers,
     run_starts_in_processes,
+    run_starts_on_dask,
 )
 from dualarm.robot.start_sweep import StartDraws, StartSweep, run_starts, sensing_label, table
 
@@ -77,9 +79,10 @@ def run_start_sweep_command(
     json_: bool,
     yes: bool,
     workers: int | None = None,
+    scheduler: str | None = None,
 ) -> None:
-    """Validate, run with a progress bar (on ``workers`` processes; default one per core),
-    report, write; Ctrl-C keeps the rows so far (130)."""
+    """Validate, run with a progress bar (on ``workers`` processes, default one per core, or
+    as tasks on the Dask ``scheduler``), report, write; Ctrl-C keeps the rows so far (130)."""
     from dualarm.config import enable_compilation_cache
     from dualarm.robot.run import plan_robot
     from dualarm.scenario_kind import load_scenario
@@ -93,6 +96,14 @@ def run_start_sweep_command(
         settings = replace(parse_loop(loop), record=False)  # a sweep keeps no ticks
         if workers is not None and workers < 1:
             raise ScenarioError("--workers", f"{workers}: give at least 1 process")
+        if workers is not None and scheduler is not None:
+            raise ScenarioError("--workers", "give either --workers or --scheduler, not both")
+        if scheduler is not None:  # reachable, before the controller compiles
+            require("distributed", "--scheduler")
+            from dualarm.sweep.executors import DaskConnection
+
+            with DaskConnection(None, scheduler, None):
+                pass
         if workers is None:  # one per core where the runs repay the workers' start
             workers = default_workers(count, SECONDS_PER_RUN[robot])
         workers = min(workers, count)
@@ -107,13 +118,15 @@ def run_start_sweep_command(
         fail(str(exc))
     if not json_:
         on = f"{workers} processes" if workers > 1 else "one process"
+        if scheduler is not None:
+            on = f"the Dask cluster at {scheduler}"
         err_console().print(
             f"work: {count} closed-loop runs of {robot} on {on}, about "
             f"{_duration(count, robot, workers)} here (plus the controller's compilation on an "
             "arm pair's first run, about a minute)",
             highlight=False,
         )
-    done, prob, draws = _run(sc, spec, count, seed, workers, quiet=json_)
+    done, prob, draws = _run(sc, spec, count, seed, workers, quiet=json_, scheduler=scheduler)
     summary = start_sweep_summary(done, prob, draws, sc.name, count, seed, settings)
     if out is not None:
         try:
@@ -139,9 +152,13 @@ def _duration(count: int, robot: str, workers: int = 1) -> str:
     return f"{seconds / 60:.0f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
 
 
-def _run(sc, spec: LoopSpec, count: int, seed: int, workers: int, *, quiet: bool):
-    """The rows: in this process, or on ``workers`` processes once this one has compiled the
-    controller (they load it from the disk cache) and drawn the starts."""
+def _run(
+    sc, spec: LoopSpec, count: int, seed: int, workers: int, *, quiet: bool,
+    scheduler: str | None = None,
+):  # fmt: skip
+    """The rows: in this process, or on ``workers`` processes (or the Dask ``scheduler``'s
+    workers) once this one has compiled the controller (they load it from the disk cache;
+    a remote worker compiles its own) and drawn the starts."""
     robot = spec.robot
     with progress_bar("m/n", "{task.fields[ok]}", quiet=quiet) as bar:
         task = bar.add_task(PREPARING.format(robot=robot), total=count, ok="")
@@ -155,7 +172,7 @@ def _run(sc, spec: LoopSpec, count: int, seed: int, workers: int, *, quiet: bool
             successes += bool(row["success"])
             bar.update(task, advance=1, ok=f"{successes} grasped")
 
-        if workers == 1:
+        if workers == 1 and scheduler is None:
             return run_starts(prob, draws, count, on_row=on_row), prob, draws
         try:
             for i in range(count):  # drawn here: the k-th start depends only on the seed
@@ -163,6 +180,14 @@ def _run(sc, spec: LoopSpec, count: int, seed: int, workers: int, *, quiet: bool
         except KeyboardInterrupt:
             return StartSweep([], interrupted=True), prob, draws
         sensing = sensing_label(spec.settings)
+        if scheduler is not None:
+            try:
+                rows = run_starts_on_dask(
+                    spec, draws, count, sensing=sensing, scheduler=scheduler, on_row=on_row
+                )
+            except ScenarioError as exc:  # the scheduler cannot be reached
+                fail(str(exc))
+            return rows, prob, draws
         rows = run_starts_in_processes(spec, draws, count, workers, sensing=sensing, on_row=on_row)
         return rows, prob, draws
 

@@ -56,7 +56,7 @@ def run_on_dask(
         from dask.distributed import as_completed
     except ImportError as exc:  # pragma: no cover - distributed is a dependency
         raise ScenarioError("--workers", f"needs dask[distributed]: {exc}") from None
-    with _Connection(workers, scheduler, client) as c:
+    with DaskConnection(workers, scheduler, client) as c:
         futures = c.map(run_chunk, tasks, retries=retries, pure=False)
         order = {f.key: i for i, f in enumerate(futures)}
         results: list[dict | None] = [None] * len(tasks)
@@ -68,8 +68,10 @@ def run_on_dask(
     return results  # type: ignore[return-value]
 
 
-class _Connection:
-    """A context manager that owns the cluster/client it creates, and only those."""
+class DaskConnection:
+    """A Dask client: ``client`` as given, one connected to ``scheduler``, or a new local
+    cluster of ``workers`` processes; a context manager that closes what it created, and only
+    that."""
 
     def __init__(self, workers: int | None, scheduler: str | None, client: Any):
         self.workers, self.scheduler, self.given = workers, scheduler, client
