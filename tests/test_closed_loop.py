@@ -439,8 +439,8 @@ def test_a_start_sweep_takes_one_process_per_core():
 
 @pytest.mark.slow  # two worker processes start (≈ 5 s each) and the planar tick loads
 def test_a_start_sweep_on_two_processes_gives_the_rows_of_one(planar):
-    """A run depends only on its start and noise seed: the rows on 2 processes equal those of
-    one, in start order (their wall times aside)."""
+    """A run depends only on its start and noise seed: the rows on 2 processes, their starts
+    drawn by the workers, equal those of one, in start order (their wall times aside)."""
     from dualarm.robot.start_processes import LoopSpec, run_starts_in_processes
     from dualarm.robot.start_sweep import StartDraws, run_starts, sensing_label
 
@@ -449,7 +449,9 @@ def test_a_start_sweep_on_two_processes_gives_the_rows_of_one(planar):
     draws = StartDraws(prob, seed=5)
     one = run_starts(prob, draws, 3).rows
     spec = LoopSpec("grasp", (), "mujoco", planar.law, settings)
-    two = run_starts_in_processes(spec, draws, 3, 2, sensing=sensing_label(settings)).rows
+    fresh = StartDraws(prob, seed=5)  # drawn by the workers this time: the same starts
+    two = run_starts_in_processes(spec, fresh, 3, 2, sensing=sensing_label(settings)).rows
+    assert fresh.draws == draws.draws
 
     def same(row):  # the wall times aside
         metrics = {k: v for k, v in row["metrics"].items() if k != "approach_command_us"}
@@ -474,7 +476,8 @@ def test_a_start_sweep_on_dask_gives_the_rows_of_one_process(planar):
     spec = LoopSpec("grasp", (), "mujoco", planar.law, settings)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:  # fmt: skip
-        dask = run_starts_on_dask(spec, draws, 3, sensing=sensing_label(settings),
+        fresh = StartDraws(prob, seed=6)  # drawn on the cluster: the same starts
+        dask = run_starts_on_dask(spec, fresh, 3, sensing=sensing_label(settings),
                                   scheduler=cluster.scheduler_address).rows  # fmt: skip
 
     def same(row):  # the wall times aside

@@ -17,6 +17,8 @@ one's neighbour. A start is accepted when
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from dualarm.config import computes_in_float64
@@ -38,12 +40,13 @@ def _planar_pose(prob: LoopProblem, side: str, q: np.ndarray) -> np.ndarray:
     return np.array([T[0, 3], T[1, 3], np.arctan2(fwd[1], fwd[0])])
 
 
-def draw_arm(prob: LoopProblem, side: str, rng: np.random.Generator):
-    """One arm's (q, planar pose) or None when the draw is rejected."""
+def draw_arm(prob: LoopProblem, side: str, u: np.ndarray):
+    """One arm's (q, planar pose) from ``u`` (uniform in [0, 1) per joint), or None when the
+    draw is rejected."""
     chain = prob.pair.arms[side]
     lo, hi = chain.lower, chain.upper
     span = hi - lo
-    q = lo + MARGIN * span + (1 - 2 * MARGIN) * span * rng.random(chain.n)
+    q = lo + MARGIN * span + (1 - 2 * MARGIN) * span * u
     pose = _planar_pose(prob, side, q)
     if prob.pair.kind == "spatial":
         res = solve_ik(prob.pair, chain, pose, q)
@@ -60,19 +63,49 @@ def draw_arm(prob: LoopProblem, side: str, rng: np.random.Generator):
     return q, pose
 
 
-def iter_starts(prob: LoopProblem, seed: int = 0):
-    """Accepted starts ``(q (A, joints), poses (A, 3), draws so far)``, one after another, from
-    one random stream (the k-th start depends only on ``seed``)."""
-    mujoco = import_mujoco()
+Candidate = list[np.ndarray]  # per arm, its uniform draw (one per joint)
+Drawn = list  # per arm, draw_arm's answer: (q, pose) or None
+
+
+def candidates(prob: LoopProblem, seed: int):
+    """The stream's candidates, in order: every candidate takes one uniform number per joint of
+    each arm, accepted or not, so the k-th candidate depends only on ``seed`` and k."""
     rng = np.random.default_rng(seed)
+    while True:
+        yield [rng.random(prob.pair.arms[side].n) for side in prob.sides]
+
+
+def drawn_arms(prob: LoopProblem, candidate: Candidate) -> Drawn:
+    """:func:`draw_arm` for each arm of one candidate (the IK of the Panda's: ≈ 0.2 s each)."""
+    return [draw_arm(prob, side, u) for side, u in zip(prob.sides, candidate, strict=True)]
+
+
+BLOCK = 8  # candidates handed to a pool of workers at once (see iter_starts)
+
+
+def iter_starts(prob: LoopProblem, seed: int = 0, evaluator: Callable | None = None):
+    """Accepted starts ``(q (A, joints), poses (A, 3), draws so far)``, one after another, from
+    one random stream (the k-th start depends only on ``seed``). ``evaluator()`` is read before
+    each candidate: None, each candidate's arms are drawn here; else a function that draws the
+    arms of a list of candidates (a pool's map: BLOCK at a time, in parallel, the same answers),
+    and the candidates are accepted in order as here."""
+    mujoco = import_mujoco()
+    stream = candidates(prob, seed)
     lm = prob.lm
     data = mujoco.MjData(lm.model)
     draws = 0
+    ready: list[Drawn] = []  # drawn ahead by a pool, not yet looked at
     while True:
         draws += 1
         if draws > MAX_TRIES:
             raise RuntimeError(f"no feasible start in {MAX_TRIES} draws")
-        arms = [draw_arm(prob, side, rng) for side in prob.sides]
+        if not ready:
+            pool_map = evaluator() if evaluator is not None else None
+            if pool_map is None:
+                ready = [drawn_arms(prob, next(stream))]
+            else:
+                ready = list(pool_map([next(stream) for _ in range(BLOCK)]))
+        arms = ready.pop(0)
         if any(a is None for a in arms):
             continue
         q = np.stack([a[0] for a in arms])
@@ -105,4 +138,4 @@ def random_starts(prob: LoopProblem, n: int, seed: int = 0) -> tuple[np.ndarray,
     return np.stack(qs), np.stack(poses), drawn
 
 
-__all__ = ["iter_starts", "random_starts"]
+__all__ = ["BLOCK", "candidates", "drawn_arms", "iter_starts", "random_starts"]

@@ -78,12 +78,29 @@ def _run_start(job: Job) -> dict[str, Any]:
     return _row(_problem, job)
 
 
-def run_start_task(spec: LoopSpec, job: Job) -> dict[str, Any]:
-    """One start as a Dask task: the worker process's problem for ``spec`` (built on its
-    first task), then the run."""
+def _draw_candidate(candidate: list[np.ndarray]) -> list:
+    from dualarm.robot.random_starts import drawn_arms
+
+    return drawn_arms(_problem, candidate)
+
+
+def _dask_problem(spec: LoopSpec):
+    """A Dask worker's problem for ``spec``, built on its first task."""
     if spec not in _problems:
         _problems[spec] = _problem_of(spec)
-    return _row(_problems[spec], job)
+    return _problems[spec]
+
+
+def run_start_task(spec: LoopSpec, job: Job) -> dict[str, Any]:
+    """One start as a Dask task."""
+    return _row(_dask_problem(spec), job)
+
+
+def draw_candidate_task(spec: LoopSpec, candidate: list[np.ndarray]) -> list:
+    """One candidate start's arms drawn as a Dask task (random_starts.drawn_arms)."""
+    from dualarm.robot.random_starts import drawn_arms
+
+    return drawn_arms(_dask_problem(spec), candidate)
 
 
 WORKER_START_S = 5.0  # s for a worker to start: imports, its problem, the tick from the cache
@@ -109,17 +126,40 @@ def run_starts_in_processes(
     on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> StartSweep:
     """``count`` grasps from ``draws``'s starts 0 … count − 1 on ``workers`` processes (spawned:
-    JAX's threads do not survive a fork), rows in start order; Ctrl-C keeps the rows done."""
-    jobs = [(i, *draws[i], spec.settings, sensing) for i in range(count)]
+    JAX's threads do not survive a fork), rows in start order; Ctrl-C keeps the rows done. The
+    starts not yet drawn are drawn by the workers too (the Panda's IK: over half of a Panda
+    sweep's work), the same starts as in one process; each start's run is queued as soon as it
+    is accepted, so the workers run starts while the next are drawn."""
     done: dict[int, dict[str, Any]] = {}
     context = multiprocessing.get_context("spawn")
     pool = context.Pool(workers, initializer=_start_worker, initargs=(spec,))
     interrupted = False
+    pending: list = []
+
+    def collect(block: bool) -> None:
+        """The rows that came back (all of them, waiting, when ``block``)."""
+        while pending:
+            ready = [r for r in pending if r.ready()]
+            for r in ready:
+                pending.remove(r)
+                row = r.get()
+                done[row["start"]] = row
+                if on_row is not None:
+                    on_row(row)
+            if not block or not pending:
+                return
+            pending[0].wait(POLL_S)
+
     try:
-        for row in pool.imap_unordered(_run_start, jobs):
-            done[row["start"]] = row
-            if on_row is not None:
-                on_row(row)
+        draws.pool_map = lambda candidates: pool.map(_draw_candidate, candidates)
+        try:
+            for i in range(count):
+                job = (i, *draws[i], spec.settings, sensing)
+                pending.append(pool.apply_async(_run_start, (job,)))
+                collect(block=False)
+        finally:
+            draws.pool_map = None
+        collect(block=True)
         pool.close()
     except KeyboardInterrupt:  # Ctrl-C, SIGTERM, SIGHUP in the parent
         interrupted = True
@@ -127,6 +167,9 @@ def run_starts_in_processes(
     finally:
         pool.join()
     return StartSweep([done[i] for i in sorted(done)], interrupted=interrupted)
+
+
+POLL_S = 0.05  # s between looks at the runs still out
 
 
 def run_starts_on_dask(
@@ -147,9 +190,20 @@ def run_starts_on_dask(
 
     from dualarm.sweep.executors import DaskConnection
 
-    jobs = [(i, *draws[i], spec.settings, sensing) for i in range(count)]
     done: dict[int, dict[str, Any]] = {}
     with DaskConnection(None, scheduler, client) as c:
+
+        def pool_map(candidates: list) -> list:
+            return c.gather(c.map(draw_candidate_task, [spec] * len(candidates), candidates,
+                                  pure=False, retries=3))  # fmt: skip
+
+        try:  # the starts drawn on the cluster too, the same as in one process
+            draws.pool_map = pool_map
+            jobs = [(i, *draws[i], spec.settings, sensing) for i in range(count)]
+        except KeyboardInterrupt:
+            return StartSweep([], interrupted=True)
+        finally:
+            draws.pool_map = None
         futures = [c.submit(run_start_task, spec, job, retries=3, pure=False) for job in jobs]
         try:
             for future in as_completed(futures):
@@ -167,6 +221,7 @@ __all__ = [
     "WORKER_START_S",
     "LoopSpec",
     "default_workers",
+    "draw_candidate_task",
     "run_start_task",
     "run_starts_in_processes",
     "run_starts_on_dask",

@@ -36,9 +36,12 @@ class StartDraws:
     seed: int = 1
     starts: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     draws: int = 0  # pairs of arms drawn so far (accepted or not)
+    # a pool's map that draws the arms of many candidates at once (None: here, one by one);
+    # the starts are the same either way (random_starts.iter_starts)
+    pool_map: Callable | None = None
 
     def __post_init__(self) -> None:
-        self._stream = iter_starts(self.prob, seed=self.seed)
+        self._stream = iter_starts(self.prob, seed=self.seed, evaluator=lambda: self.pool_map)
 
     def __getitem__(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Start ``i``: joint angles (A, n) and the hands' planar poses (A, 3)."""

@@ -174,11 +174,6 @@ def _run(
 
         if workers == 1 and scheduler is None:
             return run_starts(prob, draws, count, on_row=on_row), prob, draws
-        try:
-            for i in range(count):  # drawn here: the k-th start depends only on the seed
-                draws[i]
-        except KeyboardInterrupt:
-            return StartSweep([], interrupted=True), prob, draws
         sensing = sensing_label(spec.settings)
         if scheduler is not None:
             try:
