@@ -48,7 +48,8 @@ def _sweep(*args: str, scenario: str = "grasp"):
         (["--random-starts", "3", "--loop", "delay_ticks=2"], "--loop: needs --robot"),
     ],
 )  # fmt: skip
-def test_bad_sweep_options_exit_2_with_one_line_before_running(args, words):
+def test_bad_sweep_options_exit_2_with_one_line_before_running(args, words, monkeypatch):
+    monkeypatch.setattr("dualarm.sweep.executors.CONNECT_TIMEOUT", "0.5s")  # not 5 s a case
     res = _sweep(*args)
     assert res.exit_code == 2, res.output
     assert words in " ".join(res.output.split()) and "Traceback" not in res.output, res.output

@@ -17,6 +17,7 @@ from dualarm.errors import ScenarioError
 from dualarm.sweep.chunks import ChunkTask, run_chunk
 
 ChunkDone = Callable[[int], None]
+CONNECT_TIMEOUT = "5s"  # to reach a --scheduler (Dask retries within it)
 
 
 def run_in_process(tasks: list[ChunkTask], done: ChunkDone | None = None) -> list[dict]:
@@ -84,7 +85,7 @@ class DaskConnection:
             return self.given
         if self.scheduler is not None:
             try:
-                c = Client(self.scheduler, timeout="5s")
+                c = Client(self.scheduler, timeout=CONNECT_TIMEOUT)
             except (OSError, TimeoutError, ValueError) as exc:
                 raise ScenarioError(
                     "--scheduler", f"cannot reach {self.scheduler!r}: {exc}"
