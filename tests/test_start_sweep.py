@@ -151,3 +151,29 @@ def test_the_closed_loop_commands_keep_their_compiled_tick_on_disk(args, monkeyp
     res = CliRunner().invoke(app, args)
     assert res.exit_code == 2, res.output
     assert "DUALARM_CACHE_DIR: cannot use it as a directory" in " ".join(res.output.split())
+
+
+def test_the_table_keeps_drivers_apart_and_takes_runs_without_twist_errors():
+    """A baseline controller's rows (no twist errors: its twist is not the law's) are a line of
+    their own beside the law's, and the table and the summary lines take them."""
+    from dualarm.robot.start_sweep import table
+
+    def row(controller, success, twist):
+        return {
+            "robot": "mujoco", "law": "hybrid", "controller": controller, "sensing": "ideal",
+            "success": success, "failed": None if success else "hands_enclose",
+            "checks": {"no_collision": True, "joint_limits": True},
+            "metrics": {"time_to_grasp": 9.0 if success else None,
+                        "twist_error_linear_rms": twist, "twist_error_angular_rms": twist,
+                        "retreats": 1, "link_clearance_min_approach": 0.02,
+                        "approach_command_us": 30.0},
+            "sim_s": 10.0, "wall_s": 0.5,
+        }  # fmt: skip
+
+    lines = table([row("agents", True, 0.1), row("mink", True, None), row("mink", False, None)])
+    by = {line["law"]: line for line in lines}
+    assert set(by) == {"hybrid", "mink (baseline)"}
+    assert by["mink (baseline)"]["runs"] == 2 and by["mink (baseline)"]["success"] == 1
+    assert by["mink (baseline)"]["twist_error_linear_rms_mean"] is None
+    assert by["hybrid"]["twist_error_linear_rms_mean"] == 0.1
+    assert by["hybrid"]["link_clearance_min"] == 0.02

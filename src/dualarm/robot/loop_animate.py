@@ -15,6 +15,7 @@ import numpy as np
 from dualarm.errors import ScenarioError
 from dualarm.robot.loop_phases import PHASES
 from dualarm.robot.loop_plant import import_mujoco
+from dualarm.robot.loop_settings import approach_driver
 from dualarm.robot.physics_loop import ClosedLoopResult, LoopProblem
 from dualarm.viz.animate import check_settings, write_frames
 from dualarm.viz.plot import AGENT_COLOURS
@@ -130,7 +131,8 @@ def _scene(prob: LoopProblem, result: ClosedLoopResult, idx: np.ndarray, size: i
         rise = (rec["object"][k, 2] - rec["object"][0, 2]) * 1e3
         clock.set_text(
             f"t = {t[k]:.2f} s   phase: {PHASES[int(rec['phase'][k])]}   object rise {rise:.1f} mm"
-            f"   ({result.law} law, {s.rate_hz:g} Hz, noise {s.noise_position * 1e3:g} mm / "
+            f"   ({approach_driver(result.law, s.controller)}, {s.rate_hz:g} Hz, noise "
+            f"{s.noise_position * 1e3:g} mm / "
             f"{s.noise_heading:g} rad, delay {s.delay_ticks})"
         )
 

@@ -17,7 +17,7 @@ from dualarm.netcdf_files import write_netcdf
 from dualarm.output_sets import output_set, published
 from dualarm.outputs import write_text_atomic
 from dualarm.robot.loop_phases import LIFT_FRACTION
-from dualarm.robot.loop_settings import parse_loop
+from dualarm.robot.loop_settings import approach_driver, parse_loop
 from dualarm.robot.physics_loop import ClosedLoopResult, LoopProblem
 
 EXIT_FAILED = 3  # as a run that did not arrive
@@ -40,7 +40,8 @@ def summary_lines(r: dict[str, Any]) -> list[str]:
     m, s = r["metrics"], r["settings"]
     verdict = "SUCCESS" if r["success"] else f"FAILED at {r['failed'] or 'the end'}"
     lines = [
-        f"closed loop {r['robot']} ({r['law']} law, {s['rate_hz']:g} Hz, noise "
+        f"closed loop {r['robot']} ({approach_driver(r['law'], s['controller'])}, "
+        f"{s['rate_hz']:g} Hz, noise "
         f"{s['noise_position'] * 1e3:g} mm / {s['noise_heading']:g} rad, delay "
         f"{s['delay_ticks']} ticks): {verdict}: {r['reason']}",
         "  checks: "

@@ -115,6 +115,11 @@ RULES = {  # key: (lowest, highest, what the number is)
 }
 
 
+def approach_driver(law: str, controller: str) -> str:
+    """What drives the arms in the approach, for summaries: "hybrid law", "mink IK baseline"."""
+    return f"{law} law" if controller == "agents" else f"{controller} IK baseline"
+
+
 def _number(key: str, text: str, integer: bool) -> float:
     try:
         value = float(text)

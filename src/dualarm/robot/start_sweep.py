@@ -106,13 +106,14 @@ def table(rows: list[dict]) -> list[dict]:
         ok = [r for r in rs if r["success"]]
         fails = {c: sum(r["failed"] == c for r in rs) for c in CHECKS}
         grasp = [r["metrics"]["time_to_grasp"] for r in ok]
-        lin = [r["metrics"]["twist_error_linear_rms"] for r in ok]
+        # (None where a run reports none: a baseline controller's, whose twist is not the law's)
+        lin = [v for r in ok if (v := r["metrics"]["twist_error_linear_rms"]) is not None]
         lin_all = [
             r["metrics"]["twist_error_linear_rms"]
             for r in rs
             if r["metrics"]["twist_error_linear_rms"] is not None
         ]
-        ang = [r["metrics"]["twist_error_angular_rms"] for r in ok]
+        ang = [v for r in ok if (v := r["metrics"]["twist_error_angular_rms"]) is not None]
         out.append({
             "robot": robot, "law": law, "sensing": sensing, "runs": len(rs),
             "success": len(ok), "success_rate": len(ok) / len(rs) if rs else None,

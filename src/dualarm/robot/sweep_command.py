@@ -19,7 +19,7 @@ from dualarm.output_sets import claim_folder, output_set
 from dualarm.outputs import check_dir, write_text_atomic
 from dualarm.plugins import plugin_files
 from dualarm.robot.loop_command import PREPARING, prepared_problem
-from dualarm.robot.loop_settings import LoopSettings, parse_loop
+from dualarm.robot.loop_settings import LoopSettings, approach_driver, parse_loop
 from dualarm.robot.physics_loop import CLOSED_LOOP_ROBOTS, LoopProblem
 from dualarm.robot.start_processes import (
     WORKER_START_S,
@@ -217,7 +217,8 @@ def start_sweep_summary(
 def summary_lines(s: dict[str, Any]) -> list[str]:
     t = s["table"]
     lines = [
-        f"sweep of {s['robot']} ({s['law']} law, {s['settings']['rate_hz']:g} Hz, "
+        f"sweep of {s['robot']} ({approach_driver(s['law'], s['settings']['controller'])}, "
+        f"{s['settings']['rate_hz']:g} Hz, "
         f"{s['sensing']} sensing): {s['runs']} random arm starts (seed {s['seed']}, "
         f"{s['start_draws']} draws)"
     ]
@@ -232,12 +233,17 @@ def summary_lines(s: dict[str, Any]) -> list[str]:
         "grasped)",
     ]
     if t["time_to_grasp_median_s"] is not None:
-        lines.append(
+        line = (
             f"  time to grasp: median {t['time_to_grasp_median_s']:.3g} s, max "
-            f"{t['time_to_grasp_max_s']:.3g} s; commanded vs executed hand twist, RMS over the "
-            f"successes: {t['twist_error_linear_rms_mean'] * 1e3:.3g} mm/s, "
-            f"{t['twist_error_angular_rms_mean']:.3g} rad/s"
+            f"{t['time_to_grasp_max_s']:.3g} s"
         )
+        if t["twist_error_linear_rms_mean"] is not None:  # none for a baseline controller
+            line += (
+                "; commanded vs executed hand twist, RMS over the successes: "
+                f"{t['twist_error_linear_rms_mean'] * 1e3:.3g} mm/s, "
+                f"{t['twist_error_angular_rms_mean']:.3g} rad/s"
+            )
+        lines.append(line)
     lines.append(f"  {t['real_time_factor']:.3g}× real time over the sweep")
     for f in s["failures"][:10]:
         lines.append(f"  #{f['start']} {f['failed'] or 'failed'}: {f['reason']}")
