@@ -66,6 +66,20 @@ class JointRanges:
     def upper(self) -> np.ndarray:
         return np.array([j.upper for j in self.joints])
 
+    def frames(self, q: jax.Array | np.ndarray) -> jnp.ndarray:
+        """World poses (…, 4, 4): the base, the chain's frames, the tool last."""
+        raise NotImplementedError
+
+    @computes_in_float64
+    def fk(self, q: jax.Array | np.ndarray) -> jnp.ndarray:
+        """The tool pose (4, 4) in the world."""
+        return self.frames(q)[-1]
+
+    @computes_in_float64
+    def jacobian(self, q: jax.Array | np.ndarray) -> jnp.ndarray:
+        """Geometric Jacobian (6, n): ``[ṗ; ω] = J q̇``, by forward-mode autodiff of :meth:`fk`."""
+        return geometric_jacobian(self.fk, jnp.asarray(q, dtype=float))
+
 
 @dataclass(frozen=True, eq=False)  # hashed by identity: compiled code is cached per chain
 class Chain(JointRanges):
@@ -115,16 +129,6 @@ class Chain(JointRanges):
             out.append(T)
         out.append(T @ jnp.asarray(self.tool))
         return jnp.stack(out)
-
-    @computes_in_float64
-    def fk(self, q: jax.Array | np.ndarray) -> jnp.ndarray:
-        """The tool pose (4, 4) in the world."""
-        return self.frames(q)[-1]
-
-    @computes_in_float64
-    def jacobian(self, q: jnp.ndarray) -> jnp.ndarray:
-        """Geometric Jacobian (6, n): ``[ṗ; ω] = J q̇``, by forward-mode autodiff of :meth:`fk`."""
-        return geometric_jacobian(self.fk, q)
 
 
 def geometric_jacobian(fk, q: jnp.ndarray) -> jnp.ndarray:

@@ -29,7 +29,7 @@ import numpy as np
 
 from dualarm.config import computes_in_float64
 from dualarm.errors import ScenarioError
-from dualarm.robot.chains import JointRanges, geometric_jacobian
+from dualarm.robot.chains import JointRanges
 
 HINGE, SLIDE = "hinge", "slide"
 
@@ -79,16 +79,6 @@ class ModelChain(JointRanges):
             out.append(T)
         out.append(T @ jnp.asarray(self.tool_offset))
         return jnp.stack(out)
-
-    @computes_in_float64
-    def fk(self, q: jax.Array | np.ndarray) -> jnp.ndarray:
-        """The tool pose (4, 4) in the world."""
-        return self.frames(q)[-1]
-
-    @computes_in_float64
-    def jacobian(self, q: jax.Array | np.ndarray) -> jnp.ndarray:
-        """Geometric Jacobian (6, n): ``[ṗ; ω] = J q̇`` (forward-mode autodiff of :meth:`fk`)."""
-        return geometric_jacobian(self.fk, jnp.asarray(q, dtype=float))
 
 
 def joint_motion(joint: ModelJoint, value: jax.Array) -> jnp.ndarray:
