@@ -58,7 +58,7 @@ class MinkApproach:
 
     def __init__(self, prob, lm, c, s) -> None:
         mink = import_mink()
-        self.mink, self.prob, self.lm = mink, prob, lm
+        self.mink, self.prob = mink, prob
         model = copy.deepcopy(lm.model)  # its own: its joint ranges change
         # the controller's soft limits are the configuration limit's ranges
         for a, side in enumerate(prob.sides):
