@@ -6,6 +6,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -83,21 +84,51 @@ def test_at_a_boundary_the_modulated_flow_never_points_inside(vx, vy, a, tilt, a
 
 
 @settings(max_examples=60, deadline=None)
-@given(u=st.floats(-10, 10), th=angle, c=st.floats(0.0, 1.0), a=angle, agent=st.booleans())
-def test_the_barrier_interval_holds_and_contains_zero(u, th, c, a, agent):
+@given(
+    u=st.floats(-10, 10), th=angle, c=st.floats(0.0, 1.0), a=angle, agent=st.booleans(),
+    ref=st.sampled_from([0.0, 1e-3, 0.05, 0.5, 2.0]),
+)  # fmt: skip
+def test_the_barrier_interval_holds_and_contains_zero(u, th, c, a, agent, ref):
     normal = np.array([np.cos(a), np.sin(a)])
     s = _one_column(c, normal, normal, agent)
     heading = jnp.array([[np.cos(th), np.sin(th)]])
     floor = jnp.array([[0.3 * c]])
     rate = jnp.array([8.0])
-    out = float(barrier_interval(jnp.array([u]), heading, s, rate, floor)[0])
+    reference = jnp.array([[ref]])
+    out = float(barrier_interval(jnp.array([u]), heading, s, rate, floor, reference)[0])
     alpha = 8.0 * (0.5 if agent else 1.0)
-    assert out * float(heading[0] @ normal) >= -alpha * 0.7 * c - 1e-12
+    gap = 0.7 * c
+    allowed = alpha * gap * (min(1.0, gap / ref) if ref > 0 else 1.0)  # γ(g) = α g min(1, g/ref)
+    assert out * float(heading[0] @ normal) >= -allowed * (1 + 1e-12) - 1e-15
     assert abs(out) <= abs(u) + 1e-12 and out * u >= 0  # clipped towards 0, never reversed
-    assert float(barrier_interval(jnp.array([0.0]), heading, s, rate, floor)[0]) == 0.0
+    zero = barrier_interval(jnp.array([0.0]), heading, s, rate, floor, reference)
+    assert float(zero[0]) == 0.0
     # below its floor no approach at all
-    below = float(barrier_interval(jnp.array([u]), heading, s, rate, jnp.array([[2 * c]]))[0])
-    assert below * float(heading[0] @ normal) >= -1e-12
+    below = barrier_interval(jnp.array([u]), heading, s, rate, jnp.array([[2 * c]]), reference)
+    assert float(below[0]) * float(heading[0] @ normal) >= -1e-12
+
+
+def test_a_held_agent_keeps_a_hyperbolic_share_of_its_reference_at_coarse_steps():
+    """An agent driven straight at a boundary for 30 s at dt = 1e-2 (Euler, the worst case):
+    within its reference the barrier's rate is quadratic, so the clearance decays as
+    ``c_ref / (1 + α t)`` — 0.4 % of the reference after 30 s at α = 8 — where the linear
+    rate's ``e^{−αt}`` would reach the round-off floor (issue 23, item 4)."""
+    ref, alpha, dt = 6e-3, 8.0, 1e-2
+    heading = jnp.array([[0.0, -1.0]])  # straight into the boundary below
+    up = np.array([0.0, 1.0])
+
+    def held(reference):
+        def step(_, c):
+            s = _one_column(c, up, up)
+            u = barrier_interval(jnp.array([5.0]), heading, s, jnp.array([alpha]),
+                                 jnp.array([[1e-9]]), reference)  # fmt: skip
+            return c - dt * u[0]
+
+        return float(jax.jit(lambda: jax.lax.fori_loop(0, 3000, step, jnp.float64(ref)))())
+
+    hyperbolic = ref / (1 + alpha * 30.0)
+    assert 0.9 * hyperbolic <= held(jnp.array([[ref]])) < 2 * hyperbolic
+    assert held(None) < 1e-8  # the linear rate: down to its floor
 
 
 @settings(max_examples=60, deadline=None)
@@ -220,3 +251,38 @@ def test_stall_causes_do_not_depend_on_the_length_scale():
     big_finals[:, :2] *= 10
     assert _causes(small, finals) == _causes(big, big_finals)
     assert _causes(small, finals)[0] == "mutual_deadlock"
+
+
+def test_the_stall_measure_counts_a_reversed_heading_as_on_the_goals_axis():
+    """An agent at its goal position facing backwards (the modulated and hybrid laws arrive
+    so, then turn round) adds nothing to the stall detector's measure; a quarter turn off adds
+    π/2 in heading tolerances; a position error adds in position tolerances. (The follower
+    stands at its goal, the mirror image of wherever the leader is.)"""
+    from dualarm.end_effectors.run import goal_distance
+
+    sc = load_scenario("fig4", {"law": "modulated"})
+    sys = assemble_system(sc)
+    leader_goal = np.asarray(sc.agents[0].goal, float)
+
+    def measure(leader):
+        follower_goal = [-leader[0], leader[1], np.pi - leader[2]]  # fig4's mirror formation
+        return float(goal_distance(sys, jnp.asarray([leader, follower_goal]), 1e-3, 1e-2))
+
+    assert measure(leader_goal + [0, 0, np.pi]) < 1e-9
+    assert measure(leader_goal + [0, 0, np.pi / 2]) == pytest.approx(np.pi / 2 / 1e-2, rel=1e-9)
+    assert measure(leader_goal + [0.02, 0, 0]) == pytest.approx(20.0, rel=1e-9)
+
+
+@pytest.mark.slow  # ≈ 40 s cold (a 4-agent C kernel); the rate itself is in the default run
+@pytest.mark.parametrize("name", ["ring4", "arm_link"])
+def test_coarse_steps_keep_a_ten_thousandth_of_the_scene(name):
+    """At dt = 1e-2 from random starts (seed 3, the first 64 of docs/convergence.md's 256): every
+    run arrives and none comes within 1e-4 of the scene (≈ 1 m: starts within 1.4 m of the
+    object) of a collision; with the linear barrier rate ring4 reached 1.7e-5 m, arm_link
+    4.5e-5 m (issue 23, item 4)."""
+    base = load_scenario(name, {"law": "modulated"})
+    rows = random_starts(base, 64, seed=3)
+    settings_ = {"law": "modulated", "solver.dt": 1e-2, "solver.t_max": 30.0}
+    out = run_batch([load_scenario(name, {**r, **settings_}) for r in rows])
+    assert [r["reason"] for r in out].count("converged") == 64
+    assert min(r["min_clearance"] for r in out) >= 1e-4

@@ -83,11 +83,16 @@ def goal_reached(sys: DipolarSystem, P: jax.Array, position_tol, heading_tol) ->
 
 def goal_distance(sys: DipolarSystem, P: jax.Array, position_tol, heading_tol) -> jax.Array:
     """The stall detector's progress measure: ``Σ_i pos_err_i/position_tol +
-    head_err_i/heading_tol`` (in tolerances; below 1 per term where the stopping rule holds)."""
+    axis_err_i/heading_tol`` (in tolerances; below 1 per term where the stopping rule holds),
+    ``axis_err`` the heading's error up to a half turn, ``min(|Δθ|, π − |Δθ|)``: an agent that
+    drives to its goal backwards (the hybrid and modulated laws may) turns round only on
+    arrival, and the half turn it still has to make is no lack of progress. (The stopping rule
+    asks the heading itself.)"""
     goal = agent_goals(sys, P)
     pos_err = jnp.hypot(P[:, 0] - goal[:, 0], P[:, 1] - goal[:, 1])
     head_err = jnp.abs(wrap_angle(P[:, 2] - goal[:, 2]))
-    return jnp.sum(pos_err / position_tol + head_err / heading_tol)
+    axis_err = jnp.minimum(head_err, jnp.pi - head_err)
+    return jnp.sum(pos_err / position_tol + axis_err / heading_tol)
 
 
 @functools.lru_cache(maxsize=64)

@@ -34,11 +34,15 @@ of its source), ``e = q − q_d``, ``n_d = (cos θ_d, sin θ_d)``, ``a = e·n_d`
   within ``STANDOFF`` of its margin (:func:`heading_target`), ``ω = sat(K_ω e_θ, ω_max)``;
   inside ``arrive_radius`` the heading turns to θ_d instead.
 * **Barrier on the speed.** A unicycle lags the flow it follows, so the speed is clipped to the
-  interval where every clearance obeys ``ċ_m ≥ −α (c_m − c_f)₊`` under the agent's own motion
-  (α = Kv; the agents' shared clearance gets α/2 from each, so the pair obeys it when both do;
-  ``c_f`` a floor of 1e-6 of the flow's margin, against round-off). The interval always
-  contains u = 0: it is never infeasible, and in continuous time no clearance falls below
-  ``min(c(0), c_f) > 0``. The clip is Lipschitz, closed-form, and one scalar: no QP.
+  interval where every clearance obeys ``ċ_m ≥ −γ(c_m − c_f)`` under the agent's own motion,
+  ``γ(g) = α g min(1, g/δ_m)`` (α = Kv; δ_m the flow's margin, or the goal's clearance where
+  smaller; the agents' shared clearance gets α/2 from each, so the pair obeys it when both do;
+  ``c_f`` a floor of 1e-6 of δ_m, against round-off). The interval always contains u = 0: it
+  is never infeasible, and in continuous time no clearance falls below ``min(c(0), c_f) > 0``.
+  Within δ_m the rate is quadratic: an agent held against something (at the stagnation point
+  behind an obstacle, or pressed by another) closes in as ``δ/(1 + αt)``, not ``e^{−αt}``,
+  which at dt = 1e-2 had carried agents to 1e-5 m. The clip is Lipschitz, closed-form, and
+  one scalar: no QP.
 
 The thesis's k, λ, ε_nh and h are not used: nothing to tune.
 """
@@ -246,22 +250,33 @@ def modulate(v: jax.Array, s: Surroundings, length: jax.Array) -> jax.Array:
     return jax.lax.fori_loop(0, columns, bend, v)
 
 
-def barrier_floor(s: Surroundings, length: jax.Array) -> jax.Array:
-    """The clearance each column's barrier keeps, (N, K): ``FLOOR`` (``AGENT_FLOOR`` for an
-    agent) of the flow's margin ``MARGIN ‖e‖``, and of the goal's own clearance to an obstacle
-    where that is smaller (0 where the goal is inside it); 0 at the goal."""
+def barrier_reference(s: Surroundings, length: jax.Array) -> jax.Array:
+    """The clearance each column's barrier is measured against, (N, K): the flow's margin
+    ``MARGIN ‖e‖``, or the goal's own clearance to an obstacle where that is smaller (0 where
+    the goal is inside it); 0 at the goal."""
     margin = MARGIN * length[:, None]
-    limit = jnp.where(s.agent, margin, jnp.minimum(margin, jnp.maximum(s.goal_clearance, 0.0)))
-    return jnp.where(s.agent, AGENT_FLOOR, FLOOR) * limit
+    return jnp.where(s.agent, margin, jnp.minimum(margin, jnp.maximum(s.goal_clearance, 0.0)))
 
 
-def barrier_interval(u, heading, s: Surroundings, rate, floor):
-    """``u`` clipped to where ``u (h·n_m) ≥ −α_m (c_m − c_floor,m)₊`` for every used column m:
-    no approach at all below a floor, ``ċ ≥ −α (c − c_floor)`` above it (α = Kv; a pair of
-    agents shares it, α/2 each). The interval always contains 0."""
+def barrier_floor(s: Surroundings, reference: jax.Array) -> jax.Array:
+    """The clearance each column's barrier keeps, (N, K): ``FLOOR`` (``AGENT_FLOOR`` for an
+    agent) of its reference (:func:`barrier_reference`)."""
+    return jnp.where(s.agent, AGENT_FLOOR, FLOOR) * reference
+
+
+def barrier_interval(u, heading, s: Surroundings, rate, floor, reference=None):
+    """``u`` clipped to where ``u (h·n_m) ≥ −γ_m(c_m − c_floor,m)`` for every used column m:
+    no approach at all below a floor, above it the class-K rate ``γ(g) = α g min(1, g/c_ref)``
+    (α = Kv; a pair of agents shares it, α/2 each; ``c_ref`` the column's reference, and the
+    rate linear, ``α g``, where that is 0 or ``reference`` is None: the rate to compare
+    with). The interval always contains 0."""
     along = jnp.sum(heading[:, None, :] * s.normal, axis=-1)  # h·n_m
     alpha = jnp.where(s.agent, 0.5, 1.0) * rate[:, None]
-    room = alpha * jnp.maximum(s.clearance - floor, 0.0)
+    gap = jnp.maximum(s.clearance - floor, 0.0)
+    if reference is not None:
+        ratio = jnp.where(reference > 0, gap / jnp.where(reference > 0, reference, 1.0), 1.0)
+        gap = gap * jnp.minimum(ratio, 1.0)
+    room = alpha * gap
     safe = jnp.where(jnp.abs(along) > 0, jnp.abs(along), 1.0)
     lower = jnp.where(s.used & (along > 0), -room / safe, -jnp.inf)
     upper = jnp.where(s.used & (along < 0), room / safe, jnp.inf)
@@ -290,13 +305,15 @@ def modulated_law(sys: DipolarSystem, P: jax.Array):
     around = surroundings(sys, P, goal)
     f = dipolar_attractor(q, goal, sys.Kv)
     length = jnp.maximum(distance, TINY)
-    floor = barrier_floor(around, length)
+    reference = barrier_reference(around, length)
+    floor = barrier_floor(around, reference)
     v = modulate(f, around, length)
     speed = jnp.sqrt(jnp.sum(v**2, axis=1))
     v = v * (soft_saturation(speed, sys.u_max) / jnp.where(speed > 0, speed, 1.0))[:, None]
     cos_t, sin_t = cos_sin(P[:, 2])
     heading = jnp.stack([cos_t, sin_t], axis=1)
-    u = barrier_interval(v[:, 0] * cos_t + v[:, 1] * sin_t, heading, around, sys.Kv, floor)
+    along_heading = v[:, 0] * cos_t + v[:, 1] * sin_t
+    u = barrier_interval(along_heading, heading, around, sys.Kv, floor, reference)
     aim = heading_target(v, around, length)
     theta_v = safe_atan2(aim[:, 1], aim[:, 0])
     arrive = distance < sys.arrive_radius
