@@ -275,6 +275,19 @@ def test_closed_loop_grasps_lifts_and_holds_from_the_scenario_start(robot):
 
 
 @pytest.mark.slow
+def test_the_panda_pair_with_its_published_geometry_grasps():
+    """``link_geometry=meshes``: the fitted capsules collide in the plant and guard the
+    controller; the grasp from the scenario's start still lifts and holds, clear of collisions."""
+    s = parse_loop(["link_geometry=meshes", "record=false"])
+    prob = LoopProblem("mujoco-panda", load_scenario("grasp"), "hybrid", s)
+    assert prob.pair.name == "spatial-meshes"
+    res = prob.run(prob.start_configuration())
+    assert res.success, res.reason
+    assert res.metrics["first_collision"] is None
+    assert res.metrics["link_clearance_min_approach"] >= s.safety_distance
+
+
+@pytest.mark.slow
 def test_closed_loop_grasps_under_noise_and_delay():
     s = parse_loop(["noise_position=0.001", "noise_heading=0.01", "delay_ticks=2"])
     prob = LoopProblem("mujoco", load_scenario("grasp"), "hybrid", s)
@@ -654,3 +667,17 @@ def test_the_controller_is_named_or_refused():
     assert parse_loop([]).controller == "agents"
     with pytest.raises(ScenarioError, match="one of agents, mink"):
         parse_loop(["controller=pinocchio"])
+
+
+def test_the_link_geometry_is_named_or_refused():
+    from dualarm.errors import ScenarioError
+    from dualarm.robot.physics_loop import loop_pair_name
+
+    meshes = parse_loop(["link_geometry=meshes"])
+    assert loop_pair_name("mujoco-panda", meshes) == "spatial-meshes"
+    assert loop_pair_name("mujoco-panda", LoopSettings()) == "spatial"
+    with pytest.raises(ScenarioError, match="only the Panda pair") as err:
+        loop_pair_name("mujoco", meshes)
+    assert err.value.field == "--loop link_geometry"
+    with pytest.raises(ScenarioError, match="one of rows, meshes"):
+        parse_loop(["link_geometry=stl"])

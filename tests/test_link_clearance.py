@@ -6,6 +6,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -16,6 +17,7 @@ from dualarm.robot.link_clearance import (
     object_capsule,
     segment_distance,
 )
+from dualarm.robot.model_chains import example_robot_data
 from dualarm.robot.models import PANDA_HAND, arm_pair
 
 PALM = PANDA_HAND
@@ -190,3 +192,54 @@ def test_the_pair_jacobian_is_the_derivative_of_the_pair_clearances():
         pairs, jac, auto = both(q, ends, radii)
         np.testing.assert_allclose(np.asarray(jac), np.asarray(auto), atol=1e-8)
         assert np.asarray(pairs).min() < 1.0  # some pairs near
+
+
+@pytest.mark.skipif(example_robot_data() is None, reason="extra 'models' not installed")
+def test_the_mesh_fitted_collision_model_is_the_mujoco_model():
+    """``--loop link_geometry=meshes``: every colliding geom of the arms in the plant is one of
+    arm_capsules' fitted capsules (the same ends and radius), one per capsule, hand included, and
+    each capsule holds its link's published collision mesh at a random configuration."""
+    import mujoco
+
+    from dualarm.robot.collision_capsules import body_balls, segment_distance
+    from dualarm.robot.loop_mjcf import build_loop_mjcf
+    from dualarm.robot.model_chains import compile_model, model_chain
+    from dualarm.robot.models import PANDA_MODEL
+
+    pair = arm_pair("spatial-meshes")
+    model = mujoco.MjModel.from_xml_string(build_loop_mjcf(pair, {}, (0.0, 0.0), 0.1))
+    data = mujoco.MjData(model)
+    rng = np.random.default_rng(7)
+    q = {s: c.lower + (c.upper - c.lower) * rng.random(c.n) for s, c in pair.arms.items()}
+    for side, chain in pair.arms.items():
+        for i in range(chain.n):
+            data.qpos[model.joint(f"{side}_j{i + 1}").qposadr[0]] = q[side][i]
+    mujoco.mj_forward(model, data)
+    bits = {"right": 4, "left": 8}
+    for side, chain in pair.arms.items():
+        ends, radii = (np.asarray(v) for v in arm_capsules(chain, q[side], pair.hand))
+        plant = [g for g in range(model.ngeom) if model.geom_contype[g] == bits[side]]
+        assert len(plant) == len(ends) == chain.n + 1  # seven links and the hand
+        for g in plant:
+            half, axis = model.geom_size[g][1], data.geom_xmat[g].reshape(3, 3)[:, 2]
+            seg = np.array([data.geom_xpos[g] - half * axis, data.geom_xpos[g] + half * axis])
+            gap = np.minimum(np.abs(ends - seg).max(axis=(1, 2)),
+                             np.abs(ends - seg[::-1]).max(axis=(1, 2)))  # fmt: skip
+            k = int(np.argmin(gap))
+            assert gap[k] < 1e-9 and model.geom_size[g][0] == pytest.approx(radii[k], rel=1e-9)
+    urdf_path = example_robot_data(PANDA_MODEL)
+    urdf, _ = compile_model(urdf_path)
+    chain = model_chain(urdf_path, "panda_link0", "panda_hand_tcp")
+    right = pair.arms["right"]
+    placed = type(chain)(**{**chain.__dict__, "base": right.base @ chain.base})
+    frames = np.asarray(placed.frames(q["right"]))[1:-1]
+    ends, radii = (np.asarray(v) for v in arm_capsules(right, q["right"], pair.hand))
+    names = [urdf.body(i).name for i in range(urdf.nbody)]
+    for body, T in zip(placed.bodies, frames, strict=True):
+        vertices = body_balls(urdf, names.index(body))[0]
+        if len(vertices) == 0:
+            continue
+        world = vertices @ T[:3, :3].T + T[:3, 3]
+        inside = np.min([segment_distance(world, e[0], e[1]) - r
+                         for e, r in zip(ends, radii, strict=True)], axis=0)  # fmt: skip
+        assert inside.max() <= 1e-9, body

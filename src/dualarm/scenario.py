@@ -220,7 +220,8 @@ class StopRule(StrictModel):
     position_tol: Positive = 1e-3
     heading_tol: Positive = 1e-2
     # Stall detector: every `stall_window` simulated seconds the run's distance to its goals
-    # (Σ_i pos_err_i/position_tol + head_err_i/heading_tol) must have shrunk by the fraction
+    # (Σ_i pos_err_i/position_tol + axis_err_i/heading_tol, the heading up to a half turn:
+    # end_effectors.run.goal_distance) must have shrunk by the fraction
     # `stall_progress`, or the run ends as `stalled`. None switches it off.
     stall_window: Positive | None = 3.0
     stall_progress: Annotated[float, BeforeValidator(_number), Field(ge=0, lt=1)] = 0.01

@@ -21,6 +21,19 @@ from dualarm.robot.small_spd import spd_det
 
 
 @dataclass(frozen=True)
+class FrameCapsule:
+    """A link capsule fixed in one of a chain's frames — ``frame`` indexes
+    :meth:`JointRanges.frames` (1 … n the links' frames, −1 the tool) — from ``a`` to ``b``
+    (in that frame) with ``radius``: a collision model fitted to a robot's published geometry
+    (:func:`dualarm.robot.models.panda_mesh_pair`) instead of the DH rows' link segments."""
+
+    frame: int
+    a: tuple[float, float, float]
+    b: tuple[float, float, float]
+    radius: float
+
+
+@dataclass(frozen=True)
 class Joint:
     """One modified-DH row: ``a``/``alpha`` of the previous link, ``d`` and offset ``theta0``."""
 
@@ -88,6 +101,8 @@ class Chain(JointRanges):
     base: np.ndarray = field(default_factory=lambda: np.eye(4))  # world ← joint-0 frame
     tool: np.ndarray = field(default_factory=lambda: np.eye(4))  # last frame ← tool point
     link_radius: float = 0.03  # for drawing and the MuJoCo capsules
+    # the collision model's capsules; empty: one per DH link segment, of link_radius
+    capsules: tuple[FrameCapsule, ...] = ()
 
     @property
     def velocity(self) -> np.ndarray:

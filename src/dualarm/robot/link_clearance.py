@@ -71,10 +71,18 @@ def link_points(chain: Chain, q, hand: Hand):
 
 
 def arm_capsules(chain: Chain, q, hand: Hand):
-    """An arm's links as capsules (segments with radii): the MJCF's link capsules with the
-    chain's link radius (:func:`link_points`; segments of zero length dropped, their spheres lie
-    in the neighbours' caps) and, with a palm, the smallest capsule along the finger axis that
-    holds the palm box: ends (S, 2, 3), radii (S,)."""
+    """An arm's links as capsules (segments with radii): the chain's own ``capsules`` where it
+    has them (fitted to a published model: the hand among them), else the MJCF's link capsules
+    with the chain's link radius (:func:`link_points`; segments of zero length dropped, their
+    spheres lie in the neighbours' caps) and, with a palm, the smallest capsule along the
+    finger axis that holds the palm box: ends (S, 2, 3), radii (S,)."""
+    if chain.capsules:  # fitted to the robot's own geometry: the hand's included
+        F = chain.frames(q)
+        ends = jnp.stack([
+            jnp.stack([F[c.frame, :3, :3] @ jnp.asarray(p) + F[c.frame, :3, 3] for p in (c.a, c.b)])
+            for c in chain.capsules
+        ])  # fmt: skip
+        return ends, jnp.asarray([c.radius for c in chain.capsules])
     pts, T = link_points(chain, q, hand)
     keep = segments_of(chain, hand)
     ends = jnp.stack([pts[keep], pts[keep + 1]], axis=1)

@@ -178,13 +178,17 @@ def _finger_bodies(pair: ArmPair, fingers: list[str]) -> str:
     return "".join(out)
 
 
-def _hand(pair: ArmPair, side: str, fingers: list[str], bits: str) -> str:
+def _hand(pair: ArmPair, side: str, fingers: list[str], bits: str, fitted: bool = False) -> str:
+    """The palm and the fingertips; with ``fitted`` capsules the palm box only carries the
+    hand's mass (the fitted hand capsule, :func:`_fitted_geoms`, is what collides)."""
     hand = pair.hand
     if hand.palm_half is not None:  # Franka Hand: palm box behind the TCP, across the finger axis
         half = " ".join(f"{h:.9g}" for h in hand.palm_half)
+        name, touch = (f"{side}_palm_mass", 'contype="0" conaffinity="0"') if fitted else (
+            f"{side}_palm", bits)  # fmt: skip
         palm = (
-            f'<geom name="{side}_palm" type="box" pos="0 0 {-hand.palm_offset:.9g}" '
-            f'size="{half}" rgba="0.9 0.9 0.9 1" mass="{PANDA_HAND_MASS}" {bits}/>'
+            f'<geom name="{name}" type="box" pos="0 0 {-hand.palm_offset:.9g}" '
+            f'size="{half}" rgba="0.9 0.9 0.9 1" mass="{PANDA_HAND_MASS}" {touch}/>'
         )
     else:  # a stem from the hand down to just above the object's top (z = 0.1)
         palm = (
@@ -204,6 +208,32 @@ def _link_geom(name: str, child: np.ndarray, radius: float, colour: str, bits: s
             f'size="{radius}"'
         )
     return f'<geom name="{name}" {shape} rgba="{colour}" {bits} mass="0"/>'
+
+
+def _fitted_geoms(
+    chain: Chain, frame: int, name: str, shift: np.ndarray, colour: str, bits: str
+) -> str:
+    """The chain's fitted capsules in ``frame`` (:class:`~dualarm.robot.chains.FrameCapsule`),
+    moved by ``shift`` into the body's coordinates; the first is called ``name``."""
+    out = []
+    for k, c in enumerate(cap for cap in chain.capsules if cap.frame == frame):
+        a, b = np.asarray(c.a) + shift, np.asarray(c.b) + shift
+        ends = " ".join(f"{v:.9g}" for v in (*a, *b))
+        label = name if k == 0 else f"{name}_{k}"
+        out.append(
+            f'<geom name="{label}" type="capsule" fromto="{ends}" size="{c.radius:.9g}" '
+            f'rgba="{colour}" {bits} mass="0"/>'
+        )
+    return "".join(out)
+
+
+def _link_geoms(chain: Chain, i: int, side: str, child: np.ndarray, colour: str, bits: str) -> str:
+    """Link i's collision geoms in its body (DH frame i + 1 less its offset d_i along z): the
+    fitted capsules of that frame, or one capsule to the child body's origin."""
+    if chain.capsules:
+        shift = np.array([0.0, 0.0, chain.joints[i].d])
+        return _fitted_geoms(chain, i + 1, f"{side}_g{i + 1}", shift, colour, bits)
+    return _link_geom(f"{side}_g{i + 1}", child, chain.link_radius, colour, bits)
 
 
 def _chain_xml(pair: ArmPair, chain: Chain, side: str, fingers: list[str], colour: str) -> str:
@@ -226,7 +256,7 @@ def _chain_xml(pair: ArmPair, chain: Chain, side: str, fingers: list[str], colou
             f"{_inertial(pair, i, child)}"
             f'<joint name="{side}_j{i + 1}" type="hinge" axis="0 0 1" limited="true" '
             f'range="{j.lower:.9g} {j.upper:.9g}" damping="0.5" armature="0.05"/>'
-            f"{_link_geom(f'{side}_g{i + 1}', child, chain.link_radius, colour, bits)}"
+            f"{_link_geoms(chain, i, side, child, colour, bits)}"
         )
         close.append("</body>")
         d_prev = j.d
@@ -234,7 +264,8 @@ def _chain_xml(pair: ArmPair, chain: Chain, side: str, fingers: list[str], colou
     hand = (
         f'<body name="{side}_hand" {_pose_attr(T_tool)} gravcomp="1">'
         f'<site name="{side}_tcp" size="0.006" rgba="1 1 0 1"/>'
-        f"{_hand(pair, side, fingers, bits)}</body>"
+        f"{_hand(pair, side, fingers, bits, fitted=bool(chain.capsules))}"
+        f"{_fitted_geoms(chain, -1, f'{side}_palm', np.zeros(3), colour, bits)}</body>"
     )
     return "".join(out) + hand + "".join(close[::-1])
 

@@ -11,6 +11,9 @@ from dualarm.errors import ScenarioError
 
 EVALUATIONS = ("auto", "native", "xla")  # how the tick is compiled (robot.loop_controller)
 CONTROLLERS = ("agents", "mink")  # what drives the arms in the approach (robot.mink_baseline)
+# the arms' collision model: capsules on the DH rows' links, or fitted to the robot's
+# published collision meshes (the Panda pair; robot.models.panda_mesh_pair)
+LINK_GEOMETRIES = ("rows", "meshes")
 PHYSICS_HZ = (250, 2000)  # the MuJoCo step rate's range; the control period is whole steps
 SHORT_HOLD = 1.0  # s: a hold up to this long runs without no-slip iterations ("auto")
 NOSLIP_LONG = 5  # no-slip iterations of a longer hold or a pushed object
@@ -57,6 +60,7 @@ class LoopSettings:
     record: bool = True  # keep every tick's state (animation, robot.nc)
     evaluate: str = "auto"  # the tick as generated C ("native"), with XLA ("xla"), or "auto"
     controller: str = "agents"  # the approach: the agents' law, or the mink IK baseline
+    link_geometry: str = "rows"  # the links' capsules (plant and controller): LINK_GEOMETRIES
 
     @property
     def noslip_iterations(self) -> int:
@@ -181,6 +185,13 @@ def parse_loop(items: list[str] | None, base: LoopSettings | None = None) -> Loo
                 )
             values[key] = text
             continue
+        if key == "link_geometry":
+            if text not in LINK_GEOMETRIES:
+                raise ScenarioError(
+                    "--loop link_geometry", f"{text!r}: one of {', '.join(LINK_GEOMETRIES)}"
+                )
+            values[key] = text
+            continue
         if key == "record":
             if text.lower() not in ("true", "false", "1", "0"):
                 raise ScenarioError("--loop record", "must be true or false")
@@ -194,6 +205,7 @@ def parse_loop(items: list[str] | None, base: LoopSettings | None = None) -> Loo
 __all__ = [
     "CONTROLLERS",
     "KEYS",
+    "LINK_GEOMETRIES",
     "NOSLIP_LONG",
     "SHORT_HOLD",
     "LoopSettings",

@@ -65,6 +65,7 @@ class ModelChain(JointRanges):
     moves: tuple[int, ...]
     joints: tuple[ModelJoint, ...]
     tool_offset: np.ndarray  # the tool site's pose in the last body (identity for a body)
+    bodies: tuple[str, ...] = ()  # the bodies on the path, in the order of ``fixed``
 
     @computes_in_float64
     def frames(self, q: jax.Array | np.ndarray) -> jnp.ndarray:
@@ -248,7 +249,7 @@ def model_chain(path: str | Path, base_body: str, tool: str, name: str | None = 
     return ModelChain(
         name=name or f"{file.stem}:{base_body}->{tool}", source=str(file), base_body=base_body,
         tool=tool, base=base, fixed=tuple(fixed), moves=tuple(moves), joints=tuple(joints),
-        tool_offset=offset,
+        tool_offset=offset, bodies=tuple(bodies[b] for b in path_ids),
     )  # fmt: skip
 
 

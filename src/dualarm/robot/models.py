@@ -18,11 +18,11 @@ the object at the origin, the agents' plane z = ``task.height``, x to the right,
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from dualarm.robot.chains import Chain, Joint, rot_z, transform
+from dualarm.robot.chains import Chain, FrameCapsule, Joint, rot_z, transform
 from dualarm.robot.resolved_rate import RateParams, Task
 
 SIDES = ("right", "left")  # right arm: x > 0 (the thesis's leader starts at x = +0.8)
@@ -151,5 +151,56 @@ def panda_pair() -> ArmPair:
     )
 
 
+PANDA_MODEL = "panda_description/urdf/panda.urdf"  # in example-robot-data (extra `models`)
+
+
+def panda_mesh_capsules() -> tuple[FrameCapsule, ...]:
+    """The Panda's link capsules fitted to its published collision meshes
+    (:mod:`dualarm.robot.collision_capsules`), in the DH chain's frames: the URDF's link i is
+    the modified-DH frame i (the chains agree to 1e-15, tests/test_model_chains.py), and the
+    hand, rigid beyond the last joint, goes to the tool frame."""
+    from dualarm.errors import ScenarioError
+    from dualarm.robot.collision_capsules import chain_capsules
+    from dualarm.robot.model_chains import compile_model, example_robot_data, model_chain
+
+    path = example_robot_data(PANDA_MODEL)
+    if path is None:
+        raise ScenarioError(
+            "--loop link_geometry",
+            "meshes needs the published Panda model: pip install 'dualarm[models]'",
+        )
+    model, _ = compile_model(path)
+    chain = model_chain(path, "panda_link0", "panda_hand_tcp")
+    frames = np.asarray(chain.frames(np.zeros(chain.n)))
+    to_tool = np.linalg.inv(frames[-1])
+    out = []
+    for k, cap in enumerate(chain_capsules(model, chain)):
+        if cap is None:
+            continue
+        moving = chain.moves[k]
+        if moving >= 0:  # the joint's body: DH frame moving + 1
+            frame, a, b = moving + 1, cap.a, cap.b
+        else:  # rigid after the last joint: in the tool frame
+            T = to_tool @ frames[k + 1]
+            frame, a, b = -1, T[:3, :3] @ cap.a + T[:3, 3], T[:3, :3] @ cap.b + T[:3, 3]
+        ax, ay, az = (float(v) for v in a)
+        bx, by, bz = (float(v) for v in b)
+        out.append(FrameCapsule(frame, (ax, ay, az), (bx, by, bz), cap.radius))
+    return tuple(out)
+
+
+def panda_mesh_pair() -> ArmPair:
+    """The Panda pair with link capsules fitted to the published Panda's collision meshes
+    (``--loop link_geometry=meshes``): the DH rows' 5 cm capsules leave up to 80 mm of those
+    meshes outside (``python studies/panda_capsules.py``)."""
+    base = panda_pair()
+    capsules = panda_mesh_capsules()
+    arms = {s: replace(c, name=f"{c.name}.meshes", capsules=capsules) for s, c in base.arms.items()}
+    return replace(base, name="spatial-meshes", arms=arms)
+
+
+PAIRS = {"planar": planar_pair, "spatial": panda_pair, "spatial-meshes": panda_mesh_pair}
+
+
 def arm_pair(name: str) -> ArmPair:
-    return planar_pair() if name == "planar" else panda_pair()
+    return PAIRS[name]()

@@ -144,7 +144,7 @@ class LoopProblem:
         sc = self.grasp.arms
         if self.robot not in CLOSED_LOOP_ROBOTS:
             raise ScenarioError("--robot", f"{self.robot!r} has no closed loop")
-        self.pair = pair_named(CLOSED_LOOP_ROBOTS[self.robot])
+        self.pair = pair_named(loop_pair_name(self.robot, self.settings))
         self.agents = [a.name for a in sc.agents]
         hands = {h.agent: h for h in self.grasp.hands}
         if set(hands) != set(self.agents) or len({len(h.fingers) for h in hands.values()}) != 1:
@@ -587,6 +587,19 @@ def run_loop(
         k = run.recorder.keep_whole_ticks() - 1
     wall = time.perf_counter() - wall0
     return run.result(k + 1, wall, interrupted)
+
+
+def loop_pair_name(robot: str, settings: LoopSettings) -> str:
+    """The arm pair a closed-loop robot runs with these settings (``--loop link_geometry``)."""
+    name = CLOSED_LOOP_ROBOTS[robot]
+    if settings.link_geometry == "rows":
+        return name
+    if name != "spatial":
+        raise ScenarioError(
+            "--loop link_geometry",
+            f"{settings.link_geometry}: only the Panda pair (mujoco-panda) has a published model",
+        )
+    return f"{name}-{settings.link_geometry}"
 
 
 def object_centre_height(pair: ArmPair) -> float:
