@@ -51,6 +51,9 @@ class FingerSystem(NamedTuple):
     object_radius: Array | None = None  # ()
     # further obstacles of any registered shape, in the hand frame (None: none)
     shapes: ShapeSet | None = None
+    # two-link fingers (2D): (F, 3) rows (l1, l2, elbow sign ±1) — the region is the tip's
+    # reachable set (:func:`elbow_angle`); a row of zeros, or None, is the thesis's sector
+    links: Array | None = None
 
 
 @jax.custom_jvp
@@ -85,10 +88,40 @@ def _angle_squared_jvp(primals, tangents):
     return value, jnp.dot(_angle_sq_grad(u, v), du) + jnp.dot(_angle_sq_grad(v, u), dv)
 
 
+ELBOW_EDGE = 1e-12  # cos q2 is kept this far inside ±1 (the band's edges: q2 = 0 or π)
+
+
+def elbow_angle(links: jax.Array, rho: jax.Array) -> jax.Array:
+    """How far a two-link finger's tip leads its base joint, ``φ(ρ) = atan2(l2 sin q2,
+    l1 + l2 cos q2)``, at tip distance ρ: ``cos q2 = (ρ² − l1² − l2²)/(2 l1 l2)``, sin q2 of
+    the elbow's sign (``links = (l1, l2, sign)``); 0 for a row of zeros (no kinematics).
+
+    The tip of a planar 2R finger from the hand's origin is at ``l1 e^{i q1} + l2 e^{i(q1+q2)}``:
+    its distance depends on q2 alone (monotone on an elbow range inside (0, π) or (−π, 0)) and
+    its angle is ``q1 + φ(q2)``, so the reachable set of joint limits ``q1 ∈ [a, b]``,
+    ``q2 ∈ [c, d]`` is the band ``ρ(d) ≤ ρ ≤ ρ(c)`` whose angle, less φ(ρ), lies in [a, b]: the
+    thesis's annular sector with its straight edges bent by φ (docs/fingers.md)."""
+    l1, l2, sign = links[0], links[1], links[2]
+    given = l1 > 0
+    denominator = jnp.where(given, 2.0 * l1 * l2, 1.0)
+    cos2 = jnp.clip((rho**2 - l1**2 - l2**2) / denominator, -1.0 + ELBOW_EDGE, 1.0 - ELBOW_EDGE)
+    sin2 = sign * jnp.sqrt(1.0 - cos2**2)
+    return jnp.where(given, jnp.arctan2(l2 * sin2, l1 + l2 * cos2), 0.0)
+
+
+def sector_angle(fs: FingerSystem, r_h: jax.Array, i) -> jax.Array:
+    """ψ (3.11) of finger i in 2D: its angle from the sector's centre, less the elbow angle of
+    a two-link finger (:func:`elbow_angle`)."""
+    psi = jnp.arctan2(r_h[1], r_h[0]) - fs.center[i]
+    if fs.links is not None:
+        psi = psi - elbow_angle(fs.links[i], jnp.sqrt(jnp.sum(r_h**2)))
+    return wrap_angle(psi)
+
+
 def sector_angle_factor(fs: FingerSystem, r_h: jax.Array, i) -> jax.Array:
     """β_3 of (5.1) for finger i at hand-frame offset ``r_h``."""
     if r_h.shape[-1] == 2:
-        psi = wrap_angle(jnp.arctan2(r_h[1], r_h[0]) - fs.center[i])
+        psi = sector_angle(fs, r_h, i)
         two_sided = fs.span[i] ** 2 - psi**2
         one_sided = psi * (fs.span[i] - psi)
         return jnp.where(fs.one_sided[i], one_sided, two_sided)

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from pydantic import Field, field_validator, model_validator
 
+from dualarm.fields.holonomic import ELBOW_EDGE
 from dualarm.fields.obstacles import AnyObstacle, overlap_depth
 from dualarm.names import Name
 from dualarm.scenario import (
@@ -56,44 +57,142 @@ class Hand(StrictModel):
         return np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
 
 
+class FingerKinematics(StrictModel):
+    """A planar two-link finger jointed at the hand's origin: links ``l1`` (from the base joint)
+    and ``l2`` (to the tip), the base joint's range (rad, from the hand's x axis) and the middle
+    joint's, which must lie inside (0, π) or (−π, 0): a straight finger is singular, and a
+    range through it folds the reachable set. The finger's allowed region is then its tip's
+    reachable set (:func:`dualarm.fields.holonomic.elbow_angle`)."""
+
+    links: tuple[Distance, Distance]
+    base: tuple[Number, Number]
+    middle: tuple[Number, Number]
+
+    @model_validator(mode="after")
+    def _ranges(self) -> FingerKinematics:
+        for key in ("base", "middle"):
+            lo, hi = getattr(self, key)
+            if lo >= hi:
+                raise ValueError(f"{key}: the range's lower end must be below its upper end")
+        lo, hi = self.base
+        if hi - lo >= 2 * math.pi:
+            raise ValueError("base: the range must be shorter than a full turn")
+        lo, hi = self.middle
+        if not (lo > 0.0 and hi < math.pi) and not (lo > -math.pi and hi < 0.0):
+            raise ValueError(
+                "middle: the range must lie inside (0, pi) or inside (-pi, 0) (a straight or "
+                "folded finger is singular)"
+            )
+        return self
+
+    def distance(self, q2: float) -> float:
+        """The tip's distance from the base joint at middle angle q2."""
+        l1, l2 = self.links
+        return math.sqrt(l1 * l1 + l2 * l2 + 2 * l1 * l2 * math.cos(q2))
+
+    def band(self) -> tuple[float, float]:
+        """(d_min, d_max): the distance at the most and the least bent middle joint."""
+        ends = sorted(self.middle, key=abs)
+        return self.distance(ends[1]), self.distance(ends[0])
+
+    def links_row(self) -> tuple[float, float, float]:
+        """(l1, l2, the elbow's sign) for :class:`~dualarm.fields.holonomic.FingerSystem`."""
+        return (self.links[0], self.links[1], 1.0 if self.middle[0] > 0 else -1.0)
+
+    def tip(self, q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+        """Tip positions (…, 2) in the hand frame at joint angles q1, q2."""
+        l1, l2 = self.links
+        q1, q2 = np.asarray(q1, float), np.asarray(q2, float)
+        return np.stack(
+            [l1 * np.cos(q1) + l2 * np.cos(q1 + q2), l1 * np.sin(q1) + l2 * np.sin(q1 + q2)], -1
+        )
+
+    def elbow(self, rho: float) -> float:
+        """φ(ρ): how far the tip's angle leads the base joint's (NumPy, for validation)."""
+        l1, l2 = self.links
+        edge = 1.0 - ELBOW_EDGE  # as the field clips it
+        c = min(max((rho * rho - l1 * l1 - l2 * l2) / (2 * l1 * l2), -edge), edge)
+        s = math.sqrt(1.0 - c * c) * (1.0 if self.middle[0] > 0 else -1.0)
+        return math.atan2(l2 * s, l1 + l2 * c)
+
+
 class Finger(StrictModel):
     name: Name
     start: Vector  # in the hand frame
     goal: Vector  # c_i0, in the hand frame
-    d_min: NonNegativeDistance
-    d_max: Distance
-    span: Positive  # dθ: half-aperture (two-sided, cone) or sector width (one-sided)
-    center: Number = 0.0  # θ_n (2D)
+    # the region: given, or derived from ``kinematics`` (then leave them out)
+    d_min: NonNegativeDistance | None = None
+    d_max: Distance | None = None
+    span: Positive | None = None  # dθ: half-aperture (two-sided, cone) or sector width
+    center: Number | None = None  # θ_n (2D); 0 when not given
     axis: tuple[Coordinate, Coordinate, Coordinate] = (0.0, 0.0, 1.0)  # cone axis (3D)
     one_sided: Flag = False
     expect: Literal["reach", "boundary"] = "reach"
+    kinematics: FingerKinematics | None = None  # a two-link finger (2D): its reachable set
 
     @field_validator("span")
     @classmethod
-    def _span_below_pi(cls, v: float) -> float:
-        if v >= math.pi:
+    def _span_below_pi(cls, v: float | None) -> float | None:
+        if v is not None and v >= math.pi:
             raise ValueError("must be below pi")
         return v
 
     @model_validator(mode="after")
     def _band(self) -> Finger:
+        if self.kinematics is not None:
+            self._derive_region(self.kinematics)
+        else:
+            missing = [k for k in ("d_min", "d_max", "span") if getattr(self, k) is None]
+            if missing:
+                raise ValueError(
+                    f"{missing[0]}: give d_min, d_max and span, or a two-link finger's kinematics"
+                )
+            if self.center is None:
+                object.__setattr__(self, "center", 0.0)
+        assert self.d_min is not None and self.d_max is not None
         if self.d_min >= self.d_max:
             raise ValueError("d_min must be smaller than d_max")
         if np.linalg.norm(self.axis) == 0:
             raise ValueError("axis must not be zero")
         return self
 
+    def _derive_region(self, kin: FingerKinematics) -> None:
+        """d_min, d_max, span and center from the joints (a given one must agree: what
+        ``dualarm show`` prints loads again); a two-link finger is 2D and two-sided."""
+        if len(self.start) != 2 or self.one_sided:
+            raise ValueError("kinematics: a two-link finger is planar and two-sided (no one_sided)")
+        d_min, d_max = kin.band()
+        lo, hi = kin.base
+        derived = {"d_min": d_min, "d_max": d_max, "span": (hi - lo) / 2, "center": (lo + hi) / 2}
+        for key, value in derived.items():
+            given = getattr(self, key)
+            if given is not None and abs(given - value) > 1e-9 * max(1.0, abs(value)):
+                raise ValueError(
+                    f"{key}: derived from kinematics ({value:.12g}); leave it out or give that "
+                    "value"
+                )
+            object.__setattr__(self, key, value)
+
+    @property
+    def region(self) -> tuple[float, float, float, float]:
+        """(d_min, d_max, span, center), every one set after validation."""
+        assert self.d_min is not None and self.d_max is not None and self.span is not None
+        return self.d_min, self.d_max, self.span, float(self.center or 0.0)
+
     def factors(self, r_h: np.ndarray) -> np.ndarray:
         """β_1, β_2, β_3 of (5.1) at hand-frame offset r_h (NumPy, for validation)."""
+        d_min, d_max, span, center = self.region
         rho_sq = float(np.dot(r_h, r_h))
         if len(r_h) == 2:
-            psi = (math.atan2(r_h[1], r_h[0]) - self.center + math.pi) % (2 * math.pi) - math.pi
-            b3 = psi * (self.span - psi) if self.one_sided else self.span**2 - psi**2
+            if self.kinematics is not None:
+                center = center + self.kinematics.elbow(math.sqrt(rho_sq))
+            psi = (math.atan2(r_h[1], r_h[0]) - center + math.pi) % (2 * math.pi) - math.pi
+            b3 = psi * (span - psi) if self.one_sided else span**2 - psi**2
         else:
             a = np.asarray(self.axis) / np.linalg.norm(self.axis)
             psi = math.atan2(float(np.linalg.norm(np.cross(a, r_h))), float(np.dot(a, r_h)))
-            b3 = self.span**2 - psi**2
-        return np.array([self.d_max**2 - rho_sq, rho_sq - self.d_min**2, b3])
+            b3 = span**2 - psi**2
+        return np.array([d_max**2 - rho_sq, rho_sq - d_min**2, b3])
 
 
 class FingerObject(StrictModel):

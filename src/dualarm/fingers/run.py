@@ -18,6 +18,7 @@ from dualarm.errors import ScenarioError
 from dualarm.fields.holonomic import (
     FingerSystem,
     constraint_factors,
+    elbow_angle,
     finger_navigation_function,
     object_factor,
 )
@@ -51,8 +52,18 @@ def finger_system(sc: FingerScenario) -> FingerSystem:
             object_center=None if sc.object is None else np.asarray(sc.object.center, float),
             object_radius=None if sc.object is None else np.array(sc.object.radius),
             shapes=ShapeSet.of(sc.obstacles, circles=True),
+            links=finger_links(fs),
         ),
     )
+
+
+def finger_links(fingers) -> np.ndarray | None:
+    """(F, 3) rows (l1, l2, elbow sign) of the two-link fingers, zeros for the others; None
+    when no finger has ``kinematics``."""
+    if all(f.kinematics is None for f in fingers):
+        return None
+    rows = [(0.0, 0.0, 0.0) if f.kinematics is None else f.kinematics.links_row() for f in fingers]
+    return np.array(rows, dtype=float)
 
 
 def constraint_factor_table(fs: FingerSystem, r_h: jax.Array) -> jax.Array:
@@ -79,6 +90,8 @@ def margins(fs: FingerSystem, r_h: jax.Array) -> jax.Array:
     beta3 = constraint_factor_table(fs, r_h)[:, 2]
     if r_h.shape[-1] == 2:
         psi = jnp.arctan2(r_h[:, 1], r_h[:, 0]) - fs.center
+        if fs.links is not None:  # a two-link finger's angle is measured from its elbow's lead
+            psi = psi - jax.vmap(elbow_angle)(jnp.asarray(fs.links), rho)
         psi = jnp.pi - jnp.mod(jnp.pi - psi, 2 * jnp.pi)
         angle: Array = jnp.where(
             fs.one_sided, jnp.minimum(psi, fs.span - psi), fs.span - jnp.abs(psi)

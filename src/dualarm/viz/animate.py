@@ -28,6 +28,7 @@ from dualarm.viz.common import (
     agent_colour,
     check_output,
     drawing_of,
+    finger_outline,
     frame_indices,
     grasp_finger_colour,
     leaders,
@@ -36,7 +37,6 @@ from dualarm.viz.common import (
     obstacles,
     scenario_of,
     sector_bounds,
-    sector_outline,
 )
 from dualarm.viz.frames import Updater, dynamic, dynamic_artists, time_strip
 from dualarm.viz.obstacle_outlines import shape_outlines
@@ -313,14 +313,14 @@ def grasp_layer(traj, ax, dots: bool) -> Updater:
             c = grasp_finger_colour(h, j)
             lo, hi = sector_bounds(f)
             p = d.finger_position.sel(finger=f"{hand.agent}.{f.name}").values
-            outlines.append((dynamic(ax.plot([], [], "b-", lw=0.7)[0]), hx, hy, hth, lo, hi, f))
+            outlines.append((dynamic(ax.plot([], [], "b-", lw=0.7)[0]), hx, hy, hth, f))
             trails.append((dynamic(ax.plot([], [], "-", color=c, lw=0.8, alpha=0.7)[0]), p))
             tips.append((dynamic(ax.plot([], [], "o", color=c, ms=5 if dots else 2.5)[0]), p))
             links.append((dynamic(ax.plot([], [], "-", color=c, lw=0.8)[0]), p, hx, hy))
 
     def update(i: int) -> None:
-        for line, hx, hy, hth, lo, hi, f in outlines:
-            line.set_data(*sector_outline((hx[i], hy[i]), hth[i], lo, hi, f.d_min, f.d_max))
+        for line, hx, hy, hth, f in outlines:
+            line.set_data(*finger_outline((hx[i], hy[i]), hth[i], f))
         for line, p in trails:
             line.set_data(p[: i + 1, 0], p[: i + 1, 1])
         for line, p in tips:

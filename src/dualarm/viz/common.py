@@ -106,6 +106,23 @@ def sector_outline(q0, heading: float, lo: float, hi: float, d_min: float, d_max
     return q0[0] + xs, q0[1] + ys
 
 
+def finger_outline(q0, heading: float, f, n: int = 48):
+    """Closed outline (x, y) of a 2D finger's allowed region at hand pose (q0, heading): its
+    sector (5.1) or, for a two-link finger, the image of its joint limits' box under the
+    finger's kinematics (a diffeomorphism there: the box's edges are the region's)."""
+    kin = getattr(f, "kinematics", None)
+    if kin is None:
+        lo, hi = sector_bounds(f)
+        return sector_outline(q0, heading, lo, hi, f.d_min, f.d_max, n)
+    (a, b), (c, d) = kin.base, kin.middle
+    line_a, line_m = np.linspace(a, b, n), np.linspace(c, d, n)
+    q1 = np.concatenate([line_a, np.full(n, b), line_a[::-1], np.full(n, a)])
+    q2 = np.concatenate([np.full(n, c), line_m, np.full(n, d), line_m[::-1]])
+    tip = kin.tip(q1 + heading, q2)
+    tip = np.concatenate([tip, tip[:1]])
+    return q0[0] + tip[:, 0], q0[1] + tip[:, 1]
+
+
 def agent_colour(i: int) -> str:
     return AGENT_COLOURS[i % len(AGENT_COLOURS)]
 

@@ -30,6 +30,7 @@ from dualarm.fields.dipolar import agent_goals, field_parts
 from dualarm.fields.holonomic import finger_parts
 from dualarm.fields.network import agent_parts
 from dualarm.viz.common import (
+    finger_outline,
     scenario_drawing,
     sector_bounds,
     sector_outline,
@@ -300,7 +301,7 @@ def finger_slice(
         origin, E = q0, R0.T  # rows: the hand's axes in world coordinates
         u = v = np.linspace(-reach, reach, n)
         lo, hi = sector_bounds(f)
-        outline = sector_outline((0.0, 0.0), 0.0, lo, hi, f.d_min, f.d_max)
+        outline = finger_outline((0.0, 0.0), 0.0, f)
         goal = np.asarray(f.goal, float)
         labels = ("x in the hand frame, forward (m)", "y in the hand frame (m)")
         pos_uv = R0.T @ (position - q0)
@@ -312,7 +313,7 @@ def finger_slice(
         u = np.linspace(q0[0] - reach, q0[0] + reach, n)
         v = np.linspace(q0[1] - reach, q0[1] + reach, n)
         lo, hi = sector_bounds(f)
-        outline = sector_outline(q0, heading, lo, hi, f.d_min, f.d_max)
+        outline = finger_outline(q0, heading, f)
         goal = q0 + R0 @ np.asarray(f.goal, float)
         pos_uv, labels = position, ("x (m)", "y (m)")
         shapes = [q0 + o.outline() @ R0.T for o in fsc.obstacles]

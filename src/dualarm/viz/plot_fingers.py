@@ -16,6 +16,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from dualarm.fingers.model import FingerScenario
+from dualarm.viz.common import finger_outline
 from dualarm.viz.plot import finish_figure
 
 COLOURS = ["red", "green", "darkorange", "purple", "brown", "magenta"]
@@ -42,16 +43,11 @@ def _scenario(traj) -> FingerScenario:
 
 def sector_2d(ax, q0, theta0, f, colour: str = "blue", label: str | None = None, **style):
     """Finger ``f``'s allowed region (5.1) about the hand at ``q0``, heading ``theta0``: the
-    arcs at d_min and d_max and the span's edges, as one closed outline."""
-    lo, hi = (
-        (f.center, f.center + f.span) if f.one_sided else (f.center - f.span, f.center + f.span)
-    )
-    angles = theta0 + np.linspace(lo, hi, 60)
-    inner = q0[:, None] + f.d_min * np.stack([np.cos(angles), np.sin(angles)])
-    outer = q0[:, None] + f.d_max * np.stack([np.cos(angles), np.sin(angles)])
-    outline = np.concatenate([inner, outer[:, ::-1], inner[:, :1]], axis=1)
+    arcs at d_min and d_max and the span's edges (bent, for a two-link finger), as one closed
+    outline (:func:`~dualarm.viz.common.finger_outline`)."""
+    xs, ys = finger_outline(q0, theta0, f, 60)
     style = {"lw": 1, "ls": "-", **style}
-    ax.plot(outline[0], outline[1], color=colour, label=label, **style)
+    ax.plot(xs, ys, color=colour, label=label, **style)
 
 
 def cone_3d(ax, q0, R0, f):
@@ -129,7 +125,7 @@ def plot_fingers(traj, path: str | Path | None = None, title: str | None = None)
             ax.scatter(*goal_w, color="blue", marker="x", s=60)
     draw_finger_obstacles(ax, sc, q0, R0)
     if dim == 2:
-        scale = max(f.d_max for f in sc.fingers)
+        scale = max(f.region[1] for f in sc.fingers)
         draw_hand_arrow(ax, q0, sc.hand.heading, 0.6 * scale)
         ax.plot([], [], color="blue", lw=2, label="hand (heading)")
         ax.set_aspect("equal")

@@ -92,7 +92,7 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
         local.scatter(*off[0], color="blue", s=25)
         local.scatter(*f.goal, color="blue", marker="x", s=60)
     local.quiver(0, 0, 0, 0.03, 0, 0, color="blue", lw=2)  # the hand's axis
-    reach = max(f.d_max for f in hand.fingers)
+    reach = max(f.region[1] for f in hand.fingers)
     equal_axes(local, -reach * np.ones(3), reach * np.ones(3))
     local.view_init(elev=12, azim=-75)
     local.set_xlabel("x, hand axis (m)")

@@ -25,13 +25,13 @@ from dualarm.viz.common import (
     agent_colour,
     check_output,
     drawing_of,
+    finger_outline,
     frame_indices,
     grasp_finger_colour,
     obstacle_tables,
     obstacles,
     scenario_of,
     sector_bounds,
-    sector_outline,
 )
 from dualarm.viz.obstacle_outlines import shape_outlines
 from dualarm.viz.outlines import cone_lines
@@ -227,7 +227,7 @@ def arm_view_scene(b: PageBuilder, traj, sc, d, with_fingers: bool) -> None:
                 p = d.finger_position.sel(finger=f"{hand.agent}.{f.name}").values
 
                 def outline(n, k, hx=hx, hy=hy, hth=hth, lo=lo, hi=hi, f=f):
-                    xs, ys = sector_outline((hx[k], hy[k]), hth[k], lo, hi, f.d_min, f.d_max, 24)
+                    xs, ys = finger_outline((hx[k], hy[k]), hth[k], f, 24)
                     return {"x": _f32(xs), "y": _f32(ys)}
 
                 b.add(
@@ -560,7 +560,7 @@ def finger_view_scene(fig, add, sc, d, upto, three_d: bool) -> None:
             )
         else:
             lo, hi = sector_bounds(f)
-            xs, ys = sector_outline(q0, sc.hand.heading, lo, hi, f.d_min, f.d_max)
+            xs, ys = finger_outline(q0, sc.hand.heading, f)
             add(go.Scatter(x=xs, y=ys, mode="lines", line={"color": "blue"}, showlegend=False))
             add(
                 go.Scatter(
