@@ -29,7 +29,10 @@ ROBOT_DESCRIPTIONS = {  # `dualarm list robots`: what each --robot drives, and h
     "planar": "two planar 4R arms on a base bar; kinematics, replaying the agents' path",
     "spatial": "two Franka Panda arms on a torso; kinematics, replaying the agents' path",
     "mujoco": "the planar pair in MuJoCo's physics, the laws in the loop",
-    "mujoco-panda": "the Panda pair in MuJoCo's physics, the laws in the loop",
+    "mujoco-panda": (
+        "the Panda pair in MuJoCo's physics, the laws in the loop (--loop link_geometry=meshes: "
+        "link capsules fitted to the published Panda's collision meshes)"
+    ),
     "mujoco-replay": "the planar pair in MuJoCo's physics, replaying the agents' path",
 }
 # the laws in MuJoCo's physics loop (dualarm.robot.physics_loop), arm pair of each
