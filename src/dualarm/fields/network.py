@@ -21,6 +21,12 @@ Angles are measured about a central agent, the hand h (thesis Section 3.3), ``r_
 Then ``ψ_e = wrap(θ_i − θ_j − θ_e)`` and ``β_3 = dθ_e² − ψ_e²``. In 3D ψ_e is the angle between
 ``r_i`` and ``r_j`` (finger neighbours) or between ``r_i`` and the edge's axis in the hand
 frame (the hand as neighbour: the cone of SPEC §2), through the smooth ``angle_squared``.
+
+``"neighbours"`` (no central agent, the thesis's §6.3): an angled edge i → j names a second
+neighbour k (``ref``), and ψ_e is the angle at i between the directions to j and to k
+(:func:`triple_angles`), from relative positions only. Its factor β_3 is *shared*: it is in
+G_i, G_j and G_k, so each of the three agents' own gradients keeps it positive
+(docs/fingers.md, "Angles without a central unit").
 """
 
 from __future__ import annotations
@@ -56,6 +62,9 @@ class Network(NamedTuple):
     hand_heading: Array  # () θ_h (2D)
     k: Array  # (N,)
     K: Array  # (N,) gains; zero for agents without neighbours (the hand)
+    # angles = "neighbours": per edge the reference neighbour k of the angle at agent i
+    # between j and k (relative positions only, no central agent); None: measured about the hand
+    ref: Array | None = None  # (E,) int
 
 
 def _bearings(net: Network, q: jax.Array) -> jax.Array:
@@ -66,8 +75,21 @@ def _bearings(net: Network, q: jax.Array) -> jax.Array:
     return jnp.where(is_hand, net.hand_heading, theta)
 
 
+def triple_angles(q_i: jax.Array, q_j: jax.Array, q_k: jax.Array, center: Array) -> jax.Array:
+    """The angle at agents ``q_i`` between the directions to ``q_j`` and to ``q_k`` (E, d):
+    ``wrap(atan2(q_j − q_i) − atan2(q_k − q_i) − θ_e)`` in 2D (signed, less the edge's centre),
+    its square ψ² through the smooth ``angle_squared`` in 3D. Relative positions only: it is
+    the same for the whole formation turned or moved anywhere."""
+    a, b = q_j - q_i, q_k - q_i
+    if q_i.shape[-1] == 2:
+        return wrap_angle(jnp.arctan2(a[:, 1], a[:, 0]) - jnp.arctan2(b[:, 1], b[:, 0]) - center)
+    return jax.vmap(angle_squared)(a, b)
+
+
 def edge_angles(net: Network, q_self: jax.Array, q: jax.Array) -> jax.Array:
     """ψ_e per edge (2D, signed) or ψ_e² (3D): agent i taken from ``q_self``, j from ``q``."""
+    if net.ref is not None:  # the angle at i between its neighbours j and ref
+        return triple_angles(q_self[net.src], q[net.dst], q[net.ref], net.center)
     if q.shape[-1] == 2:
         th_i = _bearings(net, q_self)[net.src]
         th_j = _bearings(net, q)[net.dst]
@@ -78,6 +100,16 @@ def edge_angles(net: Network, q_self: jax.Array, q: jax.Array) -> jax.Array:
     return jax.vmap(angle_squared)(r_i, ref)
 
 
+def angle_factor(net: Network, ang: jax.Array, dim: int) -> jax.Array:
+    """β_3 per edge from ψ (2D) or ψ² (3D); 1 where the edge has no angle."""
+    if dim == 2:
+        two = net.span**2 - ang**2
+        beta3: Array = jnp.where(net.one_sided, ang * (net.span - ang), two)
+    else:
+        beta3 = net.span**2 - ang
+    return jnp.where(net.has_angle, beta3, 1.0)
+
+
 def edge_factors(net: Network, q_self: jax.Array, q: jax.Array) -> jax.Array:
     """(E, 3) factors: (5.1) ``[β_1, β_2, β_3]`` (β_3 = 1 without an angle), or (3.10) in
     column 0 and ones elsewhere."""
@@ -85,13 +117,7 @@ def edge_factors(net: Network, q_self: jax.Array, q: jax.Array) -> jax.Array:
     dist_sq = jnp.sum(diff**2, axis=-1)
     err_sq = jnp.sum((diff - net.offset) ** 2, axis=-1)
     dj = (net.d - jnp.linalg.norm(net.offset, axis=-1)) ** 2 - err_sq
-    ang = edge_angles(net, q_self, q)
-    if q.shape[-1] == 2:
-        two = net.span**2 - ang**2
-        beta3: Array = jnp.where(net.one_sided, ang * (net.span - ang), two)
-    else:
-        beta3 = net.span**2 - ang
-    beta3 = jnp.where(net.has_angle, beta3, 1.0)
+    beta3 = angle_factor(net, edge_angles(net, q_self, q), q.shape[-1])
     ones = jnp.ones_like(dj)
     ext = jnp.stack([net.d_max**2 - dist_sq, dist_sq - net.d_min**2, beta3], axis=1)
     return jnp.where(net.extended, ext, jnp.stack([dj, ones, ones], axis=1))
@@ -105,6 +131,15 @@ def agent_parts(net: Network, q_self: jax.Array, q: jax.Array) -> tuple[jax.Arra
     log_g = jax.ops.segment_sum(
         jnp.sum(jnp.log(edge_factors(net, q_self, q)), axis=1), net.src, num_segments=n
     )
+    if net.ref is not None:  # the angle at i is shared with j and ref: each keeps it too
+        dim = q.shape[-1]
+        for who, angles in (
+            (net.dst, triple_angles(q[net.src], q_self[net.dst], q[net.ref], net.center)),
+            (net.ref, triple_angles(q[net.src], q[net.dst], q_self[net.ref], net.center)),
+        ):
+            log_g = log_g + jax.ops.segment_sum(
+                jnp.log(angle_factor(net, angles, dim)), who, num_segments=n
+            )
     return gamma, log_g
 
 

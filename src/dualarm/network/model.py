@@ -5,7 +5,9 @@ in the agent's set N_i with a formation vector ``offset`` (c_ij of (3.9); zero: 
 a constraint: the distance-only (3.10) of Dimarogonas & Johansson (``constraint = "distance"``,
 bound ``d``) or the extended (5.1) (``constraint = "extended"``: ``d_min``, ``d_max`` and an
 optional angle span). Angles are measured about the hand, which holds still (it has no
-neighbours); ``angles`` picks (3.11) ``"sector"`` or (3.12) ``"relative"``. With
+neighbours); ``angles`` picks (3.11) ``"sector"`` or (3.12) ``"relative"`` — or
+``"neighbours"``: the angle at the agent between the edge's neighbour and a second one
+(``reference``), relative positions only, no hand needed. With
 ``neighbour_radius`` the edges are those of (3.10): every pair closer than it at t = 0.
 
 Validation rejects unknown names, self or repeated edges, keys of the other constraint kind, a
@@ -60,10 +62,18 @@ class NetworkEdge(StrictModel):
     axis: tuple[Coordinate, Coordinate, Coordinate] = (1.0, 0.0, 0.0)  # 3D: cone axis
     one_sided: Flag = False
     mutual: Flag = False  # also the edge neighbour → agent, with −offset
+    # angles = "neighbours": the second neighbour k of the angle at `agent` between
+    # `neighbour` and k (relative positions only)
+    reference: str | None = None
 
     def reverse(self) -> NetworkEdge:
-        """The edge neighbour → agent bounding the same relative position and angle."""
+        """The edge neighbour → agent bounding the same relative position and angle (an angle
+        at the agent between two neighbours is shared already: the reverse edge has none)."""
         offset = None if self.offset is None else [-c for c in self.offset]
+        if self.reference is not None:
+            update = {"agent": self.neighbour, "neighbour": self.agent, "offset": offset}
+            return self.model_copy(update=update | {"mutual": False, "span": None,
+                                                    "reference": None})  # fmt: skip
         # |θ_j − θ_i + θ_e| = |θ_i − θ_j − θ_e|; one-sided 0 ≤ θ_i − θ_j − θ_e ≤ dθ becomes
         # 0 ≤ θ_j − θ_i − (−θ_e − dθ) ≤ dθ
         center = -self.center - (self.span or 0.0) if self.one_sided else -self.center
@@ -78,7 +88,7 @@ class NetworkScenario(StrictModel):
     notes: str = ""
     law: Literal["gradient"] = "gradient"
     constraint: Literal["distance", "extended"] = "extended"
-    angles: Literal["sector", "relative"] = "sector"
+    angles: Literal["sector", "relative", "neighbours"] = "sector"
     connected: Flag = False
     neighbour_radius: Positive | None = None
     hand: NetworkHand | None = None
@@ -186,15 +196,39 @@ class NetworkScenario(StrictModel):
             raise ValueError(f'{where}.d_max: required by constraint = "extended" (5.1)')
         if e.d_min >= e.d_max:
             raise ValueError(f"{where}.d_min: must be smaller than d_max")
+        self._check_reference(where, e, names)
         if e.span is not None:
             if e.span >= math.pi:
                 raise ValueError(f"{where}.span: must be below pi")
-            if self.hand is None:
-                raise ValueError(f"{where}.span: angles are measured about the hand; add [hand]")
+            if self.hand is None and self.angles != "neighbours":
+                raise ValueError(
+                    f"{where}.span: angles are measured about the hand; add [hand], or "
+                    'set angles = "neighbours" and give the edge a reference neighbour'
+                )
             if self.dim == 3 and e.one_sided:
                 raise ValueError(f"{where}.one_sided: only 2D spans can be one-sided")
             if self.dim == 3 and np.linalg.norm(e.axis) == 0:
                 raise ValueError(f"{where}.axis: must not be zero")
+
+    def _check_reference(self, where: str, e: NetworkEdge, names: list[str]) -> None:
+        """Under angles = "neighbours" an angled edge names the angle's second neighbour."""
+        if self.angles != "neighbours":
+            if e.reference is not None:
+                raise ValueError(f'{where}.reference: belongs to angles = "neighbours"')
+            return
+        if e.span is None:
+            if e.reference is not None:
+                raise ValueError(f"{where}.reference: needs a span (the angle it bounds)")
+            return
+        if e.reference is None:
+            raise ValueError(
+                f"{where}.reference: an angle at {e.agent!r} needs its second neighbour "
+                '(angles = "neighbours": the angle between neighbour and reference)'
+            )
+        if e.reference not in names:
+            raise ValueError(f"{where}.reference: {e.reference!r} is not one of {names}")
+        if e.reference in (e.agent, e.neighbour):
+            raise ValueError(f"{where}.reference: must differ from the edge's agent and neighbour")
 
     def _check_connected(self) -> None:
         names = [a.name for a in self.agents]

@@ -28,7 +28,7 @@ def network_of(sc) -> Network:
         if sc.dim == 3:
             a = R0 @ (np.asarray(e.axis, float) / np.linalg.norm(e.axis))
         axes.append(a)
-    sector = [a.center if sc.angles == "sector" else 0.0 for a in sc.agents]
+    sector = [a.center if sc.angles == "sector" else 0.0 for a in sc.agents]  # θ_n,i of (3.11)
     has_neighbours = {e.agent for e in edges}
     gains = [sc.field.K if name in has_neighbours else 0.0 for name in names]
     hand_heading = sc.hand.heading if sc.hand else 0.0
@@ -50,7 +50,10 @@ def network_of(sc) -> Network:
         hand_heading=np.array(hand_heading),
         k=np.full(len(names), sc.field.k),
         K=np.array(gains, dtype=float),
-    )
+        ref=None if sc.angles != "neighbours" else np.array(
+            [names.index(e.reference or e.neighbour) for e in edges], dtype=np.int32
+        ),
+    )  # fmt: skip
     return jax.tree.map(jnp.asarray, net)
 
 
