@@ -83,6 +83,8 @@ class LoopSettings:
 
 
 KEYS = {f.name: f for f in fields(LoopSettings)}
+# the keys that name one of a few choices
+CHOICES = {"evaluate": EVALUATIONS, "controller": CONTROLLERS, "link_geometry": LINK_GEOMETRIES}
 RULES = {  # key: (lowest, highest, what the number is)
     "noise_position": (0.0, 0.05, "m"),
     "noise_heading": (0.0, 0.5, "rad"),
@@ -168,9 +170,9 @@ def parse_loop(items: list[str] | None, base: LoopSettings | None = None) -> Loo
             raise ScenarioError("--loop", f"{item!r}: write KEY=VALUE, e.g. rate_hz=250")
         if key not in KEYS:
             raise ScenarioError(f"--loop {key}", f"unknown key; one of {', '.join(KEYS)}")
-        if key == "evaluate":
-            if text not in EVALUATIONS:
-                raise ScenarioError("--loop evaluate", f"{text!r}: one of {', '.join(EVALUATIONS)}")
+        if key in CHOICES:
+            if text not in CHOICES[key]:
+                raise ScenarioError(f"--loop {key}", f"{text!r}: one of {', '.join(CHOICES[key])}")
             values[key] = text
             continue
         if key == "noslip" and text.strip().lower() == "auto":
@@ -178,20 +180,6 @@ def parse_loop(items: list[str] | None, base: LoopSettings | None = None) -> Loo
             continue
         if key == "noslip" and not text.strip().lstrip("-").isdigit():
             raise ScenarioError("--loop noslip", f"{text!r}: a whole number of iterations, or auto")
-        if key == "controller":
-            if text not in CONTROLLERS:
-                raise ScenarioError(
-                    "--loop controller", f"{text!r}: one of {', '.join(CONTROLLERS)}"
-                )
-            values[key] = text
-            continue
-        if key == "link_geometry":
-            if text not in LINK_GEOMETRIES:
-                raise ScenarioError(
-                    "--loop link_geometry", f"{text!r}: one of {', '.join(LINK_GEOMETRIES)}"
-                )
-            values[key] = text
-            continue
         if key == "record":
             if text.lower() not in ("true", "false", "1", "0"):
                 raise ScenarioError("--loop record", "must be true or false")
