@@ -16,7 +16,9 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
 
-from dualarm.fields.obstacles import CircleObstacle, circles_of
+from dualarm.fields.obstacles import AnyObstacle, CircleObstacle, circles_of, is_circle
+from dualarm.fields.shapes.box import Box
+from dualarm.fields.shapes.capsule import Capsule
 from dualarm.fingers.model import Finger, FingerField, FingerScenario
 from dualarm.names import Name
 from dualarm.scenario import Flag, Number, Positive, Scenario, SolverSettings, StrictModel
@@ -55,6 +57,26 @@ def hand_rotation(theta: np.ndarray, pitch: float, dim: int) -> np.ndarray:
     return rz @ ry
 
 
+GRASPABLE = ("circle", "box", "capsule")  # the shapes a grasp's object may have
+
+
+def in_hand_frame(obstacle: AnyObstacle, pose: np.ndarray) -> AnyObstacle:
+    """A planar box or capsule as it lies in the frame of a hand at ``pose`` (x, y, θ)."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    R = np.array([[c, -s], [s, c]])
+
+    def local(point) -> tuple[float, ...]:
+        return tuple(float(v) for v in R.T @ (np.asarray(point, float) - pose[:2]))
+
+    if isinstance(obstacle, Box):
+        return obstacle.model_copy(
+            update={"center": local(obstacle.center), "angle": obstacle.angle - float(pose[2])}
+        )
+    if isinstance(obstacle, Capsule):
+        return obstacle.model_copy(update={"a": local(obstacle.a), "b": local(obstacle.b)})
+    raise ValueError(f"a {obstacle.kind} is not a grasped object's shape")
+
+
 class GraspScenario(StrictModel):
     kind: Literal["grasp"]
     name: Name = "grasp"
@@ -82,10 +104,15 @@ class GraspScenario(StrictModel):
         if self.object not in {o.name for o in self.arms.obstacles}:
             raise ValueError(f"object: {self.object!r} is not an obstacle of [arms]")
         grasped = next(o for o in self.arms.obstacles if o.name == self.object)
-        if grasped.kind != "circle":
+        if grasped.kind not in GRASPABLE:
             raise ValueError(
-                f"object: {self.object!r} is a {grasped.kind}; the grasped object must be a "
-                "circle (other shapes may be further obstacles of [arms])"
+                f"object: {self.object!r} is a {grasped.kind}; the grasped object must be one "
+                f"of {', '.join(GRASPABLE)} (other shapes may be further obstacles of [arms])"
+            )
+        if grasped.kind != "circle" and self.hands[0].dim == 3:
+            raise ValueError(
+                f"object: {self.object!r} is a {grasped.kind}; 3D fingers close on a circle's "
+                "sphere only"
             )
         for i in range(len(self.hands)):
             try:
@@ -100,21 +127,31 @@ class GraspScenario(StrictModel):
         """The arms' solver (the command line's progress bar runs on its t_max)."""
         return self.arms.solver
 
-    def grasped_object(self) -> CircleObstacle:
-        """The obstacle of [arms] the fingers close around (a circle: checked on validation)."""
+    def grasped_object(self) -> AnyObstacle:
+        """The obstacle of [arms] the fingers close around (a circle, box or capsule)."""
+        return next(o for o in self.arms.obstacles if o.name == self.object)
+
+    def grasped_circle(self) -> CircleObstacle:
+        """The grasped object of 3D fingers (a circle, their sphere: checked on validation)."""
         return next(o for o in circles_of(self.arms.obstacles) if o.name == self.object)
 
     def finger_scenario(self, i: int, pose: np.ndarray | None = None) -> FingerScenario:
         """Hand i's fingers in its frame; with ``avoid_object`` and the hand's final ``pose``
-        (x, y, θ) the object joins their fields, placed where it lies in that frame."""
+        (x, y, θ) the object joins their fields, placed where it lies in that frame: a circle
+        as (5.1)'s object factor, a box or capsule as an obstacle of its shape."""
         hand = self.hands[i]
-        obj = None
+        obj, obstacles = None, []
         if self.avoid_object and pose is not None:
             o = self.grasped_object()
-            rel = np.append(np.asarray(o.center, float) - np.asarray(pose[:2], float), -hand.height)
-            rel = rel[: hand.dim]  # the object: a circle in 2D, a sphere about its centre in 3D
             R = hand_rotation(np.asarray(pose[2]), hand.pitch, hand.dim)
-            obj = {"center": (R.T @ rel).tolist(), "radius": o.radius}
+            if is_circle(o):
+                circle = self.grasped_circle()
+                rel = np.append(np.asarray(circle.center, float) - np.asarray(pose[:2], float),
+                                -hand.height)  # fmt: skip
+                rel = rel[: hand.dim]  # a circle in 2D, a sphere about its centre in 3D
+                obj = {"center": (R.T @ rel).tolist(), "radius": circle.radius}
+            else:
+                obstacles = [in_hand_frame(o, np.asarray(pose, float))]
         return FingerScenario(
             kind="fingers",
             name=f"{self.name}:{hand.agent}",
@@ -122,5 +159,6 @@ class GraspScenario(StrictModel):
             field=hand.field,
             fingers=hand.fingers,
             object=obj,
+            obstacles=obstacles,
             solver=self.finger_solver,
         )

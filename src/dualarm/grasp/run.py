@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from pydantic import ValidationError
 
 from dualarm.end_effectors.run import simulate_end_effectors
 from dualarm.errors import ScenarioError
+from dualarm.fields.obstacles import is_circle
 from dualarm.fingers.model import Finger
 from dualarm.fingers.run import CONSTRAINTS, FingerTrajectory, simulate_fingers
 from dualarm.grasp.model import GraspScenario, HandFingers, hand_rotation
@@ -20,14 +21,15 @@ from dualarm.solvers import REASONS
 if TYPE_CHECKING:
     import xarray as xr
 
-    from dualarm.fields.obstacles import CircleObstacle
+    from dualarm.fields.obstacles import AnyObstacle, CircleObstacle
 
 
-def _goal_inside(ft, finger: Finger) -> bool:
-    """Whether the finger's goal lies inside the object as placed in its hand's field."""
-    axes = [str(a) for a in ft.data.axis.values]
-    c = np.array([ft.data.attrs[f"object_center_{a}"] for a in axes])
-    return bool(np.linalg.norm(np.asarray(finger.goal) - c) < ft.data.attrs["object_radius"])
+def _goal_inside(fsc, finger: Finger) -> bool:
+    """Whether the finger's goal lies inside the object as placed in its hand's field (the
+    circle's object factor, or the obstacle of a box's or capsule's shape)."""
+    if fsc.object is not None:
+        return fsc.object.gap(finger.goal) < 0
+    return any(bool(o.contains(finger.goal)) for o in fsc.obstacles)
 
 
 def simulate_grasp(
@@ -39,6 +41,7 @@ def simulate_grasp(
         scenario.arms, law=law, solver=solver, theta_nh=theta_nh, progress=progress
     )
     obstacle = scenario.grasped_object()
+    centre, reach = obstacle.bounding_circle()
     finger_runs = _finger_runs(scenario, arms.data.isel(time=-1))
     arm_data, t_close = _hands_held(arms.data, finger_runs, scenario.finger_solver.record_dt)
     dim = scenario.hands[0].dim
@@ -49,9 +52,10 @@ def simulate_grasp(
         scenario=scenario.name,
         description=scenario.description,
         grasp_toml=scenario_to_toml(scenario),
-        object_x=float(obstacle.center[0]),
-        object_y=float(obstacle.center[1]),
-        object_radius=float(obstacle.radius),
+        # where the object is and how large (a circle holding it): figures zoom on it
+        object_x=float(centre[0]),
+        object_y=float(centre[1]),
+        object_radius=float(reach),
         grip_distance=float(scenario.grip_distance),
         finger_steps=sum(int(ft.data.attrs["steps"]) for ft in finger_runs),
         finger_rejected_steps=sum(int(ft.data.attrs["rejected_steps"]) for ft in finger_runs),
@@ -72,7 +76,9 @@ def _finger_runs(scenario: GraspScenario, final: xr.Dataset) -> list[FingerTraje
             err = format_validation_error(exc)
             detail = str(err).partition(": ")[2]
             raise ScenarioError(f"hands.{i}.{err.field}", f"{detail} (object avoidance)") from None
-        finger_runs.append(simulate_fingers(fsc))
+        run = simulate_fingers(fsc)
+        run.data.attrs["goal_inside"] = [int(_goal_inside(fsc, f)) for f in fsc.fingers]
+        finger_runs.append(run)
     return finger_runs
 
 
@@ -130,7 +136,7 @@ def _finger_tracks(
             tracks.worlds.append(_world_position(pose, hand, off_t, dim))
             tracks.margins.append(mar_t)
             tracks.goals.append(np.asarray(f.goal, float))
-            inside = bool(ft.data.attrs.get("object_avoided")) and _goal_inside(ft, f)
+            inside = bool(np.ravel(ft.data.attrs["goal_inside"])[hand.fingers.index(f)])
             tracks.inside.append(inside)
             tracks.speeds.append(
                 float(np.linalg.norm(off[-1] - off[-2]) / (tf[-1] - tf[-2])) if len(tf) > 1 else 0.0
@@ -153,19 +159,23 @@ def _world_position(
 def _with_fingers(
     arm_data: xr.Dataset,
     tracks: _FingerTracks,
-    obstacle: CircleObstacle,
+    obstacle: AnyObstacle,
     dim: int,
     first_run: FingerTrajectory,
 ) -> xr.Dataset:
     """The arms' data with the fingers' columns and coordinates (the gap: to the object)."""
     world = np.stack(tracks.worlds, axis=1)
-    centre = np.append(np.asarray(obstacle.center, float), 0.0)[:dim]
-    gap = np.linalg.norm(world - centre, axis=-1)
+    if is_circle(obstacle):  # a sphere about the circle's centre in 3D
+        circle = cast("CircleObstacle", obstacle)
+        centre = np.append(np.asarray(circle.center, float), 0.0)[:dim]
+        gap = np.linalg.norm(world - centre, axis=-1) - circle.radius
+    else:  # a box or capsule (planar fingers)
+        gap = obstacle.clearance(world)
     return arm_data.assign(
         finger_offset=(("time", "finger", "axis"), np.stack(tracks.offsets, axis=1)),
         finger_position=(("time", "finger", "axis"), world),
         finger_margin=(("time", "finger", "constraint"), np.stack(tracks.margins, axis=1)),
-        finger_gap=(("time", "finger"), gap - obstacle.radius),
+        finger_gap=(("time", "finger"), gap),
         finger_goal=(("finger", "axis"), np.stack(tracks.goals)),
         finger_hand=(("finger",), np.array(tracks.hands)),
         finger_goal_inside=(("finger",), np.array(tracks.inside)),

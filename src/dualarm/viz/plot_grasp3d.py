@@ -38,7 +38,7 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
 
     d = traj.data
     sc = GraspScenario.model_validate(tomllib.loads(d.attrs["grasp_toml"]))
-    obstacle = sc.grasped_object()
+    obstacle = sc.grasped_circle()
     centre = np.array([*obstacle.center, 0.0])
     fig = plt.figure(figsize=(15, 5.6))
     grid = fig.add_gridspec(2, 3, width_ratios=[1.25, 1.1, 0.9])

@@ -1,0 +1,51 @@
+"""Grasping a box or a bar (issue 27, item 1, the kinematic grasp): the object joins each hand's
+finger fields as an obstacle of its own shape; the fingertips stop on its face and never enter
+it; 3D fingers keep to a circle's sphere."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dualarm.errors import ScenarioError
+from dualarm.scenario_files import load_raw
+from dualarm.scenario_kind import load_scenario
+from dualarm.simulation import simulate
+
+
+def _held(raw):
+    traj = simulate(load_scenario(raw))
+    s = traj.summary()
+    sc = load_scenario(raw)
+    obstacle = sc.grasped_object()
+    world = traj.data.finger_position.values  # (T, fingers, 2)
+    # the recorded gap is the shape's own clearance, recomputed here from the world positions
+    np.testing.assert_allclose(traj.data.finger_gap.values, obstacle.clearance(world), atol=1e-12)
+    return s
+
+
+def test_the_box_is_grasped_on_its_end_faces():
+    s = _held(load_raw("grasp_box"))
+    assert s["grasp"]["held"], s["grasp"]
+    for f in s["fingers"]:
+        assert f["goal_inside_object"] and 0 < f["gap_to_object"] <= 0.005
+        assert f["min_margin"]["object"] > 0
+
+
+@pytest.mark.slow  # a second grasp run (≈ 5 s): the box's is in the default run
+def test_a_bar_on_its_side_is_grasped_at_its_caps():
+    raw = load_raw("grasp_box")
+    raw["arms"]["obstacles"][0] = {
+        "name": "object", "shape": "capsule", "a": [-0.04, 0.0], "b": [0.04, 0.0], "radius": 0.06,
+    }  # fmt: skip
+    s = _held(raw)
+    assert s["grasp"]["held"], s["grasp"]
+
+
+def test_3d_fingers_need_a_circle():
+    raw = load_raw("grasp3d")
+    obstacle = next(o for o in raw["arms"]["obstacles"] if o["name"] == raw["object"])
+    obstacle.update({"shape": "box", "size": [0.2, 0.12]})
+    del obstacle["radius"]
+    with pytest.raises(ScenarioError, match="3D fingers close on a circle"):
+        load_scenario(raw)
