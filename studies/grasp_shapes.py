@@ -1,7 +1,7 @@
 """Grasping a box and a bar from random end-effector starts (issue 27, item 1, the kinematic
 grasp): `grasp_box`, and the same with the object a capsule (a bar on its side).
 
-    python studies/grasp_shapes.py [--starts 100] [--seed 1] [--workers 2] [--out FILE.json]
+    python studies/grasp_shapes.py [--starts 1000] [--seed 1] [--workers 2] [--out FILE.json]
 
 Each start draws both hands' poses as `dualarm sweep --random-starts` does for the arms'
 scenario (uniform in its box, any heading, clear of the object and each other), keeps every
@@ -61,7 +61,7 @@ def one(args: tuple[dict, dict]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--starts", type=int, default=100)
+    parser.add_argument("--starts", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=RESULTS / "grasp_shapes.json")
