@@ -1,5 +1,6 @@
 """Grasping a box and a bar from random end-effector starts (issue 27, item 1, the kinematic
-grasp): `grasp_box`, and the same with the object a capsule (a bar on its side).
+grasp): `grasp_box` and `grasp_bar` (a capsule on its side), and the thesis's disc with the same
+hands.
 
     python studies/grasp_shapes.py [--starts 1000] [--seed 1] [--workers 2] [--out FILE.json]
 
@@ -22,15 +23,12 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "results"
-BAR = {"name": "object", "shape": "capsule", "a": [-0.04, 0.0], "b": [0.04, 0.0], "radius": 0.06}
 
 
 def objects() -> dict[str, dict]:
     from dualarm.scenario_files import load_raw
 
-    box = load_raw("grasp_box")
-    bar = copy.deepcopy(box)
-    bar["arms"]["obstacles"][0] = dict(BAR)
+    box, bar = load_raw("grasp_box"), load_raw("grasp_bar")
     disc = copy.deepcopy(box)  # the thesis's disc, under the same law
     disc["arms"]["obstacles"][0] = {"name": "object", "center": [0.0, 0.0], "radius": 0.1}
     return {"box": box, "bar": bar, "disc": disc}

@@ -34,11 +34,7 @@ def test_the_box_is_grasped_on_its_end_faces():
 
 @pytest.mark.slow  # a second grasp run (≈ 5 s): the box's is in the default run
 def test_a_bar_on_its_side_is_grasped_at_its_caps():
-    raw = load_raw("grasp_box")
-    raw["arms"]["obstacles"][0] = {
-        "name": "object", "shape": "capsule", "a": [-0.04, 0.0], "b": [0.04, 0.0], "radius": 0.06,
-    }  # fmt: skip
-    s = _held(raw)
+    s = _held(load_raw("grasp_bar"))
     assert s["grasp"]["held"], s["grasp"]
 
 
