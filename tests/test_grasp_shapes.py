@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dualarm.errors import ScenarioError
 from dualarm.scenario_files import load_raw
@@ -45,3 +47,29 @@ def test_3d_fingers_need_a_circle():
     del obstacle["radius"]
     with pytest.raises(ScenarioError, match="3D fingers close on a circle"):
         load_scenario(raw)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    x=st.floats(-1, 1), y=st.floats(-1, 1), theta=st.floats(-np.pi, np.pi),
+    px=st.floats(-0.5, 0.5), py=st.floats(-0.5, 0.5), shape=st.sampled_from(["box", "capsule"]),
+)  # fmt: skip
+def test_the_object_in_a_hand_frame_is_the_same_object(x, y, theta, px, py, shape):
+    """A point's clearance to the object placed in a hand's frame is the world point's
+    clearance to the object (boxes turned, capsules moved end by end)."""
+    from dualarm.fields.shapes.box import Box
+    from dualarm.fields.shapes.capsule import Capsule
+    from dualarm.grasp.model import in_hand_frame
+
+    obstacle = (
+        Box(name="o", shape="box", center=(0.1, -0.05), size=(0.2, 0.12), angle=0.3, radius=0.01)
+        if shape == "box"
+        else Capsule(name="o", shape="capsule", a=(-0.04, 0.02), b=(0.06, -0.03), radius=0.05)
+    )
+    pose = np.array([x, y, theta])
+    local = in_hand_frame(obstacle, pose)
+    c, s = np.cos(theta), np.sin(theta)
+    point = np.array([px, py])  # in the hand's frame
+    world = pose[:2] + np.array([[c, -s], [s, c]]) @ point
+    expected = float(obstacle.clearance(world))
+    assert float(local.clearance(point)) == pytest.approx(expected, abs=1e-12)
