@@ -98,7 +98,13 @@ def test_the_qp_solution_is_the_direct_one(rows, z_nom, box):
         assert status[0] == cbf_qp.STOPPED and np.all(z[0] == 0.0)
         return
     assert status[0] == cbf_qp.FILTERED
-    np.testing.assert_allclose(z[0], ref, atol=1e-8)
+    # the same optimum: the objective is strictly convex, but where two rows are nearly
+    # parallel the enumeration may gain 1e-15 by using its feasibility tolerance, which moves
+    # its point by up to 1e-7 (rows 6e-8 rad apart: Hypothesis found one); DAQP's point must
+    # be as good and feasible
+    cost, best = np.sum((z[0] - z_nom) ** 2), np.sum((ref - z_nom) ** 2)
+    assert cost <= best + 1e-9 * (1.0 + best)
+    np.testing.assert_allclose(z[0], ref, atol=1e-6)
     assert np.all(A @ z[0] >= b - 1e-9)
     assert np.all(z[0] >= lb - 1e-12) and np.all(z[0] <= ub + 1e-12)
 
