@@ -57,6 +57,7 @@ def test_each_angle_is_in_all_three_fingers_fields():
             assert grad[i, axis] == pytest.approx(fd, rel=1e-5, abs=1e-9)
 
 
+@pytest.mark.slow  # a batch kernel of its own (≈ 5 s cold); the 1000-start study is committed
 def test_fingers_keep_every_margin_from_random_starts():
     """32 random feasible starts (studies/fingers_without_centre.py runs 1000): every run
     converges to the formation and no margin reaches 0."""

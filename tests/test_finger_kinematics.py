@@ -77,6 +77,7 @@ def test_the_elbow_angle_has_its_derivative():
         assert exact == pytest.approx(fd, rel=1e-6)
 
 
+@pytest.mark.slow  # a batch kernel of its own (≈ 5 s cold); the 1000-start study is committed
 def test_fingers_stay_inside_and_arrive_from_random_starts():
     """32 starts drawn over the joints' limits (studies/finger_workspaces.py, which runs
     1000): every run converges and no margin ever reaches 0."""
