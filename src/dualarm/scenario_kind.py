@@ -46,6 +46,7 @@ class ScenarioKind:
     # options of simulate() the kind's runs take (others must be left at None / "auto")
     options: tuple[str, ...] = ()
     sweepable: bool = False
+    draws_starts: bool = False  # its sweeps' random starts come from :meth:`random_starts`
 
     # ------------------------------------------------------------------ scenarios
     def expand(self, raw: dict[str, Any]) -> dict[str, Any]:
@@ -167,10 +168,16 @@ class ScenarioKind:
             raise ScenarioError(
                 "--evaluation", f"applies to end-effector scenarios, not to {self.name}"
             )
-        if random_starts is not None:
+        if random_starts is not None and not self.draws_starts:
             raise ScenarioError(
                 "--random-starts", f"draws end-effector starts; not for {self.name}"
             )
+
+    def random_starts(self, scenario: Any, count: int, seed: int) -> list[dict[str, Any]] | None:
+        """``count`` rows of overrides, each a random feasible start, for a kind that draws its
+        own (:attr:`draws_starts`; :meth:`check_sweep` then admits them); None: the sweep draws
+        end-effector starts (:func:`dualarm.sweep.axes.random_starts`)."""
+        return None
 
     def sweep_rows(
         self, scenarios: list, chunk_size: int, law: str | None, options: Mapping[str, Any]

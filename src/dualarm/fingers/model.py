@@ -129,6 +129,9 @@ class Finger(StrictModel):
     one_sided: Flag = False
     expect: Literal["reach", "boundary"] = "reach"
     kinematics: FingerKinematics | None = None  # a two-link finger (2D): its reachable set
+    heading: Number | None = (
+        None  # a unicycle fingertip's start heading θ (hand frame); 0 if left out
+    )
 
     @field_validator("span")
     @classmethod
@@ -211,12 +214,32 @@ class FingerField(StrictModel):
     K: Positive = 1e-4
 
 
+class UnicycleFingers(StrictModel):
+    """How a unicycle fingertip (``agent = "unicycle"``) turns; its forward speed is (5.3)'s
+    velocity projected on its heading, ``v = −K ∇φ_i·h(θ)``, with ``field.K``.
+
+    ``ω = K_omega · e · s²/(s² + still_speed²)``: ``e`` the angle from the heading to −∇φ_i
+    (with ``reverse``, to the nearer end of that line, so the tip may back down φ_i), ``s`` the
+    holonomic speed ``K‖∇φ_i‖`` (m/s), which fades the turning where −∇φ_i has no direction."""
+
+    K_omega: Positive = 20.0  # rad/s per rad of heading error
+    reverse: Flag = True
+    still_speed: Positive = 1e-6  # m/s
+
+
 class FingerScenario(StrictModel):
     kind: Literal["fingers"]
     name: Name = "fingers"
     description: str = ""
     notes: str = ""
     law: Literal["gradient"] = "gradient"
+    # each fingertip a single integrator (3.7), or a planar unicycle (x, y, θ) driven by the same
+    # φ_i ([unicycle]); left out of a saved scenario at its default, so holonomic files stay as
+    # they were
+    agent: Literal["holonomic", "unicycle"] = Field(
+        "holonomic", exclude_if=lambda v: v == "holonomic"
+    )
+    unicycle: UnicycleFingers | None = None
     hand: Hand
     field: FingerField = FingerField()
     fingers: list[Finger] = Field(min_length=1)
@@ -235,6 +258,7 @@ class FingerScenario(StrictModel):
         if len(set(names)) != len(names):
             raise ValueError("fingers: names must be unique")
         self._obstacles_are_valid(dim)
+        self._agent_is_valid(dim)
         for i, f in enumerate(self.fingers):
             for key in ("start", "goal"):
                 if len(getattr(f, key)) != dim:
@@ -279,6 +303,30 @@ class FingerScenario(StrictModel):
                     'move it inside or set expect = "boundary"'
                 )
         return self
+
+    @property
+    def unicycle_gains(self) -> UnicycleFingers:
+        """The unicycles' turning (its defaults where ``[unicycle]`` is left out)."""
+        return self.unicycle or UnicycleFingers()
+
+    def _agent_is_valid(self, dim: int) -> None:
+        """A unicycle fingertip is planar; headings and [unicycle] only with unicycles."""
+        if self.agent == "holonomic":
+            if self.unicycle is not None:
+                raise ValueError(
+                    'unicycle: applies only with agent = "unicycle"; set it or drop the table'
+                )
+            for i, f in enumerate(self.fingers):
+                if f.heading is not None:
+                    raise ValueError(
+                        f"fingers.{i}.heading: a holonomic fingertip has no heading; "
+                        'set agent = "unicycle" or leave it out'
+                    )
+        elif dim != 2:
+            raise ValueError(
+                f"agent: a unicycle fingertip moves in its hand's plane, but the hand is {dim}D; "
+                'give 2D positions or use agent = "holonomic" for 3D fingers'
+            )
 
     def _obstacles_are_valid(self, dim: int) -> None:
         """Obstacles of the hand's dimension, with unique names, pairwise disjoint (2D)."""

@@ -12,6 +12,7 @@ import numpy as np
 import xarray as xr
 
 from dualarm import executables
+from dualarm.angles import wrap_angle_np
 from dualarm.arrays import Array
 from dualarm.driver import drive, padded_rows, record_rows, segment_plan
 from dualarm.errors import ScenarioError
@@ -25,6 +26,7 @@ from dualarm.fields.holonomic import (
 from dualarm.fields.obstacles import ShapeSet, shape_clearances, shape_factors
 from dualarm.fingers.model import FingerScenario
 from dualarm.laws.gradient import finger_velocities
+from dualarm.laws.unicycle_fingers import UnicycleGains, unicycle_rates
 from dualarm.rows import pad_rows, stack_trees
 from dualarm.scenario_files import scenario_to_toml
 from dualarm.solvers import REASONS, StepControl, integrate
@@ -55,6 +57,28 @@ def finger_system(sc: FingerScenario) -> FingerSystem:
             links=finger_links(fs),
         ),
     )
+
+
+def unicycle_gains(sc: FingerScenario) -> UnicycleGains:
+    """The unicycle fingertips' turning gains as per-finger arrays."""
+    g, n = sc.unicycle_gains, len(sc.fingers)
+    return jax.tree.map(
+        jnp.asarray,
+        UnicycleGains(
+            K_omega=np.full(n, g.K_omega),
+            still_speed=np.full(n, g.still_speed),
+            reverse=np.full(n, g.reverse),
+        ),
+    )
+
+
+def initial_state(sc: FingerScenario) -> np.ndarray:
+    """(F, d) start offsets or, for unicycles, (F, 3) rows (x, y, θ)."""
+    r0 = np.array([f.start for f in sc.fingers], dtype=float)
+    if sc.agent == "holonomic":
+        return r0
+    theta = np.array([f.heading or 0.0 for f in sc.fingers], dtype=float)
+    return np.column_stack([r0, theta])
 
 
 def finger_links(fingers) -> np.ndarray | None:
@@ -137,6 +161,50 @@ def finger_segment_runner(max_records: int):
     return jax.jit(run)
 
 
+@functools.lru_cache(maxsize=16)
+def unicycle_segment_runner(max_records: int):
+    """:func:`finger_segment_runner` for unicycle fingertips, states (F, 3) = (x, y, θ):
+    ``run(fs, gains, y0, control, t0, t_end, dt0, position_tol)``; the feasible set, the
+    monitor and the stop rule read the positions alone (the heading at the goal is free)."""
+
+    def run(fs, gains, y0, control, t0, t_end, dt0, position_tol):
+        def stop(y):
+            return jnp.all(jnp.linalg.norm(y[:, :2] - fs.goal, axis=1) <= position_tol)
+
+        return integrate(
+            lambda y: unicycle_rates(fs, gains, y),
+            y0,
+            control,
+            t0=t0,
+            t_end=t_end,
+            dt0=dt0,
+            method="rk4",
+            max_records=max_records,
+            stop=stop,
+            feasible=lambda y: jnp.all(constraint_factor_table(fs, y[:, :2]) > 0),
+            monitor=lambda y: jnp.min(margins(fs, y[:, :2]), axis=0),
+        )
+
+    return jax.jit(run)
+
+
+def segment_call(sc: FingerScenario, fs: FingerSystem, max_records: int):
+    """``call(y, budget, t0, t_end, dt, context)`` of one segment of ``sc``'s fingers."""
+    tol = np.array(sc.stop.position_tol)
+    head: tuple[Any, ...]  # the runner's leading arguments: the system (and the gains)
+    if sc.agent == "unicycle":
+        runner = unicycle_segment_runner(max_records)
+        name, head = "unicycle-finger-segment", (fs, unicycle_gains(sc))
+    else:
+        runner = finger_segment_runner(max_records)
+        name, head = "finger-segment", (fs,)
+
+    def call(y, budget, t0, t_end, dt, context):
+        return executables.call(name, runner, (max_records,), *head, y, budget, t0, t_end, dt, tol)
+
+    return call
+
+
 @jax.jit
 def _diagnostics(fs: FingerSystem, states: jax.Array):
     """φ_i and the margins over the whole record buffer (one shape: one compile)."""
@@ -176,25 +244,19 @@ def margin_run_summary(traj: RunRecord, kind: str) -> dict[str, Any]:
 
 
 def simulate_fingers(sc: FingerScenario, progress=None) -> FingerTrajectory:
-    """The fingers of one hand under (5.3), through the driver every kind shares."""
+    """The fingers of one hand under (5.3) — holonomic, or unicycles descending the same φ_i —
+    through the driver every kind shares."""
     fs = finger_system(sc)
     s = sc.solver
     control = StepControl.from_settings(s)
     plan = segment_plan(s, progress)
-    runner = finger_segment_runner(plan.max_records)
-    tol = np.array(sc.stop.position_tol)
-
-    def call(r, budget, t0, t_end, dt, context):
-        return executables.call(
-            "finger-segment", runner, (plan.max_records,), fs, r, budget, t0, t_end, dt, tol
-        )
-
-    r0 = np.array([f.start for f in sc.fingers], dtype=float)
-    run = drive(call, r0, control, s, plan, progress)
+    call = segment_call(sc, fs, plan.max_records)
+    run = drive(call, initial_state(sc), control, s, plan, progress)
     n = len(run.times)
-    states = padded_rows(run.states, record_rows(s))  # one diagnostics compile per shape
+    dim = sc.hand.dim
+    states = padded_rows(run.states[..., :dim], record_rows(s))  # one compile per shape
     phi, marg = (np.asarray(a)[:n] for a in _diagnostics(fs, jnp.asarray(states)))
-    offsets = run.states
+    offsets = run.states[..., :dim]
     R0 = sc.hand.rotation()
     world = np.asarray(sc.hand.position) + offsets @ R0.T
     return FingerTrajectory.build(
@@ -208,6 +270,7 @@ def simulate_fingers(sc: FingerScenario, progress=None) -> FingerTrajectory:
         run.steps,
         run.wall_s,
         rejected=run.rejected,
+        heading=run.states[..., dim] if sc.agent == "unicycle" else None,
     )
 
 
@@ -221,12 +284,27 @@ class FingerTrajectory(RunRecord):
         return np.sqrt(((d.offset - d.goal) ** 2).sum("axis")).rename("position_error")
 
     def heading_error(self) -> xr.DataArray:
+        if "heading" in self.data:
+            raise ScenarioError("heading_error", "a unicycle fingertip's goal sets no heading")
         raise ScenarioError("heading_error", "fingertips are holonomic points: no heading")
 
     @classmethod
     def build(
-        cls, sc, times, offsets, world, phi, marg, reason, steps, wall, rejected: int = 0
+        cls,
+        sc,
+        times,
+        offsets,
+        world,
+        phi,
+        marg,
+        reason,
+        steps,
+        wall,
+        rejected: int = 0,
+        heading: np.ndarray | None = None,
     ) -> FingerTrajectory:
+        """The run's Dataset; ``heading`` (time, finger): unicycle fingertips' θ in the hand
+        frame, unwrapped (absent for holonomic ones, whose files stay as they were)."""
         dim = offsets.shape[-1]
         axes = ["x", "y", "z"][:dim]
         names = [f.name for f in sc.fingers]
@@ -262,6 +340,10 @@ class FingerTrajectory(RunRecord):
                 "object_avoided": int(sc.object is not None),
             },
         )
+        if heading is not None:
+            data["heading"] = (("time", "finger"), heading)
+            data.attrs["agent"] = "unicycle"
+            data.attrs["law"] = "unicycle: (5.3) projected on the heading"
         if sc.object is not None:
             for axis, value in zip(axes, sc.object.center, strict=True):
                 data.attrs[f"object_center_{axis}"] = float(value)
@@ -303,6 +385,8 @@ class FingerTrajectory(RunRecord):
                     "final_margin": {c: float(m) for c, m in zip(kinds, final_margin, strict=True)},
                 }
             )
+            if "heading" in d:  # wrapped, in the hand frame
+                fingers[-1]["final_heading"] = float(wrap_angle_np(last.heading.values[j]))
         return {**margin_run_summary(self, "fingers"), "agents": fingers}
 
     def _finger_table(self) -> list[dict]:
@@ -331,24 +415,40 @@ def batched_finger_runner():
     return jax.jit(jax.vmap(finger_segment_runner(2)))
 
 
+@functools.lru_cache(maxsize=8)
+def batched_unicycle_runner():
+    """:func:`unicycle_segment_runner` ``vmap``-ped over runs, final state only."""
+    return jax.jit(jax.vmap(unicycle_segment_runner(2)))
+
+
 def run_finger_rows(scenarios: list, chunk_size: int) -> dict[str, np.ndarray]:
-    """A sweep chunk of finger rows (None: invalid) as one batch, padded to ``chunk_size``."""
+    """A sweep chunk of finger rows (None: invalid) as one batch, padded to ``chunk_size``;
+    unicycle rows add ``final_heading`` (runs, F), wrapped, in the hand frame."""
 
     first = next(s for s in scenarios if s is not None)
-    shape = (len(first.fingers), first.hand.dim)
+    shape = (len(first.fingers), first.hand.dim, first.agent)
     for i, s in enumerate(scenarios):
-        if s is not None and (len(s.fingers), s.hand.dim) != shape:
-            raise ScenarioError("--vary", f"row {i} changes the number of fingers or the dimension")
+        if s is not None and (len(s.fingers), s.hand.dim, s.agent) != shape:
+            raise ScenarioError(
+                "--vary", f"row {i} changes the number of fingers, the dimension or the agent"
+            )
     padded = pad_rows(scenarios, chunk_size)
     systems = stack_trees([jax.tree.map(np.asarray, finger_system(s)) for s in padded])
-    r0 = np.stack([np.array([f.start for f in s.fingers], dtype=float) for s in padded])
+    y0 = np.stack([initial_state(s) for s in padded])
     tol = np.array([s.stop.position_tol for s in padded])
     control = StepControl.stacked([(s.solver, None) for s in padded])
     zero = np.zeros(len(padded))
-    out = batched_finger_runner()(systems, r0, control, zero, control.t_max, control.dt, tol)
-    final = np.asarray(out.y_final)
-    final_margins = np.asarray(jax.vmap(margins)(systems, out.y_final))
-    return {
+    if first.agent == "unicycle":
+        gains = stack_trees([jax.tree.map(np.asarray, unicycle_gains(s)) for s in padded])
+        out = batched_unicycle_runner()(
+            systems, gains, y0, control, zero, control.t_max, control.dt, tol
+        )
+    else:
+        out = batched_finger_runner()(systems, y0, control, zero, control.t_max, control.dt, tol)
+    dim = first.hand.dim
+    final = np.asarray(out.y_final)[..., :dim]
+    final_margins = np.asarray(jax.vmap(margins)(systems, jnp.asarray(final)))
+    rows = {
         "status": np.asarray(out.status),
         "t_final": np.asarray(out.t_final),
         "steps": np.asarray(out.steps),
@@ -357,3 +457,6 @@ def run_finger_rows(scenarios: list, chunk_size: int) -> dict[str, np.ndarray]:
         "final_margin": final_margins.min(axis=1),  # (runs, 3) at the end
         "final": final,
     }
+    if first.agent == "unicycle":
+        rows["final_heading"] = wrap_angle_np(np.asarray(out.y_final)[..., dim])
+    return rows

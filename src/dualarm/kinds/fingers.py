@@ -8,6 +8,7 @@ from typing import Any
 
 from dualarm.fingers.model import FingerScenario
 from dualarm.fingers.run import CONSTRAINTS, FingerTrajectory, run_finger_rows, simulate_fingers
+from dualarm.fingers.starts import random_finger_starts
 from dualarm.run_summary import run_summary_lines
 from dualarm.scenario_kind import ScenarioKind, SweepColumns, register_kind
 
@@ -17,6 +18,7 @@ class Fingers(ScenarioKind):
     model = FingerScenario
     required_variables = ("position", "V")
     sweepable = True
+    draws_starts = True
 
     def bodies(self, scenario: FingerScenario) -> tuple[int, int]:
         return len(scenario.fingers), len(scenario.obstacles)
@@ -30,6 +32,9 @@ class Fingers(ScenarioKind):
     def trajectory_class(self) -> type[FingerTrajectory]:
         return FingerTrajectory
 
+    def random_starts(self, scenario: FingerScenario, count: int, seed: int) -> list[dict]:
+        return random_finger_starts(scenario, count, seed)
+
     def sweep_rows(self, scenarios, chunk_size, law, options):
         return run_finger_rows(scenarios, chunk_size)
 
@@ -40,6 +45,8 @@ class Fingers(ScenarioKind):
             "final_margin": (("run", "constraint"), column("final_margin", (3,))),
             "final": (("run", "finger", "coord"), column("final", (len(names), base.hand.dim))),
         }
+        if base.agent == "unicycle":
+            variables["final_heading"] = (("run", "finger"), column("final_heading", (len(names),)))
         coords = {"finger": names, "constraint": list(CONSTRAINTS)}
         return SweepColumns("finger", names, variables, coords)
 

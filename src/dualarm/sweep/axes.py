@@ -90,6 +90,16 @@ def grid_rows(axes: list[Axis], extra: list[dict[str, Any]] | None = None) -> li
     return rows
 
 
+def check_random_starts(count: int, seed: int) -> None:
+    """Refuse a start count or seed no draw takes (any kind's)."""
+    if count < 1:
+        raise ScenarioError("--random-starts", f"must be ≥ 1, got {count}")
+    if not 0 <= seed < 2**63:
+        raise ScenarioError("--seed", f"must be a whole number from 0 to 2^63 − 1, got {seed}")
+    if count > MAX_RUNS:
+        raise ScenarioError("--random-starts", f"must be ≤ {MAX_RUNS}, got {count}")
+
+
 def random_starts(scenario: Any, count: int, seed: int, *, margin: float = 0.01) -> list[dict]:
     """``count`` rows, each a random feasible start (x, y, θ) for every agent.
 
@@ -97,12 +107,7 @@ def random_starts(scenario: Any, count: int, seed: int, *, margin: float = 0.01)
     a quarter of its span on each side), headings uniform in [−π, π); a draw that puts an agent
     within ``margin`` (m) of an obstacle or another agent is redrawn.
     """
-    if count < 1:
-        raise ScenarioError("--random-starts", f"must be ≥ 1, got {count}")
-    if not 0 <= seed < 2**63:
-        raise ScenarioError("--seed", f"must be a whole number from 0 to 2^63 − 1, got {seed}")
-    if count > MAX_RUNS:
-        raise ScenarioError("--random-starts", f"must be ≤ {MAX_RUNS}, got {count}")
+    check_random_starts(count, seed)
     agents = scenario.agents
     pts: list[Any] | np.ndarray  # the box's corner points, then as one array
     pts = [a.start[:2] for a in agents] + [a.goal[:2] for a in agents if a.goal is not None]

@@ -20,7 +20,7 @@ from dualarm.laws.registry import Law, law_name_of
 from dualarm.plugins import plugin_files
 from dualarm.scenario_files import apply_overrides, load_raw
 from dualarm.scenario_kind import ScenarioKind, build_scenario, kind_of, load_scenario
-from dualarm.sweep.axes import Axis, grid_rows, parse_axis, random_starts
+from dualarm.sweep.axes import Axis, check_random_starts, grid_rows, parse_axis, random_starts
 from dualarm.sweep.chunks import INVALID, ChunkTask
 from dualarm.sweep.executors import chunked, run_in_process, run_on_dask
 from dualarm.sweep.result import REASON_NAMES, SweepResult
@@ -148,7 +148,10 @@ def _planned_rows(
     check_size(work, yes)
     extra = None
     if random_start_count is not None:
-        extra = random_starts(base, random_start_count, seed)
+        check_random_starts(random_start_count, seed)
+        extra = kind.random_starts(base, random_start_count, seed)
+        if extra is None:
+            extra = random_starts(base, random_start_count, seed)
     rows = grid_rows(axes, extra)
     for key in rows[0]:  # an unknown key fails the same way in every row: say so once
         _check_key(base_raw, key, rows[0][key])

@@ -37,6 +37,22 @@ def draw_hand_arrow(ax, position, heading: float, length: float) -> None:
     )
 
 
+def draw_headings(ax, points: np.ndarray, theta: np.ndarray, length: float, colour: str) -> None:
+    """Unicycle fingertips' headings: an arrow of ``length`` from each point (world axes)."""
+    ax.quiver(
+        points[:, 0],
+        points[:, 1],
+        length * np.cos(theta),
+        length * np.sin(theta),
+        color=colour,
+        angles="xy",
+        scale_units="xy",
+        scale=1,
+        width=0.004,
+        zorder=3,
+    )
+
+
 def _scenario(traj) -> FingerScenario:
     return FingerScenario.model_validate(tomllib.loads(traj.data.attrs["scenario_toml"]))
 
@@ -110,6 +126,9 @@ def plot_fingers(traj, path: str | Path | None = None, title: str | None = None)
             ax.plot(p[:, 0], p[:, 1], "-", color=colour, lw=1)
             idx = np.linspace(0, len(p) - 1, 8).astype(int)
             ax.plot(p[idx, 0], p[idx, 1], "o", color=colour, ms=4, label=f"{f.name}'s path")
+            if "heading" in d:  # a unicycle fingertip: its heading at the same instants
+                theta = sc.hand.heading + d.heading.sel(finger=f.name).values[idx]
+                draw_headings(ax, p[idx], theta, 0.12 * f.region[1], colour)
             ax.plot(
                 p[0, 0], p[0, 1], "o", mfc="none", mec="blue", ms=9, zorder=4,
                 label="start" if first else None,
@@ -139,8 +158,9 @@ def plot_fingers(traj, path: str | Path | None = None, title: str | None = None)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     s = traj.summary()
+    law = "unicycles on (5.3)'s field" if "heading" in d else "gradient law (5.3)"
     ax.set_title(
-        title or f"{s['scenario']}: gradient law (5.3), {s['reason']} at t = {s['t_final']:.3g} s",
+        title or f"{s['scenario']}: {law}, {s['reason']} at t = {s['t_final']:.3g} s",
         fontsize=10,
     )
     t = d.time.values
