@@ -20,6 +20,7 @@ from dualarm.fields.obstacles import AnyObstacle, CircleObstacle, circles_of, is
 from dualarm.fields.shapes.box import Box
 from dualarm.fields.shapes.capsule import Capsule
 from dualarm.fingers.model import Finger, FingerField, FingerScenario
+from dualarm.grasp.solid import SOLID_SHAPES, solid, solid_in_frame
 from dualarm.names import Name
 from dualarm.scenario import Flag, Number, Positive, Scenario, SolverSettings, StrictModel
 from dualarm.scenario_files import format_validation_error
@@ -109,10 +110,11 @@ class GraspScenario(StrictModel):
                 f"object: {self.object!r} is a {grasped.kind}; the grasped object must be one "
                 f"of {', '.join(GRASPABLE)} (other shapes may be further obstacles of [arms])"
             )
-        if grasped.kind != "circle" and self.hands[0].dim == 3:
+        if grasped.kind not in SOLID_SHAPES and self.hands[0].dim == 3:
             raise ValueError(
                 f"object: {self.object!r} is a {grasped.kind}; 3D fingers close on a circle's "
-                "sphere only"
+                "sphere or a capsule (a bar in the arms' plane) only: give the object shape = "
+                '"capsule" or a circle, or give the hands 2D fingers'
             )
         for i in range(len(self.hands)):
             try:
@@ -138,9 +140,10 @@ class GraspScenario(StrictModel):
     def finger_scenario(self, i: int, pose: np.ndarray | None = None) -> FingerScenario:
         """Hand i's fingers in its frame; with ``avoid_object`` and the hand's final ``pose``
         (x, y, θ) the object joins their fields, placed where it lies in that frame: a circle
-        as (5.1)'s object factor, a box or capsule as an obstacle of its shape."""
+        as (5.1)'s object factor, a box or capsule as an obstacle of its shape (3D fingers: a
+        capsule's 3D solid, :mod:`dualarm.grasp.solid`)."""
         hand = self.hands[i]
-        obj, obstacles = None, []
+        obj, obstacles = None, list[AnyObstacle]()
         if self.avoid_object and pose is not None:
             o = self.grasped_object()
             R = hand_rotation(np.asarray(pose[2]), hand.pitch, hand.dim)
@@ -150,6 +153,9 @@ class GraspScenario(StrictModel):
                                 -hand.height)  # fmt: skip
                 rel = rel[: hand.dim]  # a circle in 2D, a sphere about its centre in 3D
                 obj = {"center": (R.T @ rel).tolist(), "radius": circle.radius}
+            elif hand.dim == 3:  # a capsule's solid: the bar in the arms' plane (grasp.solid)
+                origin = np.array([float(pose[0]), float(pose[1]), hand.height])
+                obstacles = [solid_in_frame(solid(o), origin, R)]
             else:
                 obstacles = [in_hand_frame(o, np.asarray(pose, float))]
         return FingerScenario(

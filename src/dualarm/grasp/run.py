@@ -14,6 +14,7 @@ from dualarm.fields.obstacles import is_circle
 from dualarm.fingers.model import Finger
 from dualarm.fingers.run import CONSTRAINTS, FingerTrajectory, simulate_fingers
 from dualarm.grasp.model import GraspScenario, HandFingers, hand_rotation
+from dualarm.grasp.solid import solid
 from dualarm.grasp.trajectory import GraspTrajectory
 from dualarm.scenario_files import format_validation_error, scenario_to_toml
 from dualarm.solvers import REASONS
@@ -169,6 +170,8 @@ def _with_fingers(
         circle = cast("CircleObstacle", obstacle)
         centre = np.append(np.asarray(circle.center, float), 0.0)[:dim]
         gap = np.linalg.norm(world - centre, axis=-1) - circle.radius
+    elif dim == 3:  # a capsule's 3D solid, the bar in the arms' plane
+        gap = solid(obstacle).clearance(world)
     else:  # a box or capsule (planar fingers)
         gap = obstacle.clearance(world)
     return arm_data.assign(

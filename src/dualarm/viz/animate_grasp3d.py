@@ -11,19 +11,20 @@ from dualarm.viz.common import scenario_of
 
 def grasp3d_scene(traj, size: int, dpi: int):
     from dualarm.grasp.model import hand_rotation
+    from dualarm.grasp.solid import solid
     from dualarm.viz.frames import time_strip
-    from dualarm.viz.outlines import cone_pieces, equal_axes, nan_joined, sphere_lines
+    from dualarm.viz.outlines import capsule_lines, cone_pieces, equal_axes, nan_joined
     from dualarm.viz.plot_grasp3d import HAND_COLOURS
 
     sc = scenario_of(traj)
     d = traj.data
-    obstacle = next(o for o in sc.arms.obstacles if o.name == sc.object)
-    centre = np.array([*obstacle.center, 0.0])
+    body = solid(sc.grasped_object())  # a sphere, or a bar in the arms' plane
+    lines = capsule_lines(body.a, body.b, body.radius)  # in the world
     fig = plt.figure(figsize=(size / dpi, size * 0.62 / dpi), dpi=dpi)
     grid = fig.add_gridspec(2, 2, height_ratios=[4, 1])
     world = fig.add_subplot(grid[0, 0], projection="3d")
     local = fig.add_subplot(grid[0, 1], projection="3d")
-    world.plot(*nan_joined(sphere_lines(centre, obstacle.radius)), color="grey", lw=0.4)
+    world.plot(*nan_joined(lines), color="grey", lw=0.4)
     hands = []
     for h, hand in enumerate(sc.hands):
         pose = d.sel(agent=hand.agent)
@@ -57,7 +58,7 @@ def grasp3d_scene(traj, size: int, dpi: int):
         cone_3d(local, np.zeros(3), np.eye(3), Finger.model_validate(f.model_dump()))
         local.scatter(*f.goal, color="blue", marker="x", s=50)
     local.quiver(0, 0, 0, 0.03, 0, 0, color="blue", lw=2)
-    sphere_local = local.plot([], [], [], color="grey", lw=0.5)[0]
+    object_local = local.plot([], [], [], color="grey", lw=0.5)[0]
     fingers_local = []
     for f in hand0.fingers:
         off = d.finger_offset.sel(finger=f"{hand0.agent}.{f.name}").values
@@ -74,7 +75,7 @@ def grasp3d_scene(traj, size: int, dpi: int):
     cursor = time_strip(traj, strip, blit=False)  # 3D axes redraw in full: no blitting
     fig.suptitle(f"{d.attrs['scenario']}: the grasp in 3D", fontsize=9)
     fig.tight_layout(pad=0.6)
-    lines = sphere_lines(np.zeros(3), obstacle.radius)
+    world_lines = np.stack(nan_joined(lines))  # (3, points)
 
     def update(i: int) -> None:
         for hand, base, R, dot, cone, tips in hands:
@@ -83,10 +84,9 @@ def grasp3d_scene(traj, size: int, dpi: int):
             cone.set_data_3d(*nan_joined(pieces))
             for tip, p in tips:
                 tip.set_data_3d([p[i, 0]], [p[i, 1]], [p[i, 2]])
-        rel = R0[i].T @ (centre - base0[i])  # the object's centre in the hand frame
-        moved = np.stack(nan_joined([tuple(R0[i].T @ np.stack(p) + rel[:, None]) for p in lines]))
+        moved = R0[i].T @ (world_lines - base0[i][:, None])  # the object in the hand frame
         moved[:, np.any(np.abs(moved) > reach, axis=0)] = np.nan  # 3D axes do not clip
-        sphere_local.set_data_3d(*moved)
+        object_local.set_data_3d(*moved)
         for off, trail, tip in fingers_local:
             trail.set_data_3d(off[: i + 1, 0], off[: i + 1, 1], off[: i + 1, 2])
             tip.set_data_3d([off[i, 0]], [off[i, 1]], [off[i, 2]])

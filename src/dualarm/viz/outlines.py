@@ -1,5 +1,6 @@
 """Polylines the figures, animations and pages draw: outlines joined into one line with NaN
-gaps, a sphere's meridians and parallels, a 3D cone segment's rims and meridians, equal 3D axes."""
+gaps, a sphere's meridians and parallels, a 3D capsule's rings and meridians, a 3D cone
+segment's rims and meridians, equal 3D axes."""
 
 from __future__ import annotations
 
@@ -42,6 +43,44 @@ def sphere_lines(centre, radius, n: int = 10):
                 )
             )
     return pieces
+
+
+def capsule_grid(a, b, radius, n: int = 10) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A 3D capsule (the points within ``radius`` of the segment a–b, a ≠ b) as a surface grid
+    (X, Y, Z), each (rings, 2n + 1): rows are rings about its axis (over the cap at a, along the
+    side, over the cap at b), columns meridians from pole to pole."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    length = float(np.linalg.norm(b - a))
+    u = (b - a) / length
+    v = np.cross(u, [0.0, 0.0, 1.0] if abs(u[2]) < 0.9 else [1.0, 0.0, 0.0])
+    v /= np.linalg.norm(v)
+    w = np.cross(u, v)
+    # the profile, pole to pole: distance along the axis from a, distance from the axis
+    cap = np.linspace(0.0, np.pi / 2, max(n // 2, 3))
+    side = np.linspace(0.0, length, max(n // 2, 2))[1:-1]
+    along = np.concatenate([-radius * np.cos(cap), side, length + radius * np.sin(cap[::-1])])
+    off = np.concatenate(
+        [radius * np.sin(cap), np.full_like(side, radius), radius * np.cos(cap[::-1])]
+    )
+    phi = np.linspace(0.0, 2 * np.pi, 2 * n + 1)
+    grid = (
+        a
+        + np.multiply.outer(np.multiply.outer(along, np.ones_like(phi)), u)
+        + np.multiply.outer(np.multiply.outer(off, np.cos(phi)), v)
+        + np.multiply.outer(np.multiply.outer(off, np.sin(phi)), w)
+    )
+    return grid[..., 0], grid[..., 1], grid[..., 2]
+
+
+def capsule_lines(a, b, radius, n: int = 10):
+    """A 3D capsule as 3D polylines, its grid's rings and meridians (:func:`capsule_grid`);
+    a sphere's :func:`sphere_lines` where a = b."""
+    if np.array_equal(np.asarray(a, float), np.asarray(b, float)):
+        return sphere_lines(np.asarray(a, float), radius, n)
+    X, Y, Z = capsule_grid(a, b, radius, n)
+    rings = [(X[i], Y[i], Z[i]) for i in range(1, len(X) - 1)]  # the poles: points
+    meridians = [(X[:, j], Y[:, j], Z[:, j]) for j in range(0, X.shape[1] - 1, 2)]
+    return rings + meridians
 
 
 def cone_pieces(q0, R, f):

@@ -1,8 +1,9 @@
-"""Figure of a 3D grasp (`grasp3d`) in the thesis's 3D style: cone segments as blue grids,
-fingers in red, goals as blue crosses. Left: the world, with the end-effector paths lifted to
-the hands' height, each hand's cone segment drawn at several poses along its path (the region
-moves with the hand) and the object as a grey sphere. Middle: one hand's frame, where its
-fingers converge while the hand moves. Right: the hands' distance to goal and every finger's
+"""Figure of a 3D grasp (`grasp3d`, `grasp3d_bar`) in the thesis's 3D style: cone segments as
+blue grids, fingers in red, goals as blue crosses. Left: the world, with the end-effector paths
+lifted to the hands' height, each hand's cone segment drawn at several poses along its path (the
+region moves with the hand) and the object's 3D solid in grey (a sphere, or a bar lying in the
+arms' plane: :mod:`dualarm.grasp.solid`). Middle: one hand's frame, where its fingers converge
+while the hand moves. Right: the hands' distance to goal and every finger's
 smallest margin over time."""
 
 from __future__ import annotations
@@ -13,8 +14,10 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from dualarm.fields.shapes.capsule import Capsule
 from dualarm.fingers.model import Finger
-from dualarm.viz.outlines import equal_axes
+from dualarm.grasp.solid import is_sphere, solid, solid_in_frame
+from dualarm.viz.outlines import capsule_grid, equal_axes
 from dualarm.viz.plot import error_curve, finish_figure, plot_finger_margins
 from dualarm.viz.plot_fingers import cone_3d
 
@@ -33,19 +36,29 @@ def _sphere(ax, centre, radius, n=16):
     )
 
 
+def draw_solid(ax, body: Capsule, n: int = 16) -> None:
+    """The grasped object's 3D solid as a grey wireframe: a sphere, or a capsule's rings and
+    meridians."""
+    if is_sphere(body):
+        _sphere(ax, np.asarray(body.a, float), body.radius, n)
+        return
+    ax.plot_wireframe(
+        *capsule_grid(body.a, body.b, body.radius, n), color="grey", lw=0.3, alpha=0.5
+    )
+
+
 def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None):
     from dualarm.grasp.model import GraspScenario, hand_rotation
 
     d = traj.data
     sc = GraspScenario.model_validate(tomllib.loads(d.attrs["grasp_toml"]))
-    obstacle = sc.grasped_circle()
-    centre = np.array([*obstacle.center, 0.0])
+    body = solid(sc.grasped_object())  # a sphere, or a bar in the arms' plane
     fig = plt.figure(figsize=(15, 5.6))
     grid = fig.add_gridspec(2, 3, width_ratios=[1.25, 1.1, 0.9])
     world = fig.add_subplot(grid[:, 0], projection="3d")
     local = fig.add_subplot(grid[:, 1], projection="3d")
     t = d.time.values
-    _sphere(world, centre, obstacle.radius)
+    draw_solid(world, body)
     for h, hand in enumerate(sc.hands):
         pose = d.sel(agent=hand.agent)
         x, y, th = pose.x.values, pose.y.values, pose.theta.values
@@ -78,12 +91,13 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
         f"object {held} (t = {s['t_final']:.3g} s)",
         fontsize=11,
     )
-    # the first hand's frame: its cone segment, the sphere where it lies at the final pose
+    # the first hand's frame: its cone segment, the object where it lies at the final pose
     hand = sc.hands[0]
     last = d.isel(time=-1).sel(agent=hand.agent)
     R = hand_rotation(np.asarray(float(last.theta)), hand.pitch, 3)
     q = np.array([float(last.x), float(last.y), hand.height])
-    _sphere(local, R.T @ (centre - q), obstacle.radius, n=24)
+    reach = max(f.region[1] for f in hand.fingers)
+    draw_solid(local, solid_in_frame(body, q, R), n=24)
     for f in hand.fingers:
         f = Finger.model_validate(f.model_dump())
         cone_3d(local, np.zeros(3), np.eye(3), f)
@@ -92,7 +106,6 @@ def plot_grasp3d(traj, path: str | Path | None = None, title: str | None = None)
         local.scatter(*off[0], color="blue", s=25)
         local.scatter(*f.goal, color="blue", marker="x", s=60)
     local.quiver(0, 0, 0, 0.03, 0, 0, color="blue", lw=2)  # the hand's axis
-    reach = max(f.region[1] for f in hand.fingers)
     equal_axes(local, -reach * np.ones(3), reach * np.ones(3))
     local.view_init(elev=12, azim=-75)
     local.set_xlabel("x, hand axis (m)")

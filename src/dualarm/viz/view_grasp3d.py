@@ -1,4 +1,5 @@
-"""The page's scene of a 3D grasp (`grasp3d`): the object's sphere, the hands' paths at
+"""The page's scene of a 3D grasp (`grasp3d`): the object's solid (a sphere or a bar), the
+hands' paths at
 their height and their cone segments moving with them."""
 
 from __future__ import annotations
@@ -10,12 +11,12 @@ def grasp3d_scene(fig, add, sc, d, upto) -> None:
     import plotly.graph_objects as go
 
     from dualarm.grasp.model import hand_rotation
-    from dualarm.viz.outlines import cone_pieces, nan_joined_f32, sphere_lines
+    from dualarm.grasp.solid import solid
+    from dualarm.viz.outlines import capsule_lines, cone_pieces, nan_joined_f32
     from dualarm.viz.plot_grasp3d import HAND_COLOURS
 
-    obstacle = next(o for o in sc.arms.obstacles if o.name == sc.object)
-    centre = np.array([*obstacle.center, 0.0])
-    xs, ys, zs = nan_joined_f32(sphere_lines(centre, obstacle.radius))
+    body = solid(sc.grasped_object())  # a sphere, or a bar in the arms' plane
+    xs, ys, zs = nan_joined_f32(capsule_lines(body.a, body.b, body.radius))
     add(
         go.Scatter3d(
             x=xs, y=ys, z=zs, mode="lines", line={"color": "grey", "width": 1}, name=sc.object
