@@ -1,16 +1,20 @@
 """Grasping a box and a bar from random end-effector starts (issue 27, item 1, the kinematic
-grasp): `grasp_box` and `grasp_bar` (a capsule on its side), and the thesis's disc with the same
-hands.
+grasp): `grasp_box` (made from the object by its [approach] table), `grasp_bar` (a capsule on
+its side, written by hand), `grasp_capsule` (a capsule grasped at its waist, [approach]), a
+turned and moved box ([approach]: the formation a reflection about its symmetry line) and the
+thesis's disc with the same hands ([approach]).
 
     python studies/grasp_shapes.py [--starts 1000] [--seed 1] [--workers 2] [--out FILE.json]
 
 Each start draws both hands' poses as `dualarm sweep --random-starts` does for the arms'
 scenario (uniform in its box, any heading, clear of the object and each other), keeps every
 other key of the grasp, and runs the whole grasp: the hands to the faces under the modulated
-law, then each hand's fingers onto the object. Reported: how many are held (the summary's
-`grasp.held`: hands converged, every fingertip within the grip distance of the surface and
-at rest, none ever inside), the least gap of a fingertip to the object, the least finger
-margin. Writes studies/results/grasp_shapes.json.
+law, then each hand's fingers onto the object. Where the scenario has an [approach] table the
+grasp is made from the object for each start (the grasp axis the one closest to the line
+between that start's hands: the box's faces, the capsule's waist, the disc's diameter on it).
+Reported: how many are held (the summary's `grasp.held`: hands converged, every fingertip
+within the grip distance of the surface and at rest, none ever inside), the least gap of a
+fingertip to the object, the least finger margin. Writes studies/results/grasp_shapes.json.
 """
 
 from __future__ import annotations
@@ -28,10 +32,12 @@ RESULTS = Path(__file__).resolve().parent / "results"
 def objects() -> dict[str, dict]:
     from dualarm.scenario_files import load_raw
 
-    box, bar = load_raw("grasp_box"), load_raw("grasp_bar")
+    box, bar, capsule = load_raw("grasp_box"), load_raw("grasp_bar"), load_raw("grasp_capsule")
     disc = copy.deepcopy(box)  # the thesis's disc, under the same law
     disc["arms"]["obstacles"][0] = {"name": "object", "center": [0.0, 0.0], "radius": 0.1}
-    return {"box": box, "bar": bar, "disc": disc}
+    turned = copy.deepcopy(box)  # not symmetric about either axis of the world
+    turned["arms"]["obstacles"][0].update(center=[0.05, -0.02], angle=0.5)
+    return {"box": box, "bar": bar, "capsule": capsule, "box_turned": turned, "disc": disc}
 
 
 def one(args: tuple[dict, dict]) -> dict:
@@ -43,7 +49,8 @@ def one(args: tuple[dict, dict]) -> dict:
     configure()
     raw, row = args
     arms = apply_overrides(copy.deepcopy(raw["arms"]), row)
-    s = simulate(load_scenario({**raw, "arms": arms})).summary()
+    scenario = load_scenario({**raw, "arms": arms})
+    s = simulate(scenario).summary()
     return {
         "held": bool(s["grasp"]["held"]),
         "hands_converged": bool(s["grasp"]["hands_converged"]),
@@ -54,6 +61,7 @@ def one(args: tuple[dict, dict]) -> dict:
         "gap": min(f["gap_to_object"] for f in s["fingers"]),
         "margin": min(min(f["min_margin"].values()) for f in s["fingers"]),
         "row": row,
+        "leader_goal": list(scenario.arms.agents[0].goal),
     }
 
 
@@ -69,7 +77,7 @@ def main() -> None:
 
     rows_out = []
     for name, raw in objects().items():
-        rows = random_starts(load_scenario(raw["arms"]), args.starts, seed=args.seed)
+        rows = random_starts(load_scenario(raw).arms, args.starts, seed=args.seed)
         began = time.perf_counter()
         with ProcessPoolExecutor(args.workers) as pool:
             runs = list(pool.map(one, [(raw, r) for r in rows]))

@@ -15,6 +15,7 @@ from typer.testing import CliRunner
 from dualarm.cli import app
 from dualarm.errors import ScenarioError
 from dualarm.robot.loop_settings import RULES, LoopSettings, parse_loop
+from dualarm.scenario_files import load_raw
 from dualarm.scenario_kind import load_scenario
 
 pytest.importorskip("mujoco")
@@ -568,10 +569,11 @@ def test_hands_at_their_goals_enclose_the_object_or_the_check_says_why():
     hand must see the object ahead, its surface within the fingers' reach, not aside."""
     from types import SimpleNamespace
 
+    from dualarm.robot.loop_mjcf import TIP_RADIUS
     from dualarm.robot.loop_phases import Supervisor
 
-    hands = SimpleNamespace(object_radius=0.1, finger_reach=np.array([0.03, 0.03]),
-                            agents=["leader", "follower"])  # fmt: skip
+    hands = SimpleNamespace(grasped=SimpleNamespace(radius=0.1), agents=["leader", "follower"],
+                            finger_reach=np.array([0.03, 0.03]))  # fmt: skip
 
     def why(*centres):
         return Supervisor.not_enclosing(hands, {"object_in_hand": np.array(centres)})
@@ -580,6 +582,19 @@ def test_hands_at_their_goals_enclose_the_object_or_the_check_says_why():
     assert "leader's palm is 240 mm" in why([0.34, 0.0], [0.105, 0.0])  # 24 cm away
     assert "follower" in why([0.105, 0.0], [0.105, 0.15])  # beside the object, not at it
     assert "follower" in why([0.105, 0.0], [-0.105, 0.0])  # the object behind the hand
+    # another shape: the tick's gaps in each hand's frame (to the tip-grown object) decide
+    box = SimpleNamespace(**{**vars(hands), "grasped": SimpleNamespace(
+        bounding_circle=lambda: (np.zeros(2), 0.117))})  # fmt: skip
+
+    def why_box(palm, axis):
+        tip = TIP_RADIUS
+        out = {"object_in_hand": np.array([[0.11, 0.0], [0.11, 0.0]]),
+               "palm_gap": np.array(palm) - tip, "axis_gap": np.array(axis) - tip}  # fmt: skip
+        return Supervisor.not_enclosing(box, out)
+
+    assert why_box([0.01, 0.01], [-0.05, -0.05]) == ""
+    assert "leader's palm is 40 mm" in why_box([0.04, 0.01], [-0.05, -0.05])
+    assert "follower" in why_box([0.01, 0.01], [-0.05, 0.002])  # its axis misses the box
 
 
 def test_the_grasp_moves_with_the_object_it_senses():
@@ -593,6 +608,14 @@ def test_the_grasp_moves_with_the_object_it_senses():
     assert ob.center == pytest.approx((0.03, -0.02))
     assert moved.agents[0].goal == pytest.approx((0.135, -0.02, sc.arms.agents[0].goal[2]))
     assert moved.formation[0].axis_x == pytest.approx(0.03)
+    turned = load_raw("grasp_capsule")  # a capsule (no centre) and a reflection edge move too
+    turned["arms"]["obstacles"][0].update(a=[-0.03, -0.05], b=[0.03, 0.05])
+    sc2 = load_scenario(turned)
+    moved2 = moved_scenario(sc2.arms, sc2.object, np.array([0.03, -0.02]))
+    bar = next(o for o in moved2.obstacles if o.name == sc2.object)
+    assert (bar.a, bar.b) == (pytest.approx((0.0, -0.07)), pytest.approx((0.06, 0.03)))
+    assert moved2.formation[0].kind == "reflection"
+    assert moved2.formation[0].center == pytest.approx((0.03, -0.02))
     watch = ObjectWatch(np.zeros(2), noise=0.001, dt=0.004, seed=0)
     assert all(watch.sense(np.zeros(2), 0.004 * k) is None for k in range(2000))  # 8 s of noise
     plans = [watch.sense(np.array([0.03, 0.0]), 8 + 0.004 * k) for k in range(400)]

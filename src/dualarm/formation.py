@@ -10,6 +10,9 @@ is such a map:
 
 * the enclosing mirror of Section 4.3 about the vertical line ``x = x0``:
   ``T(x, y, θ) = [2 x0 − x, y, −θ − π]`` (``c_21 = [−2x_1, 0, −(2θ_1 + π)]`` for x0 = 0);
+* the reflection about the line through ``o`` of direction α (a mirror at any angle; the two
+  hands of a grasp about the object's symmetry line): ``T(q, θ) = [S(α)(q − o) + o, 2α − θ]``
+  with ``S(α) = [[cos 2α, sin 2α], [sin 2α, −cos 2α]]``;
 * a rotation by α about a centre ``o`` (N agents spaced around an object):
   ``T(q, θ) = [R(α)(q − o) + o, θ + α]``, optionally scaled and turned,
   ``[s R(α)(q − o) + o, θ + α + τ]`` (around a shape that is not a circle);
@@ -43,6 +46,16 @@ def mirror_map(axis_x: float = 0.0) -> AffinePoseMap:
     return AffinePoseMap(
         A=np.diag([-1.0, 1.0]), b=np.array([2.0 * axis_x, 0.0]), sigma=-1.0, c=-np.pi
     )
+
+
+def reflection_map(angle: float, center: tuple[float, float] = (0.0, 0.0)) -> AffinePoseMap:
+    """The target is the source reflected about the line through ``center`` of direction
+    ``angle`` (rad), its heading reflected too: at ``angle = π/2`` the mirror of Section 4.3
+    about ``x = center[0]`` (the heading offset ``2α − 2π`` is that mirror's ``−π`` there)."""
+    c2, s2 = np.cos(2.0 * angle), np.sin(2.0 * angle)
+    S = np.array([[c2, s2], [s2, -c2]])
+    o = np.asarray(center, dtype=float)
+    return AffinePoseMap(A=S, b=o - S @ o, sigma=-1.0, c=2.0 * float(angle) - 2.0 * np.pi)
 
 
 def rotation_map(

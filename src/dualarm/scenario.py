@@ -148,7 +148,8 @@ Obstacle = Circle
 
 
 EDGE_KEYS_BY_KIND = {
-    "mirror": ("axis_x",), "rotation": ("angle", "center", "scale", "turn"), "offset": ("offset",)
+    "mirror": ("axis_x",), "reflection": ("angle", "center"),
+    "rotation": ("angle", "center", "scale", "turn"), "offset": ("offset",),
 }  # fmt: skip
 EDGE_KEYS = ("axis_x", "angle", "center", "scale", "turn", "offset")
 
@@ -158,7 +159,7 @@ class FormationEdge(StrictModel):
 
     source: str
     target: str
-    kind: Literal["mirror", "rotation", "offset"]
+    kind: Literal["mirror", "reflection", "rotation", "offset"]
     axis_x: Number = 0.0
     angle: Number = 0.0
     center: Point = (0.0, 0.0)

@@ -13,7 +13,13 @@ import numpy as np
 from dualarm.fields.dipolar import DipolarSystem
 from dualarm.fields.neighbours import make_sensing
 from dualarm.fields.obstacles import ShapeSet, circles_of
-from dualarm.formation import AffinePoseMap, mirror_map, offset_map, rotation_map
+from dualarm.formation import (
+    AffinePoseMap,
+    mirror_map,
+    offset_map,
+    reflection_map,
+    rotation_map,
+)
 from dualarm.laws.registry import law_named
 from dualarm.scenario import FormationEdge, Scenario
 from dualarm.solvers import StepControl
@@ -30,6 +36,8 @@ def edge_map(edge: FormationEdge) -> AffinePoseMap:
 def _pose_map(kind, axis_x, angle, center, scale, turn, offset) -> AffinePoseMap:
     if kind == "mirror":
         m = mirror_map(axis_x)
+    elif kind == "reflection":
+        m = reflection_map(angle, center)
     elif kind == "rotation":
         m = rotation_map(angle, center, scale, turn)
     else:

@@ -78,6 +78,10 @@ class ObstacleShape(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
     kind: ClassVar[str]
+    # which of its parameters (and fields) are points and which unit directions: what a rigid
+    # motion moves (:func:`moved_shapes`, :func:`translated`); the rest it keeps
+    points: ClassVar[tuple[str, ...]] = ()
+    directions: ClassVar[tuple[str, ...]] = ()
 
     name: Name
 
@@ -120,6 +124,11 @@ class ObstacleShape(BaseModel):
         p = self.parameters()
         d = np.sqrt(np.maximum(self.core_distance_sq(p, np.asarray(q, dtype=float), np), 0.0))
         return d - p["radius"] - np.asarray(agent_radius, dtype=float)
+
+    def centre(self) -> np.ndarray:
+        """Its reference point where it has one, else its bounding circle's centre."""
+        ref = self.reference_point(self.parameters())
+        return np.asarray(self.bounding_circle()[0] if ref is None else ref, dtype=float)
 
     def contains(self, q: Any, agent_radius: Any = 0.0) -> np.ndarray:
         """True where an agent of radius ``agent_radius`` at ``q`` is inside or on it (β ≤ 0)."""
@@ -267,6 +276,34 @@ def shape_factors(shapes: ShapeSet, q: jax.Array, agent_radius: jax.Array) -> ja
         d_sq = jax.vmap(lambda one, cls=cls: cls.core_distance_sq(one, q, jnp))(p)
         out.append(d_sq - (agent_radius + p["radius"]) ** 2)
     return jnp.concatenate(out)
+
+
+def moved_shapes(shapes: ShapeSet, R: Array, t: Array) -> ShapeSet:
+    """The same obstacles described in a frame where each point ``q`` is ``R q + t`` (R a
+    rotation, (d, d)): their points moved, their directions turned, the rest kept."""
+    groups = {}
+    for kind, p in shapes.groups.items():
+        cls = shape_class(kind)
+        moved = dict(p)
+        for key in cls.points:
+            moved[key] = p[key] @ R.T + t
+        for key in cls.directions:
+            moved[key] = p[key] @ R.T
+        groups[kind] = moved
+    return ShapeSet(groups)
+
+
+def grown_shapes(shapes: ShapeSet, by: float) -> ShapeSet:
+    """Every obstacle of ``shapes`` grown by ``by`` (its Minkowski sum with a ball)."""
+    return ShapeSet({k: {**p, "radius": p["radius"] + by} for k, p in shapes.groups.items()})
+
+
+def translated(obstacle: ObstacleShape, delta: Any) -> ObstacleShape:
+    """The obstacle moved by ``delta`` (its points shifted)."""
+    d = np.asarray(delta, dtype=float)
+    update = {k: tuple(float(v) for v in np.asarray(getattr(obstacle, k)) + d)
+              for k in obstacle.points}  # fmt: skip
+    return obstacle.model_copy(update=update)
 
 
 def shape_radii(shapes: ShapeSet) -> jax.Array:

@@ -7,6 +7,7 @@ from typing import Any
 
 from dualarm.errors import ScenarioError
 from dualarm.fingers.run import CONSTRAINTS
+from dualarm.grasp.approach import approach
 from dualarm.grasp.model import GraspScenario
 from dualarm.grasp.run import run_grasp_rows, simulate_grasp
 from dualarm.grasp.trajectory import GraspTrajectory
@@ -22,6 +23,9 @@ class Grasp(ScenarioKind):
     required_variables = ("x", "y", "theta", "V", "finger_position")
     options = ("law", "solver", "theta_nh")
     sweepable = True
+
+    def expand(self, raw: dict[str, Any]) -> dict[str, Any]:
+        return approach(raw) if "approach" in raw else raw  # the grasp made from the object
 
     def check(self, scenario: GraspScenario) -> None:
         try:  # the end effectors' checks name their own fields: here they sit under [arms]

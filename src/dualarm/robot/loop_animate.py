@@ -92,9 +92,11 @@ def _scene(prob: LoopProblem, result: ClosedLoopResult, idx: np.ndarray, size: i
     for other in prob.grasp.arms.obstacles:  # the field's other obstacles, any shape
         if other.name != ob.name:
             right.fill(*other.outline()[:, :2].T, fc=(0.2, 0.4, 0.9, 0.12), ec=(0.2, 0.4, 0.9))
-    right.add_patch(plt.Circle(ob.center, ob.radius, fc="none", ec="0.6", ls="--", lw=0.8))
-    obj = plt.Circle(ob.center, ob.radius, fc=(0.2, 0.4, 0.9, 0.25), ec=(0.2, 0.4, 0.9), lw=1)
+    rim = ob.outline()[:, :2]  # where the grasp is planned (dashed) and the object (moving)
+    right.add_patch(plt.Polygon(rim, fc="none", ec="0.6", ls="--", lw=0.8))
+    obj = plt.Polygon(rim, fc=(0.2, 0.4, 0.9, 0.25), ec=(0.2, 0.4, 0.9), lw=1)
     right.add_patch(obj)
+    rim_about = rim - ob.centre()
     obj.set_animated(True)
     A = pose.shape[1]
     trails, seen, goals, arrows, tips = [], [], [], [], []
@@ -127,7 +129,7 @@ def _scene(prob: LoopProblem, result: ClosedLoopResult, idx: np.ndarray, size: i
             arrows[a].set_UVC([np.cos(th)], [np.sin(th)])
             w = _fingers_world(rec, k)[a]
             tips[a].set_data(w[:, 0], w[:, 1])
-        obj.center = tuple(rec["object"][k, :2])
+        obj.set_xy(rim_about + rec["object"][k, :2])
         rise = (rec["object"][k, 2] - rec["object"][0, 2]) * 1e3
         clock.set_text(
             f"t = {t[k]:.2f} s   phase: {PHASES[int(rec['phase'][k])]}   object rise {rise:.1f} mm"

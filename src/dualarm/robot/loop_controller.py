@@ -22,7 +22,7 @@ import numpy as np
 from dualarm.angles import wrap_angle
 from dualarm.fallback import warn_fallback
 from dualarm.fields.dipolar import agent_goals, with_structure
-from dualarm.fields.obstacles import ShapeSet
+from dualarm.fields.obstacles import ShapeSet, moved_shapes, shape_clearances
 from dualarm.laws.feedback import feedback
 from dualarm.laws.gradient import finger_velocities
 from dualarm.native import NativeUnavailableError, native, output_shapes, preferred
@@ -296,12 +296,12 @@ def tick_outputs(parts: TickParts, sys, x: TickInputs, c: TickConstants, pose, s
     u_raw, w_raw, u, w, branch = law
     # the fingers' law (5.3) on their measured offsets, the object placed in each hand's
     # frame from that hand's measured pose (used while they close)
-    f_vel, f_gap, f_centre = jax.vmap(hand_fingers, in_axes=(0, 0, 0, None))(
+    f_vel, f_gap, f_views = jax.vmap(hand_fingers, in_axes=(0, 0, 0, None))(
         c.finger_law, x.fingers, pose, c.object_centre
     )
     goal = agent_goals(sys, pose)
     out = {k: jnp.stack(v) for k, v in res.items()}
-    out.update(finger_velocity=f_vel, finger_gap=f_gap, object_in_hand=f_centre)
+    out.update(finger_velocity=f_vel, finger_gap=f_gap, **f_views)
     dist = jnp.hypot(pose[:, 0] - goal[:, 0], pose[:, 1] - goal[:, 1])
     head = jnp.abs(wrap_angle(pose[:, 2] - goal[:, 2]))
     away = (dist > c.arrive[0]) | (head > c.arrive[1])
@@ -499,6 +499,12 @@ def _native_single(packed, shape: ControllerShape, vector, constants, evaluate: 
 
 
 def hand_fingers(fs, r_h, p, obj):
+    """The Chapter 5 law for one hand's fingers (:func:`circle_fingers` or, for an object of
+    another shape, :func:`shape_fingers`): velocities, gaps, the outputs the supervisor reads."""
+    return circle_fingers(fs, r_h, p, obj) if fs.shapes is None else shape_fingers(fs, r_h, p, obj)
+
+
+def circle_fingers(fs, r_h, p, obj):
     """The Chapter 5 law (5.3) for one hand's fingers at measured offsets ``r_h`` (F, 2), the
     object placed in the hand's frame from the hand's measured pose ``p``: velocities (F, 2),
     gaps of the tip centres to the (tip-grown) object surface (F,), the object centre (2,)."""
@@ -507,7 +513,34 @@ def hand_fingers(fs, r_h, p, obj):
     centre = jnp.stack([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
     vel = finger_velocities(fs._replace(object_center=centre), r_h, jnp.eye(2))
     gap = jnp.linalg.norm(r_h - centre, axis=1) - fs.object_radius
-    return vel, gap, centre
+    return vel, gap, {"object_in_hand": centre}
+
+
+def shape_fingers(fs, r_h, p, obj):
+    """:func:`circle_fingers` for a box or capsule: ``fs.shapes`` holds the object (tip-grown)
+    about its reference point, moved each tick into the hand's frame by the hand's measured
+    pose ``p`` and the object's position ``obj``. Besides the gaps to its surface, the
+    supervisor reads the palm's gap (``palm_gap``), the gap of the point of the hand's axis
+    level with the object's centre (``axis_gap``: negative when the axis crosses the object)
+    and each fingertip's inward surface normal (``finger_normal``, the squeeze's direction)."""
+    c, s = jnp.cos(p[2]), jnp.sin(p[2])
+    Rt = jnp.array([[c, s], [-s, c]])  # world → hand
+    centre = Rt @ (obj - p[:2])
+    shapes = moved_shapes(fs.shapes, Rt, centre)
+    vel = finger_velocities(fs._replace(shapes=shapes), r_h, jnp.eye(2))
+    zero = jnp.zeros(1)
+
+    def gap_at(q):
+        return shape_clearances(shapes, q[None], zero)[0, 0]
+
+    gap = jax.vmap(gap_at)(r_h)
+    normal = -jax.vmap(jax.grad(gap_at))(r_h)
+    normal = normal / jnp.maximum(jnp.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    views = {
+        "object_in_hand": centre, "palm_gap": gap_at(jnp.zeros(2)),
+        "axis_gap": gap_at(jnp.stack([centre[0], 0.0])), "finger_normal": normal,
+    }  # fmt: skip
+    return vel, gap, views
 
 
 __all__ = [

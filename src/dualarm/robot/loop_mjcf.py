@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from dualarm.fields.obstacles import is_circle
 from dualarm.robot.chains import Chain
 from dualarm.robot.models import ArmPair
 
@@ -277,12 +278,36 @@ def object_height(pair: ArmPair) -> float:
     return pair.task.height - FINGER_DROP
 
 
+def object_geom(ob) -> tuple[str, str]:
+    """The grasped object's geom (named ``object``, about its body at ``ob.centre()``) and the
+    asset it needs: a circle's cylinder, or for another planar shape the upright prism on its
+    outline, a convex mesh (MuJoCo takes the hull of its vertices: exact for the convex box and
+    capsule, to the outline's 96 points); the object's mid-height is the fingertips'."""
+    common = (
+        f'mass="{OBJECT_MASS}" rgba="0.2 0.4 0.9 0.8" friction="{FRICTION} 0.01 0.001" '
+        'condim="4" contype="1" conaffinity="15"'
+    )
+    if is_circle(ob):
+        size = f'size="{ob.radius:.9g} {OBJECT_HALF_HEIGHT}"'
+        return f'<geom name="object" type="cylinder" {size} {common}/>', ""
+    rim = ob.outline(96)[:-1, :2] - ob.centre()
+    vertices = " ".join(
+        f"{x:.9g} {y:.9g} {z:.9g}"
+        for z in (-OBJECT_HALF_HEIGHT, OBJECT_HALF_HEIGHT)
+        for x, y in rim
+    )
+    asset = f'<mesh name="object" vertex="{vertices}"/>'
+    return f'<geom name="object" type="mesh" mesh="object" {common}/>', asset
+
+
 def build_loop_mjcf(
-    pair: ArmPair, fingers: dict[str, list[str]], centre, radius: float, timestep: float = TIMESTEP
+    pair: ArmPair, fingers: dict[str, list[str]], ob, timestep: float = TIMESTEP
 ) -> str:
     """The MJCF text: both arms of ``pair``, fingertips ``fingers`` (side → body names), the
-    object (a cylinder of ``radius`` at ``centre`` (x, y)) and what it stands on; MuJoCo
-    steps ``timestep`` seconds."""
+    object ``ob`` (a planar shape: :func:`object_geom`) and what it stands on; MuJoCo steps
+    ``timestep`` seconds."""
+    centre = ob.centre()
+    geom, mesh = object_geom(ob)
     colours = {"right": "0.85 0.2 0.2 1", "left": "0.2 0.6 0.2 1"}
     arms = "".join(
         _chain_xml(pair, pair.arms[s], s, fingers.get(s, []), colours[s]) for s in pair.arms
@@ -337,6 +362,7 @@ def build_loop_mjcf(
     <texture name="grid" type="2d" builtin="checker" rgb1=".85 .85 .8" rgb2=".75 .75 .7"
       width="300" height="300"/>
     <material name="floor" texture="grid" texrepeat="8 8"/>
+    {mesh}
   </asset>
   <worldbody>
     <light pos="0 0.3 2.5" dir="0 0 -1" diffuse="0.8 0.8 0.8"/>
@@ -345,9 +371,7 @@ def build_loop_mjcf(
     {stand}
     <body name="object" pos="{centre[0]:.9g} {centre[1]:.9g} {z_obj:.9g}">
       <freejoint name="object"/>
-      <geom name="object" type="cylinder" size="{radius:.9g} {OBJECT_HALF_HEIGHT}"
-        mass="{OBJECT_MASS}" rgba="0.2 0.4 0.9 0.8" friction="{FRICTION} 0.01 0.001" condim="4"
-        contype="1" conaffinity="15"/>
+      {geom}
     </body>
     {robot_open}{arms}{robot_close}
   </worldbody>

@@ -16,6 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dualarm.fields.obstacles import translated
+
 FOLLOW_TOL = 0.005  # m the object may move before the grasp is planned again where it is
 SMOOTHING = 0.1  # s: the sensed position's averaging time
 SETTLE = 5 * SMOOTHING  # s an estimate that moved is given to settle (within 1 % of a step)
@@ -25,14 +27,9 @@ REGRASPS = 3  # re-approaches per run; a fourth move fails object_undisturbed
 def moved_scenario(sc, object_name: str, delta: np.ndarray):
     """The arms' scenario ``sc`` with the object ``object_name`` moved by ``delta`` (x, y) and
     the grasp with it: the object's obstacle, every goal (positions; headings kept), a mirror
-    edge's axis and a rotation edge's centre; offsets are relative and stay."""
+    edge's axis and a rotation or reflection edge's centre; offsets are relative and stay."""
     dx, dy = float(delta[0]), float(delta[1])
-    obstacles = [
-        o.model_copy(update={"center": (o.center[0] + dx, o.center[1] + dy)})
-        if o.name == object_name
-        else o
-        for o in sc.obstacles
-    ]
+    obstacles = [translated(o, (dx, dy)) if o.name == object_name else o for o in sc.obstacles]
     agents = [
         a
         if a.goal is None
@@ -43,7 +40,7 @@ def moved_scenario(sc, object_name: str, delta: np.ndarray):
     for e in sc.formation:
         if e.kind == "mirror":
             e = e.model_copy(update={"axis_x": e.axis_x + dx})
-        elif e.kind == "rotation":
+        elif e.kind in ("rotation", "reflection"):
             e = e.model_copy(update={"center": (e.center[0] + dx, e.center[1] + dy)})
         formation.append(e)
     return sc.model_copy(update={"obstacles": obstacles, "agents": agents, "formation": formation})

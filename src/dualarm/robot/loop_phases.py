@@ -15,11 +15,12 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 
 from dualarm.robot.loop_checks import Verdict, hands_report
-from dualarm.robot.loop_mjcf import FINGER_RAISE
+from dualarm.robot.loop_mjcf import FINGER_RAISE, TIP_RADIUS
 from dualarm.robot.loop_plant import Plant
 from dualarm.robot.loop_replanning import Retreats
 from dualarm.robot.loop_settings import LoopSettings
@@ -87,7 +88,7 @@ class Supervisor:
     soft_hi: np.ndarray
     height0: float  # m: the task height (the agents' plane)
     spatial: bool  # the Panda pair (the hands rise, descend and lift by their task height)
-    object_radius: float  # m
+    grasped: Any  # the object's shape (a circle, box or capsule of the agents' plane)
     finger_reach: np.ndarray  # (A,) m ahead of each palm its fingers close (goals' furthest x)
     phase: Phase = Phase.APPROACH
     phase_t0: float = 0.0  # when it began
@@ -162,12 +163,21 @@ class Supervisor:
     def not_enclosing(self, out: Outputs) -> str:
         """Why the hands do not hold the object between them ("" when they do): each hand's
         view of the object's centre (``object_in_hand``, x forward) must lie ahead of it, its
-        surface within the fingers' reach, its centre no further aside than its radius."""
-        r = self.object_radius
-        for a, (x, y) in enumerate(np.asarray(out["object_in_hand"], float)[:, :2]):
-            gap = x - r  # from the palm to the object's near side, along the hand's axis
+        surface within the fingers' reach, and the hand's axis must cross the object (a circle:
+        its centre no further aside than its radius)."""
+        centres = np.asarray(out["object_in_hand"], float)[:, :2]
+        if "palm_gap" in out:  # another shape: its gaps in each hand's frame (shape_fingers)
+            r = float(self.grasped.bounding_circle()[1])
+            # (the tick's gaps are to the tip-grown object)
+            gaps = np.asarray(out["palm_gap"]) + TIP_RADIUS
+            crossing = np.asarray(out["axis_gap"]) + TIP_RADIUS < 0
+        else:
+            r = self.grasped.radius
+            gaps, crossing = centres[:, 0] - r, np.abs(centres[:, 1]) <= r
+        for a, (x, y) in enumerate(centres):
+            gap = gaps[a]  # from the palm to the object's near side
             reach = self.finger_reach[a]
-            if x <= 0 or gap > reach or abs(y) > r:
+            if x <= 0 or gap > reach or not crossing[a]:
                 return (
                     f"{self.agents[a]}'s palm is {gap * 1e3:.0f} mm from the object's surface "
                     f"and {y * 1e3:.0f} mm aside (its fingers close {reach * 1e3:.0f} mm ahead; "
@@ -208,9 +218,12 @@ class Supervisor:
         settled = t - self.phase_t0 >= FINGER_SETTLE  # the law's last millimetres are slow
         if (gap <= FINGER_DONE_GAP).all() or near and (any(touching) or settled):
             self.enter(Phase.SQUEEZE, t)
-            to_c = out["object_in_hand"][:, None, :] - r
-            dist = np.linalg.norm(to_c, axis=2)
-            self.squeeze_plan = (r.copy(), to_c / dist[..., None], gap + SQUEEZE_DEPTH)
+            if "finger_normal" in out:  # another shape: along its inward normals
+                unit = np.asarray(out["finger_normal"], float)
+            else:  # a circle: towards its centre
+                to_c = out["object_in_hand"][:, None, :] - r
+                unit = to_c / np.linalg.norm(to_c, axis=2)[..., None]
+            self.squeeze_plan = (r.copy(), unit, gap + SQUEEZE_DEPTH)
         elif t - self.phase_t0 >= self.s.finger_time:
             worst = np.unravel_index(np.argmax(gap), gap.shape)
             self.verdict.fail(

@@ -52,7 +52,7 @@ def build_model(
 ):
     mujoco = import_mujoco()
     names = {s: [f"{s}_{f}" for f in fs] for s, fs in zip(sides, finger_names, strict=True)}
-    xml = build_loop_mjcf(pair, names, ob.center, ob.radius, timestep)
+    xml = build_loop_mjcf(pair, names, ob, timestep)
     model = mujoco.MjModel.from_xml_string(xml)
     jq = lambda n: model.joint(n).qposadr[0]  # noqa: E731
     jd = lambda n: model.joint(n).dofadr[0]  # noqa: E731

@@ -48,6 +48,8 @@ def import_mujoco():
     return mujoco
 
 
+from dualarm.errors import ScenarioError  # noqa: E402
+from dualarm.fields.obstacles import is_circle  # noqa: E402
 from dualarm.robot.chains import Chain  # noqa: E402
 from dualarm.robot.resolved_rate import Reference, measure, rate_step  # noqa: E402
 from dualarm.robot.result import RobotPlan, RobotResult  # noqa: E402
@@ -143,6 +145,12 @@ def _chain_xml(chain: Chain, side: str, fingers: list[str], colour: str) -> str:
 def build_mjcf(plan: RobotPlan, fingers: dict[str, list[str]]) -> str:
     """The MJCF text. ``fingers``: side → finger names (MuJoCo body names)."""
     ob = next(o for o in plan.arms_scenario.obstacles if o.name == plan.grasp.object)
+    if not is_circle(ob):
+        raise ScenarioError(
+            "object",
+            f"a {ob.kind}: the physics replay grasps a circle's cylinder; the closed loop "
+            "(--robot mujoco) grasps a box or capsule",
+        )
     colours = {"right": "0.85 0.2 0.2 1", "left": "0.2 0.6 0.2 1"}
     arms = "".join(
         _chain_xml(plan.pair.arms[s], s, fingers.get(s, []), colours[s]) for s in plan.pair.arms
@@ -313,6 +321,12 @@ def _replay_model(plan: RobotPlan, traj, ref: Reference) -> ReplayModel:
     tip_geoms = {s: {model.geom(f"{f}_tip").id for f in names[s]} for s in sides}
     z_obj0 = float(data.xpos[obj_body][2])
     ob = next(o for o in plan.arms_scenario.obstacles if o.name == plan.grasp.object)
+    if not is_circle(ob):
+        raise ScenarioError(
+            "object",
+            f"a {ob.kind}: the physics replay grasps a circle's cylinder; the closed loop "
+            "(--robot mujoco) grasps a box or capsule",
+        )
     centre = np.array([ob.center[0], ob.center[1], 0.0])
     return ReplayModel(
         mujoco, model, data, sides, col, qadr, arm_act, vel_act, tgt, f_a, lift_act, hand_id,

@@ -44,6 +44,7 @@ from dualarm.config import computes_in_float64
 from dualarm.end_effectors.assemble import assemble_system
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import split_structure
+from dualarm.fields.obstacles import ShapeSet, grown_shapes, is_circle, translated
 from dualarm.fingers.run import finger_system
 from dualarm.robot.link_clearance import object_capsule
 from dualarm.robot.loop_checks import (
@@ -157,6 +158,13 @@ class LoopProblem:
         if len(set(self.sides)) != 2:
             raise ScenarioError("arms.agents", "one agent per arm: starts on either side of x = 0")
         self.ob = next(o for o in sc.obstacles if o.name == self.grasp.object)
+        if not is_circle(self.ob) and self.pair.kind == "spatial":
+            raise ScenarioError(
+                "object",
+                f"a {self.ob.kind}: the Panda's link-clearance filter models the object as one "
+                "vertical capsule, so the Panda loop grasps a circle's cylinder; a box or capsule "
+                "object runs with --robot mujoco (the planar pair, whose links pass above it)",
+            )
         order = [hands[a] for a in self.agents]
         self.lm = build_model(
             self.pair, self.sides, [[f.name for f in h.fingers] for h in order], self.ob,
@@ -168,11 +176,17 @@ class LoopProblem:
         for a in self.agents:
             k = next(j for j, h in enumerate(self.grasp.hands) if h.agent == a)
             fs = finger_system(self.grasp.finger_scenario(k))
-            fs = fs._replace(
-                object_center=jnp.zeros(2),
-                object_radius=jnp.asarray(self.ob.radius + TIP_RADIUS),
-                K=fs.K * self.settings.finger_speedup,
-            )
+            if is_circle(self.ob):
+                fs = fs._replace(
+                    object_center=jnp.zeros(2),
+                    object_radius=jnp.asarray(self.ob.radius + TIP_RADIUS),
+                )
+            else:  # about its reference point, tip-grown: each tick moves it into the hand
+                about = translated(self.ob, -self.ob.centre())
+                fs = fs._replace(
+                    shapes=grown_shapes(ShapeSet.of([about], circles=True), TIP_RADIUS)
+                )
+            fs = fs._replace(K=fs.K * self.settings.finger_speedup)
             systems.append(fs)
         self.fingers = jax.tree.map(lambda *x: jnp.stack(x), *systems)
         self.finger_start = np.array([[f.start for f in h.fingers] for h in order], float)
@@ -223,7 +237,7 @@ class LoopProblem:
         """The tick's constants for a run with settings ``s`` (``numbers``: the law's, if not
         the scenario's; ``object_xy``: where the object is, if not where the scenario puts it:
         :meth:`numbers_at` gives the law's numbers for it)."""
-        centre = np.asarray(self.ob.center if object_xy is None else object_xy, float)
+        centre = np.asarray(self.ob.centre() if object_xy is None else object_xy, float)
         chains = [self.pair.arms[sd] for sd in self.sides]
         hard_lo, hard_hi = np.stack([c.lower for c in chains]), np.stack([c.upper for c in chains])
         lo, hi = hard_lo + LIMIT_MARGIN, hard_hi - LIMIT_MARGIN
@@ -247,8 +261,8 @@ class LoopProblem:
         scenario's), the obstacles' weights (the other arm; the object, for the Panda only: the
         planar links pass above it), d₀, k_c."""
         z_top = object_height(self.pair) + OBJECT_HALF_HEIGHT
-        centre = self.ob.center if centre is None else centre
-        ob_ends, ob_radii = object_capsule(centre, self.ob.radius, z_top)
+        centre = self.ob.centre() if centre is None else centre
+        ob_ends, ob_radii = object_capsule(centre, self.ob.bounding_circle()[1], z_top)
         weights = np.array([1.0, 1.0 if self.pair.kind == "spatial" else 0.0])
         gain = s.clearance_gain if s.link_clearance else 0.0
         return ob_ends, ob_radii, weights, s.link_clearance or 1.0, gain
@@ -258,7 +272,7 @@ class LoopProblem:
         """The law's numbers with the object at ``object_xy`` and the grasp moved with it
         (:func:`~dualarm.robot.loop_object.moved_scenario`); the structure, so the compiled
         tick, is the same."""
-        delta = np.asarray(object_xy, float) - np.asarray(self.ob.center, float)
+        delta = np.asarray(object_xy, float) - self.ob.centre()
         moved = moved_scenario(self.grasp.arms, self.grasp.object, delta)
         numbers, _ = split_structure(
             assemble_system(robot_scenario(moved, self.settings), self.law)
@@ -466,10 +480,10 @@ class LoopRun:
         supervisor = Supervisor(
             s, plant, verdict, retreats, prob.agents, prob.finger_start,
             prob.settings.arrive_position, c.soft_lo, c.soft_hi, prob.pair.task.height,
-            prob.pair.kind == "spatial", prob.ob.radius, prob.finger_reach,
+            prob.pair.kind == "spatial", prob.ob, prob.finger_reach,
         )  # fmt: skip
         recorder = Recorder(s.record, prob.finger_start.shape[:2])
-        watch = ObjectWatch(np.asarray(prob.ob.center, float), s.noise_position, s.dt, s.seed)
+        watch = ObjectWatch(prob.ob.centre(), s.noise_position, s.dt, s.seed)
         force = (s.push_object_x, s.push_object_y)
         push = ObjectPush(force, s.push_object_at, s.push_object_for) if any(force) else None
         return cls(prob, s, plant, control, verdict, monitors, retreats, supervisor, recorder,

@@ -58,7 +58,7 @@ def draw_arm(prob: LoopProblem, side: str, u: np.ndarray):
     sign = 1.0 if side == "right" else -1.0
     if sign * pose[0] < SIDE_GAP:
         return None
-    if np.hypot(*(pose[:2] - np.asarray(prob.ob.center))) < prob.ob.radius + CLEARANCE:
+    if prob.ob.clearance(np.asarray(pose[:2], float)) < CLEARANCE:
         return None
     return q, pose
 

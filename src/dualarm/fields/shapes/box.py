@@ -51,6 +51,8 @@ Rounding = Annotated[Coordinate, Field(ge=0)]
 @register_shape
 class Box(ObstacleShape):
     kind = "box"
+    points = ("center",)
+    directions = ("rotation",)
 
     shape: Literal["box"]
     center: Point

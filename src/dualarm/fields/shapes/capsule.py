@@ -25,6 +25,7 @@ from dualarm.fields.obstacles import Length, ObstacleShape, Vector, register_sha
 @register_shape
 class Capsule(ObstacleShape):
     kind = "capsule"
+    points = ("a", "b")
 
     shape: Literal["capsule"]
     a: Vector

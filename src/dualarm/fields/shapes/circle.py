@@ -19,6 +19,7 @@ from dualarm.fields.obstacles import Length, ObstacleShape, Point, register_shap
 @register_shape
 class Circle(ObstacleShape):
     kind = "circle"
+    points = ("center",)
 
     # excluded from dumps: a stored circle reads as before shapes existed
     shape: Literal["circle"] = Field("circle", exclude=True)
