@@ -4,7 +4,8 @@ its side, written by hand), `grasp_capsule` (a capsule grasped at its waist, [ap
 turned and moved box ([approach]: the formation a reflection about its symmetry line) and the
 thesis's disc with the same hands ([approach]).
 
-    python studies/grasp_shapes.py [--starts 1000] [--seed 1] [--workers 2] [--out FILE.json]
+    python studies/grasp_shapes.py [--starts 1000] [--seed 1] [--workers 2] [--out FILE.json] \
+        [--objects box bar capsule box_turned disc]
 
 Each start draws both hands' poses as `dualarm sweep --random-starts` does for the arms'
 scenario (uniform in its box, any heading, clear of the object and each other), keeps every
@@ -71,12 +72,14 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=RESULTS / "grasp_shapes.json")
+    parser.add_argument("--objects", nargs="+", help="only these (their rows replace the file's)")
     args = parser.parse_args()
     from dualarm.scenario_kind import load_scenario
     from dualarm.sweep.axes import random_starts
 
     rows_out = []
-    for name, raw in objects().items():
+    chosen = {k: v for k, v in objects().items() if not args.objects or k in args.objects}
+    for name, raw in chosen.items():
         rows = random_starts(load_scenario(raw).arms, args.starts, seed=args.seed)
         began = time.perf_counter()
         with ProcessPoolExecutor(args.workers) as pool:
@@ -94,6 +97,10 @@ def main() -> None:
             "wall_s": round(time.perf_counter() - began, 1),
         })  # fmt: skip
         print(json.dumps({k: v for k, v in rows_out[-1].items() if k != "failed_starts"}))
+    if args.objects and args.out.exists():  # the other objects' rows stay
+        kept = [r for r in json.loads(args.out.read_text()) if r["object"] not in chosen]
+        order = list(objects())
+        rows_out = sorted(kept + rows_out, key=lambda r: order.index(r["object"]))
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(rows_out, indent=1) + "\n")
 

@@ -704,3 +704,87 @@ def test_the_link_geometry_is_named_or_refused():
     assert err.value.field == "--loop link_geometry"
     with pytest.raises(ScenarioError, match="one of rows, meshes"):
         parse_loop(["link_geometry=stl"])
+
+
+def test_a_box_or_capsule_object_is_one_convex_prism_geom():
+    """The plant's object is the prism on the shape's outline (a circle: the cylinder), one
+    geom named ``object``, its footprint the shape's to the outline's resolution."""
+    import mujoco
+
+    from dualarm.fields.obstacles import parse_obstacle
+    from dualarm.robot.loop_mjcf import OBJECT_HALF_HEIGHT, build_loop_mjcf
+    from dualarm.robot.models import arm_pair
+
+    pair = arm_pair("planar")
+    shapes = {
+        "box": {
+            "shape": "box",
+            "center": [0.02, -0.01],
+            "size": [0.2, 0.12],
+            "angle": 0.3,
+            "radius": 0.01,
+        },  # fmt: skip
+        "capsule": {"shape": "capsule", "a": [0.0, -0.05], "b": [0.0, 0.05], "radius": 0.07},
+    }
+    for kind, table in shapes.items():
+        ob = parse_obstacle({"name": "object", **table})
+        model = mujoco.MjModel.from_xml_string(build_loop_mjcf(pair, {}, ob))
+        geom = model.geom("object")
+        assert geom.type[0] == mujoco.mjtGeom.mjGEOM_MESH, kind
+        mesh = model.mesh_vertadr[geom.dataid[0]], model.mesh_vertnum[geom.dataid[0]]
+        verts = model.mesh_vert[mesh[0] : mesh[0] + mesh[1]]
+        data = mujoco.MjData(model)
+        mujoco.mj_forward(model, data)
+        g, body = geom.id, model.body("object").id  # (MuJoCo re-centres a mesh on its geom)
+        world = verts @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
+        np.testing.assert_allclose(
+            np.abs(world[:, 2] - data.xpos[body][2]), OBJECT_HALF_HEIGHT, atol=1e-9
+        )
+        # every hull vertex on the shape's boundary (the outline's points), none outside
+        assert np.max(np.abs(ob.clearance(world[:, :2]))) < 1e-6, kind
+
+
+def test_the_fingers_see_a_box_moved_into_their_hand_frame():
+    """shape_fingers: the gaps are the box's clearance (tip-grown) of the fingertips' world
+    positions, the normals point into it, the palm and axis gaps are the hand's."""
+    import jax.numpy as jnp
+
+    from dualarm.fields.obstacles import ShapeSet, grown_shapes, parse_obstacle, translated
+    from dualarm.fingers.run import finger_system
+    from dualarm.robot.loop_controller import shape_fingers
+
+    box = parse_obstacle({"name": "object", "shape": "box", "center": [0.05, -0.02],
+                          "size": [0.2, 0.12], "angle": 0.4, "radius": 0.01})  # fmt: skip
+    sc = load_scenario("grasp_box")
+    fs = finger_system(sc.finger_scenario(0))
+    about = ShapeSet.of([translated(box, -box.centre())], circles=True)
+    fs = fs._replace(shapes=grown_shapes(about, 0.004))
+    pose = np.array([0.25, 0.1, 2.7])
+    r_h = np.array([[0.03, 0.02], [0.02, -0.03]])
+    vel, gap, views = shape_fingers(
+        fs, jnp.asarray(r_h), jnp.asarray(pose), jnp.asarray(box.centre())
+    )
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    world = pose[:2] + r_h @ np.array([[c, s], [-s, c]])
+    np.testing.assert_allclose(gap, box.clearance(world) - 0.004, atol=1e-12)
+    np.testing.assert_allclose(views["palm_gap"], box.clearance(pose[:2]) - 0.004, atol=1e-12)
+    eps = 1e-6
+    for k, n in enumerate(np.asarray(views["finger_normal"])):  # a step along it closes in
+        step = pose[:2] + (r_h[k] + eps * n) @ np.array([[c, s], [-s, c]])
+        assert box.clearance(step) < box.clearance(world[k]) - 0.9 * eps
+    assert np.all(np.isfinite(np.asarray(vel)))
+
+
+@pytest.mark.slow  # two loop runs of their own tick (≈ 60 s cold)
+@pytest.mark.parametrize("scenario", ["grasp_box", "grasp_capsule"])
+def test_a_box_and_a_capsule_are_grasped_lifted_and_held_in_the_loop(scenario):
+    prob = LoopProblem("mujoco", load_scenario(scenario), "modulated", LoopSettings(record=False))
+    res = prob.run(prob.start_configuration())
+    assert res.success, res.reason
+    assert res.metrics["object_rise"] > 0.04
+
+
+def test_the_panda_loop_refuses_a_box_naming_the_field():
+    with pytest.raises(ScenarioError) as err:
+        LoopProblem("mujoco-panda", load_scenario("grasp_box"), "modulated", LoopSettings())
+    assert err.value.field == "object"

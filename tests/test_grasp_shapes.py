@@ -1,6 +1,6 @@
 """Grasping a box or a bar (issue 27, item 1, the kinematic grasp): the object joins each hand's
 finger fields as an obstacle of its own shape; the fingertips stop on its face and never enter
-it; 3D fingers keep to a circle's sphere."""
+it; 3D fingers refuse a box (their capsule: tests/test_grasp3d_shapes.py)."""
 
 from __future__ import annotations
 

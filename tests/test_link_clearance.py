@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from dualarm.fields.obstacles import parse_obstacle
 from dualarm.robot.link_clearance import (
     arm_capsules,
     clearance_potential,
@@ -23,6 +24,8 @@ from dualarm.robot.models import PANDA_HAND, arm_pair
 PALM = PANDA_HAND
 coord = st.floats(-1.0, 1.0, allow_nan=False)
 point = st.tuples(coord, coord, coord).map(np.array)
+
+DISC = parse_obstacle({"name": "object", "center": [0.0, 0.0], "radius": 0.1})
 
 
 @settings(max_examples=40, deadline=None)
@@ -116,7 +119,7 @@ def _mujoco_geoms(pair_name: str, q: np.ndarray):
     from dualarm.robot.loop_mjcf import build_loop_mjcf
 
     pair = arm_pair(pair_name)
-    model = mujoco.MjModel.from_xml_string(build_loop_mjcf(pair, {}, (0.0, 0.0), 0.1))
+    model = mujoco.MjModel.from_xml_string(build_loop_mjcf(pair, {}, DISC))
     data = mujoco.MjData(model)
     for a, side in enumerate(pair.arms):
         for i in range(pair.arms[side].n):
@@ -207,7 +210,7 @@ def test_the_mesh_fitted_collision_model_is_the_mujoco_model():
     from dualarm.robot.models import PANDA_MODEL
 
     pair = arm_pair("spatial-meshes")
-    model = mujoco.MjModel.from_xml_string(build_loop_mjcf(pair, {}, (0.0, 0.0), 0.1))
+    model = mujoco.MjModel.from_xml_string(build_loop_mjcf(pair, {}, DISC))
     data = mujoco.MjData(model)
     rng = np.random.default_rng(7)
     q = {s: c.lower + (c.upper - c.lower) * rng.random(c.n) for s, c in pair.arms.items()}

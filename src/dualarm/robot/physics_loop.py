@@ -182,10 +182,9 @@ class LoopProblem:
                     object_radius=jnp.asarray(self.ob.radius + TIP_RADIUS),
                 )
             else:  # about its reference point, tip-grown: each tick moves it into the hand
-                about = translated(self.ob, -self.ob.centre())
-                fs = fs._replace(
-                    shapes=grown_shapes(ShapeSet.of([about], circles=True), TIP_RADIUS)
-                )
+                about = ShapeSet.of([translated(self.ob, -self.ob.centre())], circles=True)
+                assert about is not None  # one obstacle
+                fs = fs._replace(shapes=grown_shapes(about, TIP_RADIUS))
             fs = fs._replace(K=fs.K * self.settings.finger_speedup)
             systems.append(fs)
         self.fingers = jax.tree.map(lambda *x: jnp.stack(x), *systems)
