@@ -2,7 +2,8 @@
 error (commanded vs executed hand twist), real-time factor, per arm pair × law × sensing.
 
     python studies/closed_loop_grasp.py --random-starts 200 [--budget-s 300] \
-        [--robots mujoco mujoco-panda] [--laws hybrid second] [--sensing ideal noisy] \
+        [--scenario grasp] [--robots mujoco mujoco-panda] [--laws hybrid second] \
+        [--sensing ideal noisy] \
         [--controllers agents mink] [--loop KEY=VALUE …] [--out FILE.json]
 
 ``--controllers``: ``agents`` (each law of ``--laws``) and/or ``mink``, the baseline
@@ -81,6 +82,7 @@ def driver_of(law: str, controller: str) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--random-starts", type=int, default=200)
+    ap.add_argument("--scenario", default="grasp", help="the grasp (built-in name or file)")
     ap.add_argument("--budget-s", type=float, default=None, help="wall seconds per configuration")
     ap.add_argument("--robots", nargs="+", default=["mujoco", "mujoco-panda"])
     ap.add_argument("--laws", nargs="+", default=["hybrid", "second"])
@@ -95,12 +97,12 @@ def main() -> None:
         print(markdown(args.markdown))
         return
     configure(compilation_cache=True)  # float64 and the caches, as the command line does
-    sc = load_scenario("grasp")
+    sc = load_scenario(args.scenario)
     rows: list[dict] = []
     meta = {
         "command": "python studies/closed_loop_grasp.py "
         + " ".join(
-            f"--random-starts {args.random_starts}".split()
+            f"--scenario {args.scenario} --random-starts {args.random_starts}".split()
             + ([f"--budget-s {args.budget_s:g}"] if args.budget_s else [])
             + [f"--loop {item}" for item in args.loop]
             + ["--robots", *args.robots, "--laws", *args.laws, "--sensing", *args.sensing]
