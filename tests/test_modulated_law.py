@@ -286,3 +286,25 @@ def test_coarse_steps_keep_a_ten_thousandth_of_the_scene(name):
     out = run_batch([load_scenario(name, {**r, **settings_}) for r in rows])
     assert [r["reason"] for r in out].count("converged") == 64
     assert min(r["min_clearance"] for r in out) >= 1e-4
+
+
+def test_the_forward_variant_turns_to_the_flow_not_its_axis():
+    """`modulated-forward`: an agent facing away from its flow turns round (the modulated law
+    drives backwards instead: ω ≈ 0 and u < 0); facing along it, both laws agree."""
+    goal_left = {"agents.leader.start": [0.6, 0.6, -np.pi / 4]}  # the flow points towards −x
+    sc = load_scenario("fig4", goal_left)
+    sys = jax.tree.map(jnp.asarray, assemble_system(sc, "modulated"))
+    P = jnp.asarray(initial_poses(sc))
+    both = {law: feedback(sys, P, law, "dipole") for law in ("modulated", "modulated-forward")}
+    flow = float(both["modulated"].theta_nh[0])
+    away = P.at[0, 2].set(flow + np.pi)  # the leader's back to its flow
+    back = feedback(sys, away, "modulated", "dipole")
+    fwd = feedback(sys, away, "modulated-forward", "dipole")
+    assert abs(float(back.omega[0])) < 1e-6 and float(back.u[0]) < 0
+    assert abs(float(fwd.omega[0])) > 1.0
+    along = P.at[:, 2].set(both["modulated"].theta_nh)  # every agent facing along its flow
+    np.testing.assert_allclose(
+        feedback(sys, along, "modulated-forward", "dipole").omega,
+        feedback(sys, along, "modulated", "dipole").omega,
+        atol=1e-12,
+    )

@@ -297,8 +297,10 @@ def heading_target(v: jax.Array, s: Surroundings, length: jax.Array) -> jax.Arra
     return v + speed[:, None] * jnp.sum(push[:, :, None] * s.normal, axis=1)
 
 
-def modulated_law(sys: DipolarSystem, P: jax.Array):
-    """``(u, ω, branch, θ_v, goal, v)`` of every agent under the modulated law."""
+def modulated_law(sys: DipolarSystem, P: jax.Array, reverse: bool = True):
+    """``(u, ω, branch, θ_v, goal, v)`` of every agent under the modulated law; ``reverse``:
+    the heading turns to the nearer end of the flow's axis (it may drive backwards), else to
+    the flow itself (it drives forwards, so it arrives facing along its last approach)."""
     goal = agent_goals(sys, P)
     q = P[:, :2]
     distance = jnp.sqrt(jnp.sum((q - goal[:, :2]) ** 2, axis=1))
@@ -317,17 +319,18 @@ def modulated_law(sys: DipolarSystem, P: jax.Array):
     aim = heading_target(v, around, length)
     theta_v = safe_atan2(aim[:, 1], aim[:, 0])
     arrive = distance < sys.arrive_radius
+    to_flow = wrap_angle(theta_v - P[:, 2])
     err = jnp.where(
-        arrive, wrap_angle(goal[:, 2] - P[:, 2]), fold_to_axis(wrap_angle(theta_v - P[:, 2]))
+        arrive, wrap_angle(goal[:, 2] - P[:, 2]), fold_to_axis(to_flow) if reverse else to_flow
     )
     omega = soft_saturation(sys.Kw * err, sys.omega_max)
     branch = jnp.where(arrive, BRANCH_ARRIVE, BRANCH_DRIVE)
     return u, omega, branch, theta_v, goal, v
 
 
-def evaluate(sys: DipolarSystem, P: jax.Array, reading: str) -> LawOutput:
+def evaluate(sys: DipolarSystem, P: jax.Array, reading: str, reverse: bool = True) -> LawOutput:
     """The modulated law; (4.7)'s reading does not apply (its heading is the flow's)."""
-    u, omega, branch, theta_v, goal, v = modulated_law(sys, P)
+    u, omega, branch, theta_v, goal, v = modulated_law(sys, P, reverse)
     dist_sq = jnp.sum((P[:, :2] - goal[:, :2]) ** 2, axis=1)
     zero = jnp.zeros_like(dist_sq)
     field = OwnGradient(  # what the records read as the law's field: ‖e‖ and the flow
@@ -348,6 +351,25 @@ register_law(
         evaluate=evaluate,
         branches={BRANCH_DRIVE: "flow", BRANCH_ARRIVE: "arrive_flow"},
         aliases=("mod",),
+        clipped=False,
+        default_limits=MODULATED_LIMITS,
+        equation="not in the thesis (docs/convergence.md, The modulated law)",
+    )
+)
+
+
+def evaluate_forwards(sys: DipolarSystem, P: jax.Array, reading: str) -> LawOutput:
+    """The modulated law driving forwards only (``reverse=False``)."""
+    return evaluate(sys, P, reading, reverse=False)
+
+
+register_law(
+    Law(
+        name="modulated-forward",
+        title="modulated law driving forwards (not in the thesis)",
+        evaluate=evaluate_forwards,
+        branches={BRANCH_DRIVE: "flow", BRANCH_ARRIVE: "arrive_flow"},
+        aliases=("mod-fwd",),
         clipped=False,
         default_limits=MODULATED_LIMITS,
         equation="not in the thesis (docs/convergence.md, The modulated law)",
