@@ -38,8 +38,17 @@ from dualarm.scenario_kind import (
 
 
 def test_builtin_laws_and_kinds_are_registered():
-    assert set(law_names()) == {"first", "first-z", "second", "hybrid", "modulated", "cbf_qp"}
+    assert set(law_names()) == {
+        "first",
+        "first-z",
+        "second",
+        "hybrid",
+        "modulated",
+        "modulated-forward",
+        "cbf_qp",
+    }
     assert law_aliases()["2"] == "second" and law_aliases()["1z"] == "first-z"
+    assert law_aliases()["mod-fwd"] == "modulated-forward"
     assert {"end_effectors", "fingers", "network", "grasp"} <= set(registered_kinds())
     assert branch_name("second", 0) == "turn_to_heading" and branch_name("hybrid", 4) == "arrive"
     assert branch_name("second", 99) == "branch_99"  # a code the law lacks is named, no KeyError
