@@ -11,6 +11,7 @@ never disagree with the kinematics it differentiates (tests check it against fin
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import jax
 import jax.numpy as jnp
@@ -94,6 +95,36 @@ class JointRanges:
         return geometric_jacobian(self.fk, jnp.asarray(q, dtype=float))
 
 
+class SerialArm(Protocol):
+    """What the closed loop, the resolved rate and the reachability check use of an arm: a DH
+    :class:`Chain`, or a chain read from a robot's model file
+    (:class:`dualarm.robot.model_chains.ModelChain`)."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def joints(self) -> tuple: ...
+    @property
+    def n(self) -> int: ...
+    @property
+    def lower(self) -> np.ndarray: ...
+    @property
+    def upper(self) -> np.ndarray: ...
+    @property
+    def velocity(self) -> np.ndarray: ...
+    @property
+    def base(self) -> np.ndarray: ...
+    @property
+    def link_radius(self) -> float: ...
+    @property
+    def capsules(self) -> tuple[FrameCapsule, ...]: ...
+
+    def frames(self, q: jax.Array | np.ndarray) -> jnp.ndarray: ...
+    def fk(self, q: jax.Array | np.ndarray) -> jnp.ndarray: ...
+    def jacobian(self, q: jax.Array | np.ndarray) -> jnp.ndarray: ...
+    def geometry_key(self) -> tuple: ...
+
+
 @dataclass(frozen=True, eq=False)  # hashed by identity: compiled code is cached per chain
 class Chain(JointRanges):
     name: str
@@ -107,6 +138,11 @@ class Chain(JointRanges):
     @property
     def velocity(self) -> np.ndarray:
         return np.array([j.velocity for j in self.joints])
+
+    def geometry_key(self) -> tuple:
+        """What its kinematics depend on (compiled code is shared by equal geometries)."""
+        rows = tuple((j.a, j.alpha, j.d, j.theta0) for j in self.joints)
+        return (rows, self.base.tobytes(), self.tool.tobytes())
 
     def _dh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         rows = np.array([(j.a, j.alpha, j.d, j.theta0) for j in self.joints])

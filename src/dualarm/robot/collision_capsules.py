@@ -162,13 +162,50 @@ def enclosing_capsule(centres: np.ndarray, radii: np.ndarray | None = None):
     return a, b, r
 
 
-def chain_capsules(model, chain: ModelChain) -> list[LinkCapsule | None]:
-    """One capsule per body on ``chain``'s path (None for a body without collision geometry),
-    in that body's frame: the order of :meth:`ModelChain.frames` without base and tool."""
+def rigid_attachments(model, chain: ModelChain) -> list[list[int]]:
+    """Per body on ``chain``'s path, the ids of the bodies that move with it: itself and the
+    descendants off the path that hang from it without a joint (Baxter's elbow covers, UR5's
+    ``ee_link``); a descendant with a joint of its own (a gripper's finger) is not among them."""
     names = [model.body(i).name for i in range(model.nbody)]
+    path = [names.index(b) for b in chain.bodies]
+    owner = {b: b for b in path}
+    for b in range(1, model.nbody):  # parents come before their children
+        parent = int(model.body_parentid[b])
+        if b not in owner and parent in owner and int(model.body_jntnum[b]) == 0:
+            owner[b] = owner[parent]
+    return [[b for b, o in owner.items() if o == body] for body in path]
+
+
+def bodies_balls(model, bodies: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The collision geoms of ``bodies`` as balls (:func:`body_balls`) in the frame of the
+    first, the others placed by their poses at the model's reference configuration."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    R0, p0 = data.xmat[bodies[0]].reshape(3, 3), data.xpos[bodies[0]]
+    centres, radii = [], []
+    for b in bodies:
+        c, r = body_balls(model, b)
+        world = c @ data.xmat[b].reshape(3, 3).T + data.xpos[b]
+        centres.append((world - p0) @ R0)
+        radii.append(r)
+    return np.concatenate(centres), np.concatenate(radii)
+
+
+def chain_capsules(model, chain: ModelChain, attached: bool = False) -> list[LinkCapsule | None]:
+    """One capsule per body on ``chain``'s path (None for a body without collision geometry),
+    in that body's frame: the order of :meth:`ModelChain.frames` without base and tool. With
+    ``attached``, each holds the geoms of the bodies rigidly attached to it too
+    (:func:`rigid_attachments`)."""
+    names = [model.body(i).name for i in range(model.nbody)]
+    groups = rigid_attachments(model, chain) if attached else None
     out: list[LinkCapsule | None] = []
-    for body in chain.bodies:
-        centres, radii = body_balls(model, names.index(body))
+    for k, body in enumerate(chain.bodies):
+        if groups is None:
+            centres, radii = body_balls(model, names.index(body))
+        else:
+            centres, radii = bodies_balls(model, groups[k])
         if len(centres) == 0:
             out.append(None)
             continue
@@ -235,5 +272,6 @@ def pairs_that_can_touch(
     ]
 
 
-__all__ = ["LinkCapsule", "body_balls", "chain_capsules", "enclosing_capsule", "geom_balls",
-           "pairs_that_can_touch", "reach_centre", "reach_radii", "segment_distance"]  # fmt: skip
+__all__ = ["LinkCapsule", "bodies_balls", "body_balls", "chain_capsules", "enclosing_capsule",
+           "geom_balls", "pairs_that_can_touch", "rigid_attachments", "reach_centre", "reach_radii",
+           "segment_distance"]  # fmt: skip

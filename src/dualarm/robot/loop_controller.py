@@ -30,6 +30,7 @@ from dualarm.native.elementwise import NotUnrollableError
 from dualarm.robot.chains import orientation_error
 from dualarm.robot.link_clearance import arm_capsules, clearance_terms
 from dualarm.robot.loop_settings import EVALUATIONS
+from dualarm.robot.model_robots import MODEL_PAIRS, model_pair
 from dualarm.robot.models import ArmPair, arm_pair
 from dualarm.robot.resolved_rate import rate_terms
 from dualarm.robot.safety_filter import project
@@ -93,7 +94,10 @@ _PAIRS: dict[str, ArmPair] = {}
 
 
 def pair_named(name: str) -> ArmPair:
-    """One :class:`ArmPair` object per name (its chains key the compiled code)."""
+    """One :class:`ArmPair` object per name (its chains key the compiled code): the DH pairs
+    of :mod:`~dualarm.robot.models`, the published robots of :mod:`~dualarm.robot.model_robots`."""
+    if name in MODEL_PAIRS:
+        return model_pair(name)
     if name not in _PAIRS:
         _PAIRS[name] = arm_pair(name)
     return _PAIRS[name]

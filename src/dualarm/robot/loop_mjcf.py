@@ -37,7 +37,7 @@ import numpy as np
 
 from dualarm.fields.obstacles import is_circle
 from dualarm.robot.chains import Chain
-from dualarm.robot.models import ArmPair
+from dualarm.robot.models import ArmPair, dh_arms
 
 TIMESTEP = 0.001  # s, unless the loop's settings say otherwise (physics_hz)
 TIP_RADIUS = 0.008
@@ -82,6 +82,9 @@ ARM_BITS = {"right": 4, "left": 8}
 def joint_gains(pair: ArmPair) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(k_p, k_v, τ_max)`` per joint of one arm of ``pair``."""
     n = next(iter(pair.arms.values())).n
+    if pair.published is not None:  # the published robot's own controller
+        pub = pair.published
+        return np.array(pub.kp), np.array(pub.kv), np.array(pub.torque)
     if pair.kind == "spatial":
         return np.array(PANDA_KP), np.array(PANDA_KV), np.array(PANDA_TORQUE)
     return np.full(n, PLANAR_KP), np.full(n, PLANAR_KV), np.full(n, PLANAR_TORQUE)
@@ -301,20 +304,23 @@ def object_geom(ob) -> tuple[str, str]:
 
 
 def build_loop_mjcf(
-    pair: ArmPair, fingers: dict[str, list[str]], ob, timestep: float = TIMESTEP
-) -> str:
+    pair: ArmPair, fingers: dict[str, list[str]], ob, timestep: float = TIMESTEP,
+    arms: bool = True,
+) -> str:  # fmt: skip
     """The MJCF text: both arms of ``pair``, fingertips ``fingers`` (side → body names), the
     object ``ob`` (a planar shape: :func:`object_geom`) and what it stands on; MuJoCo steps
-    ``timestep`` seconds."""
+    ``timestep`` seconds. Without ``arms``, the scene alone (a published robot's model is
+    attached to it: :mod:`dualarm.robot.model_plant`)."""
     centre = ob.centre()
     geom, mesh = object_geom(ob)
     colours = {"right": "0.85 0.2 0.2 1", "left": "0.2 0.6 0.2 1"}
-    arms = "".join(
-        _chain_xml(pair, pair.arms[s], s, fingers.get(s, []), colours[s]) for s in pair.arms
+    chains = dh_arms(pair) if arms else {}
+    arms_xml = "".join(
+        _chain_xml(pair, chains[s], s, fingers.get(s, []), colours[s]) for s in chains
     )
     kp, kv, tau = joint_gains(pair)
     acts = []
-    for s, chain in pair.arms.items():
+    for s, chain in chains.items():
         for i in range(chain.n):
             acts.append(
                 f'<general name="{s}_a{i + 1}" joint="{s}_j{i + 1}" biastype="affine" '
@@ -373,12 +379,13 @@ def build_loop_mjcf(
       <freejoint name="object"/>
       {geom}
     </body>
-    {robot_open}{arms}{robot_close}
+    {robot_open}{arms_xml}{robot_close}
   </worldbody>
   <actuator>{"".join(acts)}</actuator>
 </mujoco>"""
 
 
 __all__ = [
-    "FINGER_RAISE", "TIMESTEP", "TIP_RADIUS", "build_loop_mjcf", "joint_gains", "object_height",
+    "ARM_BITS", "FINGER_RAISE", "TIMESTEP", "TIP_RADIUS", "build_loop_mjcf", "joint_gains",
+    "object_height",
 ]  # fmt: skip

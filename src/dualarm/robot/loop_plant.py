@@ -52,8 +52,12 @@ def build_model(
 ):
     mujoco = import_mujoco()
     names = {s: [f"{s}_{f}" for f in fs] for s, fs in zip(sides, finger_names, strict=True)}
-    xml = build_loop_mjcf(pair, names, ob, timestep)
-    model = mujoco.MjModel.from_xml_string(xml)
+    if pair.published is not None:  # the robot's own model file, the scene attached
+        from dualarm.robot.model_plant import published_plant
+
+        model = published_plant(pair, names, ob, timestep)
+    else:  # written from the DH rows
+        model = mujoco.MjModel.from_xml_string(build_loop_mjcf(pair, names, ob, timestep))
     jq = lambda n: model.joint(n).qposadr[0]  # noqa: E731
     jd = lambda n: model.joint(n).dofadr[0]  # noqa: E731
     ai = lambda n: model.actuator(n).id  # noqa: E731

@@ -29,9 +29,10 @@ import numpy as np
 
 from dualarm.config import computes_in_float64
 from dualarm.errors import ScenarioError
-from dualarm.robot.chains import JointRanges
+from dualarm.robot.chains import FrameCapsule, JointRanges
 
 HINGE, SLIDE = "hinge", "slide"
+DEFAULT_VELOCITY = 2.0  # rad/s (or m/s) where the model gives no velocity limit (an MJCF)
 
 
 @dataclass(frozen=True)
@@ -66,6 +67,23 @@ class ModelChain(JointRanges):
     joints: tuple[ModelJoint, ...]
     tool_offset: np.ndarray  # the tool site's pose in the last body (identity for a body)
     bodies: tuple[str, ...] = ()  # the bodies on the path, in the order of ``fixed``
+    # the collision model's capsules (frames: 1 … the bodies on the path, −1 the tool), fitted
+    # to the model's collision geoms (dualarm.robot.model_robots); empty: none
+    capsules: tuple[FrameCapsule, ...] = ()
+    link_radius: float = 0.05  # m: a link's radius where one number is drawn or needed
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Joint velocity limits: the model's (a URDF's ``<limit velocity>``), else
+        :data:`DEFAULT_VELOCITY`."""
+        return np.array([DEFAULT_VELOCITY if j.velocity is None else j.velocity
+                         for j in self.joints])  # fmt: skip
+
+    def geometry_key(self) -> tuple:
+        """What its kinematics depend on (compiled code is shared by equal geometries)."""
+        fixed = tuple(np.asarray(F).tobytes() for F in self.fixed)
+        return (self.source, self.moves, self.joints, fixed, self.base.tobytes(),
+                self.tool_offset.tobytes())  # fmt: skip
 
     @computes_in_float64
     def frames(self, q: jax.Array | np.ndarray) -> jnp.ndarray:
@@ -161,14 +179,17 @@ def compile_model(path: str | Path):
     return model, file
 
 
-def _urdf_velocities(file: Path) -> dict[str, float]:
+def urdf_limits(file: str | Path, attribute: str) -> dict[str, float]:
+    """Joint name → the ``<limit>`` ``attribute`` (``velocity``, ``effort``) of a URDF file's
+    joints, which MuJoCo does not keep (empty for an MJCF file)."""
+    file = Path(file)
     if file.suffix.lower() != ".urdf":
         return {}
     out = {}
     for joint in ET.parse(file).getroot().iter("joint"):
         limit = joint.find("limit")
-        if limit is not None and limit.get("velocity") is not None:
-            out[joint.get("name", "")] = float(limit.get("velocity", "nan"))
+        if limit is not None and limit.get(attribute) is not None:
+            out[joint.get("name", "")] = float(limit.get(attribute, "nan"))
     return out
 
 
@@ -215,7 +236,7 @@ def model_chain(path: str | Path, base_body: str, tool: str, name: str | None = 
         path_ids.append(b)
         b = int(model.body_parentid[b])
     path_ids.reverse()
-    velocities = _urdf_velocities(file)
+    velocities = urdf_limits(file, "velocity")
     fixed, moves, joints = [], [], []
     for b in path_ids:
         fixed.append(_pose(model.body_pos[b], model.body_quat[b]))
@@ -254,4 +275,5 @@ def model_chain(path: str | Path, base_body: str, tool: str, name: str | None = 
 
 
 __all__ = ["ModelChain", "ModelJoint", "compile_model", "drop_undecodable_meshes",
-           "example_robot_data", "joint_motion", "model_chain", "resolve_package_uri"]  # fmt: skip
+           "example_robot_data", "joint_motion", "model_chain", "resolve_package_uri",
+           "urdf_limits"]  # fmt: skip

@@ -18,11 +18,13 @@ the object at the origin, the agents' plane z = ``task.height``, x to the right,
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from dualarm.robot.chains import Chain, FrameCapsule, Joint, rot_z, transform
+from dualarm.robot.chains import Chain, FrameCapsule, Joint, SerialArm, rot_z, transform
+from dualarm.robot.published import PublishedModel
 from dualarm.robot.resolved_rate import RateParams, Task
 
 SIDES = ("right", "left")  # right arm: x > 0 (the thesis's leader starts at x = +0.8)
@@ -44,7 +46,7 @@ class Hand:
 class ArmPair:
     name: str
     kind: str  # "planar" | "spatial"
-    arms: dict[str, Chain]
+    arms: Mapping[str, SerialArm]  # DH chains, or a published model's chains
     home: dict[str, np.ndarray]  # where the start-pose IK begins
     task: Task
     params: RateParams = RateParams()
@@ -53,6 +55,8 @@ class ArmPair:
     shoulders: dict[str, np.ndarray] = field(default_factory=dict)  # for reach messages
     reach: float = 1.0  # m from the shoulder, in the task plane (a necessary condition)
     hand: Hand = Hand()
+    # the plant from the robot's own model file (None: the MJCF written from the DH rows)
+    published: PublishedModel | None = None
 
 
 # --------------------------------------------------------------------------------------------
@@ -195,8 +199,18 @@ def panda_mesh_pair() -> ArmPair:
     meshes outside (``python studies/panda_capsules.py``)."""
     base = panda_pair()
     capsules = panda_mesh_capsules()
-    arms = {s: replace(c, name=f"{c.name}.meshes", capsules=capsules) for s, c in base.arms.items()}
+    arms = {
+        s: replace(c, name=f"{c.name}.meshes", capsules=capsules) for s, c in dh_arms(base).items()
+    }
     return replace(base, name="spatial-meshes", arms=arms)
+
+
+def dh_arms(pair: ArmPair) -> dict[str, Chain]:
+    """The pair's arms as DH chains (what the MJCF written from the rows is made of)."""
+    arms = {s: c for s, c in pair.arms.items() if isinstance(c, Chain)}
+    if len(arms) != len(pair.arms):
+        raise TypeError(f"the {pair.name} pair's arms are not DH chains")
+    return arms
 
 
 PAIRS = {"planar": planar_pair, "spatial": panda_pair, "spatial-meshes": panda_mesh_pair}

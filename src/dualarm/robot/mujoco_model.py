@@ -51,6 +51,7 @@ def import_mujoco():
 from dualarm.errors import ScenarioError  # noqa: E402
 from dualarm.fields.obstacles import is_circle  # noqa: E402
 from dualarm.robot.chains import Chain  # noqa: E402
+from dualarm.robot.models import dh_arms  # noqa: E402
 from dualarm.robot.resolved_rate import Reference, measure, rate_step  # noqa: E402
 from dualarm.robot.result import RobotPlan, RobotResult  # noqa: E402
 
@@ -152,9 +153,8 @@ def build_mjcf(plan: RobotPlan, fingers: dict[str, list[str]]) -> str:
             "(--robot mujoco) grasps a box or capsule",
         )
     colours = {"right": "0.85 0.2 0.2 1", "left": "0.2 0.6 0.2 1"}
-    arms = "".join(
-        _chain_xml(plan.pair.arms[s], s, fingers.get(s, []), colours[s]) for s in plan.pair.arms
-    )
+    chains = dh_arms(plan.pair)
+    arms = "".join(_chain_xml(chains[s], s, fingers.get(s, []), colours[s]) for s in chains)
     bases = [plan.pair.arms[s].base[:3, 3] for s in plan.pair.arms]
     (x0, y0, z0), (x1, y1, _) = bases
     acts = []

@@ -69,9 +69,11 @@ from dualarm.robot.loop_plant import LoopModel, Plant, build_model, grid_view, i
 from dualarm.robot.loop_replanning import Retreats, StallWatch
 from dualarm.robot.loop_settings import LoopSettings
 from dualarm.robot.mink_baseline import MinkApproach
+from dualarm.robot.model_robots import MODEL_PAIRS, PUBLISHED_ROBOTS
 from dualarm.robot.models import ArmPair
 
-CLOSED_LOOP_ROBOTS = {"mujoco": "planar", "mujoco-panda": "spatial"}
+# --robot → its arm pair: the DH pairs, and the published robots (robot.model_robots)
+CLOSED_LOOP_ROBOTS = {"mujoco": "planar", "mujoco-panda": "spatial", **PUBLISHED_ROBOTS}
 REPORT_EVERY = 25  # ticks between progress reports (0.1 s at 250 Hz)
 LIMIT_MARGIN = 0.03  # rad: the controller's soft limits lie this far inside each range
 
@@ -606,7 +608,7 @@ def run_loop(
 def loop_pair_name(robot: str, settings: LoopSettings) -> str:
     """The arm pair a closed-loop robot runs with these settings (``--loop link_geometry``)."""
     name = CLOSED_LOOP_ROBOTS[robot]
-    if settings.link_geometry == "rows":
+    if settings.link_geometry == "rows" or name in MODEL_PAIRS:  # a model's: always its own
         return name
     if name != "spatial":
         raise ScenarioError(

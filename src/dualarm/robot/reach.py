@@ -4,11 +4,12 @@ within the joint limits, checked by inverse kinematics before any simulation."""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any, cast
 
 import numpy as np
 
 from dualarm.errors import ScenarioError
-from dualarm.robot.chains import Chain
+from dualarm.robot.chains import SerialArm
 from dualarm.robot.models import ArmPair
 from dualarm.robot.resolved_rate import track
 
@@ -28,18 +29,18 @@ class IKResult:
         return self.position_error <= POSITION_TOL and self.orientation_error <= ORIENTATION_TOL
 
 
-_UNLIMITED: dict[int, Chain] = {}
+_UNLIMITED: dict[int, SerialArm] = {}
 
 
-def unlimited(chain: Chain) -> Chain:
+def unlimited(chain: SerialArm) -> SerialArm:
     """The same chain with its joint limits lifted (to tell 'beyond limits' from 'out of reach')."""
     if id(chain) not in _UNLIMITED:
         joints = tuple(replace(j, lower=-1e3, upper=1e3) for j in chain.joints)
-        _UNLIMITED[id(chain)] = replace(chain, joints=joints)
+        _UNLIMITED[id(chain)] = replace(cast(Any, chain), joints=joints)  # a dataclass
     return _UNLIMITED[id(chain)]
 
 
-def solve_ik(pair: ArmPair, chain: Chain, pose, q_init: np.ndarray) -> IKResult:
+def solve_ik(pair: ArmPair, chain: SerialArm, pose, q_init: np.ndarray) -> IKResult:
     """Resolved-rate iterations towards a fixed planar pose (x, y, θ) from ``q_init``."""
     params = replace(pair.params, gain=25.0, null_gain=0.5)
     poses = np.tile(np.asarray(pose, float), (IK_ITERATIONS, 1))
@@ -47,7 +48,7 @@ def solve_ik(pair: ArmPair, chain: Chain, pose, q_init: np.ndarray) -> IKResult:
     return IKResult(out.q[-1], float(out.position_error[-1]), float(out.orientation_error[-1]))
 
 
-def _describe(pair: ArmPair, side: str, chain: Chain, pose, q_init) -> str:
+def _describe(pair: ArmPair, side: str, chain: SerialArm, pose, q_init) -> str:
     shoulder = pair.shoulders[side]
     dist = float(np.hypot(pose[0] - shoulder[0], pose[1] - shoulder[1]))
     where = f"({pose[0]:.3g}, {pose[1]:.3g}, θ = {pose[2]:.3g})"
@@ -78,7 +79,7 @@ def _describe(pair: ArmPair, side: str, chain: Chain, pose, q_init) -> str:
 SEEDS = 6  # IK is local: besides the given start, try the home posture and fixed random ones
 
 
-def seeds(chain: Chain, q_init: np.ndarray, home: np.ndarray) -> list[np.ndarray]:
+def seeds(chain: SerialArm, q_init: np.ndarray, home: np.ndarray) -> list[np.ndarray]:
     rng = np.random.default_rng(0)
     lo, hi = np.maximum(chain.lower, -np.pi), np.minimum(chain.upper, np.pi)
     return [q_init, home] + [lo + (hi - lo) * rng.random(chain.n) for _ in range(SEEDS - 2)]

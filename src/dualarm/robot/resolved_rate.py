@@ -26,7 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from dualarm.angles import wrap_angle
-from dualarm.robot.chains import Chain, orientation_error, rot_z
+from dualarm.robot.chains import SerialArm, orientation_error, rot_z
 from dualarm.robot.small_spd import spd_det, spd_solve
 
 
@@ -132,7 +132,7 @@ class Task:
 CHUNK = 500  # the loop is compiled for chunks of this many steps (one compile per geometry)
 
 
-def _params_vector(chain: Chain, params: RateParams) -> tuple[np.ndarray, ...]:
+def _params_vector(chain: SerialArm, params: RateParams) -> tuple[np.ndarray, ...]:
     gains = np.array([params.gain, params.damping_max, params.w0, params.null_gain, params.dt])
     return gains, chain.lower, chain.upper, chain.velocity
 
@@ -173,15 +173,11 @@ def _step_fn(key: tuple, task_rows: tuple[int, ...]):
     return step, resolve
 
 
-_GEOMETRY: dict[tuple, Chain] = {}
+_GEOMETRY: dict[tuple, SerialArm] = {}
 
 
-def _key(chain: Chain) -> tuple:
-    k = (
-        tuple((j.a, j.alpha, j.d, j.theta0) for j in chain.joints),
-        chain.base.tobytes(),
-        chain.tool.tobytes(),
-    )
+def _key(chain: SerialArm) -> tuple:
+    k = chain.geometry_key()
     _GEOMETRY.setdefault(k, chain)
     return k
 
@@ -197,14 +193,14 @@ def _chunk_runner(key: tuple, task_rows: tuple[int, ...]):
     return run
 
 
-def rate_step(chain: Chain, task: Task, params: RateParams):
+def rate_step(chain: SerialArm, task: Task, params: RateParams):
     """One control step ``(q, (p_d, R_d, twist)) → (q_next, (q, T, w, λ², q̇))`` (jittable)."""
     step, _ = _step_fn(_key(chain), task.rows)
     pv = _params_vector(chain, params)
     return lambda q, ref: step(q, ref, pv)
 
 
-def rate_terms(chain: Chain, task: Task, params: RateParams):
+def rate_terms(chain: SerialArm, task: Task, params: RateParams):
     """The resolved rate without the integration, ``(q, (p_d, R_d, twist)) → (T, J, J#, w, λ²,
     q̇)`` (jittable): for a loop that also needs the Jacobian and its pseudo-inverse."""
     _, resolve = _step_fn(_key(chain), task.rows)
@@ -212,7 +208,7 @@ def rate_terms(chain: Chain, task: Task, params: RateParams):
     return lambda q, ref: resolve(q, ref, pv)
 
 
-def _run_loop(chain: Chain, task: Task, params: RateParams, q0, p_d, R_d, v_ff):
+def _run_loop(chain: SerialArm, task: Task, params: RateParams, q0, p_d, R_d, v_ff):
     run = _chunk_runner(_key(chain), task.rows)
     pv = _params_vector(chain, params)
     n = len(p_d)
@@ -247,7 +243,7 @@ class Tracking:
 
 
 def track(
-    chain: Chain,
+    chain: SerialArm,
     task: Task,
     params: RateParams,
     q0: np.ndarray,

@@ -18,13 +18,19 @@ from dualarm.config import apply_settings, computes_in_float64
 from dualarm.end_effectors.assemble import edge_map
 from dualarm.errors import ScenarioError
 from dualarm.extras import require
+from dualarm.robot.model_robots import (
+    MODEL_PAIRS,
+    PUBLISHED_ROBOTS,
+    PUBLISHED_ROBOTS_DESCRIPTIONS,
+    model_pair,
+)
 from dualarm.robot.models import arm_pair
 from dualarm.robot.reach import check_pose
 from dualarm.robot.resolved_rate import retime, track
 from dualarm.robot.result import RobotPlan, RobotResult
 from dualarm.scenario_kind import kind_of
 
-ROBOTS = ("planar", "spatial", "mujoco", "mujoco-panda", "mujoco-replay")
+ROBOTS = ("planar", "spatial", "mujoco", "mujoco-panda", *PUBLISHED_ROBOTS, "mujoco-replay")
 ROBOT_DESCRIPTIONS = {  # `dualarm list robots`: what each --robot drives, and how
     "planar": "two planar 4R arms on a base bar; kinematics, replaying the agents' path",
     "spatial": "two Franka Panda arms on a torso; kinematics, replaying the agents' path",
@@ -33,11 +39,12 @@ ROBOT_DESCRIPTIONS = {  # `dualarm list robots`: what each --robot drives, and h
         "the Panda pair in MuJoCo's physics, the laws in the loop (--loop link_geometry=meshes: "
         "link capsules fitted to the published Panda's collision meshes)"
     ),
+    **PUBLISHED_ROBOTS_DESCRIPTIONS,
     "mujoco-replay": "the planar pair in MuJoCo's physics, replaying the agents' path",
 }
 # the laws in MuJoCo's physics loop (dualarm.robot.physics_loop), arm pair of each
-CLOSED_LOOP = {"mujoco": "planar", "mujoco-panda": "spatial"}
-PHYSICS = ("mujoco", "mujoco-panda", "mujoco-replay")
+CLOSED_LOOP = {"mujoco": "planar", "mujoco-panda": "spatial", **PUBLISHED_ROBOTS}
+PHYSICS = ("mujoco", "mujoco-panda", *PUBLISHED_ROBOTS, "mujoco-replay")
 
 
 def _sources(scenario) -> tuple[Any, str]:
@@ -62,7 +69,8 @@ def plan_robot(scenario, robot: str) -> RobotPlan:
         )
     if robot in PHYSICS:
         require("mujoco", f"--robot {robot}")
-    pair = arm_pair(CLOSED_LOOP.get(robot, "planar" if robot == "mujoco-replay" else robot))
+    name = CLOSED_LOOP.get(robot, "planar" if robot == "mujoco-replay" else robot)
+    pair = model_pair(name) if name in MODEL_PAIRS else arm_pair(name)
     if len(sc.agents) != 2:
         raise ScenarioError(f"{prefix}agents", "the robot has two arms: give exactly two agents")
     sides = {a.name: ("right" if a.start[0] >= 0 else "left") for a in sc.agents}

@@ -1,0 +1,204 @@
+"""Arm pairs read from robots' published model files (extra ``models``: ``example-robot-data``):
+each arm a :class:`~dualarm.robot.model_chains.ModelChain` (the model's kinematic tree, its
+joint limits), its collision model capsules fitted to the model's collision geoms, the plant
+the model itself (:mod:`dualarm.robot.model_plant`).
+
+Task frames (the loop's world: the object at the origin, the agents' plane at the task height,
+the agents' hands starting 0.8 m to either side; the tool's approach axis z horizontal along
+the agent's heading and its x axis pointing down, as the Panda pair's):
+
+* ``baxter``: Rethink Baxter, one dual-arm model, chains ``torso`` → ``left_gripper`` /
+  ``right_gripper``. The torso stands 0.75 m behind the object (y = 0.75) facing it (−y),
+  0.9 m above the floor; the agents' plane is the torso frame's z = 0 (0.13 m below the
+  shoulder joints). Facing the object, Baxter's *left* arm is at x > 0: it is the loop's
+  ``right`` arm (the leader's). Its own grippers (fingers on joints of their own) are left out:
+  the loop's fingertips hang at ``*_gripper``, where Baxter's fingers end.
+* ``ur5``: two Universal Robots UR5 arms (one model loaded twice), chains ``base_link`` →
+  ``tool0``, upright on the floor at (±0.45, 0.45) — where the Panda pair stands —, each base's
+  x axis pointing outwards; the agents' plane 0.30 m above the bases; the TCP 0.10 m beyond the
+  flange (no gripper in the model: the fingertips hang there).
+* ``panda-urdf``: the Panda pair of :func:`~dualarm.robot.models.panda_pair` from Franka's
+  URDF (``panda_link0`` → ``panda_hand_tcp``): the oracle of the tests (its kinematics equal the
+  DH table's).
+
+Joint controllers: torque limits the URDF's ``<limit effort>``; stiffness 8 N·m/rad per N·m of
+torque limit and damping 1/12 of it (the ratio of the Panda's large joints in Franka's
+``joint_impedance_example``); joint damping 0.5 N·m·s/rad and armature 0.05 kg·m², the Panda
+pair's.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+
+from dualarm.errors import ScenarioError
+from dualarm.robot.chains import FrameCapsule, rot_z, transform
+from dualarm.robot.collision_capsules import chain_capsules
+from dualarm.robot.model_chains import (
+    ModelChain,
+    compile_model,
+    example_robot_data,
+    model_chain,
+    urdf_limits,
+)
+from dualarm.robot.models import (
+    PANDA_MODEL,
+    PANDA_READY,
+    SIDES,
+    SPATIAL_BASE_X,
+    SPATIAL_BASE_Y,
+    SPATIAL_HEIGHT,
+    SPATIAL_R0,
+    ArmPair,
+    panda_pair,
+)
+from dualarm.robot.published import Mount, PublishedModel
+from dualarm.robot.resolved_rate import RateParams, Task
+
+BAXTER_MODEL = "baxter_description/urdf/baxter.urdf"
+UR5_MODEL = "ur_description/urdf/ur5_robot.urdf"
+STIFFNESS_PER_TORQUE = 8.0  # 1/rad: k_p = this × τ_max
+DAMPING_RATIO = 1.0 / 12.0  # k_v / k_p (s)
+BAXTER_TORSO = (0.0, 0.82, 0.65)  # m: in the loop's world
+BAXTER_HEIGHT = 0.9  # m: the agents' plane, 0.25 m above the torso frame
+UR5_TCP = 0.10  # m beyond tool0
+FIX_HINT = "pip install 'dualarm[models]'"
+
+
+def model_file(relative: str, robot: str) -> str:
+    """The published model's path, or a ScenarioError on ``--robot`` naming the fix."""
+    path = example_robot_data(relative)
+    if path is None or not path.is_file():
+        raise ScenarioError(
+            "--robot", f"{robot} needs the published robot models (example-robot-data, "
+            f"{relative}), which are not installed: {FIX_HINT}"
+        )  # fmt: skip
+    return str(path)
+
+
+def fitted_capsules(chain: ModelChain, model) -> tuple[FrameCapsule, ...]:
+    """The chain's link capsules, each holding its body's collision geoms and those rigidly
+    attached to it (:func:`~dualarm.robot.collision_capsules.chain_capsules`), in the chain's
+    frames (body k: frame k + 1)."""
+    out = []
+    for k, cap in enumerate(chain_capsules(model, chain, attached=True)):
+        if cap is not None:
+            ax, ay, az = (float(v) for v in cap.a)
+            bx, by, bz = (float(v) for v in cap.b)
+            out.append(FrameCapsule(k + 1, (ax, ay, az), (bx, by, bz), float(cap.radius)))
+    return tuple(out)
+
+
+def mounted_chain(file: str, mount: Mount, name: str) -> ModelChain:
+    """The chain of ``mount`` in the loop's world: based where the placement puts the model,
+    its tool at the loop's TCP, its capsules fitted to the model's collision geoms."""
+    from dataclasses import replace
+
+    chain = model_chain(file, mount.base_body, mount.tool, name=name)
+    model, _ = compile_model(file)
+    return replace(
+        chain, base=mount.placement @ chain.base,
+        tool_offset=chain.tool_offset @ transform(p=(0.0, 0.0, mount.tcp)),
+        capsules=fitted_capsules(chain, model),
+    )  # fmt: skip
+
+
+def joint_controller(file: str, chain: ModelChain) -> tuple[tuple[float, ...], ...]:
+    """``(k_p, k_v, τ_max)`` of the chain's joints from the URDF's effort limits."""
+    effort = urdf_limits(file, "effort")
+    missing = [j.name for j in chain.joints if j.name not in effort]
+    if missing:
+        raise ScenarioError("robot.model", f"{file}: no <limit effort> for {', '.join(missing)}")
+    torque = tuple(effort[j.name] for j in chain.joints)
+    kp = tuple(STIFFNESS_PER_TORQUE * t for t in torque)
+    return kp, tuple(DAMPING_RATIO * k for k in kp), torque
+
+
+def published_pair(
+    name: str, robot: str, relative: str, mounts: tuple[Mount, ...], home: dict[str, np.ndarray],
+    height: float, camera=None,
+) -> ArmPair:  # fmt: skip
+    """The closed loop's arm pair of a published model: 6-D task (x, y and the yaw from the
+    agent, height, tilt and roll held), the tool as the Panda pair's at heading 0."""
+    file = model_file(relative, robot)
+    arms = {m.side: mounted_chain(file, m, f"{name}.{m.side}") for m in mounts}
+    kp, kv, torque = joint_controller(file, arms[SIDES[0]])
+    extra = {} if camera is None else {"camera": camera}
+    published = PublishedModel(relative, mounts, kp, kv, torque, **extra)
+    shoulders = {}
+    for side, chain in arms.items():
+        first = next(k for k, m in enumerate(chain.moves) if m >= 0)
+        shoulders[side] = np.asarray(chain.frames(np.zeros(chain.n)))[first + 1][:3, 3]
+    reach = sum(float(np.linalg.norm(np.asarray(F)[:3, 3])) for F in arms[SIDES[0]].fixed)
+    return ArmPair(
+        name=name, kind="spatial", arms=dict(arms), home=home,
+        task=Task(rows=(0, 1, 2, 3, 4, 5), height=height, R0=SPATIAL_R0),
+        params=RateParams(w0=0.02), shoulders=shoulders, reach=reach, published=published,
+    )  # fmt: skip
+
+
+def baxter_pair() -> ArmPair:
+    """Baxter (module doc): its left arm the loop's right."""
+    torso = transform(rot_z(-np.pi / 2), BAXTER_TORSO)
+    mounts = (
+        Mount("right", "torso", "left_gripper", 0.0, torso, "baxter_"),
+        Mount("left", "torso", "right_gripper", 0.0, torso, "baxter_"),
+    )
+    # the right (its left) arm near the built-in scenario's start, the left its mirror image
+    right = np.array([1.65, -0.45, -0.3, 1.23, -0.87, 1.92, 2.35])
+    home = {"right": right, "left": right * np.array([-1, 1, -1, 1, -1, 1, -1])}
+    camera = ((0.0, 0.35, BAXTER_HEIGHT - 0.1), 2.6, 90.0, -30.0)
+    return published_pair("baxter", "mujoco-baxter", BAXTER_MODEL, mounts, home,
+                          BAXTER_HEIGHT, camera)  # fmt: skip
+
+
+def ur5_pair() -> ArmPair:
+    """Two UR5 arms (module doc)."""
+    mounts = tuple(
+        Mount(side, "base_link", "tool0", UR5_TCP,
+              transform(rot_z(0.0 if side == "right" else np.pi),
+                     ((1 if side == "right" else -1) * SPATIAL_BASE_X, SPATIAL_BASE_Y, 0.0)),
+              f"{side}_")
+        for side in SIDES
+    )  # fmt: skip
+    home = {s: np.array([np.pi / 2, -np.pi / 2, np.pi / 2, 0.0, np.pi / 2, 0.0]) for s in SIDES}
+    return published_pair("ur5", "mujoco-ur5", UR5_MODEL, mounts, home, SPATIAL_HEIGHT)
+
+
+def panda_urdf_pair() -> ArmPair:
+    """The Panda pair from Franka's URDF, mounted as :func:`~dualarm.robot.models.panda_pair`."""
+    dh = panda_pair()
+    mounts = tuple(
+        Mount(side, "panda_link0", "panda_hand_tcp", 0.0, np.asarray(dh.arms[side].base),
+              f"{side}_")
+        for side in SIDES
+    )  # fmt: skip
+    home = {s: PANDA_READY.copy() for s in SIDES}
+    return published_pair("panda-urdf", "mujoco-panda-urdf", PANDA_MODEL, mounts, home,
+                          SPATIAL_HEIGHT)  # fmt: skip
+
+
+MODEL_PAIRS = {"baxter": baxter_pair, "ur5": ur5_pair, "panda-urdf": panda_urdf_pair}
+# --robot → its pair; `dualarm list robots` says what each is
+PUBLISHED_ROBOTS = {"mujoco-baxter": "baxter", "mujoco-ur5": "ur5",
+                    "mujoco-panda-urdf": "panda-urdf"}  # fmt: skip
+PUBLISHED_ROBOTS_DESCRIPTIONS = {
+    "mujoco-baxter": "Rethink Baxter from its published URDF (example-robot-data, extra "
+    "models) in MuJoCo's physics, the laws in the loop",
+    "mujoco-ur5": "two UR5 arms from the published URDF (example-robot-data, extra models) in "
+    "MuJoCo's physics, the laws in the loop",
+    "mujoco-panda-urdf": "the Panda pair from Franka's published URDF (example-robot-data, "
+    "extra models) in MuJoCo's physics, the laws in the loop",
+}
+
+
+@cache
+def model_pair(name: str) -> ArmPair:
+    """One pair object per name (its chains key the compiled code)."""
+    return MODEL_PAIRS[name]()
+
+
+__all__ = ["MODEL_PAIRS", "PUBLISHED_ROBOTS", "PUBLISHED_ROBOTS_DESCRIPTIONS", "baxter_pair",
+           "model_file", "model_pair", "panda_urdf_pair", "ur5_pair"]  # fmt: skip
