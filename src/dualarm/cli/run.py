@@ -64,7 +64,8 @@ def run(
         str | None,
         typer.Option(
             help="Drive two arms with the agents: planar, spatial (kinematics, replaying the "
-            "agents' path), mujoco / mujoco-panda (the laws in MuJoCo's physics loop, "
+            "agents' path), mujoco / mujoco-panda / mujoco-baxter / mujoco-ur5 / mujoco-panda-urdf "
+            "(the laws in MuJoCo's physics loop, "
             "docs/robot.md) or mujoco-replay (the planar pair replaying the path in MuJoCo)"
         ),
     ] = None,
@@ -106,7 +107,11 @@ def run(
                     raise typer.Exit(code=code)
                 return
         if loop:
-            raise ScenarioError("--loop", "needs --robot mujoco or mujoco-panda (the closed loop)")
+            raise ScenarioError(
+                "--loop",
+                "needs a closed-loop --robot (mujoco, mujoco-panda, mujoco-baxter, …: "
+                "dualarm list robots)",
+            )
         choices = {"law": law, "solver": solver, "theta_nh": theta_nh, "evaluation": evaluation}
         agents_run = _simulated(sc, kind, choices, quiet=json_)
         if agents_run.reason == "interrupted":

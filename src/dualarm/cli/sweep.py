@@ -120,7 +120,8 @@ def sweep(
     robot: Annotated[
         str | None,
         typer.Option(
-            help="mujoco or mujoco-panda: the closed-loop grasp from --random-starts N random "
+            help="mujoco, mujoco-panda or a published robot (mujoco-baxter, mujoco-ur5, …): "
+            "the closed-loop grasp from --random-starts N random "
             "arm starts (docs/robot.md)"
         ),
     ] = None,
@@ -145,7 +146,10 @@ def sweep(
         )  # fmt: skip
         return
     if loop:
-        _fail("--loop: needs --robot mujoco or mujoco-panda (the closed loop)")
+        _fail(
+            "--loop: needs a closed-loop --robot (mujoco, mujoco-panda, mujoco-baxter, …: "
+            "dualarm list robots)"
+        )
     try:
         if not vary and random_starts is None:
             raise ScenarioError("--vary", "give at least one --vary key=… or --random-starts N")

@@ -17,15 +17,18 @@ from dualarm.robot.loop_phases import PHASES
 from dualarm.robot.loop_plant import import_mujoco
 from dualarm.robot.loop_settings import approach_driver
 from dualarm.robot.physics_loop import ClosedLoopResult, LoopProblem
+from dualarm.robot.published import PublishedModel
 from dualarm.viz.animate import check_settings, write_frames
 from dualarm.viz.plot import AGENT_COLOURS
 
 WIDTH, HEIGHT = 480, 360
 
 
-def _camera(mujoco, spatial: bool):
+def _camera(mujoco, spatial: bool, published: PublishedModel | None = None):
     cam = mujoco.MjvCamera()
-    if spatial:
+    if published is not None:  # the robot's own view (robot.published.PublishedModel.camera)
+        cam.lookat[:], cam.distance, cam.azimuth, cam.elevation = published.camera
+    elif spatial:
         cam.lookat[:] = (0.0, 0.25, 0.3)
         cam.distance, cam.azimuth, cam.elevation = 2.0, 90.0, -35.0
     else:
@@ -42,7 +45,7 @@ def render(prob: LoopProblem, qpos: np.ndarray) -> tuple[list[np.ndarray] | None
     data = mujoco.MjData(model)
     try:
         r = mujoco.Renderer(model, HEIGHT, WIDTH)
-        cam, frames = _camera(mujoco, prob.pair.kind == "spatial"), []
+        cam, frames = _camera(mujoco, prob.pair.kind == "spatial", prob.pair.published), []
         for q in qpos:
             data.qpos[:] = q
             mujoco.mj_forward(model, data)

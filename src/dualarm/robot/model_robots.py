@@ -122,6 +122,9 @@ def published_pair(
 ) -> ArmPair:  # fmt: skip
     """The closed loop's arm pair of a published model: 6-D task (x, y and the yaw from the
     agent, height, tilt and roll held), the tool as the Panda pair's at heading 0."""
+    from dualarm.robot.mujoco_model import import_mujoco
+
+    import_mujoco()  # first, so that MuJoCo loads with the GL backend the animations draw with
     file = model_file(relative, robot)
     arms = {m.side: mounted_chain(file, m, f"{name}.{m.side}") for m in mounts}
     kp, kv, torque = joint_controller(file, arms[SIDES[0]])
