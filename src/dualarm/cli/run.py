@@ -109,8 +109,8 @@ def run(
         if loop:
             raise ScenarioError(
                 "--loop",
-                "needs a closed-loop --robot (mujoco, mujoco-panda, mujoco-baxter, …: "
-                "dualarm list robots)",
+                "needs --robot mujoco, mujoco-panda or another closed-loop robot "
+                "(dualarm list robots)",
             )
         choices = {"law": law, "solver": solver, "theta_nh": theta_nh, "evaluation": evaluation}
         agents_run = _simulated(sc, kind, choices, quiet=json_)

@@ -147,8 +147,8 @@ def sweep(
         return
     if loop:
         _fail(
-            "--loop: needs a closed-loop --robot (mujoco, mujoco-panda, mujoco-baxter, …: "
-            "dualarm list robots)"
+            "--loop: needs --robot mujoco, mujoco-panda or another closed-loop robot "
+            "(dualarm list robots)"
         )
     try:
         if not vary and random_starts is None:
