@@ -308,3 +308,17 @@ def test_the_forward_variant_turns_to_the_flow_not_its_axis():
         feedback(sys, along, "modulated", "dipole").omega,
         atol=1e-12,
     )
+
+
+@pytest.mark.parametrize("heading", [0.0, 1.0, -np.pi])
+def test_an_agent_sensed_inside_a_shape_is_led_out_not_given_nan(heading):
+    """A hand sensed over a box (the planar arms pass above the object: inside its core, where
+    ∇d² is zero) gets a finite command whose motion leads away from the box's centre."""
+    sc = load_scenario("grasp_box").arms
+    sys = jax.tree.map(jnp.asarray, assemble_system(sc, "modulated"))
+    for x, y in ((0.09, 0.02), (0.05, -0.03)):
+        P = jnp.asarray(initial_poses(sc)).at[0].set(jnp.array([x, y, heading]))
+        out = feedback(sys, P, "modulated", "dipole")
+        assert np.all(np.isfinite(np.asarray(out.u))) and np.all(np.isfinite(out.omega))
+        step = float(out.u[0]) * np.array([np.cos(heading), np.sin(heading)])
+        assert step @ np.array([x, y]) >= 0  # not further in

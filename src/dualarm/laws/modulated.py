@@ -113,7 +113,8 @@ def shape_normals(shapes: ShapeSet, Q: jax.Array, agent_radius: Array):
     """Clearance ``d(q, K) − r − r_i``, the outward unit normal and the unit reference
     direction (from the shape's :meth:`~dualarm.fields.obstacles.ObstacleShape.reference_point`,
     else the normal) of every agent to every obstacle of ``shapes``: (N, M'), (N, M', 2) twice.
-    The normal is the autodiff gradient of the shape's ``d²``."""
+    The normal is the autodiff gradient of the shape's ``d²`` (inside the core, where that is
+    zero, the reference direction)."""
 
     def one(q, r):
         out_c, out_n, out_r = [], [], []
@@ -131,7 +132,11 @@ def shape_normals(shapes: ShapeSet, Q: jax.Array, agent_radius: Array):
             if isinstance(ref, type(None)):
                 out_r.append(normal)
             else:
-                out_r.append(_unit(q[None, :] - ref)[0])
+                away = _unit(q[None, :] - ref)[0]
+                out_r.append(away)
+                # inside the core (d = 0: a hand sensed over the object, never in a kinematic
+                # run) the direction out from the reference point, where ∇d² is zero
+                normal = jnp.where(dist[:, None] > 0, normal, away)
             out_n.append(normal)
             out_c.append(dist)
         dist = jnp.concatenate(out_c)
