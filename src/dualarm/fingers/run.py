@@ -140,25 +140,35 @@ def finger_segment_runner(max_records: int):
 
     def run(fs, r0, control, t0, t_end, dt0, position_tol):
         eye = jnp.eye(r0.shape[-1])
-
-        def stop(r):
-            return jnp.all(jnp.linalg.norm(r - fs.goal, axis=1) <= position_tol)
-
-        return integrate(
-            lambda r: finger_velocities(fs, r, eye),
-            r0,
-            control,
-            t0=t0,
-            t_end=t_end,
-            dt0=dt0,
-            method="rk4",
-            max_records=max_records,
-            stop=stop,
-            feasible=lambda r: jnp.all(constraint_factor_table(fs, r) > 0),
-            monitor=lambda r: jnp.min(margins(fs, r), axis=0),  # per constraint kind
-        )
+        rates = lambda r: finger_velocities(fs, r, eye)  # noqa: E731
+        return integrate_fingers(fs, rates, lambda r: r, r0, control, t0, t_end, dt0,
+                                 position_tol, max_records)  # fmt: skip
 
     return jax.jit(run)
+
+
+def integrate_fingers(fs, rates, positions, y0, control, t0, t_end, dt0, position_tol,
+                      max_records):  # fmt: skip
+    """RK4 of the fingertips' ``rates`` from states ``y0``, stopping when every fingertip's
+    position (``positions`` of a state) is within ``position_tol`` of its goal; a step that
+    leaves the constraint set is refused, the margins per constraint kind are monitored."""
+
+    def stop(y):
+        return jnp.all(jnp.linalg.norm(positions(y) - fs.goal, axis=1) <= position_tol)
+
+    return integrate(
+        rates,
+        y0,
+        control,
+        t0=t0,
+        t_end=t_end,
+        dt0=dt0,
+        method="rk4",
+        max_records=max_records,
+        stop=stop,
+        feasible=lambda y: jnp.all(constraint_factor_table(fs, positions(y)) > 0),
+        monitor=lambda y: jnp.min(margins(fs, positions(y)), axis=0),  # per constraint kind
+    )
 
 
 @functools.lru_cache(maxsize=16)
@@ -168,22 +178,9 @@ def unicycle_segment_runner(max_records: int):
     monitor and the stop rule read the positions alone (the heading at the goal is free)."""
 
     def run(fs, gains, y0, control, t0, t_end, dt0, position_tol):
-        def stop(y):
-            return jnp.all(jnp.linalg.norm(y[:, :2] - fs.goal, axis=1) <= position_tol)
-
-        return integrate(
-            lambda y: unicycle_rates(fs, gains, y),
-            y0,
-            control,
-            t0=t0,
-            t_end=t_end,
-            dt0=dt0,
-            method="rk4",
-            max_records=max_records,
-            stop=stop,
-            feasible=lambda y: jnp.all(constraint_factor_table(fs, y[:, :2]) > 0),
-            monitor=lambda y: jnp.min(margins(fs, y[:, :2]), axis=0),
-        )
+        rates = lambda y: unicycle_rates(fs, gains, y)  # noqa: E731
+        return integrate_fingers(fs, rates, lambda y: y[:, :2], y0, control, t0, t_end, dt0,
+                                 position_tol, max_records)  # fmt: skip
 
     return jax.jit(run)
 
