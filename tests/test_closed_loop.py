@@ -747,6 +747,7 @@ def test_a_box_or_capsule_object_is_one_convex_prism_geom():
 def test_the_fingers_see_a_box_moved_into_their_hand_frame():
     """shape_fingers: the gaps are the box's clearance (tip-grown) of the fingertips' world
     positions, the normals point into it, the palm and axis gaps are the hand's."""
+    import jax
     import jax.numpy as jnp
 
     from dualarm.fields.obstacles import ShapeSet, grown_shapes, parse_obstacle, translated
@@ -761,7 +762,7 @@ def test_the_fingers_see_a_box_moved_into_their_hand_frame():
     fs = fs._replace(shapes=grown_shapes(about, 0.004))
     pose = np.array([0.25, 0.1, 2.7])
     r_h = np.array([[0.03, 0.02], [0.02, -0.03]])
-    vel, gap, views = shape_fingers(
+    vel, gap, views = jax.jit(shape_fingers)(  # (jit: eagerly it dispatches op by op)
         fs, jnp.asarray(r_h), jnp.asarray(pose), jnp.asarray(box.centre())
     )
     c, s = np.cos(pose[2]), np.sin(pose[2])

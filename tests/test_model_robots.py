@@ -43,7 +43,10 @@ def _kinematics(chain, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return poses, np.stack([np.asarray(chain.jacobian(q)) for q in qs])
 
 
-@pytest.mark.parametrize("name", ["baxter", "ur5"])
+@pytest.mark.parametrize(
+    "name",
+    [pytest.param("baxter", marks=pytest.mark.slow), "ur5"],  # (≈ 3 s each)
+)
 def test_the_pairs_kinematics_are_the_generated_plants(name):
     """FK and the geometric Jacobian of each arm's chain equal MuJoCo's mj_kinematics and
     mj_jacSite at the TCP site of the plant built from the model file (1e-10)."""
