@@ -785,7 +785,36 @@ def test_a_box_and_a_capsule_are_grasped_lifted_and_held_in_the_loop(scenario):
     assert res.metrics["object_rise"] > 0.04
 
 
-def test_the_panda_loop_refuses_a_box_naming_the_field():
-    with pytest.raises(ScenarioError) as err:
-        LoopProblem("mujoco-panda", load_scenario("grasp_box"), "modulated", LoopSettings())
-    assert err.value.field == "object"
+@settings(max_examples=20, deadline=None)
+@given(
+    size=st.tuples(st.floats(0.06, 0.3), st.floats(0.06, 0.3)),
+    angle=st.floats(-np.pi, np.pi),
+    rounding=st.floats(0.0, 0.5),
+)
+def test_the_link_filter_covers_a_box_or_capsule_object(size, angle, rounding):
+    """The Panda's link-clearance filter sees a box or capsule object as vertical capsules
+    whose union holds the prism's side: every outline point is inside one, none reaches more
+    than 3 cm beyond it (a sharp corner's; a flat face's ≈ 4 mm), and the pedestal is last."""
+    from dualarm.fields.obstacles import parse_obstacle
+    from dualarm.robot.loop_mjcf import PEDESTAL_RADIUS
+    from dualarm.robot.physics_loop import object_capsules
+
+    r = rounding * min(size) / 2
+    shapes = [
+        {"shape": "box", "center": [0.05, -0.02], "size": list(size), "angle": angle, "radius": r},
+        {
+            "shape": "capsule",
+            "a": [0.0, 0.0],
+            "b": [size[0] * np.cos(angle), size[0] * np.sin(angle)],
+            "radius": size[1] / 2,
+        },  # fmt: skip
+    ]
+    for table in shapes:
+        ob = parse_obstacle({"name": "object", **table})
+        ends, radii = object_capsules(ob, ob.centre(), 0.35)
+        rim = ob.outline(2000)[:, :2]
+        centres = ends[:-1, 0, :2]
+        gaps = np.hypot(*(rim[:, None, :] - centres[None]).transpose(2, 0, 1)) - radii[None, :-1]
+        assert np.all(np.min(gaps, axis=1) <= 1e-9), table  # every outline point covered
+        assert np.all(radii[:-1] - (-ob.clearance(centres)) < 0.03)  # reach beyond it
+        assert radii[-1] == PEDESTAL_RADIUS and np.all(ends[:, 1, 2] <= 0.35)

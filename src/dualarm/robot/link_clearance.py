@@ -204,6 +204,28 @@ def object_capsule(centre, radius: float, z_top: float) -> tuple[np.ndarray, np.
     return ends, np.array([radius])
 
 
+def covering_capsules(
+    inset_curve: np.ndarray, outline: np.ndarray, spacing: float, z_top: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Vertical capsules (floor to ``z_top``) on points ``spacing`` apart along a closed curve
+    inside a prism's ``outline`` (both (n, 2), first point repeated), each as wide as the
+    farthest outline point nearer to it than to any other (plus half the outline's point
+    spacing): every point of the outline lies in one, so they cover the prism's side
+    conservatively — by construction, where a fixed radius would leave the corners out."""
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(inset_curve, axis=0).T))])
+    count = max(3, int(np.ceil(arc[-1] / spacing)))
+    s = np.linspace(0.0, arc[-1], count, endpoint=False)
+    xy = np.stack([np.interp(s, arc, inset_curve[:, 0]), np.interp(s, arc, inset_curve[:, 1])], 1)
+    rim = outline[:-1]
+    gaps = np.hypot(*(rim[:, None, :] - xy[None, :, :]).transpose(2, 0, 1))  # (rim, count)
+    nearest = np.argmin(gaps, axis=1)
+    reach = np.zeros(count)
+    np.maximum.at(reach, nearest, gaps[np.arange(len(rim)), nearest])
+    step = float(np.max(np.hypot(*np.diff(outline, axis=0).T)))
+    ends = np.stack([np.c_[xy, np.zeros(count)], np.c_[xy, np.full(count, z_top)]], axis=1)
+    return ends, reach + step / 2.0
+
+
 __all__ = [
     "ClearanceTerms",
     "arm_capsules",
@@ -217,6 +239,7 @@ __all__ = [
     "min_clearance",
     "null_space_clearance",
     "object_capsule",
+    "covering_capsules",
     "segment_distance",
     "segments_of",
 ]

@@ -245,7 +245,9 @@ def arm_commands(parts: TickParts, x: TickInputs, c: TickConstants, pose, u, w, 
         o_ends, o_radii = links[1 - a]  # sensed from its measured joints, above
         ends = jnp.concatenate([o_ends, ob_ends])
         radii = jnp.concatenate([o_radii, ob_radii])
-        w_k = jnp.concatenate([jnp.full(o_radii.shape, weight[0]), weight[1:2]])
+        w_k = jnp.concatenate(
+            [jnp.full(o_radii.shape, weight[0]), jnp.full(ob_radii.shape, weight[1])]
+        )
         # the safety filter guards every link against both (the fingertips, which touch
         # the object, are not links)
         cl = clearance_terms(chains[a], q[a], J, Jd, hand, ends, radii, w_k, d0, k_c)

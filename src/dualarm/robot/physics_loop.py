@@ -42,11 +42,12 @@ import numpy as np
 
 from dualarm.config import computes_in_float64
 from dualarm.end_effectors.assemble import assemble_system
+from dualarm.end_effectors.enclosure import offset_boundary
 from dualarm.errors import ScenarioError
 from dualarm.fields.dipolar import split_structure
 from dualarm.fields.obstacles import ShapeSet, grown_shapes, is_circle, translated
 from dualarm.fingers.run import finger_system
-from dualarm.robot.link_clearance import object_capsule
+from dualarm.robot.link_clearance import covering_capsules, object_capsule
 from dualarm.robot.loop_checks import (
     CHECKS,
     Monitors,
@@ -62,7 +63,13 @@ from dualarm.robot.loop_controller import (
     controller,
     pair_named,
 )
-from dualarm.robot.loop_mjcf import OBJECT_HALF_HEIGHT, TIP_RADIUS, joint_gains, object_height
+from dualarm.robot.loop_mjcf import (
+    OBJECT_HALF_HEIGHT,
+    PEDESTAL_RADIUS,
+    TIP_RADIUS,
+    joint_gains,
+    object_height,
+)
 from dualarm.robot.loop_object import REGRASPS, ObjectPush, ObjectWatch, moved_scenario
 from dualarm.robot.loop_phases import CLOSING, UNTOUCHED, Phase, Supervisor, max_ticks
 from dualarm.robot.loop_plant import LoopModel, Plant, build_model, grid_view, import_mujoco
@@ -160,13 +167,6 @@ class LoopProblem:
         if len(set(self.sides)) != 2:
             raise ScenarioError("arms.agents", "one agent per arm: starts on either side of x = 0")
         self.ob = next(o for o in sc.obstacles if o.name == self.grasp.object)
-        if not is_circle(self.ob) and self.pair.kind == "spatial":
-            raise ScenarioError(
-                "object",
-                f"a {self.ob.kind}: the Panda's link-clearance filter models the object as one "
-                "vertical capsule, so the Panda loop grasps a circle's cylinder; a box or capsule "
-                "object runs with --robot mujoco (the planar pair, whose links pass above it)",
-            )
         order = [hands[a] for a in self.agents]
         self.lm = build_model(
             self.pair, self.sides, [[f.name for f in h.fingers] for h in order], self.ob,
@@ -263,8 +263,11 @@ class LoopProblem:
         planar links pass above it), d₀, k_c."""
         z_top = object_height(self.pair) + OBJECT_HALF_HEIGHT
         centre = self.ob.centre() if centre is None else centre
-        ob_ends, ob_radii = object_capsule(centre, self.ob.bounding_circle()[1], z_top)
         weights = np.array([1.0, 1.0 if self.pair.kind == "spatial" else 0.0])
+        if weights[1] > 0:
+            ob_ends, ob_radii = object_capsules(self.ob, centre, z_top)
+        else:  # the planar links pass above the object: one capsule, unused (weight 0)
+            ob_ends, ob_radii = object_capsule(centre, self.ob.bounding_circle()[1], z_top)
         gain = s.clearance_gain if s.link_clearance else 0.0
         return ob_ends, ob_radii, weights, s.link_clearance or 1.0, gain
 
@@ -602,6 +605,27 @@ def run_loop(
         k = run.recorder.keep_whole_ticks() - 1
     wall = time.perf_counter() - wall0
     return run.result(k + 1, wall, interrupted)
+
+
+COVER_INSET = 0.03  # m: the covering capsules of a box or capsule object stand this far inside
+COVER_SPACING = 0.03  # m apart (a 200 × 120 mm box: 15, ≈ 4 mm beyond a face, 15 at a corner)
+
+
+def object_capsules(ob, centre, z_top: float) -> tuple[np.ndarray, np.ndarray]:
+    """The object as the link-clearance filter sees it, at ``centre``: a circle's one vertical
+    capsule (:func:`~dualarm.robot.link_clearance.object_capsule`), else the capsules that
+    cover its prism's side (:func:`~dualarm.robot.link_clearance.covering_capsules`) on the
+    curve ``COVER_INSET`` inside its outline (less for a thinner shape), with the pedestal's."""
+    if is_circle(ob):
+        return object_capsule(centre, ob.radius, z_top)
+    moved = translated(ob, np.asarray(centre, float) - ob.centre())
+    inset = min(COVER_INSET, -0.5 * float(moved.clearance(moved.centre())))
+    outline = offset_boundary(moved, 0.0)
+    ends, radii = covering_capsules(offset_boundary(moved, -inset), outline, COVER_SPACING, z_top)
+    pedestal_ends, pedestal_radii = object_capsule(
+        centre, PEDESTAL_RADIUS, z_top - 2 * OBJECT_HALF_HEIGHT
+    )
+    return np.concatenate([ends, pedestal_ends]), np.concatenate([radii, pedestal_radii])
 
 
 def loop_pair_name(robot: str, settings: LoopSettings) -> str:
