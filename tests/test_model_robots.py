@@ -183,3 +183,90 @@ def test_a_published_robot_grasps_lifts_and_holds(robot):
     assert res.success, res.reason
     assert all(res.checks.values()), res.checks
     assert res.metrics["object_rise"] >= 0.8 * 0.05
+
+
+def _least_damping(M: np.ndarray, J: np.ndarray, kp, kv, gain: float, joint_damping: float):
+    """The least damping ratio of the held hand's linearised loop: the joint servos
+    (τ = k_p (q_cmd − q) + k_v (q̇_cmd − q̇), MuJoCo's joint damping on top) on the arm's
+    inertia ``M``, the command integrating the resolved rate's q̇_cmd = −K J⁺J (q − q*)."""
+    n = len(kp)
+    Mi, P = np.linalg.inv(M), np.linalg.pinv(J) @ J
+    Kp, Kv, Z = np.diag(kp), np.diag(kv), np.zeros((n, n))
+    A = np.block([
+        [Z, np.eye(n), Z],
+        [-Mi @ (Kp + Kv @ (gain * P)), -Mi @ (Kv + joint_damping * np.eye(n)), Mi @ Kp],
+        [-gain * P, Z, Z],
+    ])  # fmt: skip
+    ev = np.linalg.eigvals(A)
+    ev = ev[np.abs(ev) > 1e-6]  # the null space's integrators: no motion
+    return float((-ev.real / np.abs(ev)).min())
+
+
+def test_the_joint_damping_is_critical_at_each_joints_largest_inertia():
+    """k_v = 2 √(k_p I), I the most each joint's inertia (MuJoCo's mass matrix, with the
+    armature) reaches within its limits: fresh random configurations of the model do not
+    exceed the bound by more than 10 %."""
+    pair = pair_named("baxter")
+    pub = pair.published
+    file = example_robot_data(model_robots.BAXTER_MODEL)
+    source, _ = compile_model(file)
+    chain = pair.arms["right"]
+    inertia = model_robots.joint_inertias(source, chain, pub.armature)
+    np.testing.assert_allclose(pub.kv, 2 * model_robots.DAMPING_RATIO * np.sqrt(
+        np.array(pub.kp) * inertia), rtol=1e-12)  # fmt: skip
+    data = mujoco.MjData(source)
+    dadr = [source.joint(j.name).dofadr[0] for j in chain.joints]
+    qadr = [source.joint(j.name).qposadr[0] for j in chain.joints]
+    M = np.zeros((source.nv, source.nv))
+    for q in _configurations(chain, 10, seed=7):
+        data.qpos[qadr] = q
+        mujoco.mj_forward(source, data)
+        mujoco.mj_fullM(source, data, M)
+        assert (np.diag(M)[dadr] + pub.armature <= 1.1 * inertia).all()
+
+
+def test_baxters_held_hands_are_damped():
+    """Baxter at its home posture, the hands held by the resolved rate (gain 20 1/s) through
+    the joint servos on the plant's inertia: the coupled loop's least damped mode has ζ ≥ 0.2
+    (the Panda pair's is 0.21 at its start); with k_v = k_p / 12, the earlier fixed ratio, it
+    was 0.03 — Baxter's shoulders (I ≈ 4 kg·m², k_p 400 N·m/rad) a 1.6 Hz servo under a
+    3.2 Hz outer loop, which shook the hands ±7 mm in the squeeze. The plant's servos carry
+    the gains."""
+    pair, lm = pair_named("baxter"), _plant("baxter")
+    pub, gain = pair.published, pair.params.gain
+    for side in SIDES:
+        for i in range(pair.arms[side].n):
+            bias = lm.model.actuator(f"{side}_a{i + 1}").biasprm[1:3]
+            np.testing.assert_allclose(bias, [-pub.kp[i], -pub.kv[i]], rtol=1e-12)
+    data = mujoco.MjData(lm.model)
+    for a, side in enumerate(SIDES):
+        data.qpos[lm.qadr[a]] = pair.home[side]
+    mujoco.mj_forward(lm.model, data)
+    M = np.zeros((lm.model.nv, lm.model.nv))
+    mujoco.mj_fullM(lm.model, data, M)
+    for a, side in enumerate(SIDES):
+        Ma = M[np.ix_(lm.dadr[a], lm.dadr[a])]
+        J = np.asarray(pair.arms[side].jacobian(pair.home[side]))
+        damped = _least_damping(Ma, J, pub.kp, pub.kv, gain, pub.joint_damping)
+        fixed_ratio = _least_damping(Ma, J, pub.kp, np.array(pub.kp) / 12, gain, pub.joint_damping)
+        assert damped >= 0.2, (side, damped)
+        assert fixed_ratio < 0.1, (side, fixed_ratio)  # what the fix is for
+
+
+@pytest.mark.slow
+def test_baxter_grasps_from_random_starts_where_its_fixed_ratio_failed():
+    """Starts 3 and 5 of the study's draws (seed 1, as studies/closed_loop_grasp.py): with
+    k_v = k_p / 12 both failed ``fingers_hold`` (the hands shook off the object in the
+    squeeze); with the damping from the inertia both grasp, lift and hold."""
+    from dataclasses import replace
+
+    from dualarm.robot.loop_settings import LoopSettings
+    from dualarm.robot.physics_loop import LoopProblem
+    from dualarm.robot.start_sweep import StartDraws
+
+    prob = LoopProblem("mujoco-baxter", load_scenario("grasp"), "hybrid", LoopSettings())
+    draws = StartDraws(prob, seed=1)
+    for i in (3, 5):
+        res = prob.run(draws[i][0], settings=replace(prob.settings, seed=prob.settings.seed + i))
+        assert res.success, (i, res.reason)
+        assert all(res.checks.values()), (i, res.checks)

@@ -22,9 +22,13 @@ the agent's heading and its x axis pointing down, as the Panda pair's):
   DH table's).
 
 Joint controllers: torque limits the URDF's ``<limit effort>``; stiffness 8 N·m/rad per N·m of
-torque limit and damping 1/12 of it (the ratio of the Panda's large joints in Franka's
-``joint_impedance_example``); joint damping 0.5 N·m·s/rad and armature 0.05 kg·m², the Panda
-pair's.
+torque limit; damping from the model's inertia (:func:`joint_inertias`): critical
+(:data:`DAMPING_RATIO` ζ = 1, k_v = 2 ζ √(k_p I)) at the largest inertia I each joint sees
+within its limits — a fixed k_v / k_p (1/12 s, the ratio of the Panda's large joints in Franka's
+``joint_impedance_example``) left Baxter's shoulders (I up to 4.0 kg·m², k_p 400 N·m/rad: a
+1.6 Hz servo at ζ 0.44) under the resolved rate's 20 1/s hold, their coupled mode 2.6 Hz at
+ζ 0.03, which shook the hands ±7 mm through the squeeze; joint damping 0.5 N·m·s/rad and armature
+0.05 kg·m², the Panda pair's.
 """
 
 from __future__ import annotations
@@ -60,7 +64,8 @@ from dualarm.robot.resolved_rate import RateParams, Task
 BAXTER_MODEL = "baxter_description/urdf/baxter.urdf"
 UR5_MODEL = "ur_description/urdf/ur5_robot.urdf"
 STIFFNESS_PER_TORQUE = 8.0  # 1/rad: k_p = this × τ_max
-DAMPING_RATIO = 1.0 / 12.0  # k_v / k_p (s)
+DAMPING_RATIO = 1.0  # ζ: k_v = 2 ζ √(k_p I), I the joint's largest inertia (joint_inertias)
+INERTIA_SAMPLES = 64  # random configurations (and the zero one) that bound each joint's inertia
 BAXTER_TORSO = (0.0, 0.82, 0.65)  # m: in the loop's world
 BAXTER_HEIGHT = 0.9  # m: the agents' plane, 0.25 m above the torso frame
 UR5_TCP = 0.10  # m beyond tool0
@@ -105,15 +110,50 @@ def mounted_chain(file: str, mount: Mount, name: str) -> ModelChain:
     )  # fmt: skip
 
 
-def joint_controller(file: str, chain: ModelChain) -> tuple[tuple[float, ...], ...]:
-    """``(k_p, k_v, τ_max)`` of the chain's joints from the URDF's effort limits."""
+def joint_inertias(
+    model, chain: ModelChain, armature: float, samples: int = INERTIA_SAMPLES, seed: int = 0
+) -> np.ndarray:  # fmt: skip
+    """Per joint of ``chain``, the largest inertia it drives: the diagonal of MuJoCo's
+    joint-space mass matrix of the compiled ``model`` (the rest of the robot at its zero
+    configuration) plus ``armature``, the most over the zero configuration and ``samples``
+    uniform random ones within the chain's limits (seeded: the same gains every build)."""
+    import mujoco
+
+    data = mujoco.MjData(model)
+    qadr = np.array([model.joint(j.name).qposadr[0] for j in chain.joints])
+    dadr = np.array([model.joint(j.name).dofadr[0] for j in chain.joints])
+    rng = np.random.default_rng(seed)
+    lo, hi = np.asarray(chain.lower, float), np.asarray(chain.upper, float)
+    configurations = [np.zeros(chain.n)] + [rng.uniform(lo, hi) for _ in range(samples)]
+    M = np.zeros((model.nv, model.nv))
+    most = np.zeros(chain.n)
+    for q in configurations:
+        data.qpos[:] = model.qpos0
+        data.qpos[qadr] = q
+        mujoco.mj_forward(model, data)
+        mujoco.mj_fullM(model, data, M)
+        most = np.maximum(most, np.diag(M)[dadr])
+    return most + armature
+
+
+def joint_controller(
+    file: str, chain: ModelChain, armature: float
+) -> tuple[tuple[float, ...], ...]:  # fmt: skip
+    """``(k_p, k_v, τ_max)`` of the chain's joints: τ_max the URDF's effort limits, k_p
+    :data:`STIFFNESS_PER_TORQUE` × τ_max, k_v critical damping at the joint's largest inertia
+    (:func:`joint_inertias`, with the loop's ``armature``)."""
     effort = urdf_limits(file, "effort")
     missing = [j.name for j in chain.joints if j.name not in effort]
     if missing:
         raise ScenarioError("robot.model", f"{file}: no <limit effort> for {', '.join(missing)}")
     torque = tuple(effort[j.name] for j in chain.joints)
     kp = tuple(STIFFNESS_PER_TORQUE * t for t in torque)
-    return kp, tuple(DAMPING_RATIO * k for k in kp), torque
+    model, _ = compile_model(file)
+    inertia = joint_inertias(model, chain, armature)
+    kv = tuple(
+        float(2.0 * DAMPING_RATIO * np.sqrt(k * i)) for k, i in zip(kp, inertia, strict=True)
+    )
+    return kp, kv, torque
 
 
 def published_pair(
@@ -127,9 +167,10 @@ def published_pair(
     import_mujoco()  # first, so that MuJoCo loads with the GL backend the animations draw with
     file = model_file(relative, robot)
     arms = {m.side: mounted_chain(file, m, f"{name}.{m.side}") for m in mounts}
-    kp, kv, torque = joint_controller(file, arms[SIDES[0]])
+    armature = PublishedModel.armature  # the loop's, on every chain joint
+    kp, kv, torque = joint_controller(file, arms[SIDES[0]], armature)
     extra = {} if camera is None else {"camera": camera}
-    published = PublishedModel(relative, mounts, kp, kv, torque, **extra)
+    published = PublishedModel(relative, mounts, kp, kv, torque, armature=armature, **extra)
     shoulders = {}
     for side, chain in arms.items():
         first = next(k for k, m in enumerate(chain.moves) if m >= 0)
@@ -204,4 +245,5 @@ def model_pair(name: str) -> ArmPair:
 
 
 __all__ = ["MODEL_PAIRS", "PUBLISHED_ROBOTS", "PUBLISHED_ROBOTS_DESCRIPTIONS", "baxter_pair",
-           "model_file", "model_pair", "panda_urdf_pair", "ur5_pair"]  # fmt: skip
+           "joint_controller", "joint_inertias", "model_file", "model_pair", "panda_urdf_pair",
+           "ur5_pair"]  # fmt: skip
