@@ -90,14 +90,14 @@ def rows(model: type[BaseModel], prefix: str, values: BaseModel | None) -> list[
     nested: list[tuple[str, type[BaseModel], BaseModel | None]] = []
     for name, info in model.model_fields.items():
         sub, many = _model_of(info.annotation)
-        if sub is not None and name != "arms":
+        if sub is not None and sub is not Scenario:
             default = info.default if isinstance(info.default, BaseModel) else None
             if values is not None:
                 default = getattr(values, name)
             section = f"{prefix}{name}[i]." if many else f"{prefix}{name}."
             nested.append((section, sub, default if isinstance(default, BaseModel) else None))
             continue
-        if sub is not None:  # [arms]: a whole end-effector scenario
+        if sub is not None:  # a grasp's [arms]: a whole end-effector scenario
             out.append((f"{prefix}{name}", "required (an end-effector scenario)"))
             continue
         default = getattr(values, name) if values is not None else info.default

@@ -10,6 +10,9 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from typer.testing import CliRunner  # noqa: E402
+
+from dualarm.cli import app  # noqa: E402
 from dualarm.errors import ScenarioError  # noqa: E402
 from dualarm.robot.model_chains import compile_model, example_robot_data  # noqa: E402
 
@@ -20,6 +23,7 @@ from dualarm.robot import model_robots  # noqa: E402
 from dualarm.robot.loop_controller import pair_named  # noqa: E402
 from dualarm.robot.loop_plant import build_model  # noqa: E402
 from dualarm.robot.models import panda_pair  # noqa: E402
+from dualarm.scenario_files import load_raw  # noqa: E402
 from dualarm.scenario_kind import load_scenario  # noqa: E402
 
 SIDES = ("right", "left")
@@ -273,3 +277,68 @@ def test_baxter_grasps_from_random_starts_where_its_fixed_ratio_failed():
         res = prob.run(draws[i][0], settings=replace(prob.settings, seed=prob.settings.seed + i))
         assert res.success, (i, res.reason)
         assert all(res.checks.values()), (i, res.checks)
+
+
+def test_a_scenario_names_its_robot_by_a_robot_table(tmp_path):
+    """`dualarm show mujoco-ur5` prints UR5's [robot] table; a grasp scenario with it loads
+    that table, and --robot mujoco-model builds the very pair `mujoco-ur5` drives."""
+    from dualarm.robot.loop_settings import LoopSettings
+    from dualarm.robot.model_robots import UR5, model_pair
+    from dualarm.robot.physics_loop import loop_pair_name
+
+    runner = CliRunner()
+    shown = runner.invoke(app, ["show", "mujoco-ur5"])
+    assert shown.exit_code == 0 and "[[robot.arms]]" in shown.output
+    scenario = runner.invoke(app, ["show", "grasp"]).output + "\n" + shown.output
+    path = tmp_path / "ur5.toml"
+    path.write_text(scenario)
+    sc = load_scenario(path)
+    assert sc.robot == UR5
+    pair = pair_named(loop_pair_name("mujoco-model", LoopSettings(), sc))  # as LoopProblem
+    ur5 = model_pair("ur5")
+    q = np.linspace(-1.0, 1.0, 6)
+    for side in ("right", "left"):
+        np.testing.assert_array_equal(pair.arms[side].fk(q), ur5.arms[side].fk(q))
+        np.testing.assert_array_equal(pair.home[side], ur5.home[side])
+    assert pair.published.kv == ur5.published.kv
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        (lambda t: t["arms"][1].update(side="right"), "robot.arms"),
+        (lambda t: t["arms"][0].update(home=[0.0, 1.0]), "robot.arms.right.home"),
+        (lambda t: t.update(wheels=4), "robot.wheels"),
+        (lambda t: t["arms"][1].update(prefix="right_"), "robot.arms"),
+    ],
+)
+def test_a_bad_robot_table_names_its_field(change, field):
+    from dualarm.robot.loop_settings import LoopSettings
+    from dualarm.robot.model_robots import UR5
+    from dualarm.robot.physics_loop import LoopProblem
+
+    raw = load_raw("grasp")
+    raw["robot"] = UR5.model_dump()
+    change(raw["robot"])
+    with pytest.raises(ScenarioError) as err:
+        LoopProblem("mujoco-model", load_scenario(raw), "hybrid", LoopSettings(record=False))
+    assert str(err.value).replace(": ", ".", 1).startswith(field), err.value  # (robot: arms: …)
+
+
+def test_mujoco_model_without_a_robot_table_is_one_line_exit_2():
+    result = CliRunner().invoke(app, ["run", "grasp", "--robot", "mujoco-model"])
+    assert result.exit_code == 2
+    assert "robot" in result.output and "dualarm show mujoco-ur5" in result.output
+
+
+@pytest.mark.slow  # a closed-loop run (≈ 10 s, its tick compiled once)
+def test_the_robot_a_scenario_names_grasps_in_the_loop(tmp_path):
+    from dualarm.robot.loop_settings import LoopSettings
+    from dualarm.robot.model_robots import UR5
+    from dualarm.robot.physics_loop import LoopProblem
+
+    raw = load_raw("grasp")
+    raw["robot"] = UR5.model_dump()
+    prob = LoopProblem("mujoco-model", load_scenario(raw), "hybrid", LoopSettings(record=False))
+    res = prob.run(prob.start_configuration())
+    assert res.success, res.reason

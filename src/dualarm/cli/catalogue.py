@@ -59,6 +59,25 @@ def _catalogue(what: str) -> list[tuple[str, str]]:
     return [(name, str(load_raw(name).get("description", ""))) for name in builtin_names()]
 
 
+def robot_table_text(robot: str) -> str | None:
+    """The ``[robot]`` table of a published robot of ``--robot`` as TOML, None if not one."""
+    from dualarm.extras import available
+
+    if not available("mujoco"):  # the robots are the robot extra's
+        return None
+    from dualarm.robot.model_robots import ROBOT_TABLES
+    from dualarm.scenario_files import scenario_to_toml
+
+    table = ROBOT_TABLES.get(robot)
+    if table is None:
+        return None
+    body = scenario_to_toml(table)
+    return (
+        f"# {robot}'s table: add it to a grasp scenario and run it with --robot mujoco-model\n"
+        f"[robot]\n" + body.replace("[[arms]]", "[[robot.arms]]")
+    )
+
+
 def _module_summary(cls: type) -> str:
     """The first paragraph of the docstring of the module defining ``cls``, on one line."""
     doc = cls.__doc__ or sys.modules[cls.__module__].__doc__ or ""
@@ -80,9 +99,14 @@ def _entry(name: str, text: str, width: int) -> str:
 def show(
     scenario: Annotated[str, typer.Argument(help="Built-in name (see `dualarm list`)")],
 ) -> None:
-    """Print a built-in scenario's TOML: `dualarm show fig4 > mine.toml` starts your own."""
+    """Print a built-in scenario's TOML: `dualarm show fig4 > mine.toml` starts your own; a
+    published robot's `[robot]` table (`dualarm show mujoco-ur5`), for a grasp scenario."""
     from dualarm.scenario_files import builtin_hint, builtin_names, builtin_path
 
     if scenario not in builtin_names():
+        text = robot_table_text(scenario)
+        if text is not None:
+            sys.stdout.write(text)
+            return
         fail(f"scenario: {scenario!r} is not a built-in scenario; {builtin_hint(scenario)}")
     sys.stdout.write(builtin_path(scenario).read_text(encoding="utf-8"))

@@ -20,6 +20,7 @@ from dualarm.fields.obstacles import AnyObstacle, CircleObstacle, circles_of, is
 from dualarm.fields.shapes.box import Box
 from dualarm.fields.shapes.capsule import Capsule
 from dualarm.fingers.model import Finger, FingerField, FingerScenario
+from dualarm.grasp.robot_table import RobotTable
 from dualarm.grasp.solid import SOLID_SHAPES, solid, solid_in_frame
 from dualarm.names import Name
 from dualarm.scenario import Flag, Number, Positive, Scenario, SolverSettings, StrictModel
@@ -91,6 +92,7 @@ class GraspScenario(StrictModel):
     avoid_object: Flag = False
     grip_distance: Positive = 0.015
     finger_solver: SolverSettings = SolverSettings(dt=1e-2, t_max=20.0, record_dt=0.02)
+    robot: RobotTable | None = None  # the robot --robot mujoco-model drives (robot_table)
 
     @model_validator(mode="after")
     def _consistent(self) -> GraspScenario:

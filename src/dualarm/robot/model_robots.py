@@ -33,11 +33,14 @@ within its limits — a fixed k_v / k_p (1/12 s, the ratio of the Panda's large 
 
 from __future__ import annotations
 
+import functools
+import hashlib
 from functools import cache
 
 import numpy as np
 
 from dualarm.errors import ScenarioError
+from dualarm.grasp.robot_table import ArmMount, RobotTable
 from dualarm.robot.chains import FrameCapsule, rot_z, transform
 from dualarm.robot.collision_capsules import chain_capsules
 from dualarm.robot.model_chains import (
@@ -56,7 +59,6 @@ from dualarm.robot.models import (
     SPATIAL_HEIGHT,
     SPATIAL_R0,
     ArmPair,
-    panda_pair,
 )
 from dualarm.robot.published import Mount, PublishedModel
 from dualarm.robot.resolved_rate import RateParams, Task
@@ -157,8 +159,8 @@ def joint_controller(
 
 
 def published_pair(
-    name: str, robot: str, relative: str, mounts: tuple[Mount, ...], home: dict[str, np.ndarray],
-    height: float, camera=None,
+    name: str, robot: str, relative: str, mounts: tuple[Mount, ...],
+    home: dict[str, np.ndarray | None], height: float, camera=None,
 ) -> ArmPair:  # fmt: skip
     """The closed loop's arm pair of a published model: 6-D task (x, y and the yaw from the
     agent, height, tilt and roll held), the tool as the Panda pair's at heading 0."""
@@ -167,6 +169,15 @@ def published_pair(
     import_mujoco()  # first, so that MuJoCo loads with the GL backend the animations draw with
     file = model_file(relative, robot)
     arms = {m.side: mounted_chain(file, m, f"{name}.{m.side}") for m in mounts}
+    for side, chain in arms.items():  # where the start-pose IK begins: zeros if not given
+        given = home.get(side)
+        if given is not None and len(given) != chain.n:
+            raise ScenarioError(
+                f"robot.arms.{side}.home", f"{len(given)} angles for a chain of {chain.n} joints"
+            )
+    home = {
+        side: np.zeros(c.n) if home.get(side) is None else home[side] for side, c in arms.items()
+    }
     armature = PublishedModel.armature  # the loop's, on every chain joint
     kp, kv, torque = joint_controller(file, arms[SIDES[0]], armature)
     extra = {} if camera is None else {"camera": camera}
@@ -183,48 +194,74 @@ def published_pair(
     )  # fmt: skip
 
 
-def baxter_pair() -> ArmPair:
-    """Baxter (module doc): its left arm the loop's right."""
-    torso = transform(rot_z(-np.pi / 2), BAXTER_TORSO)
-    mounts = (
-        Mount("right", "torso", "left_gripper", 0.0, torso, "baxter_"),
-        Mount("left", "torso", "right_gripper", 0.0, torso, "baxter_"),
+def table_pair(name: str, robot: str, table: RobotTable, camera=None) -> ArmPair:
+    """The closed loop's pair of a ``[robot]`` table (:mod:`dualarm.grasp.robot_table`)."""
+    mounts = tuple(
+        Mount(a.side, a.base_body, a.tool, a.tcp, transform(rot_z(a.yaw), a.position), a.prefix)
+        for a in table.arms
     )
-    # the right (its left) arm near the built-in scenario's start, the left its mirror image
-    right = np.array([1.65, -0.45, -0.3, 1.23, -0.87, 1.92, 2.35])
-    home = {"right": right, "left": right * np.array([-1, 1, -1, 1, -1, 1, -1])}
-    camera = ((0.0, 0.35, BAXTER_HEIGHT - 0.1), 2.6, 90.0, -30.0)
-    return published_pair("baxter", "mujoco-baxter", BAXTER_MODEL, mounts, home,
-                          BAXTER_HEIGHT, camera)  # fmt: skip
+    home = {a.side: None if a.home is None else np.asarray(a.home, float) for a in table.arms}
+    return published_pair(name, robot, table.model, mounts, home, table.height, camera)
+
+
+def _mirrored(q: list[float]) -> list[float]:
+    return [v * (-1.0 if k % 2 == 0 else 1.0) for k, v in enumerate(q)]
+
+
+# Baxter (module doc): its left arm the loop's right; that arm near the built-in scenario's
+# start, the other its mirror image
+BAXTER_HOME = [1.65, -0.45, -0.3, 1.23, -0.87, 1.92, 2.35]
+BAXTER = RobotTable(
+    model=BAXTER_MODEL, height=BAXTER_HEIGHT,
+    arms=[ArmMount(side=side, base_body="torso", tool=tool, position=BAXTER_TORSO,
+                   yaw=-np.pi / 2, prefix="baxter_", home=home)
+          for side, tool, home in (("right", "left_gripper", BAXTER_HOME),
+                                   ("left", "right_gripper", _mirrored(BAXTER_HOME)))],
+)  # fmt: skip
+UR5_HOME = [np.pi / 2, -np.pi / 2, np.pi / 2, 0.0, np.pi / 2, 0.0]
+UR5 = RobotTable(  # two UR5 arms (module doc)
+    model=UR5_MODEL, height=SPATIAL_HEIGHT,
+    arms=[ArmMount(side=side, base_body="base_link", tool="tool0", tcp=UR5_TCP,
+                   position=(sign * SPATIAL_BASE_X, SPATIAL_BASE_Y, 0.0),
+                   yaw=0.0 if sign > 0 else np.pi, prefix=f"{side}_", home=UR5_HOME)
+          for side, sign in (("right", 1.0), ("left", -1.0))],
+)  # fmt: skip
+PANDA_URDF = RobotTable(  # Franka's URDF, mounted as models.panda_pair
+    model=PANDA_MODEL, height=SPATIAL_HEIGHT,
+    arms=[ArmMount(side=side, base_body="panda_link0", tool="panda_hand_tcp",
+                   position=(sign * SPATIAL_BASE_X, SPATIAL_BASE_Y, 0.0),
+                   yaw=0.0 if sign > 0 else np.pi, prefix=f"{side}_", home=list(PANDA_READY))
+          for side, sign in (("right", 1.0), ("left", -1.0))],
+)  # fmt: skip
+BAXTER_CAMERA = ((0.0, 0.35, BAXTER_HEIGHT - 0.1), 2.6, 90.0, -30.0)
+
+
+def baxter_pair() -> ArmPair:
+    return table_pair("baxter", "mujoco-baxter", BAXTER, BAXTER_CAMERA)
 
 
 def ur5_pair() -> ArmPair:
-    """Two UR5 arms (module doc)."""
-    mounts = tuple(
-        Mount(side, "base_link", "tool0", UR5_TCP,
-              transform(rot_z(0.0 if side == "right" else np.pi),
-                     ((1 if side == "right" else -1) * SPATIAL_BASE_X, SPATIAL_BASE_Y, 0.0)),
-              f"{side}_")
-        for side in SIDES
-    )  # fmt: skip
-    home = {s: np.array([np.pi / 2, -np.pi / 2, np.pi / 2, 0.0, np.pi / 2, 0.0]) for s in SIDES}
-    return published_pair("ur5", "mujoco-ur5", UR5_MODEL, mounts, home, SPATIAL_HEIGHT)
+    return table_pair("ur5", "mujoco-ur5", UR5)
 
 
 def panda_urdf_pair() -> ArmPair:
-    """The Panda pair from Franka's URDF, mounted as :func:`~dualarm.robot.models.panda_pair`."""
-    dh = panda_pair()
-    mounts = tuple(
-        Mount(side, "panda_link0", "panda_hand_tcp", 0.0, np.asarray(dh.arms[side].base),
-              f"{side}_")
-        for side in SIDES
-    )  # fmt: skip
-    home = {s: PANDA_READY.copy() for s in SIDES}
-    return published_pair("panda-urdf", "mujoco-panda-urdf", PANDA_MODEL, mounts, home,
-                          SPATIAL_HEIGHT)  # fmt: skip
+    return table_pair("panda-urdf", "mujoco-panda-urdf", PANDA_URDF)
 
 
 MODEL_PAIRS = {"baxter": baxter_pair, "ur5": ur5_pair, "panda-urdf": panda_urdf_pair}
+ROBOT_TABLES = {"mujoco-baxter": BAXTER, "mujoco-ur5": UR5, "mujoco-panda-urdf": PANDA_URDF}
+TABLE_ROBOT = "mujoco-model"  # --robot: the robot the scenario's [robot] table names
+
+
+def table_pair_name(table: RobotTable) -> str:
+    """The pair name of a scenario's ``[robot]`` table (one per distinct table, registered in
+    :data:`MODEL_PAIRS` so that :func:`model_pair` and the compiled tick find it)."""
+    digest = hashlib.sha256(table.model_dump_json().encode()).hexdigest()[:12]
+    name = f"model-{digest}"
+    MODEL_PAIRS.setdefault(name, functools.partial(table_pair, name, TABLE_ROBOT, table))
+    return name
+
+
 # --robot → its pair; `dualarm list robots` says what each is
 PUBLISHED_ROBOTS = {"mujoco-baxter": "baxter", "mujoco-ur5": "ur5",
                     "mujoco-panda-urdf": "panda-urdf"}  # fmt: skip
@@ -244,6 +281,7 @@ def model_pair(name: str) -> ArmPair:
     return MODEL_PAIRS[name]()
 
 
-__all__ = ["MODEL_PAIRS", "PUBLISHED_ROBOTS", "PUBLISHED_ROBOTS_DESCRIPTIONS", "baxter_pair",
+__all__ = ["MODEL_PAIRS", "PUBLISHED_ROBOTS", "ROBOT_TABLES", "TABLE_ROBOT", "table_pair",
+           "table_pair_name", "PUBLISHED_ROBOTS_DESCRIPTIONS", "baxter_pair",
            "joint_controller", "joint_inertias", "model_file", "model_pair", "panda_urdf_pair",
            "ur5_pair"]  # fmt: skip

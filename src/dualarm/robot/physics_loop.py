@@ -76,11 +76,12 @@ from dualarm.robot.loop_plant import LoopModel, Plant, build_model, grid_view, i
 from dualarm.robot.loop_replanning import Retreats, StallWatch
 from dualarm.robot.loop_settings import LoopSettings
 from dualarm.robot.mink_baseline import MinkApproach
-from dualarm.robot.model_robots import MODEL_PAIRS, PUBLISHED_ROBOTS
+from dualarm.robot.model_robots import MODEL_PAIRS, PUBLISHED_ROBOTS, TABLE_ROBOT, table_pair_name
 from dualarm.robot.models import ArmPair
 
 # --robot → its arm pair: the DH pairs, and the published robots (robot.model_robots)
-CLOSED_LOOP_ROBOTS = {"mujoco": "planar", "mujoco-panda": "spatial", **PUBLISHED_ROBOTS}
+CLOSED_LOOP_ROBOTS = {"mujoco": "planar", "mujoco-panda": "spatial", **PUBLISHED_ROBOTS,
+                      TABLE_ROBOT: "the scenario's [robot]"}  # fmt: skip
 REPORT_EVERY = 25  # ticks between progress reports (0.1 s at 250 Hz)
 LIMIT_MARGIN = 0.03  # rad: the controller's soft limits lie this far inside each range
 
@@ -154,7 +155,7 @@ class LoopProblem:
         sc = self.grasp.arms
         if self.robot not in CLOSED_LOOP_ROBOTS:
             raise ScenarioError("--robot", f"{self.robot!r} has no closed loop")
-        self.pair = pair_named(loop_pair_name(self.robot, self.settings))
+        self.pair = pair_named(loop_pair_name(self.robot, self.settings, self.grasp))
         self.agents = [a.name for a in sc.agents]
         hands = {h.agent: h for h in self.grasp.hands}
         if set(hands) != set(self.agents) or len({len(h.fingers) for h in hands.values()}) != 1:
@@ -628,8 +629,18 @@ def object_capsules(ob, centre, z_top: float) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate([ends, pedestal_ends]), np.concatenate([radii, pedestal_radii])
 
 
-def loop_pair_name(robot: str, settings: LoopSettings) -> str:
-    """The arm pair a closed-loop robot runs with these settings (``--loop link_geometry``)."""
+def loop_pair_name(robot: str, settings: LoopSettings, grasp=None) -> str:
+    """The arm pair a closed-loop robot runs with these settings (``--loop link_geometry``);
+    ``mujoco-model``: the one the grasp scenario's ``[robot]`` table names."""
+    if robot == TABLE_ROBOT:
+        table = getattr(grasp, "robot", None)
+        if table is None:
+            raise ScenarioError(
+                "robot",
+                f"--robot {TABLE_ROBOT} drives the robot the scenario's [robot] table names, and "
+                "it has none: add one (`dualarm show mujoco-ur5` prints one to start from)",
+            )
+        return table_pair_name(table)
     name = CLOSED_LOOP_ROBOTS[robot]
     if settings.link_geometry == "rows" or name in MODEL_PAIRS:  # a model's: always its own
         return name

@@ -22,7 +22,9 @@ from dualarm.robot.model_robots import (
     MODEL_PAIRS,
     PUBLISHED_ROBOTS,
     PUBLISHED_ROBOTS_DESCRIPTIONS,
+    TABLE_ROBOT,
     model_pair,
+    table_pair_name,
 )
 from dualarm.robot.models import arm_pair
 from dualarm.robot.reach import check_pose
@@ -30,7 +32,8 @@ from dualarm.robot.resolved_rate import retime, track
 from dualarm.robot.result import RobotPlan, RobotResult
 from dualarm.scenario_kind import kind_of
 
-ROBOTS = ("planar", "spatial", "mujoco", "mujoco-panda", *PUBLISHED_ROBOTS, "mujoco-replay")
+ROBOTS = ("planar", "spatial", "mujoco", "mujoco-panda", *PUBLISHED_ROBOTS, TABLE_ROBOT,
+          "mujoco-replay")  # fmt: skip
 ROBOT_DESCRIPTIONS = {  # `dualarm list robots`: what each --robot drives, and how
     "planar": "two planar 4R arms on a base bar; kinematics, replaying the agents' path",
     "spatial": "two Franka Panda arms on a torso; kinematics, replaying the agents' path",
@@ -40,11 +43,16 @@ ROBOT_DESCRIPTIONS = {  # `dualarm list robots`: what each --robot drives, and h
         "link capsules fitted to the published Panda's collision meshes)"
     ),
     **PUBLISHED_ROBOTS_DESCRIPTIONS,
+    TABLE_ROBOT: (
+        "the robot a grasp scenario's [robot] table names (its URDF or MJCF, two chains, their "
+        "mounts) in MuJoCo's physics, the laws in the loop (`dualarm show mujoco-ur5` prints one)"
+    ),
     "mujoco-replay": "the planar pair in MuJoCo's physics, replaying the agents' path",
 }
 # the laws in MuJoCo's physics loop (dualarm.robot.physics_loop), arm pair of each
-CLOSED_LOOP = {"mujoco": "planar", "mujoco-panda": "spatial", **PUBLISHED_ROBOTS}
-PHYSICS = ("mujoco", "mujoco-panda", *PUBLISHED_ROBOTS, "mujoco-replay")
+CLOSED_LOOP = {"mujoco": "planar", "mujoco-panda": "spatial", **PUBLISHED_ROBOTS,
+               TABLE_ROBOT: "the scenario's [robot]"}  # fmt: skip
+PHYSICS = ("mujoco", "mujoco-panda", *PUBLISHED_ROBOTS, TABLE_ROBOT, "mujoco-replay")
 
 
 def _sources(scenario) -> tuple[Any, str]:
@@ -69,7 +77,16 @@ def plan_robot(scenario, robot: str) -> RobotPlan:
         )
     if robot in PHYSICS:
         require("mujoco", f"--robot {robot}")
-    name = CLOSED_LOOP.get(robot, "planar" if robot == "mujoco-replay" else robot)
+    if robot == TABLE_ROBOT:
+        if getattr(scenario, "robot", None) is None:
+            raise ScenarioError(
+                "robot",
+                f"--robot {TABLE_ROBOT} drives the robot the scenario's [robot] table names, and "
+                "it has none: add one (`dualarm show mujoco-ur5` prints one to start from)",
+            )
+        name = table_pair_name(scenario.robot)
+    else:
+        name = CLOSED_LOOP.get(robot, "planar" if robot == "mujoco-replay" else robot)
     pair = model_pair(name) if name in MODEL_PAIRS else arm_pair(name)
     if len(sc.agents) != 2:
         raise ScenarioError(f"{prefix}agents", "the robot has two arms: give exactly two agents")
