@@ -175,9 +175,10 @@ def published_pair(
             raise ScenarioError(
                 f"robot.arms.{side}.home", f"{len(given)} angles for a chain of {chain.n} joints"
             )
-    home = {
-        side: np.zeros(c.n) if home.get(side) is None else home[side] for side, c in arms.items()
-    }
+    start_home: dict[str, np.ndarray] = {}
+    for side, chain in arms.items():
+        given = home.get(side)
+        start_home[side] = np.zeros(chain.n) if given is None else np.asarray(given, float)
     armature = PublishedModel.armature  # the loop's, on every chain joint
     kp, kv, torque = joint_controller(file, arms[SIDES[0]], armature)
     extra = {} if camera is None else {"camera": camera}
@@ -188,7 +189,7 @@ def published_pair(
         shoulders[side] = np.asarray(chain.frames(np.zeros(chain.n)))[first + 1][:3, 3]
     reach = sum(float(np.linalg.norm(np.asarray(F)[:3, 3])) for F in arms[SIDES[0]].fixed)
     return ArmPair(
-        name=name, kind="spatial", arms=dict(arms), home=home,
+        name=name, kind="spatial", arms=dict(arms), home=start_home,
         task=Task(rows=(0, 1, 2, 3, 4, 5), height=height, R0=SPATIAL_R0),
         params=RateParams(w0=0.02), shoulders=shoulders, reach=reach, published=published,
     )  # fmt: skip
@@ -200,7 +201,9 @@ def table_pair(name: str, robot: str, table: RobotTable, camera=None) -> ArmPair
         Mount(a.side, a.base_body, a.tool, a.tcp, transform(rot_z(a.yaw), a.position), a.prefix)
         for a in table.arms
     )
-    home = {a.side: None if a.home is None else np.asarray(a.home, float) for a in table.arms}
+    home: dict[str, np.ndarray | None] = {
+        a.side: None if a.home is None else np.asarray(a.home, float) for a in table.arms
+    }
     return published_pair(name, robot, table.model, mounts, home, table.height, camera)
 
 
