@@ -706,6 +706,7 @@ def test_the_link_geometry_is_named_or_refused():
         parse_loop(["link_geometry=stl"])
 
 
+@pytest.mark.slow  # ≈ 4 s cold (two MJCF compiles); the slow loop runs grasp both
 def test_a_box_or_capsule_object_is_one_convex_prism_geom():
     """The plant's object is the prism on the shape's outline (a circle: the cylinder), one
     geom named ``object``, its footprint the shape's to the outline's resolution."""

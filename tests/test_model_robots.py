@@ -77,6 +77,7 @@ def test_the_pairs_kinematics_are_the_generated_plants(name):
     assert pose_err < 1e-10 and jac_err < 1e-10, (pose_err, jac_err)
 
 
+@pytest.mark.slow  # ≈ 4.5 s cold; test_model_chains checks the URDF chain against the DH table
 def test_the_panda_from_its_urdf_is_the_dh_panda_pair():
     """The oracle: the Panda pair read from Franka's URDF, mounted where the DH pair stands,
     has the DH pair's kinematics and joint limits (1e-12)."""

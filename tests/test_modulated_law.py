@@ -195,6 +195,7 @@ def test_surroundings_see_every_shape_with_unit_normals():
     assert bool(jnp.all(jnp.sum(s.normal * s.reference, axis=-1)[s.used] > 0))
 
 
+@pytest.mark.slow  # its own batch kernel (≈ 14 s cold); the 1000-start study is committed
 @settings(max_examples=1, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_arrives_without_collision_from_random_starts_in_a_mixed_world(seed):

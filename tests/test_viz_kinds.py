@@ -23,13 +23,13 @@ BUILTINS = builtin_names()
 # one built-in of every kind and drawing path in the default run (2D and 3D fingers, a hybrid
 # formation, a network with and without its hand); the rest draw through the same code and
 # each costs its own compile: `python -m pytest -m slow tests/test_viz_kinds.py` runs them
-DRAWN_BY_DEFAULT = {"fig4", "ring3", "fig8", "fig11", "consensus", "neighbours", "grasp", "grasp3d"}
+DRAWN_BY_DEFAULT = {"fig4", "fig8", "fig11", "consensus", "neighbours", "grasp", "grasp3d"}
 EVERY_BUILTIN = [
     name if name in DRAWN_BY_DEFAULT else pytest.param(name, marks=pytest.mark.slow)
     for name in BUILTINS
 ]
-# animations: ring3 draws as fig4 does (one kind, one path), and costs 5 s cold
-ANIMATED_BY_DEFAULT = DRAWN_BY_DEFAULT - {"ring3"}
+# ring3 draws as fig4 does (one kind, one path), and costs 5–9 s cold: in the slow set
+ANIMATED_BY_DEFAULT = DRAWN_BY_DEFAULT
 EVERY_BUILTIN_ANIMATED = [
     name if name in ANIMATED_BY_DEFAULT else pytest.param(name, marks=pytest.mark.slow)
     for name in BUILTINS
