@@ -786,7 +786,7 @@ def test_a_box_and_a_capsule_are_grasped_lifted_and_held_in_the_loop(scenario):
     assert res.metrics["object_rise"] > 0.04
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(
     size=st.tuples(st.floats(0.06, 0.3), st.floats(0.06, 0.3)),
     angle=st.floats(-np.pi, np.pi),

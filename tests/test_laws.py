@@ -18,7 +18,10 @@ from dualarm.laws.registry import law_names
 from dualarm.laws.second import BRANCH_DESCEND_THETA, BRANCH_TURN_TO_HEADING
 from dualarm.laws.terms import heading_error
 
-LAWS = law_names()
+# the forward variant shares the modulated law's every term but the heading's fold: its runs of
+# these per-law checks are in the slow set (≈ 1 s each, cold)
+LAWS = [law if law != "modulated-forward" else pytest.param(law, marks=pytest.mark.slow)
+        for law in law_names()]  # fmt: skip
 
 feedback_j = jax.jit(feedback, static_argnames=("law", "reading"))
 heading_error_j = jax.jit(heading_error)

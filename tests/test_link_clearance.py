@@ -55,6 +55,7 @@ def _panda_case(seed):
     return pair, right, q, ends, radii
 
 
+@pytest.mark.slow  # ≈ 7 s cold; the pair Jacobian's check against its derivative stays default
 def test_the_potential_gradient_matches_finite_differences():
     checked = 0
     chain = arm_pair("spatial").arms["right"]

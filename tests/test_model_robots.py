@@ -233,6 +233,7 @@ def test_the_joint_damping_is_critical_at_each_joints_largest_inertia():
         assert (np.diag(M)[dadr] + pub.armature <= 1.1 * inertia).all()
 
 
+@pytest.mark.slow  # ≈ 3.5 s cold
 def test_baxters_held_hands_are_damped():
     """Baxter at its home posture, the hands held by the resolved rate (gain 20 1/s) through
     the joint servos on the plant's inertia: the coupled loop's least damped mode has ζ ≥ 0.2

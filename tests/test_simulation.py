@@ -20,7 +20,9 @@ def assert_reached(traj: Trajectory, pos_tol=1e-3, head_tol=1e-2):
     return s
 
 
-@pytest.mark.parametrize("name", ["fig4", "fig5", "fig6", "fig7", "ring3"])
+@pytest.mark.parametrize(
+    "name", ["fig4", "fig5", "fig6", "fig7", pytest.param("ring3", marks=pytest.mark.slow)]
+)
 def test_thesis_scenario_converges_with_the_second_law(name):
     # ring3 runs the hybrid law at dt = 1e-3; the second law needs the step it was tuned at
     overrides = {"solver.dt": 1e-4} if name == "ring3" else {}

@@ -23,7 +23,7 @@ BUILTINS = builtin_names()
 # one built-in of every kind and drawing path in the default run (2D and 3D fingers, a hybrid
 # formation, a network with and without its hand); the rest draw through the same code and
 # each costs its own compile: `python -m pytest -m slow tests/test_viz_kinds.py` runs them
-DRAWN_BY_DEFAULT = {"fig4", "fig8", "fig11", "consensus", "neighbours", "grasp", "grasp3d"}
+DRAWN_BY_DEFAULT = {"fig4", "fig8", "fig11", "consensus", "grasp", "grasp3d"}  # one per drawing
 EVERY_BUILTIN = [
     name if name in DRAWN_BY_DEFAULT else pytest.param(name, marks=pytest.mark.slow)
     for name in BUILTINS
